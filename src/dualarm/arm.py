@@ -15,6 +15,7 @@ Christoffel symbols so that ``dM/dt - 2 C`` is skew-symmetric.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -219,25 +220,7 @@ class Arm:
 
     def _check_positive_definite(self) -> None:
         L, m, c, Ic, base = self._arrays
-        n = self.n
-        rng = np.random.default_rng(0)
-        if n == 1:
-            samples = np.zeros((1, 1))
-        elif n <= PD_GRID_MAX_LINKS:
-            axes = [np.linspace(-np.pi, np.pi, PD_GRID_POINTS, endpoint=False)] * (n - 1)
-            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n - 1)
-            samples = np.hstack([np.zeros((grid.shape[0], 1)), grid])
-        else:
-            samples = rng.uniform(-np.pi, np.pi, size=(PD_RANDOM_SAMPLES, n))
-        lam_min, q_worst = np.inf, samples[0]
-        for q in samples:
-            M = kern.arm_mass_matrix(L, m, c, Ic, base, np.ascontiguousarray(q))
-            lam = float(np.linalg.eigvalsh(M)[0])
-            if lam < lam_min:
-                lam_min, q_worst = lam, q
-        # relative threshold: an eigenvalue that is zero to rounding is not PD
-        scale = float(np.max(np.abs(np.linalg.eigvalsh(
-            kern.arm_mass_matrix(L, m, c, Ic, base, np.zeros(n))))))
+        lam_min, q_worst, scale = _pd_scan(tuple(L), tuple(m), tuple(c), tuple(Ic), tuple(base))
         if not lam_min > 1e-12 * scale:
             q = np.round(q_worst, 4).tolist()
             raise ParameterError(
@@ -489,3 +472,29 @@ class Arm:
             pose=pose,
             excess=err,
         )
+
+
+@functools.lru_cache(maxsize=256)
+def _pd_scan(L, m, c, Ic, base) -> tuple[float, tuple, float]:
+    """Smallest eigenvalue of M(q) over a joint-space scan, where it occurs, and the
+    scale of M (a pure function of the link arrays, memoised: sweeps build the same
+    arm many times)."""
+    L, m, c, Ic, base = (np.array(v, dtype=float) for v in (L, m, c, Ic, base))
+    n = L.size
+    rng = np.random.default_rng(0)
+    if n == 1:
+        samples = np.zeros((1, 1))
+    elif n <= PD_GRID_MAX_LINKS:
+        axes = [np.linspace(-np.pi, np.pi, PD_GRID_POINTS, endpoint=False)] * (n - 1)
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, n - 1)
+        samples = np.hstack([np.zeros((grid.shape[0], 1)), grid])
+    else:
+        samples = rng.uniform(-np.pi, np.pi, size=(PD_RANDOM_SAMPLES, n))
+    Ms = np.stack([kern.arm_mass_matrix(L, m, c, Ic, base, np.ascontiguousarray(q))
+                   for q in samples])
+    lams = np.linalg.eigvalsh(Ms)[:, 0]
+    worst = int(np.argmin(lams))
+    # relative threshold: an eigenvalue that is zero to rounding is not PD
+    scale = float(np.max(np.abs(np.linalg.eigvalsh(
+        kern.arm_mass_matrix(L, m, c, Ic, base, np.zeros(n))))))
+    return float(lams[worst]), tuple(samples[worst].tolist()), scale

@@ -24,6 +24,8 @@ examples:
   dualarm scenario show paper > my.toml          # a commented scenario to edit
   dualarm run my.toml --out results/mine
   dualarm animate results/paper/runs/r1_adaptive.csv
+  dualarm sweep --builtin mass-ratio             # 123 runs -> results/mass-ratio
+  dualarm sweep my-sweep.toml --dask local
 """
 
 EXAMPLES_REPRODUCE = """\
@@ -51,6 +53,25 @@ EXAMPLES_SCENARIO = """\
 examples:
   dualarm scenario show paper            # the paper's scenario, commented TOML
   dualarm scenario check my.toml         # validate a file and every case's start
+"""
+
+EXAMPLES_SWEEP = """\
+examples:
+  dualarm sweep --builtin mass-ratio             # ratio 0.05-20 -> results/mass-ratio
+  dualarm sweep show mass-ratio > my-sweep.toml  # a sweep file to edit
+  dualarm sweep my-sweep.toml --out results/my-sweep
+  dualarm sweep my-sweep.toml --check            # validate every case, run nothing
+  dualarm sweep my-sweep.toml --dask local       # Dask LocalCluster: pip install 'dualarm[dask]'
+  dualarm sweep my-sweep.toml --dask tcp://scheduler:8786
+  dualarm sweep plot results/my-sweep --x controller.lam --where cases.ratios=1
+  dualarm sweep plot results/my-sweep --x cases.ratios --y controller.lam --metric rms_theta
+
+Writes DIR/sweep.csv (one row per case, appended as cases finish), DIR/sweep.json,
+DIR/sweep.toml, DIR/base.toml and DIR/figures/sweep.png|pdf; --keep-runs adds
+DIR/runs/<case_id>.csv. Rerunning the same command resumes: recorded cases are
+skipped. Ctrl-C stops after the running cases (exit code 130). The sweep file's
+fields are in docs/sweep.md. Exit code 0, 1 if a case failed with an error, 2 on
+bad input.
 """
 
 EXAMPLES_ANIMATE = """\
@@ -98,6 +119,32 @@ def _parser() -> argparse.ArgumentParser:
                          epilog=EXAMPLES_SCENARIO)
     chk.add_argument("file", metavar="SCENARIO.toml")
     chk.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sw = sub.add_parser("sweep", formatter_class=fmt, epilog=EXAMPLES_SWEEP,
+                        help="run a parameter sweep (also: sweep plot DIR, sweep show NAME)",
+                        description="Run a parameter sweep: many variations of a scenario, on "
+                                    "a local process pool (default) or a Dask cluster. "
+                                    "'dualarm sweep plot DIR' draws a sweep's results; "
+                                    "'dualarm sweep show NAME' prints a built-in sweep file.")
+    src = sw.add_mutually_exclusive_group(required=True)
+    src.add_argument("file", metavar="SWEEP.toml", nargs="?", help="the sweep file")
+    src.add_argument("--builtin", metavar="NAME", choices=["mass-ratio"],
+                     help="a built-in sweep: mass-ratio")
+    sw.add_argument("--out", metavar="DIR", help="results folder (default: results/NAME)")
+    sw.add_argument("--jobs", type=int, metavar="N", default=None,
+                    help="local worker processes, or workers of --dask local (default: one "
+                         "per core)")
+    sw.add_argument("--dask", metavar="ADDRESS",
+                    help="run on a Dask cluster: a scheduler address, or 'local' to start one")
+    sw.add_argument("--keep-runs", action="store_true",
+                    help="also write each case's time series (DIR/runs/<case_id>.csv)")
+    sw.add_argument("--retry-errors", action="store_true",
+                    help="rerun the recorded cases whose status is 'error'")
+    sw.add_argument("--check", action="store_true",
+                    help="validate every case and say what would run; run nothing")
+    sw.add_argument("--case", metavar="ID",
+                    help="print the full scenario of one case (its case_id) and exit")
+    sw.add_argument("--no-figures", action="store_true", help="skip the figure")
+    sw.add_argument("--quiet", action="store_true", help="print only errors")
     an = sub.add_parser("animate", formatter_class=fmt, epilog=EXAMPLES_ANIMATE,
                         help="animate a run CSV as a GIF",
                         description="Animate a run: arms and payload moving, the desired "
@@ -108,6 +155,129 @@ def _parser() -> argparse.ArgumentParser:
     an.add_argument("--speed", type=float, default=1.0,
                     help="playback speed relative to real time (default 1)")
     return p
+
+
+def _sweep_aux_parser(action: str) -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    if action == "plot":
+        p = argparse.ArgumentParser(
+            prog="dualarm sweep plot", formatter_class=fmt, epilog=EXAMPLES_SWEEP,
+            description="Draw a sweep's metrics against one swept field (a curve per "
+                        "controller, with the fixed/adaptive improvement factor) or two "
+                        "(a heatmap per controller).")
+        p.add_argument("dir", metavar="DIR", help="a sweep's results folder")
+        p.add_argument("--x", metavar="KEY", help="swept field on the x axis (default: the "
+                                                  "first numeric axis)")
+        p.add_argument("--y", metavar="KEY", help="second swept field: draw heatmaps")
+        p.add_argument("--metric", metavar="NAME",
+                       help="rms_x, rms_y, rms_theta, max_x, max_y, max_theta, t_end or "
+                            "wall_time (default: the RMS errors; heatmap: rms_x)")
+        p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
+                       help="keep only rows with this value (repeatable)")
+        p.add_argument("--out", metavar="FILE", help="output stem or .png/.pdf file (default: "
+                                                     "DIR/figures/sweep[-X[-Y]])")
+        return p
+    p = argparse.ArgumentParser(prog="dualarm sweep show", formatter_class=fmt,
+                                epilog=EXAMPLES_SWEEP, description="Print a built-in sweep file.")
+    p.add_argument("name", choices=["mass-ratio"])
+    return p
+
+
+def _sweep(args) -> int:
+    from . import sweep as swp
+
+    if args.jobs is not None and args.jobs < 1:
+        raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
+    sweep = swp.builtin_sweep(args.builtin) if args.builtin else swp.load_sweep(args.file)
+    out = Path(args.out or os.path.join("results", sweep.name))
+    if args.case:
+        cases = swp.expand_sweep(sweep, check=False)
+        hit = [c for c in cases if c.id == args.case]
+        if not hit:
+            raise DualarmError(f"no case {args.case} in this sweep ({len(cases)} cases; ids are "
+                               "the case_id column of sweep.csv)")
+        from .scenario import to_toml
+
+        c = hit[0]
+        scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
+        sys.stdout.write(to_toml(scn, header=f"case {c.id} of sweep '{sweep.name}' (point "
+                                             f"{c.point}); run it with: dualarm run FILE.toml"))
+        return 0
+    if args.check:
+        cases = swp.expand_sweep(sweep)
+        recorded = {r["case_id"] for r in swp._read_rows(out / swp.TABLE)}
+        n_done = sum(c.id in recorded for c in cases)
+        print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
+              f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")
+        return 0
+    from .experiments import nonphysical_note
+
+    notes = [f"note: {n}" for n in (nonphysical_note(sweep.base),) if n]
+
+    def log(message: str) -> None:  # the note comes after the check, with the first message
+        while notes:
+            _say(args, notes.pop())
+        _say(args, message)
+
+    progress = None if args.quiet else (lambda n, r: swp.Progress(n, r))
+    res = swp.run_sweep(sweep, out, jobs=args.jobs, dask=args.dask, keep_runs=args.keep_runs,
+                        retry_errors=args.retry_errors, progress=progress,
+                        command=shlex.join(["dualarm", *sys.argv[1:]]), log=log)
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
+    if res.interrupted:
+        print(f"dualarm: interrupted: {res.n_resumed + res.n_run} of {res.n_cases} cases are "
+              f"recorded in {out / swp.TABLE}; rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    _say(args, f"sweep '{sweep.name}': {res.n_cases} cases ({counts}); ran {res.n_run} in "
+               f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
+    if not args.no_figures:
+        import json
+
+        from .plotting import write_sweep_figure
+
+        axes = json.loads((out / swp.MANIFEST).read_text())["axes"]
+        try:
+            paths = write_sweep_figure(out / "figures" / "sweep", swp.read_table(out / swp.TABLE),
+                                       axes)
+            _say(args, f"figure: {paths[0]}")
+        except DualarmError as exc:
+            _say(args, f"no default figure ({exc}); draw one with: dualarm sweep plot {out} ...")
+    if res.n_errors:
+        print(f"dualarm: error: {res.n_errors} case(s) failed; their messages are in the "
+              f"message column of {out / swp.TABLE}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _sweep_plot(args) -> int:
+    import json
+
+    from . import sweep as swp
+    from .plotting import write_sweep_figure
+
+    d = Path(args.dir)
+    try:
+        manifest = json.loads((d / swp.MANIFEST).read_text())
+    except (OSError, ValueError):
+        raise DualarmError(f"{d}: not a sweep's results folder (no readable "
+                           f"{swp.MANIFEST})") from None
+    where = []
+    for w in args.where:
+        if "=" not in w:
+            raise DualarmError(f"--where needs KEY=VALUE, got {w!r}")
+        k, _, v = w.partition("=")
+        where.append((k.strip(), v.strip()))
+    if args.out:
+        stem = Path(args.out)
+        stem = stem.with_suffix("") if stem.suffix in (".png", ".pdf") else stem
+    else:
+        parts = ["sweep", *(k.replace("[", "").replace("]", "") for k in (args.x, args.y) if k)]
+        stem = d / "figures" / "-".join(parts)
+    paths = write_sweep_figure(stem, swp.read_table(d / swp.TABLE), manifest["axes"],
+                               x=args.x, y=args.y, metric=args.metric, where=where)
+    print(f"wrote {paths[0]} and {paths[1]}", file=sys.stderr)
+    return 0
 
 
 def _say(args, text: str) -> None:
@@ -170,7 +340,13 @@ def _animate(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dualarm`` command; returns the exit code."""
     parser = _parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if len(argv) >= 2 and argv[0] == "sweep" and argv[1] in ("plot", "show"):
+        aux = _sweep_aux_parser(argv[1])
+        args = aux.parse_args(argv[2:])
+        args.command = f"sweep-{argv[1]}"
+    else:
+        args = parser.parse_args(argv)
     warnings.simplefilter("ignore", category=DeprecationWarning)
     from .errors import NonPhysicalParameterWarning
 
@@ -207,6 +383,15 @@ def main(argv: list[str] | None = None) -> int:
             parser.parse_args(["scenario", "--help"])
         if args.command == "animate":
             return _animate(args)
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "sweep-plot":
+            return _sweep_plot(args)
+        if args.command == "sweep-show":
+            from .sweep import BUILTIN_SWEEPS
+
+            sys.stdout.write(BUILTIN_SWEEPS[args.name])
+            return 0
         parser.print_help(sys.stderr)
         return 2
     except (DualarmError, ValueError, OSError) as exc:

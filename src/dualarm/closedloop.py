@@ -30,7 +30,7 @@ from .simulate import DEFAULT_GUARD, DEFAULT_INTEGRATOR, SingularityGuard, Statu
 from .system import CooperativeSystem, CoopState, _split
 from .trajectory import Trajectory
 
-__all__ = ["ClosedLoopResult", "simulate_closed_loop"]
+__all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
 
 CSV_MAGIC = "# dualarm closed-loop run"
 
@@ -148,6 +148,10 @@ class ClosedLoopResult:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the tidy CSV atomically; see ``docs/signals.md`` for the columns."""
+        return atomic_write(path, self.csv_text())
+
+    def csv_text(self) -> str:
+        """The text `to_csv` writes."""
         cols = self.columns()
         header = [
             CSV_MAGIC,
@@ -169,7 +173,7 @@ class ClosedLoopResult:
         data = np.column_stack(list(cols.values())) if self.t.size else np.zeros((0, len(cols)))
         for row in data:
             buf.write(",".join(repr(float(v)) for v in row) + "\n")
-        return atomic_write(path, buf.getvalue())
+        return buf.getvalue()
 
     @classmethod
     def from_csv(cls, path: str | Path) -> ClosedLoopResult:
@@ -265,6 +269,67 @@ def simulate_closed_loop(
     -------
     ClosedLoopResult
     """
+    out, ny, status = _run(system, controller, trajectory, state0, t_final, integrator,
+                           output_rate, guard)
+    return _assemble(system, controller, trajectory, out, ny, status)
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """The payload's tracking of a closed-loop run, without the other signals.
+
+    Attributes
+    ----------
+    t : ndarray, shape (S,)
+        Sample times (s).
+    x, x_ref : ndarray, shape (S, 3)
+        Payload pose and desired pose (m, m, rad).
+    error : ndarray, shape (S, 3)
+        ``x - x_ref``, equal bit for bit to `ClosedLoopResult.error` of the
+        same run.
+    status : Status
+    t_end : float
+    nfev : int
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    error: np.ndarray
+    status: Status
+    t_end: float
+    nfev: int
+
+
+def simulate_tracking(
+    system: CooperativeSystem,
+    controller: Controller,
+    trajectory: Trajectory,
+    *,
+    state0: CoopState | None = None,
+    t_final: float | None = None,
+    integrator: Adaptive | FixedStep = DEFAULT_INTEGRATOR,
+    output_rate: float = 100.0,
+    guard: SingularityGuard = DEFAULT_GUARD,
+) -> TrackingResult:
+    """The same run as `simulate_closed_loop`, recording only the payload's tracking.
+
+    The fast path of sweeps: the payload pose is part of the integrated state
+    (``y = [x, z, xd, zd]``), so the per-sample reconstruction of joint
+    states, torques and wrenches is skipped. Parameters as in
+    `simulate_closed_loop`.
+    """
+    out, _, status = _run(system, controller, trajectory, state0, t_final, integrator,
+                          output_rate, guard)
+    x = out.y[:, 0:3].copy()
+    x_ref = trajectory.sample(out.t)[0]
+    return TrackingResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
+                          t_end=out.t_end, nfev=out.nfev)
+
+
+def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard):
+    """Integrate plant + controller; returns the integration outcome, the plant's
+    state size and the run's status."""
     t0 = trajectory.t_start
     tf = trajectory.t_final if t_final is None else float(t_final)
     if state0 is None:
@@ -314,8 +379,7 @@ def simulate_closed_loop(
     out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
                     breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
     plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
-    status = _status(system, guard, plant_out, last_good[0])
-    return _assemble(system, controller, trajectory, out, ny, status)
+    return out, ny, _status(system, guard, plant_out, last_good[0])
 
 
 def _assemble(system, controller, trajectory, out, ny, status) -> ClosedLoopResult:

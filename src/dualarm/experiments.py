@@ -42,7 +42,7 @@ from . import closed_form
 from ._io import atomic_write
 from ._version import __version__
 from .arm import Arm, Link
-from .closedloop import ClosedLoopResult, simulate_closed_loop
+from .closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from .control import FullOrderAdaptive, ReducedOrderAdaptive
 from .distribution import InternalForce, LeastSquares, WeightedLeastSquares
 from .errors import DualarmError, NonPhysicalParameterWarning
@@ -275,10 +275,19 @@ def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
             "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2]}
 
 
-def run_case(scn: dict, case: Case, runs_dir: Path | None = None) -> CaseOutcome:
-    """Run one case; write ``runs_dir/<case>.csv`` when given. Never raises for a
-    physical stop (singular arm: status ``singular``); an unexpected failure is
-    recorded with status ``error`` and its message."""
+def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *, series: bool = True,
+             name: str | None = None) -> CaseOutcome:
+    """Run one case; write ``runs_dir/<name>.csv`` (default name: the case id)
+    when given. Never raises for a physical stop (singular arm: status
+    ``singular``); an unexpected failure is recorded with status ``error`` and
+    its message.
+
+    ``series=False`` records only the tracking error (`simulate_tracking`, the
+    sweeps' fast path): the metrics are the same bit for bit, the outcome
+    carries no `ClosedLoopResult` and ``runs_dir`` must be None.
+    """
+    if not series and runs_dir is not None:
+        raise ValueError("run_case: runs_dir needs series=True (the time series)")
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -287,14 +296,15 @@ def run_case(scn: dict, case: Case, runs_dir: Path | None = None) -> CaseOutcome
             traj = build_trajectory(scn)
             state0 = initial_state(scn, system, traj)
             ctrl = build_controller(scn, case, system)
-            res = simulate_closed_loop(
-                system, ctrl, traj, state0=state0, t_final=scn["cases"].get("t_final"),
-                integrator=build_integrator(scn), output_rate=scn["output"]["rate"],
-                guard=build_guard(scn))
+            sim = simulate_closed_loop if series else simulate_tracking
+            res = sim(system, ctrl, traj, state0=state0, t_final=scn["cases"].get("t_final"),
+                      integrator=build_integrator(scn), output_rate=scn["output"]["rate"],
+                      guard=build_guard(scn))
         if runs_dir is not None:
-            res.to_csv(Path(runs_dir) / f"{case.id}.csv")
+            res.to_csv(Path(runs_dir) / f"{name or case.id}.csv")
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
-                           error_metrics(res.t, res.error), time.perf_counter() - t0, res)
+                           error_metrics(res.t, res.error), time.perf_counter() - t0,
+                           res if series else None)
     except Exception as exc:  # recorded, the other cases go on
         return CaseOutcome(case, "error", f"{type(exc).__name__}: {exc}", math.nan,
                            {k: math.nan for k in METRICS}, time.perf_counter() - t0, None)

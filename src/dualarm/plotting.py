@@ -28,6 +28,8 @@ __all__ = [
     "plot_rho",
     "ratio_label",
     "write_study_figures",
+    "plot_sweep",
+    "write_sweep_figure",
     "animate",
 ]
 
@@ -148,7 +150,7 @@ def _save(fig: Figure, stem: Path) -> list[Path]:
     for ext in ("png", "pdf"):
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, dpi=150)
-        paths.append(atomic_write(stem.with_suffix(f".{ext}"), buf.getvalue()))
+        paths.append(atomic_write(stem.parent / f"{stem.name}.{ext}", buf.getvalue()))
     return paths
 
 
@@ -209,6 +211,201 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
         written += _save(fig, fig_dir / stem)
     base = fig_dir.parent
     return [str(p.relative_to(base)) for p in written]
+
+
+# ---------------------------------------------------------------------------
+# sweeps
+
+SWEEP_METRICS = {"rms_x": "RMS x_e error (m)", "rms_y": "RMS y_e error (m)",
+                 "rms_theta": "RMS theta_e error (rad)", "max_x": "max |x_e error| (m)",
+                 "max_y": "max |y_e error| (m)", "max_theta": "max |theta_e error| (rad)",
+                 "t_end": "end time (s)", "wall_time": "wall time per run (s)"}
+
+
+def _match(col: np.ndarray, value: str) -> np.ndarray:
+    if col.dtype.kind == "f":
+        try:
+            v = float(value)
+        except ValueError:
+            return np.zeros(col.shape, dtype=bool)
+        return np.isclose(col, v, rtol=1e-9, atol=0.0)
+    return col == value
+
+
+def _sweep_selection(table: dict, axes: list[dict], x, y, where) -> tuple:
+    """Rows selected by ``where``, the x (and y) axis and their scales."""
+    from .errors import DualarmError
+
+    n = len(table["case_id"])
+    mask = np.ones(n, dtype=bool)
+    for key, value in where:
+        if key not in table:
+            raise DualarmError(f"--where {key}: no such column (columns: "
+                               f"{', '.join(table)})")
+        mask &= _match(table[key], value)
+    if not mask.any():
+        raise DualarmError("no rows left after --where " + ", ".join(f"{k}={v}" for k, v in where))
+    numeric = [a["key"] for a in axes if table[a["key"]].dtype.kind == "f"]
+    scales = {a["key"]: a["scale"] for a in axes}
+    for name, key in (("--x", x), ("--y", y)):
+        if key is not None and key not in numeric:
+            raise DualarmError(f"{name} {key}: not a numeric swept field (numeric axes: "
+                               f"{', '.join(numeric) or 'none'})")
+    if x is None:
+        if not numeric:
+            raise DualarmError("the sweep has no numeric axis to plot against")
+        x = numeric[0]
+    free = [k for k in numeric if k not in (x, y) and np.unique(table[k][mask]).size > 1]
+    if free:
+        k = free[0]
+        vals = ", ".join(f"{v:g}" for v in np.unique(table[k][mask])[:5])
+        raise DualarmError(f"axis '{k}' varies too ({vals}, ...): pick one value with "
+                           f"--where {k}=VALUE, or plot it with --y {k}")
+    return mask, x, y, scales
+
+
+def _controllers(col: np.ndarray) -> list[str]:
+    order = [c for c in STYLE if c in set(col)]
+    return order + sorted(set(col) - set(order))
+
+
+def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | None = None,
+               metric: str | None = None, where=()) -> Figure:
+    """Swept metrics against one swept field (one curve per controller) or two (heatmaps).
+
+    Parameters
+    ----------
+    table : dict
+        Columns of a sweep's results table (`dualarm.sweep.read_table`).
+    axes : list of dict
+        The sweep's axes (``key``, ``scale``) from its ``sweep.json``.
+    x, y : str, optional
+        Swept fields (key paths). Default x: the first numeric axis; with
+        ``y`` a heatmap per controller of one metric.
+    metric : str, optional
+        One column to draw (default: the three RMS errors, with the
+        fixed/adaptive improvement factor when both controllers ran; for a
+        heatmap ``rms_x``).
+    where : sequence of (key, value)
+        Keep only the rows whose column equals the value (needed when more
+        axes vary than are drawn).
+
+    Runs that stopped early (status other than completed) are drawn with
+    open markers. Logarithmic axes are drawn on log scales.
+    """
+    from .errors import DualarmError
+
+    mask, x, y, scales = _sweep_selection(table, axes, x, y, where)
+    if metric is not None and metric not in SWEEP_METRICS:
+        raise DualarmError(f"--metric {metric}: one of {', '.join(SWEEP_METRICS)}")
+    ctrls = _controllers(table["controller"][mask])
+    if y is not None:
+        return _sweep_heatmaps(table, mask, x, y, metric or "rms_x", scales, ctrls)
+    metrics = [metric] if metric else ["rms_x", "rms_y", "rms_theta"]
+    pair = metric is None and {"fixed", "adaptive"} <= set(ctrls)
+    n_panels = len(metrics) + pair
+    fig = Figure(figsize=(6.4, 2.3 * n_panels + 0.6), layout="constrained")
+    axs = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
+    xs = table[x]
+    stopped_any = False
+    for ax, m in zip(axs, metrics, strict=False):
+        for c in ctrls:
+            sel = mask & (table["controller"] == c)
+            order = np.argsort(xs[sel])
+            xv, yv = xs[sel][order], table[m][sel][order]
+            ok = (table["status"][sel][order] == "completed")
+            st = STYLE.get(c, {"label": c})
+            (line,) = ax.plot(xv, yv, color=st.get("color"), linestyle=st.get("linestyle", "-"),
+                              marker="o", markersize=3, label=st["label"])
+            if (~ok).any():
+                stopped_any = True
+                ax.plot(xv[~ok], yv[~ok], linestyle="none", marker="o", markersize=6,
+                        markerfacecolor="white", color=line.get_color())
+        vals = table[m][mask]
+        if np.all(vals[np.isfinite(vals)] > 0):
+            ax.set_yscale("log")
+        ax.set_ylabel(SWEEP_METRICS[m])
+        ax.grid(True, alpha=0.3, which="both")
+    if pair:
+        ax = axs[-1]
+        by = {}
+        for c in ("fixed", "adaptive"):
+            sel = mask & (table["controller"] == c)
+            by[c] = {float(v): i for v, i in zip(xs[sel], np.flatnonzero(sel), strict=True)}
+        common = sorted(set(by["fixed"]) & set(by["adaptive"]))
+        for m, color in zip(("rms_x", "rms_y", "rms_theta"), ("tab:purple", "tab:orange",
+                                                            "tab:brown"), strict=True):
+            f = np.array([table[m][by["fixed"][v]] for v in common])
+            a = np.array([table[m][by["adaptive"][v]] for v in common])
+            ax.plot(common, f / a, marker="o", markersize=3, color=color,
+                    label=m.replace("rms_", ""))
+        ax.axhline(1.0, color="0.5", linewidth=0.8)
+        ax.set_yscale("log")
+        ax.set_ylabel("RMS fixed / adaptive (1)")
+        ax.legend(fontsize=8, ncol=3, title="improvement factor", title_fontsize=8)
+        ax.grid(True, alpha=0.3, which="both")
+    axs[0].legend(fontsize=8, loc="best")
+    if stopped_any:
+        axs[0].set_title("open markers: the run stopped early (an arm near a singularity)",
+                         fontsize=8)
+    for ax in axs:
+        if scales.get(x) == "log":
+            ax.set_xscale("log")
+    axs[-1].set_xlabel("payload/arm mass ratio" if x == "cases.ratios" else x)
+    return fig
+
+
+def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls) -> Figure:
+    from matplotlib.colors import LogNorm
+
+    from .errors import DualarmError
+
+    xu = np.unique(table[x][mask])
+    yu = np.unique(table[y][mask])
+    fig = Figure(figsize=(4.0 * len(ctrls) + 0.8, 3.6), layout="constrained")
+    axs = fig.subplots(1, len(ctrls), squeeze=False)[0]
+    vals = table[metric][mask]
+    fin = vals[np.isfinite(vals)]
+    norm = LogNorm(fin.min(), fin.max()) if fin.size and np.all(fin > 0) else None
+    mesh = None
+    for ax, c in zip(axs, ctrls, strict=True):
+        grid = np.full((yu.size, xu.size), np.nan)
+        sel = np.flatnonzero(mask & (table["controller"] == c))
+        for i in sel:
+            jx = int(np.searchsorted(xu, table[x][i]))
+            jy = int(np.searchsorted(yu, table[y][i]))
+            if not math.isnan(grid[jy, jx]):
+                raise DualarmError(f"two rows of controller {c} at {x} = {table[x][i]:g}, "
+                                   f"{y} = {table[y][i]:g}: choose with --where")
+            grid[jy, jx] = table[metric][i]
+        mesh = ax.pcolormesh(_edges(xu, scales.get(x)), _edges(yu, scales.get(y)), grid,
+                             norm=norm, shading="flat")
+        ax.set_title(STYLE.get(c, {"label": c})["label"], fontsize=9)
+        ax.set_xlabel(x)
+        if scales.get(x) == "log":
+            ax.set_xscale("log")
+        if scales.get(y) == "log":
+            ax.set_yscale("log")
+    axs[0].set_ylabel(y)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=list(axs), label=SWEEP_METRICS[metric])
+    return fig
+
+
+def _edges(v: np.ndarray, scale: str | None) -> np.ndarray:
+    """Cell edges around sorted centres (geometric midpoints on a log axis)."""
+    if v.size == 1:
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if scale == "log" else v[0] + np.array([-.5, .5])
+    u = np.log(v) if scale == "log" else v
+    mid = 0.5 * (u[1:] + u[:-1])
+    e = np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
+    return np.exp(e) if scale == "log" else e
+
+
+def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], **kw) -> list[str]:
+    """`plot_sweep` saved as ``stem.png`` and ``stem.pdf``; returns the paths."""
+    fig = plot_sweep(table, axes, **kw)
+    return [str(p) for p in _save(fig, Path(stem))]
 
 
 def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,

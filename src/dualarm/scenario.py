@@ -34,6 +34,9 @@ __all__ = [
     "parse_scenario",
     "validate",
     "apply_set",
+    "with_value",
+    "assign",
+    "field_at",
     "to_toml",
     "schema_markdown",
 ]
@@ -451,13 +454,27 @@ def apply_set(scn: dict, assignment: str) -> dict:
     if "=" not in assignment:
         raise ScenarioError("", f"--set needs KEY=VALUE, got {assignment!r}")
     key, _, text = assignment.partition("=")
-    key = key.strip()
     try:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    return with_value(scn, key.strip(), value)
+
+
+def with_value(scn: dict, key: str, value: Any) -> dict:
+    """A copy of ``scn`` with the field at key path ``key`` set to ``value``, re-validated."""
     out = copy.deepcopy(scn)
-    node: Any = out
+    assign(out, key, value)
+    return validate(out)
+
+
+def assign(scn: dict, key: str, value: Any) -> None:
+    """Set the field at key path ``key`` (``controller.lam``, ``arms[0].elbow``,
+    ``trajectory.goal[1]``) of a scenario dict in place, without validating.
+
+    Raises `ScenarioError` for a path that is not a scenario field.
+    """
+    node: Any = scn
     segs = key.split(".")
     path = ""
     for n, seg in enumerate(segs):
@@ -470,14 +487,16 @@ def apply_set(scn: dict, assignment: str) -> dict:
         path = _join(path, name)
         if not isinstance(node, dict):
             raise ScenarioError(path, "is not inside a table")
-        if name not in node and not (last and not idx):
-            if _known(path):
-                node[name] = {} if not idx else []
-            else:
-                raise ScenarioError(path, "unknown key")
+        if not _known(path):
+            raise ScenarioError(path, "unknown key")
+        if name not in node:
+            if last and not idx:
+                node[name] = value
+                return
+            node[name] = {} if not idx else []
         if last and not idx:
             node[name] = value
-            break
+            return
         node = node[name]
         for i in idx:
             path += f"[{i}]"
@@ -485,12 +504,23 @@ def apply_set(scn: dict, assignment: str) -> dict:
                 raise ScenarioError(path, "no such entry")
             if last and i == idx[-1]:
                 node[i] = value
-                node = None
-                break
+                return
             node = node[i]
-        if node is None:
-            break
-    return validate(out)
+
+
+def field_at(key: str) -> F | None:
+    """The `SCHEMA` field a key path names (``None`` for an element of a list,
+    e.g. ``trajectory.goal[0]``, or an unknown path)."""
+    if not _SEG.match(key.split(".")[-1]) or key.endswith("]"):
+        return None
+    fields: dict | None = SCHEMA
+    f = None
+    for seg in re.sub(r"\[\d+\]", "", key).split("."):
+        if fields is None or seg not in fields:
+            return None
+        f = fields[seg]
+        fields = f.fields
+    return f
 
 
 def _known(path: str) -> bool:

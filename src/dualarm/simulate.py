@@ -79,6 +79,22 @@ class SingularityGuard:
     def event(self, system: CooperativeSystem, ny: int) -> Callable[[float, np.ndarray], float]:
         """``g(t, y)``: the smallest margin of the plant state ``y[:ny]`` (an
         integration event; -1 outside the workspace)."""
+        if self.max_condition is None:  # the elbow test alone: one kernel call
+            S = system._S
+            nzt = system.n_self_motion
+            elbows = np.array([s + n - 2 for s, n in zip(np.cumsum((0, *system.n_joints[:-1])),
+                                                         system.n_joints, strict=True)])
+            lo = self.min_sin_elbow
+
+            def g_elbow(t, y):
+                q, _, st, _, _ = kern.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+                                                  y[6 + nzt:ny])
+                if st != kern.STATUS_OK:
+                    return -1.0
+                return float(np.min(np.abs(np.sin(q[elbows])) - lo))
+
+            return g_elbow
+
         def g(t, y):
             try:
                 state = system.from_minimal(y[:ny])
