@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import cProfile
+import dataclasses
 import os
 import pstats
 import sys
@@ -39,7 +40,7 @@ def timed_sweep(sweep, out, **kw) -> tuple[float, swp.SweepOutcome]:
 def tiny(sweep: swp.Sweep) -> swp.Sweep:
     base = copy.deepcopy(sweep.base)
     base["cases"]["t_final"] = 0.01
-    return swp.Sweep(**{**sweep.__dict__, "base": base})
+    return dataclasses.replace(sweep, base=base)
 
 
 def where_time_goes(sweep: swp.Sweep) -> None:

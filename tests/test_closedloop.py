@@ -10,7 +10,7 @@ import pytest
 from conftest import paper
 
 import dualarm as da
-from dualarm.closedloop import ClosedLoopResult, simulate_closed_loop
+from dualarm.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from dualarm.control import Controller, FullOrderAdaptive, ReducedOrderAdaptive
 from dualarm.trajectory import BangBang
 
@@ -139,3 +139,20 @@ def test_bad_csv_is_rejected(tmp_path):
     p.write_text("t,x\n0,1\n")
     with pytest.raises(ValueError, match="not a dualarm closed-loop CSV"):
         ClosedLoopResult.from_csv(p)
+
+
+@pytest.mark.parametrize("kind", ["reduced", "full"])
+def test_tracking_only_run_equals_the_full_run_bit_for_bit(kind):
+    """simulate_tracking (the sweeps' fast path) is the same integration as
+    simulate_closed_loop, without the per-sample reconstruction."""
+    system = paper("distal")
+    ctrl = ReducedOrderAdaptive(system) if kind == "reduced" else FullOrderAdaptive(
+        system, gamma=(0.01,) * 9, p_hat0=tuple(
+            np.r_[np.array([0.5, 0.12, 0.012, 0.3, 0.025]), system.payload.parameters]))
+    far = BangBang(da.PAPER_START, (1.4, 0.0, 0.0), 3.0)  # also a stop at the guard
+    for traj in (TRAJ, far):
+        a = simulate_closed_loop(system, ctrl, traj, t_final=2.0)
+        b = simulate_tracking(system, ctrl, traj, t_final=2.0)
+        assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x)
+        assert np.array_equal(a.x_ref, b.x_ref) and np.array_equal(a.error, b.error)
+        assert a.status == b.status and a.t_end == b.t_end and a.nfev == b.nfev

@@ -223,6 +223,18 @@ def test_local_pool_and_dask_local_cluster_give_identical_tables(tmp_path, refer
     assert without_wall_time(rows(dask)) == ref
 
 
+def test_sweep_on_an_existing_dask_cluster_by_its_address(tmp_path, reference):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
+                                  processes=True) as cluster:
+        out = tmp_path / "remote"
+        res = swp.run_sweep(small(), out, dask=cluster.scheduler_address, keep_runs=True)
+    assert res.complete and res.n_run == 12
+    assert without_wall_time(rows(out)) == without_wall_time(rows(reference))
+    # the time series come back to the client, which writes them
+    assert len(list((out / "runs").glob("*.csv"))) == 12
+
+
 def test_interrupted_sweep_resumes_with_only_the_missing_cases(tmp_path, monkeypatch, reference):
     calls = []
     real = swp.run_sweep_case
@@ -269,14 +281,18 @@ def _wait_rows(path: Path, n: int, proc, timeout: float = 120.0) -> None:
 SLOW = SMALL.replace('"cases.t_final" = 0.3', '"cases.t_final" = 3.0')
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["killed", "ctrl-c"])
-def test_killed_or_ctrl_c_sweep_keeps_finished_cases_and_resumes(tmp_path, sig):
+@pytest.mark.parametrize("sig, extra", [(signal.SIGKILL, []), (signal.SIGINT, []),
+                                        (signal.SIGINT, ["--dask", "local"])],
+                         ids=["killed", "ctrl-c", "ctrl-c-dask"])
+def test_killed_or_ctrl_c_sweep_keeps_finished_cases_and_resumes(tmp_path, sig, extra):
+    if extra:
+        pytest.importorskip("distributed")
     f = tmp_path / "slow.toml"
     f.write_text(SLOW)
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "dualarm", "sweep", str(f), "--out", str(out),
-                             "--jobs", "2", "--no-figures"], stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                             "--jobs", "2", "--no-figures", *extra], stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
     try:
         _wait_rows(out / swp.TABLE, 2, proc)
         os.killpg(proc.pid, sig)  # like Ctrl-C in a terminal: the whole process group
@@ -290,6 +306,7 @@ def test_killed_or_ctrl_c_sweep_keeps_finished_cases_and_resumes(tmp_path, sig):
     if sig == signal.SIGINT:
         assert proc.returncode == 130
         assert "interrupted" in err and "rerun the same command to resume" in err
+        assert "Traceback" not in err  # the workers leave Ctrl-C to the sweep
     # a torn last line (a crash in mid-write) is dropped on resume
     with open(out / swp.TABLE, "a") as fh:
         fh.write("deadbeefdeadbeef,3,1.0,")

@@ -231,3 +231,18 @@ def test_derivative_is_nan_outside_the_workspace():
     y[:3] = (1.6, 0.0, 0.0)
     ydot, status, arm = system.derivative(y, np.zeros(6))
     assert np.all(np.isnan(ydot)) and status != 0 and arm == 0
+
+
+def test_elbow_guard_event_equals_the_margins(case):
+    """The guard's one-kernel integration event equals its margins from the state
+    (redundant arms included: the elbow of each arm's terminal 3-link chain)."""
+    system, states = case
+    guard = da.SingularityGuard(min_sin_elbow=0.05)
+    g = guard.event(system, system.state_size)
+    for st in states:
+        y = system.minimal(st)
+        assert g(0.0, y) == float(np.min(guard.margins(system, st)))
+    assert g(0.0, np.full(system.state_size, np.nan)) == -1.0
+    far = system.minimal(states[0])
+    far[0] += 10.0  # out of every arm's reach
+    assert g(0.0, far) == -1.0

@@ -275,12 +275,11 @@ def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
             "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2]}
 
 
-def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *, series: bool = True,
-             name: str | None = None) -> CaseOutcome:
-    """Run one case; write ``runs_dir/<name>.csv`` (default name: the case id)
-    when given. Never raises for a physical stop (singular arm: status
-    ``singular``); an unexpected failure is recorded with status ``error`` and
-    its message.
+def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *,
+             series: bool = True) -> CaseOutcome:
+    """Run one case; write ``runs_dir/<case>.csv`` when given. Never raises for a
+    physical stop (singular arm: status ``singular``); an unexpected failure is
+    recorded with status ``error`` and its message.
 
     ``series=False`` records only the tracking error (`simulate_tracking`, the
     sweeps' fast path): the metrics are the same bit for bit, the outcome
@@ -301,7 +300,7 @@ def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *, series: boo
                       integrator=build_integrator(scn), output_rate=scn["output"]["rate"],
                       guard=build_guard(scn))
         if runs_dir is not None:
-            res.to_csv(Path(runs_dir) / f"{name or case.id}.csv")
+            res.to_csv(Path(runs_dir) / f"{case.id}.csv")
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
                            error_metrics(res.t, res.error), time.perf_counter() - t0,
                            res if series else None)

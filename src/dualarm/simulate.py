@@ -89,7 +89,7 @@ class SingularityGuard:
             def g_elbow(t, y):
                 q, _, st, _, _ = kern.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                                   y[6 + nzt:ny])
-                if st != kern.STATUS_OK:
+                if st != kern.STATUS_OK or not np.all(np.isfinite(q)):
                     return -1.0
                 return float(np.min(np.abs(np.sin(q[elbows])) - lo))
 

@@ -45,6 +45,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 import tomllib
 from collections.abc import Callable, Iterator
@@ -471,7 +472,9 @@ def expand_sweep(sweep: Sweep, *, check: bool = True) -> list[SweepCase]:
             where = f"point {p} ({_point_label(sweep, values)})" if sweep.axes else "base"
             raise SweepError(where, f"makes an invalid scenario: {exc}") from None
         for c in expand_cases(scn):
-            cid = case_id(case_scenario(scn, c.ratio, c.controller))
+            # a shallow copy is enough to hash: only the cases section differs
+            cid = case_id({**scn, "cases": {**scn["cases"], "ratios": [float(c.ratio)],
+                                            "controllers": [c.controller]}})
             if cid in seen:
                 raise SweepError(f"point {p} ({_point_label(sweep, values)})",
                                  f"case {c.id} is the same run as one of point {seen[cid]}: "
@@ -643,7 +646,8 @@ class Progress:
         bar = "#" * int(frac * self.width)
         other = ", ".join(f"{n} {s}" for s, n in sorted(self.counts.items()) if s != "completed")
         text = (f"[{bar:<{self.width}}] {self.done}/{self.total} cases  {rate * 60:.0f}/min  "
-                f"elapsed {_hms(el)}  ETA {eta}" + (f"  ({other})" if other else ""))
+                f"elapsed {_hms(el)}  ETA {eta}" + (f"  ({other})" if other else "")
+                + (f"  +{self.resumed} recorded before" if self.resumed else ""))
         if self.tty:
             self.stream.write("\r" + text + ("\n" if final else ""))
         else:
@@ -686,6 +690,9 @@ class _Backend:
     close: Callable[[], None]
     warm: Callable[[dict], None]
     drain_timeout: float | None = None  # how long Ctrl-C waits for running cases
+    # after Ctrl-C, cancel the submitted cases that have not started (a process pool
+    # knows which have; a Dask executor's futures do not say, so all are awaited)
+    cancel_pending: bool = True
 
 
 def _local_backend(jobs: int) -> _Backend:
@@ -707,8 +714,16 @@ def _dask_backend(address: str, jobs: int, log) -> _Backend:
         raise DualarmError("--dask needs dask.distributed: pip install 'dualarm[dask]'") from None
     cluster = None
     if address == "local":
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        # the worker processes inherit an ignored SIGINT: Ctrl-C is for this process to
+        # handle (finish the running cases), not for the workers to die of
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
         client = Client(cluster)
     else:
         try:
@@ -730,7 +745,8 @@ def _dask_backend(address: str, jobs: int, log) -> _Backend:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
     return _Backend(client.get_executor(pure=False), slots, close,
-                    lambda scn: client.run(_warm_worker, scn), drain_timeout=60.0)
+                    lambda scn: client.run(_warm_worker, scn), drain_timeout=60.0,
+                    cancel_pending=False)
 
 
 class _Broken(Exception):
@@ -918,10 +934,10 @@ def _drive(sweep, todo, backend, table, results, out, keep_runs, bar) -> str | N
             bar.update(res["status"])
 
     def drain():
-        for fut in list(inflight):
-            if fut.running() or not fut.cancel():
-                continue
-            inflight.pop(fut)
+        if backend.cancel_pending:
+            for fut in list(inflight):
+                if not fut.running() and fut.cancel():
+                    inflight.pop(fut)
         deadline = None if backend.drain_timeout is None else \
             time.monotonic() + backend.drain_timeout
         while inflight:
