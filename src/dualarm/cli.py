@@ -205,7 +205,7 @@ def _sweep(args) -> int:
         return 0
     if args.check:
         cases = swp.expand_sweep(sweep)
-        recorded = {r["case_id"] for r in swp._read_rows(out / swp.TABLE)}
+        recorded = swp.recorded_case_ids(out)
         n_done = sum(c.id in recorded for c in cases)
         print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
               f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")

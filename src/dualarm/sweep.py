@@ -85,6 +85,8 @@ __all__ = [
     "run_sweep",
     "run_sweep_case",
     "read_table",
+    "recorded_case_ids",
+    "Progress",
     "table_columns",
 ]
 
@@ -568,6 +570,11 @@ def _read_rows(path: Path) -> list[dict]:
             if None not in r and None not in r.values() and len(r) == n and r["case_id"]]
 
 
+def recorded_case_ids(out_dir: str | os.PathLike) -> set[str]:
+    """The ids of the cases recorded in a results folder's table (empty if none)."""
+    return {r["case_id"] for r in _read_rows(Path(out_dir) / TABLE)}
+
+
 def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """A results table as columns: numbers as float arrays, the rest as str arrays."""
     rows = _read_rows(Path(path))
@@ -688,7 +695,8 @@ class _Backend:
     executor: cf.Executor
     slots: int
     close: Callable[[], None]
-    warm: Callable[[dict], None]
+    # loads the kernels in the workers (a process pool forks after this process did)
+    warm_workers: Callable[[dict], object] | None = None
     drain_timeout: float | None = None  # how long Ctrl-C waits for running cases
     # after Ctrl-C, cancel the submitted cases that have not started (a process pool
     # knows which have; a Dask executor's futures do not say, so all are awaited)
@@ -697,12 +705,12 @@ class _Backend:
 
 def _local_backend(jobs: int) -> _Backend:
     if jobs == 1:
-        return _Backend(_InProcess(), 1, lambda: None, warm_up)
+        return _Backend(_InProcess(), 1, lambda: None)
     ctx = multiprocessing.get_context("fork" if "fork" in
                                       multiprocessing.get_all_start_methods() else "spawn")
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
-    # the kernels are compiled (or loaded) here once; forked workers share them
-    return _Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True), warm_up)
+    # the workers fork (at the first submit) after this process loaded the kernels
+    return _Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
 
 
 def _dask_backend(address: str, jobs: int, log) -> _Backend:
@@ -745,7 +753,7 @@ def _dask_backend(address: str, jobs: int, log) -> _Backend:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
     return _Backend(client.get_executor(pure=False), slots, close,
-                    lambda scn: client.run(_warm_worker, scn), drain_timeout=60.0,
+                    warm_workers=lambda scn: client.run(_warm_worker, scn), drain_timeout=60.0,
                     cancel_pending=False)
 
 
@@ -852,16 +860,18 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
     interrupted = False
     n_workers = (os.cpu_count() or 1) if jobs is None else jobs
     if todo:
+        # compile (or load) the kernels here first: forked workers share them, and
+        # the workers of a Dask LocalCluster load them from the cache written here
         first = sweep.point_scenario(todo[0].values)
+        t = warm_up(first)
+        if log and t > 2.0:
+            log(f"numerical kernels compiled in {t:.0f} s (cached for later runs)")
         backend = _local_backend(n_workers) if dask is None else \
             _dask_backend(dask, n_workers, log)
         bar = None
         try:
-            t = time.perf_counter()
-            backend.warm(first)
-            if log and time.perf_counter() - t > 2.0:
-                log(f"numerical kernels compiled in {time.perf_counter() - t:.0f} s "
-                    "(cached for later runs)")
+            if backend.warm_workers is not None:
+                backend.warm_workers(first)
             bar = progress(len(todo), len(done)) if progress else None
             stop = _drive(sweep, todo, backend, table, results, out, keep_runs, bar)
         finally:
