@@ -295,15 +295,15 @@ def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *,
             traj = build_trajectory(scn)
             state0 = initial_state(scn, system, traj)
             ctrl = build_controller(scn, case, system)
-            sim = simulate_closed_loop if series else simulate_tracking
-            res = sim(system, ctrl, traj, state0=state0, t_final=scn["cases"].get("t_final"),
+            kw = dict(state0=state0, t_final=scn["cases"].get("t_final"),
                       integrator=build_integrator(scn), output_rate=scn["output"]["rate"],
                       guard=build_guard(scn))
-        if runs_dir is not None:
-            res.to_csv(Path(runs_dir) / f"{case.id}.csv")
+            full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
+            res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
+        if runs_dir is not None and full is not None:
+            full.to_csv(Path(runs_dir) / f"{case.id}.csv")
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
-                           error_metrics(res.t, res.error), time.perf_counter() - t0,
-                           res if series else None)
+                           error_metrics(res.t, res.error), time.perf_counter() - t0, full)
     except Exception as exc:  # recorded, the other cases go on
         return CaseOutcome(case, "error", f"{type(exc).__name__}: {exc}", math.nan,
                            {k: math.nan for k in METRICS}, time.perf_counter() - t0, None)

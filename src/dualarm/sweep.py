@@ -246,9 +246,9 @@ def _axis(i: int, raw, base: dict) -> Axis:
         for k in ("start", "stop", "num"):
             if k not in spec:
                 raise SweepError(f"{where} range", f"missing {k}")
-        start = _num(f"{where} range.start", spec["start"])
-        stop = _num(f"{where} range.stop", spec["stop"])
-        num = _num(f"{where} range.num", spec["num"], integer=True, positive=True)
+        start = float(_num(f"{where} range.start", spec["start"]))
+        stop = float(_num(f"{where} range.stop", spec["stop"]))
+        num = int(_num(f"{where} range.num", spec["num"], integer=True, positive=True))
         scale = spec.get("scale", "linear")
         if scale == "log":
             if not (start > 0 and stop > 0):
@@ -272,12 +272,12 @@ def _axis(i: int, raw, base: dict) -> Axis:
             if k not in spec:
                 raise SweepError(f"{where} random", f"missing {k} (needed by {dist}; the seed "
                                  "makes the samples reproducible)")
-        num = _num(f"{where} random.num", spec["num"], integer=True, positive=True)
-        seed = _num(f"{where} random.seed", spec["seed"], integer=True)
+        num = int(_num(f"{where} random.num", spec["num"], integer=True, positive=True))
+        seed = int(_num(f"{where} random.seed", spec["seed"], integer=True))
         if seed < 0:
             raise SweepError(f"{where} random.seed", f"must be >= 0, got {seed}")
         rng = np.random.default_rng(seed)
-        a, b = (_num(f"{where} random.{k}", spec[k]) for k in DISTRIBUTIONS[dist])
+        a, b = (float(_num(f"{where} random.{k}", spec[k])) for k in DISTRIBUTIONS[dist])
         if dist == "normal":
             if not b > 0:
                 raise SweepError(f"{where} random.std", f"must be > 0, got {b!r}")
@@ -343,6 +343,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
             base = load_scenario(path)
         except ScenarioError as exc:
             raise SweepError("sweep.base", str(exc)) from None
+        base_source = str(path.resolve())  # sweep.toml in the results folder must find it
     combine = head.get("combine", "grid")
     if combine not in ("grid", "zip"):
         raise SweepError("sweep.combine", f"must be 'grid' or 'zip', got {combine!r}")
@@ -503,10 +504,6 @@ def run_sweep_case(case_scn: dict, keep_run: bool = False) -> dict:
     return out
 
 
-def _warm_worker(scn: dict) -> float:
-    return warm_up(scn)
-
-
 def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole process group; the parent decides (finish the running cases)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -588,6 +585,21 @@ def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
         except ValueError:
             out[k] = np.array(col, dtype=str)
     return out
+
+
+def _supersede(path: Path, stale: list[dict]) -> None:
+    """Add rows to ``superseded.csv`` (rewritten atomically with the union of the columns)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            kept = list(csv.DictReader(fh))
+    except FileNotFoundError:
+        kept = []
+    allrows = kept + stale
+    keys: list[str] = []
+    for r in allrows:
+        keys += [k for k in r if k not in keys and k is not None]
+    atomic_write(path, _line(keys) + "".join(_line([r.get(k) or "" for k in keys])
+                                             for r in allrows))
 
 
 def _append(path: Path, lines: list[str]) -> None:
@@ -753,7 +765,7 @@ def _dask_backend(address: str, jobs: int, log) -> _Backend:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
     return _Backend(client.get_executor(pure=False), slots, close,
-                    warm_workers=lambda scn: client.run(_warm_worker, scn), drain_timeout=60.0,
+                    warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
                     cancel_pending=False)
 
 
@@ -830,20 +842,15 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         if c is None:
             stale.append(r)
         elif not (retry_errors and r["status"] == "error") and c.id not in done:
-            res = {k: (r[k] if k in ("status", "message") else float(r[k]))
-                   for k in RESULT_COLUMNS[2:]}
+            try:
+                res = {k: (r[k] if k in ("status", "message") else float(r[k]))
+                       for k in RESULT_COLUMNS[2:]}
+            except ValueError:  # a damaged row: the case runs again
+                continue
             done[c.id] = _row_line(c, res)
             results[c.id] = res
     if stale:
-        keys = sorted({k for r in stale for k in r})
-        sup = out / SUPERSEDED
-        if not sup.exists():
-            _append(sup, [_line(keys)])
-            old_keys = keys
-        else:
-            with open(sup, encoding="utf-8") as fh:
-                old_keys = next(csv.reader(fh), keys)
-        _append(sup, [_line([r.get(k, "") for k in old_keys]) for r in stale])
+        _supersede(out / SUPERSEDED, stale)
         if log:
             log(f"{len(stale)} recorded row(s) match no case of this sweep: moved to "
                 f"{SUPERSEDED}")
