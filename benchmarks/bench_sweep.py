@@ -24,6 +24,7 @@ import pstats
 import sys
 import tempfile
 import time
+import timeit
 
 import numpy as np
 
@@ -44,34 +45,47 @@ def tiny(sweep: swp.Sweep) -> swp.Sweep:
 
 
 def where_time_goes(sweep: swp.Sweep) -> None:
+    """Per controller: wall time per run, right-hand-side evaluations per run, and the
+    cost of one evaluation through numba's dispatcher (what solve_ivp pays per call)."""
+    from dualarm import _control_kernels as ck
+    from dualarm import experiments as ex
+    from dualarm.closedloop import simulate_tracking
+
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
-    scns = {}
-    for c in cases:
-        scns[c.id] = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
     prof = cProfile.Profile()
-    walls: dict[str, list[float]] = {}
-    prof.enable()
+    stats: dict[str, list] = {}
     for c in cases:
-        walls.setdefault(c.controller, []).append(swp.run_sweep_case(scns[c.id])["wall_time"])
-    prof.disable()
+        scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
+        system = ex.build_system(scn, c.ratio)
+        traj = ex.build_trajectory(scn)
+        ctrl = ex.build_controller(scn, ex.Case(c.ratio, c.controller), system)
+        kw = dict(state0=ex.initial_state(scn, system, traj), integrator=ex.build_integrator(scn),
+                  guard=ex.build_guard(scn))
+        t0 = time.perf_counter()
+        res = simulate_tracking(system, ctrl, traj, **kw)
+        wall = time.perf_counter() - t0
+        prof.enable()
+        simulate_tracking(system, ctrl, traj, **kw)
+        prof.disable()
+        Sm, *args = ctrl._fused()
+        y = np.concatenate([system.minimal(kw["state0"]), np.asarray(ctrl.initial_state())])
+        b, co = traj._tables
+
+        def call(S=system._S, Sm=Sm, y=y, b=b, co=co, args=args):
+            return ck.closed_loop_rhs(S, Sm, y, 1.0, b, co, *args)
+
+        call()
+        t_call = min(timeit.repeat(call, number=2000, repeat=3)) / 2000
+        stats.setdefault(c.controller, []).append((wall, res.nfev, t_call))
     st = pstats.Stats(prof)
-    total = st.total_tt
-
-    def cum(fragment: str) -> float:
-        return max((v[3] for k, v in st.stats.items() if fragment in f"{k[0]}:{k[2]}"),
-                   default=0.0)
-
-    rhs = sum(v[2] for k, v in st.stats.items() if k[2] == "closed_loop_rhs")
-    ivp = cum("ivp.py:solve_ivp")
-    build = cum("experiments.py:build_system") + cum("experiments.py:build_controller")
-    print("mean wall time per run (s), profiled sample of 31 cases:")
-    for ctrl, w in walls.items():
-        print(f"  {ctrl:9s} {np.mean(w):.3f}")
-    print("where the time goes (share of the profiled time):")
-    print(f"  integration (solve_ivp)          {ivp / total:5.1%}")
-    print(f"    of which compiled rhs calls    {rhs / total:5.1%}")
-    print(f"  building system and controller   {build / total:5.1%}")
-    print(f"  the rest (metrics, start, guard)  {1 - ivp / total - build / total:5.1%}")
+    ivp = max(v[3] for k, v in st.stats.items() if k[2] == "solve_ivp")
+    print("where a run's time goes (31 of the cases; the shares from a profiled rerun):")
+    for ctrl, rows in stats.items():
+        w, n, tc = (np.mean([r[i] for r in rows]) for i in range(3))
+        print(f"  {ctrl:9s} {w * 1e3:6.1f} ms per run: {n:6.0f} rhs evaluations x "
+              f"{tc * 1e6:4.1f} us per dispatched call = {n * tc * 1e3:5.1f} ms; the rest is "
+              "scipy's stepping, dense output and the guard event")
+    print(f"  solve_ivp is {ivp / st.total_tt:.0%} of the profiled time")
 
 
 if __name__ == "__main__":
