@@ -24,8 +24,9 @@ Rerunning the same sweep resumes it: rows whose id is a case of the sweep are
 kept and only the other cases run. The table is CSV, not Parquet, because it
 is written incrementally: one complete line per finished case, appended and
 flushed, so a crash loses at most the cases still running and a torn last
-line is recognised and dropped; a million rows are about 300 MB, which CSV
-readers (numpy, pandas, polars, R) load in seconds. A finished sweep's table
+line is recognised and dropped; at about 250 bytes a row, 100 000 cases are
+25 MB, which CSV readers (Python's csv, pandas, polars, R) load in a fraction
+of a second. A finished sweep's table
 is rewritten in case order (atomically), so equal sweeps give equal files
 apart from the wall-time column.
 """
@@ -92,6 +93,7 @@ __all__ = [
 
 #: Columns of the results table after the swept fields.
 RESULT_COLUMNS = ("ratio", "controller", "status", "t_end", *METRICS, "wall_time", "message")
+TEXT_COLUMNS = ("case_id", "controller", "status", "message")
 TABLE = "sweep.csv"
 MANIFEST = "sweep.json"
 SUPERSEDED = "superseded.csv"
@@ -581,6 +583,8 @@ def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
     for k in rows[0]:
         col = [r[k] for r in rows]
         try:
+            if k in TEXT_COLUMNS:  # a case id of hex digits may look like a number
+                raise ValueError
             out[k] = np.array([float(v) for v in col])
         except ValueError:
             out[k] = np.array(col, dtype=str)
@@ -668,7 +672,7 @@ class Progress:
                 f"elapsed {_hms(el)}  ETA {eta}" + (f"  ({other})" if other else "")
                 + (f"  +{self.resumed} recorded before" if self.resumed else ""))
         if self.tty:
-            self.stream.write("\r" + text + ("\n" if final else ""))
+            self.stream.write("\r" + text + "\x1b[K" + ("\n" if final else ""))
         else:
             self.stream.write(text + "\n")
         self.stream.flush()
