@@ -465,3 +465,15 @@ def test_sweep_docs_page_lists_every_key():
     for key in sorted(swp.SWEEP_KEYS | swp.AXIS_KEYS | swp.RANGE_KEYS | swp.RANDOM_KEYS
                       | set(swp.DISTRIBUTIONS)):
         assert f"`{key}`" in text, key
+
+
+def test_dask_requested_but_not_installed_is_refused_up_front(tmp_path, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "distributed" else real(name, *a))
+    out = tmp_path / "s"
+    with pytest.raises(swp.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
+        swp.run_sweep(small(), out, dask="local")
+    assert not out.exists()

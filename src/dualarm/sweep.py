@@ -38,6 +38,7 @@ import copy
 import csv
 import datetime as _dt
 import hashlib
+import importlib.util
 import io
 import itertools
 import json
@@ -98,6 +99,8 @@ TABLE = "sweep.csv"
 MANIFEST = "sweep.json"
 SUPERSEDED = "superseded.csv"
 HASH_TAG = "dualarm-case-1"
+NO_DASK = ("--dask needs dask.distributed: pip install 'dualarm[dask]' (in a source checkout: "
+           "pip install '.[dask]')")
 
 
 class SweepError(DualarmError):
@@ -735,7 +738,7 @@ def _dask_backend(address: str, jobs: int, log) -> _Backend:
 
         from distributed import Client, LocalCluster
     except ImportError:
-        raise DualarmError("--dask needs dask.distributed: pip install 'dualarm[dask]'") from None
+        raise DualarmError(NO_DASK) from None
     cluster = None
     if address == "local":
         # the worker processes inherit an ignored SIGINT: Ctrl-C is for this process to
@@ -818,6 +821,8 @@ def run_sweep(
     """
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    if dask is not None and importlib.util.find_spec("distributed") is None:
+        raise DualarmError(NO_DASK)
     cases = expand_sweep(sweep)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -853,47 +858,52 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
                 continue
             done[c.id] = _row_line(c, res)
             results[c.id] = res
-    if stale:
-        _supersede(out / SUPERSEDED, stale)
-        if log:
-            log(f"{len(stale)} recorded row(s) match no case of this sweep: moved to "
-                f"{SUPERSEDED}")
-    atomic_write(table, _line(columns) + "".join(done[c.id] for c in cases if c.id in done))
     todo = [c for c in cases if c.id not in done]
-    atomic_write(out / "sweep.toml", f"# sweep as run by dualarm {__version__}\n"
-                 + sweep.to_toml())
-    atomic_write(out / "base.toml", to_toml(sweep.base, header=(
-        f"Base scenario of sweep '{sweep.name}' (its [sweep.set] applied)")))
-    _write_manifest(out, sweep, cases, results, command, started, None, False)
     if log:
         log(f"dualarm {__version__}: sweep '{sweep.name}': {sweep.n_points} point(s), "
             f"{len(cases)} case(s); {len(done)} already recorded, {len(todo)} to run -> {out}/")
-    interrupted = False
-    n_workers = (os.cpu_count() or 1) if jobs is None else jobs
-    if todo:
+    backend = None
+    first = sweep.point_scenario(todo[0].values) if todo else None
+    if first is not None:
         # compile (or load) the kernels here first: forked workers share them, and
         # the workers of a Dask LocalCluster load them from the cache written here
-        first = sweep.point_scenario(todo[0].values)
         t = warm_up(first)
         if log and t > 2.0:
             log(f"numerical kernels compiled in {t:.0f} s (cached for later runs)")
+        n_workers = (os.cpu_count() or 1) if jobs is None else jobs
+        # before any file is written: a cluster that cannot be reached changes nothing
         backend = _local_backend(n_workers) if dask is None else \
             _dask_backend(dask, n_workers, log)
-        bar = None
-        try:
+    stop = None
+    bar = None
+    try:
+        if stale:
+            _supersede(out / SUPERSEDED, stale)
+            if log:
+                log(f"{len(stale)} recorded row(s) match no case of this sweep: moved to "
+                    f"{SUPERSEDED}")
+        atomic_write(table, _line(columns) + "".join(done[c.id] for c in cases
+                                                     if c.id in done))
+        atomic_write(out / "sweep.toml", f"# sweep as run by dualarm {__version__}\n"
+                     + sweep.to_toml())
+        atomic_write(out / "base.toml", to_toml(sweep.base, header=(
+            f"Base scenario of sweep '{sweep.name}' (its [sweep.set] applied)")))
+        _write_manifest(out, sweep, cases, results, command, started, None, False)
+        if backend is not None:
             if backend.warm_workers is not None:
                 backend.warm_workers(first)
             bar = progress(len(todo), len(done)) if progress else None
             stop = _drive(sweep, todo, backend, table, results, out, keep_runs, bar)
-        finally:
-            if bar:
-                bar.close()
+    finally:
+        if bar:
+            bar.close()
+        if backend is not None:
             backend.close()
-        interrupted = stop is not None
-        if stop == "broken":
-            _write_manifest(out, sweep, cases, results, command, started, None, False)
-            raise DualarmError(f"a worker process died; the {len(results)} finished case(s) "
-                               f"are kept in {table}; rerun the same command to resume")
+    interrupted = stop is not None
+    if stop == "broken":
+        _write_manifest(out, sweep, cases, results, command, started, None, False)
+        raise DualarmError(f"a worker process died; the {len(results)} finished case(s) "
+                           f"are kept in {table}; rerun the same command to resume")
     complete = not interrupted
     if complete:
         lines = {}
