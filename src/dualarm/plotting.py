@@ -351,8 +351,12 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     for ax in axs:
         if scales.get(x) == "log":
             ax.set_xscale("log")
-    axs[-1].set_xlabel("payload/arm mass ratio" if x == "cases.ratios" else x)
+    axs[-1].set_xlabel(_axis_label(x))
     return fig
+
+
+def _axis_label(key: str) -> str:
+    return "payload/arm mass ratio" if key == "cases.ratios" else key
 
 
 def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls) -> Figure:
@@ -381,12 +385,12 @@ def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls) -> Figure:
         mesh = ax.pcolormesh(_edges(xu, scales.get(x)), _edges(yu, scales.get(y)), grid,
                              norm=norm, shading="flat")
         ax.set_title(STYLE.get(c, {"label": c})["label"], fontsize=9)
-        ax.set_xlabel(x)
+        ax.set_xlabel(_axis_label(x))
         if scales.get(x) == "log":
             ax.set_xscale("log")
         if scales.get(y) == "log":
             ax.set_yscale("log")
-    axs[0].set_ylabel(y)
+    axs[0].set_ylabel(_axis_label(y))
     if mesh is not None:
         fig.colorbar(mesh, ax=list(axs), label=SWEEP_METRICS[metric])
     return fig
