@@ -4,23 +4,24 @@
   process pool, one worker per core: runs per minute, from the command's
   start to its last row (the check of every case and the kernels' load
   included, a warm numba cache, figure excluded). Target: >= 1000 per minute.
-* Where a run's time goes: mean wall time per controller, and its parts
-  (integration: scipy's solve_ivp stepping plus the compiled right-hand side;
-  building the case; the tracking metrics).
-* The Dask path: the same study on a `LocalCluster` with as many workers, and
-  the overhead per case against the local pool, measured on cases that do
-  almost no work (t_final = 0.01 s), plus the cluster's start-up time.
+* Where a run's time goes: per controller, the wall time of a run on the
+  compiled integrator and on scipy's solve_ivp (which take the same steps), the
+  right-hand-side evaluations per run and the cost of one evaluation.
+* The Dask path: the same study on a `LocalCluster` with as many workers
+  (cluster start-up included), and the overhead per case against the local
+  pool: cases that do almost no work (t_final = 0.01 s) mapped on a warm pool
+  and a warm cluster.
 
 Run:  python benchmarks/bench_sweep.py
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import copy
-import cProfile
 import dataclasses
+import multiprocessing
 import os
-import pstats
 import sys
 import tempfile
 import time
@@ -44,48 +45,52 @@ def tiny(sweep: swp.Sweep) -> swp.Sweep:
     return dataclasses.replace(sweep, base=base)
 
 
+def _timed_map(executor, scns) -> float:
+    t0 = time.perf_counter()
+    list(executor.map(swp.run_sweep_case, scns))
+    return time.perf_counter() - t0
+
+
 def where_time_goes(sweep: swp.Sweep) -> None:
-    """Per controller: wall time per run, right-hand-side evaluations per run, and the
-    cost of one evaluation through numba's dispatcher (what solve_ivp pays per call)."""
+    """Per controller: wall time of a run on the compiled integrator and on scipy's
+    solve_ivp (the same steps), the right-hand-side evaluations per run, and the cost
+    of one evaluation called from Python through numba's dispatcher."""
     from dualarm import _control_kernels as ck
+    from dualarm import closedloop
     from dualarm import experiments as ex
-    from dualarm.closedloop import simulate_tracking
 
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
-    prof = cProfile.Profile()
     stats: dict[str, list] = {}
     for c in cases:
         scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
         system = ex.build_system(scn, c.ratio)
         traj = ex.build_trajectory(scn)
         ctrl = ex.build_controller(scn, ex.Case(c.ratio, c.controller), system)
-        kw = dict(state0=ex.initial_state(scn, system, traj), integrator=ex.build_integrator(scn),
-                  guard=ex.build_guard(scn))
-        t0 = time.perf_counter()
-        res = simulate_tracking(system, ctrl, traj, **kw)
-        wall = time.perf_counter() - t0
-        prof.enable()
-        simulate_tracking(system, ctrl, traj, **kw)
-        prof.disable()
-        Sm, *args = ctrl._fused()
-        y = np.concatenate([system.minimal(kw["state0"]), np.asarray(ctrl.initial_state())])
+        state0 = ex.initial_state(scn, system, traj)
+        args = (system, ctrl, traj, state0, None, ex.build_integrator(scn), 100.0,
+                ex.build_guard(scn))
+        walls = []
+        for compiled in (True, False):
+            t0 = time.perf_counter()
+            out, _, _ = closedloop._run(*args, compiled=compiled)
+            walls.append(time.perf_counter() - t0)
+        Sm, *rest = ctrl._fused()
+        y = np.concatenate([system.minimal(state0), np.asarray(ctrl.initial_state())])
         b, co = traj._tables
 
-        def call(S=system._S, Sm=Sm, y=y, b=b, co=co, args=args):
-            return ck.closed_loop_rhs(S, Sm, y, 1.0, b, co, *args)
+        def call(S=system._S, Sm=Sm, y=y, b=b, co=co, rest=rest):
+            return ck.closed_loop_rhs(S, Sm, y, 1.0, b, co, *rest)
 
         call()
         t_call = min(timeit.repeat(call, number=2000, repeat=3)) / 2000
-        stats.setdefault(c.controller, []).append((wall, res.nfev, t_call))
-    st = pstats.Stats(prof)
-    ivp = max(v[3] for k, v in st.stats.items() if k[2] == "solve_ivp")
-    print("where a run's time goes (31 of the cases; the shares from a profiled rerun):")
+        stats.setdefault(c.controller, []).append((*walls, out.nfev, t_call))
+    print("where a run's time goes (31 of the cases):")
+    print("  controller  compiled  solve_ivp  rhs evaluations  per evaluation: compiled / "
+          "one dispatched call")
     for ctrl, rows in stats.items():
-        w, n, tc = (np.mean([r[i] for r in rows]) for i in range(3))
-        print(f"  {ctrl:9s} {w * 1e3:6.1f} ms per run: {n:6.0f} rhs evaluations x "
-              f"{tc * 1e6:4.1f} us per dispatched call = {n * tc * 1e3:5.1f} ms; the rest is "
-              "scipy's stepping, dense output and the guard event")
-    print(f"  solve_ivp is {ivp / st.total_tt:.0%} of the profiled time")
+        wc, ws, n, tc = (np.mean([r[i] for r in rows]) for i in range(4))
+        print(f"  {ctrl:10s} {wc * 1e3:6.1f} ms  {ws * 1e3:6.1f} ms  {n:10.0f}        "
+              f"{wc / n * 1e6:5.1f} us / {tc * 1e6:5.1f} us")
 
 
 if __name__ == "__main__":
@@ -115,19 +120,24 @@ if __name__ == "__main__":
             print(f"mass-ratio study, Dask LocalCluster of {jobs}: {res.n_run} runs in "
                   f"{t_dask:.2f} s (cluster start-up included) -> "
                   f"{res.n_run / t_dask * 60:.0f} runs/min")
-            small = tiny(sweep)
-            t_local = min(timed_sweep(small, os.path.join(tmp, f"tl{i}"), jobs=jobs)[0]
-                          for i in range(3))
-            from distributed import LocalCluster
+            # the overhead per case: the same tiny cases mapped on both executors,
+            # cluster and pool already started and warm
+            from distributed import Client, LocalCluster
 
-            t0 = time.perf_counter()
-            with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None):
-                pass
-            t_start = time.perf_counter() - t0
-            t_d = min(timed_sweep(small, os.path.join(tmp, f"td{i}"), jobs=jobs,
-                                  dask="local")[0] for i in range(2))
-            per = (t_d - t_start - t_local) / len(cases)
-            print(f"tiny cases (t_final 0.01 s), {len(cases)} of them: local pool {t_local:.2f} s, "
-                  f"Dask {t_d:.2f} s of which cluster start/stop ~{t_start:.2f} s")
-            print(f"  Dask overhead per case against the local pool: {per * 1e3:.1f} ms")
+            small = tiny(sweep)
+            scns = [swp.case_scenario(small.point_scenario(c.values), c.ratio, c.controller)
+                    for c in swp.expand_sweep(small)]
+            ctx = multiprocessing.get_context("fork")
+            with cf.ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+                list(pool.map(swp.run_sweep_case, scns[:jobs]))
+                t_local = min(_timed_map(pool, scns) for _ in range(3))
+            with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc, \
+                    Client(lc) as client:
+                ex = client.get_executor(pure=False)
+                client.run(warm_up, small.point_scenario(next(iter(small.points()))))
+                t_dask = min(_timed_map(ex, scns) for _ in range(3))
+            per = (t_dask - t_local) / len(scns)
+            print(f"{len(scns)} tiny cases (t_final 0.01 s), warm executors: local pool "
+                  f"{t_local:.2f} s, Dask {t_dask:.2f} s -> Dask overhead per case "
+                  f"{per * 1e3:.1f} ms")
         where_time_goes(sweep)

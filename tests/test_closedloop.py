@@ -12,6 +12,7 @@ from conftest import paper
 import dualarm as da
 from dualarm.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from dualarm.control import Controller, FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.simulate import DEFAULT_GUARD
 from dualarm.trajectory import BangBang
 
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
@@ -156,3 +157,55 @@ def test_tracking_only_run_equals_the_full_run_bit_for_bit(kind):
         assert np.array_equal(a.t, b.t) and np.array_equal(a.x, b.x)
         assert np.array_equal(a.x_ref, b.x_ref) and np.array_equal(a.error, b.error)
         assert a.status == b.status and a.t_end == b.t_end and a.nfev == b.nfev
+
+
+def _both_paths(system, ctrl, traj, integ, guard=DEFAULT_GUARD):
+    from dualarm import closedloop
+
+    args = (system, ctrl, traj, None, None, integ, 100.0, guard)
+    a, _, sa = closedloop._run(*args, compiled=False)  # scipy's solve_ivp
+    b, _, sb = closedloop._run(*args, compiled=True)  # the compiled DOP853
+    return a, sa, b, sb
+
+
+FAR = BangBang(da.PAPER_START, (1.4, 0.0, 0.0), 3.0)  # drives arm B's elbow straight
+
+
+@pytest.mark.parametrize("kind, ratio, traj, integ", [
+    ("adaptive", 1.0, TRAJ, da.Adaptive()),
+    ("fixed", 0.2, TRAJ, da.Adaptive()),
+    ("full", 5.0, TRAJ, da.Adaptive()),
+    ("adaptive", 20.0, TRAJ, da.Adaptive(rtol=1e-6, atol=1e-8, max_step=0.01)),
+    ("adaptive", 1.0, FAR, da.Adaptive()),  # stops at the guard
+    ("adaptive", 1.0, FAR, da.Adaptive(rtol=1e-6, atol=1e-8)),
+], ids=["adaptive-1", "fixed-0.2", "full-5", "adaptive-20-maxstep", "guard", "guard-rtol6"])
+def test_compiled_integrator_is_scipys_dop853_step_for_step(kind, ratio, traj, integ):
+    """The compiled closed-loop integrator takes the very steps scipy's DOP853 takes
+    (same evaluations, same accepted and rejected steps, same dense output, same
+    event location): the runs agree to rounding, their step counts exactly."""
+    system = paper("distal", ratio)
+    if kind == "full":
+        ctrl = FullOrderAdaptive(system, gamma=(0.01,) * 9, p_hat0=tuple(
+            np.r_[np.array([0.5, 0.12, 0.012, 0.3, 0.025]), system.payload.parameters]))
+    else:
+        ctrl = ReducedOrderAdaptive(system, adapt=kind == "adaptive")
+    a, sa, b, sb = _both_paths(system, ctrl, traj, integ)
+    assert a.nfev == b.nfev and a.reason == b.reason and sa.code == sb.code
+    assert np.array_equal(a.t, b.t)
+    scale = np.max(np.abs(a.y), axis=0) + 1.0
+    assert np.max(np.abs(a.y - b.y) / scale) < 1e-10
+    assert abs(a.t_end - b.t_end) < 1e-12 and np.allclose(a.y_end, b.y_end, atol=1e-10)
+    if traj is FAR:
+        assert sa.code == "singular" and sa.message == sb.message
+
+
+def test_compiled_integrator_fails_where_scipy_fails():
+    """With the guard off the elbow straightens: both integrators shrink the step to
+    nothing at the same time and report it the same way."""
+    system = paper("distal")
+    a, sa, b, sb = _both_paths(system, ReducedOrderAdaptive(system), FAR,
+                               da.Adaptive(rtol=1e-6, atol=1e-8), da.SingularityGuard(0.0))
+    assert a.reason == b.reason == "failed" and sa.code == sb.code
+    assert sa.message == sb.message and a.message == b.message
+    assert np.array_equal(a.t, b.t) and abs(a.t_end - b.t_end) < 1e-12
+    np.testing.assert_allclose(a.y, b.y, atol=1e-9)

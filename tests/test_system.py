@@ -246,3 +246,19 @@ def test_elbow_guard_event_equals_the_margins(case):
     far = system.minimal(states[0])
     far[0] += 10.0  # out of every arm's reach
     assert g(0.0, far) == -1.0
+
+
+def test_compiled_guard_margin_equals_the_event(case):
+    """The compiled integrator's margin (`_ode_kernels._margin`) is the guard's event."""
+    from dualarm import _ode_kernels as ode
+
+    system, states = case
+    guard = da.SingularityGuard(min_sin_elbow=0.05)
+    g = guard.event(system, system.state_size)
+    starts = np.cumsum((0, *system.n_joints[:-1]))
+    elbows = np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
+    for st in states:
+        y = system.minimal(st)
+        assert ode._margin(system._S, y, system.state_size, elbows, 0.05) == g(0.0, y)
+    bad = np.full(system.state_size, np.nan)
+    assert ode._margin(system._S, bad, system.state_size, elbows, 0.05) == -1.0

@@ -3,6 +3,9 @@
 The plant's minimal state and the controller's state are integrated together
 as one ODE with the same integrators as the open-loop simulator, split at the
 trajectory's breakpoints, and stopped cleanly by the singularity guard. The
+built-in controllers with the default DOP853 and elbow guard run the whole
+integration in compiled code: a port of scipy's DOP853 that takes the same
+steps (`_ode_kernels`). The
 result is a `ClosedLoopResult`; it exports to a tidy CSV (one row per
 sample, one column per named signal, SI units; the columns are listed in
 ``docs/signals.md``) and reads back from it.
@@ -21,11 +24,19 @@ import numpy as np
 
 from . import _control_kernels as ck
 from . import _kernels as kern
+from . import _ode_kernels as ode
 from ._io import atomic_write
 from ._version import __version__
 from .control import Controller
 from .distribution import internal_wrench
-from .integrate import Adaptive, FixedStep, integrate, sample_times
+from .integrate import (
+    Adaptive,
+    FixedStep,
+    IntegrationOutcome,
+    integrate,
+    sample_times,
+    segment_edges,
+)
 from .simulate import DEFAULT_GUARD, DEFAULT_INTEGRATOR, SingularityGuard, Status, _status
 from .system import CooperativeSystem, CoopState, _split
 from .trajectory import Trajectory
@@ -327,9 +338,15 @@ def simulate_tracking(
                           t_end=out.t_end, nfev=out.nfev)
 
 
-def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard):
+def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard,
+         compiled=True):
     """Integrate plant + controller; returns the integration outcome, the plant's
-    state size and the run's status."""
+    state size and the run's status.
+
+    A built-in controller with `Adaptive` DOP853 and the elbow guard runs in
+    the compiled integrator (`_ode_kernels`, scipy's algorithm step for step);
+    ``compiled=False`` forces scipy's ``solve_ivp`` (the tests compare both).
+    """
     t0 = trajectory.t_start
     tf = trajectory.t_final if t_final is None else float(t_final)
     if state0 is None:
@@ -376,10 +393,33 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])
 
     t_out = sample_times(t0, tf, output_rate)
-    out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
-                    breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
+    if (compiled and fused is not None and isinstance(integrator, Adaptive)
+            and integrator.method == "DOP853" and guard.max_condition is None):
+        out = _integrate_compiled(system, Sm, args, y0, t0, tf, t_out, trajectory, integrator,
+                                  guard, ny, last_good)
+    else:
+        out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
+                        breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
     plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
     return out, ny, _status(system, guard, plant_out, last_good[0])
+
+
+def _integrate_compiled(system, Sm, args, y0, t0, tf, t_out, trajectory, integrator, guard, ny,
+                        last_good) -> IntegrationOutcome:
+    """`integrate` with the elbow guard, in compiled code (`_ode_kernels`)."""
+    edges = np.array(segment_edges(t0, tf, trajectory.breakpoints))
+    breaks, coeffs = trajectory._tables
+    starts = np.cumsum((0, *system.n_joints[:-1]))
+    elbows = np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
+    rtol = max(integrator.rtol, 100 * np.finfo(float).eps)  # as solve_ivp clamps it
+    ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
+        system._S, Sm, y0, edges, t_out, breaks, coeffs, *args, rtol, integrator.atol,
+        integrator.max_step, elbows, guard.min_sin_elbow, ny)
+    last_good[0] = max(last_good[0], good)
+    word = {ode.DONE: "completed", ode.GUARD: "guard", ode.FAILED: "failed"}[reason]
+    message = "Required step size is less than spacing between numbers." \
+        if reason == ode.FAILED else ""
+    return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
 
 
 def _assemble(system, controller, trajectory, out, ny, status) -> ClosedLoopResult:

@@ -12,6 +12,10 @@ Both split the integration at known input discontinuities (``breakpoints``,
 e.g. the jumps of a bang-bang reference acceleration) so that no step
 straddles one, and both stop cleanly when a guard function (the singularity
 margin) crosses zero, keeping every output sample computed so far.
+
+Closed-loop runs of the built-in controllers with DOP853 and the elbow guard
+use a compiled port of this same path (``_ode_kernels``: scipy's DOP853 step
+for step, about 2.5 times faster); everything else comes here.
 """
 
 from __future__ import annotations
@@ -118,15 +122,20 @@ def integrate(
     called with ``t`` clamped to the float just below b, so its last stages
     see the left limit.
     """
-    if not t_final > t0:
-        raise ValueError(f"t_final must be after t0 = {t0} s, got {t_final}")
-    cuts = sorted({float(b) for b in breakpoints if t0 < float(b) < t_final})
-    edges = [t0, *cuts, t_final]
+    edges = segment_edges(t0, t_final, breakpoints)
     if isinstance(integrator, Adaptive):
         return _integrate_adaptive(fun, y0, edges, t_out, integrator, guard)
     if isinstance(integrator, FixedStep):
         return _integrate_rk4(fun, y0, edges, t_out, integrator, guard)
     raise TypeError(f"integrator must be Adaptive or FixedStep, got {type(integrator).__name__}")
+
+
+def segment_edges(t0: float, t_final: float, breakpoints=()) -> list[float]:
+    """``[t0, breakpoints strictly inside (t0, t_final) in order, t_final]``."""
+    if not t_final > t0:
+        raise ValueError(f"t_final must be after t0 = {t0} s, got {t_final}")
+    cuts = sorted({float(b) for b in breakpoints if t0 < float(b) < t_final})
+    return [t0, *cuts, t_final]
 
 
 def _left_of(fun, b):

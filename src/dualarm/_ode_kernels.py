@@ -1,0 +1,398 @@
+"""Compiled closed-loop integration: scipy's DOP853, step for step, around the fused RHS.
+
+`integrate` (``integrate.py``) drives scipy's ``solve_ivp`` from Python, which
+costs about as much per step as the compiled right-hand side itself. For the
+built-in controllers (`closed_loop_rhs`) and the elbow singularity guard, this
+kernel runs the same algorithm in compiled code: Hairer's DOP853 as scipy
+implements it (`scipy.integrate.DOP853`: the same coefficients, initial step
+selection, error norm, step-size control, 7th-order dense output, and the
+rejection of a step whose stages return NaN), with solve_ivp's handling of
+output times and of a terminal event located by Brent's method
+(``xtol = rtol = 4 eps``), and `integrate`'s splitting at breakpoints with the
+left limit at each segment end. Results agree with the scipy path to rounding
+(the order of floating-point sums differs); a test checks this, step counts
+included.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import DOP853
+
+from ._control_kernels import closed_loop_rhs
+from ._kernels import STATUS_OK, joint_state, kernel
+
+# the method's tableau, from scipy's public DOP853 class
+_A = np.ascontiguousarray(DOP853.A, dtype=np.float64)  # (12, 12)
+_B = np.ascontiguousarray(DOP853.B, dtype=np.float64)  # (12,)
+_C = np.ascontiguousarray(DOP853.C, dtype=np.float64)  # (12,)
+_E3 = np.ascontiguousarray(DOP853.E3, dtype=np.float64)  # (13,)
+_E5 = np.ascontiguousarray(DOP853.E5, dtype=np.float64)  # (13,)
+_D = np.ascontiguousarray(DOP853.D, dtype=np.float64)  # (4, 16)
+_A_EXTRA = np.ascontiguousarray(DOP853.A_EXTRA, dtype=np.float64)  # (3, 16)
+_C_EXTRA = np.ascontiguousarray(DOP853.C_EXTRA, dtype=np.float64)  # (3,)
+N_STAGES = 12
+ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+EPS = float(np.finfo(float).eps)
+
+#: Outcome codes (`integrate.IntegrationOutcome.reason`).
+DONE, GUARD, FAILED = 0, 1, 2
+
+
+@kernel
+def _pymax(a, b):  # Python's max(a, b): b only if b > a (a NaN b gives a)
+    return b if b > a else a
+
+
+@kernel
+def _pymin(a, b):
+    return b if b < a else a
+
+
+@kernel
+def _margin(S, y, ny, elbows, lo):
+    """The elbow guard's event value (`SingularityGuard.event`)."""
+    nzt = (ny - 6) // 2
+    q, _, st, _, _ = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
+    if st != STATUS_OK:
+        return -1.0
+    for v in q:
+        if not np.isfinite(v):
+            return -1.0
+    m = np.inf
+    for k in elbows:
+        v = abs(np.sin(q[k])) - lo
+        if v < m:
+            m = v
+    return m
+
+
+@kernel
+def _dense(F, y_old, t_old, h, t):
+    """scipy's Dop853DenseOutput at t."""
+    x = (t - t_old) / h
+    y = np.zeros(y_old.size)
+    for i in range(F.shape[0]):
+        y += F[F.shape[0] - 1 - i]
+        if i % 2 == 0:
+            y *= x
+        else:
+            y *= 1.0 - x
+    return y + y_old
+
+
+@kernel
+def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, lam, ginv, adapt,
+                       flag, kind, weights, target, rtol, atol, max_step, elbows, lo, ny):
+    """Integrate plant + built-in controller from ``edges[0]`` to ``edges[-1]``.
+
+    Segments end at the breakpoints ``edges[1:-1]``; within a segment that
+    ends at b the right-hand side sees times clamped below b. Samples at
+    ``t_out`` come from the dense output; the run stops where the elbow
+    margin (`_margin`) falls through zero.
+
+    Returns ``(ts, ys, t_end, y_end, reason, nfev, last_good)``: the samples
+    reached, where the run ended, `DONE` / `GUARD` / `FAILED` (a step below
+    the spacing of floats), the number of right-hand-side evaluations and the
+    last time the plant state was valid. (Scalar loops rather than array
+    expressions: the same arithmetic, in the same order, compiles faster.)
+    """
+    n = y0.size
+    ts = np.empty(t_out.size)
+    ys = np.empty((t_out.size, n))
+    m = 0
+    nfev = 0
+    last_good = edges[0]
+    y = y0.copy()
+    y_new = np.empty(n)
+    y_old = np.empty(n)
+    f = np.empty(n)
+    ytmp = np.empty(n)
+    scale = np.empty(n)
+    K = np.empty((16, n))
+    F = np.empty((7, n))
+    n_seg = edges.size - 1
+    for iseg in range(n_seg):
+        a = edges[iseg]
+        b = edges[iseg + 1]
+        last = iseg == n_seg - 1
+        b_left = np.inf if last else np.nextafter(b, -np.inf)
+        # this segment's output times; b itself is always evaluated
+        j0 = m
+        j1 = j0
+        while j1 < t_out.size and (t_out[j1] <= b if last else t_out[j1] < b):
+            j1 += 1
+        n_te = j1 - j0
+        append_b = n_te == 0 or t_out[j1 - 1] < b
+        n_eval = n_te + (1 if append_b else 0)
+        t_eval = np.empty(n_eval)
+        for i in range(n_te):
+            t_eval[i] = t_out[j0 + i]
+        if append_b:
+            t_eval[n_eval - 1] = b
+        y_eval = np.empty((n_eval, n))
+        y_start = y.copy()
+        reason = DONE
+        t_end = b
+        i_eval = 0
+        t = a
+        # one right-hand-side evaluation per pass: init f(t0), the initial-step
+        # probe, the 12 stages of a step, the 3 dense-output stages
+        for i in range(n):
+            ytmp[i] = y[i]
+        tq = a
+        phase = 0  # 0: f(t0), 1: probe, 2: step stages, 3: dense stages
+        s = 0
+        h = 0.0
+        h0 = 0.0
+        h_abs = 0.0
+        d1 = 0.0
+        g = 0.0
+        t_new = a
+        rejected = False
+        min_step = 0.0
+        while True:
+            tc = tq if tq < b_left else b_left
+            ks, st, _ = closed_loop_rhs(S, Sm, ytmp, tc, breaks, coeffs, ctrl, phat_n, lam,
+                                        ginv, adapt, flag, kind, weights, target)
+            nfev += 1
+            if st == STATUS_OK and tc > last_good:
+                last_good = tc
+            if phase == 0:  # RungeKutta.__init__ then select_initial_step
+                for i in range(n):
+                    f[i] = ks[i]
+                    scale[i] = atol + abs(y[i]) * rtol
+                d0 = 0.0
+                d1 = 0.0
+                for i in range(n):
+                    d0 += (y[i] / scale[i]) ** 2
+                    d1 += (f[i] / scale[i]) ** 2
+                d0 = np.sqrt(d0) / np.sqrt(n)
+                d1 = np.sqrt(d1) / np.sqrt(n)
+                h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+                h0 = _pymin(h0, abs(b - a))
+                for i in range(n):
+                    ytmp[i] = y[i] + h0 * f[i]
+                tq = a + h0
+                phase = 1
+                continue
+            if phase == 1:
+                d2 = 0.0
+                for i in range(n):
+                    d2 += ((ks[i] - f[i]) / scale[i]) ** 2
+                d2 = np.sqrt(d2) / np.sqrt(n) / h0
+                if d1 <= 1e-15 and d2 <= 1e-15:
+                    h1 = _pymax(1e-6, h0 * 1e-3)
+                else:
+                    h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
+                h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
+                g = _margin(S, y, ny, elbows, lo)
+                phase = 2
+                s = -1  # start a step
+            elif phase == 2:
+                K[s] = ks
+                if s == N_STAGES:  # the step is complete: error control
+                    for i in range(n):
+                        ya = abs(y[i])
+                        yb = abs(y_new[i])
+                        # np.maximum: a NaN stage value propagates (the step is rejected)
+                        scale[i] = atol + (yb if (yb > ya or yb != yb) else ya) * rtol
+                    n5 = 0.0
+                    n3 = 0.0
+                    for i in range(n):
+                        e5 = 0.0
+                        e3 = 0.0
+                        for j in range(N_STAGES + 1):
+                            e5 += K[j, i] * _E5[j]
+                            e3 += K[j, i] * _E3[j]
+                        n5 += (e5 / scale[i]) ** 2
+                        n3 += (e3 / scale[i]) ** 2
+                    n5 = np.sqrt(n5) ** 2
+                    n3 = np.sqrt(n3) ** 2
+                    if n5 == 0 and n3 == 0:
+                        err = 0.0
+                    else:
+                        err = abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
+                    if err < 1:
+                        if err == 0:
+                            factor = MAX_FACTOR
+                        else:
+                            factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                        if rejected:
+                            factor = _pymin(1.0, factor)
+                        h_abs *= factor
+                        # accepted: advance, then events and samples (solve_ivp)
+                        t_old = t
+                        for i in range(n):
+                            y_old[i] = y[i]
+                            y[i] = y_new[i]
+                            f[i] = K[N_STAGES, i]
+                        t = t_new
+                        g_new = _margin(S, y, ny, elbows, lo)
+                        stop = g >= 0 and g_new <= 0
+                        g = g_new
+                        if stop or (i_eval < n_eval and t_eval[i_eval] <= t):
+                            phase = 3
+                            s = N_STAGES
+                            reason = GUARD if stop else DONE
+                        else:
+                            if t - b >= 0:
+                                break
+                            s = -1
+                    else:  # includes a NaN error: a stage left the workspace
+                        h_abs *= _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                        rejected = True
+                        s = -2  # retry the step, smaller
+            else:  # phase 3: dense output stages
+                K[s] = ks
+                if s == 15:
+                    for i in range(n):
+                        delta = y[i] - y_old[i]
+                        F[0, i] = delta
+                        F[1, i] = h * K[0, i] - delta
+                        F[2, i] = 2 * delta - h * (f[i] + K[0, i])
+                        for r in range(4):
+                            acc = 0.0
+                            for j in range(16):
+                                acc += K[j, i] * _D[r, j]
+                            F[3 + r, i] = h * acc
+                    hd = t - t_old
+                    t_stop = t
+                    if reason == GUARD:
+                        t_stop = _brent_margin(S, ny, elbows, lo, F, y_old, t_old, hd, t_old, t)
+                    while i_eval < n_eval and t_eval[i_eval] <= t_stop:
+                        y_eval[i_eval] = _dense(F, y_old, t_old, hd, t_eval[i_eval])
+                        i_eval += 1
+                    if reason == GUARD:
+                        t_end = t_stop
+                        y = _dense(F, y_old, t_old, hd, t_stop)
+                        break
+                    if t - b >= 0:
+                        break
+                    phase = 2
+                    s = -1
+            # the next evaluation
+            if phase == 2:
+                if s < 0:  # a new step (s = -1) or a retry (s = -2): RungeKutta._step_impl
+                    if s == -1:
+                        rejected = False
+                        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+                        if h_abs > max_step:
+                            h_abs = max_step
+                        elif h_abs < min_step:
+                            h_abs = min_step
+                    if h_abs < min_step:
+                        reason = FAILED
+                        break
+                    t_new = t + h_abs
+                    if t_new - b > 0:
+                        t_new = b
+                    h = t_new - t
+                    h_abs = abs(h)
+                    for i in range(n):
+                        K[0, i] = f[i]
+                    s = 0
+                s += 1
+                if s < N_STAGES:
+                    for i in range(n):
+                        acc = 0.0
+                        for j in range(s):
+                            acc += K[j, i] * _A[s, j]
+                        ytmp[i] = y[i] + acc * h
+                    tq = t + _C[s] * h
+                else:  # s == N_STAGES: the solution and f at t + h
+                    for i in range(n):
+                        acc = 0.0
+                        for j in range(N_STAGES):
+                            acc += K[j, i] * _B[j]
+                        y_new[i] = y[i] + h * acc
+                        ytmp[i] = y_new[i]
+                    tq = t + h
+            else:  # phase 3
+                s += 1
+                row = s - N_STAGES - 1
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += K[j, i] * _A_EXTRA[row, j]
+                    ytmp[i] = y_old[i] + acc * h
+                tq = t_old + _C_EXTRA[row] * h
+        if reason == FAILED:
+            # solve_ivp keeps the samples reached; the last is the latest state
+            if i_eval > 0:
+                t_end = t_eval[i_eval - 1]
+                y = y_eval[i_eval - 1].copy()
+            else:
+                t_end = a
+                y = y_start
+        # keep the segment's own output times (not an appended b)
+        for i in range(min(i_eval, n_te)):
+            ts[m] = t_eval[i]
+            ys[m] = y_eval[i]
+            m += 1
+        if reason != DONE:
+            return ts[:m], ys[:m], t_end, y, reason, nfev, last_good
+        y = y_eval[n_eval - 1].copy()
+    return ts[:m], ys[:m], edges[-1], y, DONE, nfev, last_good
+
+
+@kernel
+def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
+    """scipy's brentq (xtol = rtol = 4 eps, 100 iterations) on the margin along the
+    dense output."""
+    xtol = 4 * EPS
+    rtol = 4 * EPS
+    xpre = xa
+    xcur = xb
+    xblk = 0.0
+    fblk = 0.0
+    spre = 0.0
+    scur = 0.0
+    fpre = _margin(S, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
+    fcur = _margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+    if fpre == 0:
+        return xpre
+    if fcur == 0:
+        return xcur
+    for _ in range(100):
+        if fpre != 0 and fcur != 0 and ((fpre < 0) != (fcur < 0)):
+            xblk = xpre
+            fblk = fpre
+            spre = xcur - xpre
+            scur = spre
+        if abs(fblk) < abs(fcur):
+            xpre = xcur
+            xcur = xblk
+            xblk = xpre
+            fpre = fcur
+            fcur = fblk
+            fblk = fpre
+        delta = (xtol + rtol * abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        if fcur == 0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
+                spre = scur
+                scur = stry
+            else:
+                spre = sbis
+                scur = sbis
+        else:
+            spre = sbis
+            scur = sbis
+        xpre = xcur
+        fpre = fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0 else -delta
+        fcur = _margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+    return xcur
