@@ -477,3 +477,11 @@ def test_dask_requested_but_not_installed_is_refused_up_front(tmp_path, monkeypa
     with pytest.raises(swp.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
         swp.run_sweep(small(), out, dask="local")
     assert not out.exists()
+
+
+def test_every_builtin_sweep_is_offered_by_the_command_line(capsys, tmp_path):
+    for name in swp.BUILTIN_SWEEPS:
+        assert cli.main(["sweep", "show", name]) == 0
+        assert swp.parse_sweep(capsys.readouterr().out).name == name
+        assert cli.main(["sweep", "--builtin", name, "--check", "--out", str(tmp_path)]) == 0
+        assert "ok," in capsys.readouterr().out
