@@ -251,14 +251,15 @@ def test_elbow_guard_event_equals_the_margins(case):
 def test_compiled_guard_margin_equals_the_event(case):
     """The compiled integrator's margin (`_ode_kernels._margin`) is the guard's event."""
     from dualarm import _ode_kernels as ode
+    from dualarm.simulate import elbow_joints
 
     system, states = case
     guard = da.SingularityGuard(min_sin_elbow=0.05)
     g = guard.event(system, system.state_size)
-    starts = np.cumsum((0, *system.n_joints[:-1]))
-    elbows = np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
+    elbows = elbow_joints(system)
+    assert [q[-2] for q in states[0].q] == list(states[0].q_all[elbows])
     for st in states:
         y = system.minimal(st)
-        assert ode._margin(system._S, y, system.state_size, elbows, 0.05) == g(0.0, y)
+        assert ode.margin(system._S, y, system.state_size, elbows, 0.05) == g(0.0, y)
     bad = np.full(system.state_size, np.nan)
-    assert ode._margin(system._S, bad, system.state_size, elbows, 0.05) == -1.0
+    assert ode.margin(system._S, bad, system.state_size, elbows, 0.05) == -1.0

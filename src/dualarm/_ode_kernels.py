@@ -51,8 +51,10 @@ def _pymin(a, b):
 
 
 @kernel
-def _margin(S, y, ny, elbows, lo):
-    """The elbow guard's event value (`SingularityGuard.event`)."""
+def margin(S, y, ny, elbows, lo):
+    """The elbow guard's event value (`SingularityGuard.event`): the smallest
+    ``|sin q_elbow| - lo`` over the arms of the plant state ``y[:ny]``; -1 where the
+    state is invalid."""
     nzt = (ny - 6) // 2
     q, _, st, _, _ = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
     if st != STATUS_OK:
@@ -90,7 +92,7 @@ def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, la
     Segments end at the breakpoints ``edges[1:-1]``; within a segment that
     ends at b the right-hand side sees times clamped below b. Samples at
     ``t_out`` come from the dense output; the run stops where the elbow
-    margin (`_margin`) falls through zero.
+    margin (`margin`) falls through zero.
 
     Returns ``(ts, ys, t_end, y_end, reason, nfev, last_good)``: the samples
     reached, where the run ended, `DONE` / `GUARD` / `FAILED` (a step below
@@ -187,7 +189,7 @@ def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, la
                 else:
                     h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
                 h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
-                g = _margin(S, y, ny, elbows, lo)
+                g = margin(S, y, ny, elbows, lo)
                 phase = 2
                 s = -1  # start a step
             elif phase == 2:
@@ -229,7 +231,7 @@ def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, la
                             y[i] = y_new[i]
                             f[i] = K[N_STAGES, i]
                         t = t_new
-                        g_new = _margin(S, y, ny, elbows, lo)
+                        g_new = margin(S, y, ny, elbows, lo)
                         stop = g >= 0 and g_new <= 0
                         g = g_new
                         if stop or (i_eval < n_eval and t_eval[i_eval] <= t):
@@ -349,8 +351,8 @@ def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = _margin(S, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
-    fcur = _margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+    fpre = margin(S, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
+    fcur = margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
     if fpre == 0:
         return xpre
     if fcur == 0:
@@ -394,5 +396,5 @@ def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
             xcur += scur
         else:
             xcur += delta if sbis > 0 else -delta
-        fcur = _margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+        fcur = margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
     return xcur

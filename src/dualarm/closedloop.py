@@ -37,7 +37,14 @@ from .integrate import (
     sample_times,
     segment_edges,
 )
-from .simulate import DEFAULT_GUARD, DEFAULT_INTEGRATOR, SingularityGuard, Status, _status
+from .simulate import (
+    DEFAULT_GUARD,
+    DEFAULT_INTEGRATOR,
+    SingularityGuard,
+    Status,
+    _status,
+    elbow_joints,
+)
 from .system import CooperativeSystem, CoopState, _split
 from .trajectory import Trajectory
 
@@ -409,8 +416,7 @@ def _integrate_compiled(system, Sm, args, y0, t0, tf, t_out, trajectory, integra
     """`integrate` with the elbow guard, in compiled code (`_ode_kernels`)."""
     edges = np.array(segment_edges(t0, tf, trajectory.breakpoints))
     breaks, coeffs = trajectory._tables
-    starts = np.cumsum((0, *system.n_joints[:-1]))
-    elbows = np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
+    elbows = elbow_joints(system)
     rtol = max(integrator.rtol, 100 * np.finfo(float).eps)  # as solve_ivp clamps it
     ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
         system._S, Sm, y0, edges, t_out, breaks, coeffs, *args, rtol, integrator.atol,

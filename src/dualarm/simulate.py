@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as kern
+from . import _ode_kernels as ode
 from .errors import SingularityError
 from .integrate import Adaptive, FixedStep, integrate, sample_times
 from .system import CooperativeSystem, CoopState, _split
@@ -79,19 +80,11 @@ class SingularityGuard:
     def event(self, system: CooperativeSystem, ny: int) -> Callable[[float, np.ndarray], float]:
         """``g(t, y)``: the smallest margin of the plant state ``y[:ny]`` (an
         integration event; -1 outside the workspace)."""
-        if self.max_condition is None:  # the elbow test alone: one kernel call
-            S = system._S
-            nzt = system.n_self_motion
-            elbows = np.array([s + n - 2 for s, n in zip(np.cumsum((0, *system.n_joints[:-1])),
-                                                         system.n_joints, strict=True)])
-            lo = self.min_sin_elbow
+        if self.max_condition is None:  # the elbow test alone: the compiled integrator's
+            S, elbows, lo = system._S, elbow_joints(system), self.min_sin_elbow
 
             def g_elbow(t, y):
-                q, _, st, _, _ = kern.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
-                                                  y[6 + nzt:ny])
-                if st != kern.STATUS_OK or not np.all(np.isfinite(q)):
-                    return -1.0
-                return float(np.min(np.abs(np.sin(q[elbows])) - lo))
+                return float(ode.margin(S, y, ny, elbows, lo))
 
             return g_elbow
 
@@ -117,6 +110,12 @@ class SingularityGuard:
             text += (f"; Jacobian condition number {np.linalg.cond(J):.4g} "
                      f"(max {self.max_condition:g})")
         return text
+
+
+def elbow_joints(system: CooperativeSystem) -> np.ndarray:
+    """Index of each arm's elbow (its second-to-last joint) in the joint vector, (K,)."""
+    starts = np.cumsum((0, *system.n_joints[:-1]))
+    return np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
 
 
 DEFAULT_GUARD = SingularityGuard()
