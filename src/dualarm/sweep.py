@@ -841,8 +841,9 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
     if keep_runs:
         (out / "runs").mkdir(exist_ok=True)
     ids = {c.id: c for c in cases}
-    # resume: keep the recorded rows of this sweep's cases, set the others aside
-    done: dict[str, str] = {}
+    # resume: keep the recorded rows of this sweep's cases, set the others aside;
+    # ``lines`` holds the table line of every recorded case, ``results`` its entries
+    lines: dict[str, str] = {}
     results: dict[str, dict] = {}
     old = _read_rows(table)
     stale = []
@@ -850,18 +851,19 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         c = ids.get(r["case_id"])
         if c is None:
             stale.append(r)
-        elif not (retry_errors and r["status"] == "error") and c.id not in done:
+        elif not (retry_errors and r["status"] == "error") and c.id not in lines:
             try:
                 res = {k: (r[k] if k in ("status", "message") else float(r[k]))
                        for k in RESULT_COLUMNS[2:]}
             except ValueError:  # a damaged row: the case runs again
                 continue
-            done[c.id] = _row_line(c, res)
+            lines[c.id] = _row_line(c, res)
             results[c.id] = res
-    todo = [c for c in cases if c.id not in done]
+    n_resumed = len(lines)
+    todo = [c for c in cases if c.id not in lines]
     if log:
         log(f"dualarm {__version__}: sweep '{sweep.name}': {sweep.n_points} point(s), "
-            f"{len(cases)} case(s); {len(done)} already recorded, {len(todo)} to run -> {out}/")
+            f"{len(cases)} case(s); {n_resumed} already recorded, {len(todo)} to run -> {out}/")
     backend = None
     first = sweep.point_scenario(todo[0].values) if todo else None
     if first is not None:
@@ -882,8 +884,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
             if log:
                 log(f"{len(stale)} recorded row(s) match no case of this sweep: moved to "
                     f"{SUPERSEDED}")
-        atomic_write(table, _line(columns) + "".join(done[c.id] for c in cases
-                                                     if c.id in done))
+        _write_table(table, columns, cases, lines)
         atomic_write(out / "sweep.toml", f"# sweep as run by dualarm {__version__}\n"
                      + sweep.to_toml())
         atomic_write(out / "base.toml", to_toml(sweep.base, header=(
@@ -892,8 +893,8 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         if backend is not None:
             if backend.warm_workers is not None:
                 backend.warm_workers(first)
-            bar = progress(len(todo), len(done)) if progress else None
-            stop = _drive(sweep, todo, backend, table, results, out, keep_runs, bar)
+            bar = progress(len(todo), n_resumed) if progress else None
+            stop = _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar)
     finally:
         if bar:
             bar.close()
@@ -905,24 +906,30 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         raise DualarmError(f"a worker process died; the {len(results)} finished case(s) "
                            f"are kept in {table}; rerun the same command to resume")
     complete = not interrupted
-    if complete:
-        lines = {}
-        for r in _read_rows(table):
-            c = ids.get(r["case_id"])
-            if c is not None:
-                lines[c.id] = _line([r[k] for k in columns])
-        atomic_write(table, _line(columns) + "".join(lines[c.id] for c in cases if c.id in lines))
+    if complete:  # the whole table again, in case order
+        _write_table(table, columns, cases, lines)
     finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     _write_manifest(out, sweep, cases, results, command, started, finished, complete)
+    return SweepOutcome(out, len(cases), n_resumed, len(results) - n_resumed,
+                        _counts(results), interrupted, time.perf_counter() - t_start, len(stale))
+
+
+def _write_table(table: Path, columns: list[str], cases: list[SweepCase],
+                 lines: dict[str, str]) -> None:
+    """The table, atomically: its header and the recorded cases' lines, in case order."""
+    atomic_write(table, _line(columns) + "".join(lines[c.id] for c in cases if c.id in lines))
+
+
+def _counts(results: dict[str, dict]) -> dict[str, int]:
     counts: dict[str, int] = {}
     for r in results.values():
         counts[r["status"]] = counts.get(r["status"], 0) + 1
-    return SweepOutcome(out, len(cases), len(done), len(results) - len(done), counts,
-                        interrupted, time.perf_counter() - t_start, len(stale))
+    return counts
 
 
-def _drive(sweep, todo, backend, table, results, out, keep_runs, bar) -> str | None:
-    """Submit the cases (at most 2 per slot in flight) and record each as it finishes.
+def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> str | None:
+    """Submit the cases (at most 2 per slot in flight) and record each as it finishes
+    (appended to the table file, and into ``lines`` and ``results``).
 
     Returns None when every case ran; ``"interrupted"`` after Ctrl-C (the
     running cases are still recorded); ``"broken"`` when a worker process died.
@@ -959,7 +966,8 @@ def _drive(sweep, todo, backend, table, results, out, keep_runs, bar) -> str | N
         text = res.pop("csv", None)
         if text is not None:
             atomic_write(out / "runs" / f"{c.id}.csv", text)
-        _append(table, [_row_line(c, res)])
+        lines[c.id] = _row_line(c, res)
+        _append(table, [lines[c.id]])
         results[c.id] = res
         if bar:
             bar.update(res["status"])
@@ -1007,9 +1015,6 @@ def _drive(sweep, todo, backend, table, results, out, keep_runs, bar) -> str | N
 
 
 def _write_manifest(out, sweep, cases, results, command, started, finished, complete):
-    counts: dict[str, int] = {}
-    for r in results.values():
-        counts[r["status"]] = counts.get(r["status"], 0) + 1
     manifest = {
         "dualarm_version": __version__,
         "name": sweep.name,
@@ -1021,7 +1026,7 @@ def _write_manifest(out, sweep, cases, results, command, started, finished, comp
         "n_points": sweep.n_points,
         "n_cases": len(cases),
         "n_recorded": len(results),
-        "counts": counts,
+        "counts": _counts(results),
         "complete": complete,
         "started": started,
         "finished": finished,
