@@ -232,11 +232,9 @@ def _sweep(args) -> int:
     _say(args, f"sweep '{sweep.name}': {res.n_cases} cases ({counts}); ran {res.n_run} in "
                f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
     if not args.no_figures:
-        import json
-
         from .plotting import write_sweep_figure
 
-        axes = json.loads((out / swp.MANIFEST).read_text())["axes"]
+        axes = swp.read_manifest(out)["axes"]
         try:
             paths = write_sweep_figure(out / "figures" / "sweep", swp.read_table(out / swp.TABLE),
                                        axes)
@@ -251,17 +249,11 @@ def _sweep(args) -> int:
 
 
 def _sweep_plot(args) -> int:
-    import json
-
     from . import sweep as swp
     from .plotting import write_sweep_figure
 
     d = Path(args.dir)
-    try:
-        manifest = json.loads((d / swp.MANIFEST).read_text())
-    except (OSError, ValueError):
-        raise DualarmError(f"{d}: not a sweep's results folder (no readable "
-                           f"{swp.MANIFEST})") from None
+    manifest = swp.read_manifest(d)
     where = []
     for w in args.where:
         if "=" not in w:

@@ -324,6 +324,13 @@ def warm_up(scn: dict) -> float:
     return time.perf_counter() - t0
 
 
+def worker_context():
+    """The multiprocessing context of worker pools: fork where there is one (the
+    workers share the kernels this process compiled or loaded), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
 def run_cases(scn: dict, cases: list[Case], runs_dir: Path | None, jobs: int,
               progress: Callable[[int, int, CaseOutcome], None] | None = None
               ) -> list[CaseOutcome]:
@@ -337,9 +344,7 @@ def run_cases(scn: dict, cases: list[Case], runs_dir: Path | None, jobs: int,
             if progress:
                 progress(len(outcomes), len(cases), outcomes[case])
     else:
-        ctx = multiprocessing.get_context("fork" if "fork" in
-                                          multiprocessing.get_all_start_methods() else "spawn")
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context()) as pool:
             futures = {pool.submit(_worker, (scn, c, runs_dir)): c for c in cases}
             try:
                 for fut in cf.as_completed(futures):

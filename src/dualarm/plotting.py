@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 
 from ._io import FILE_MODE, atomic_write
 from .closedloop import ClosedLoopResult
+from .errors import DualarmError
 
 __all__ = [
     "arm_points",
@@ -234,8 +235,6 @@ def _match(col: np.ndarray, value: str) -> np.ndarray:
 
 def _sweep_selection(table: dict, axes: list[dict], x, y, where) -> tuple:
     """Rows selected by ``where``, the x (and y) axis and their scales."""
-    from .errors import DualarmError
-
     n = len(table["case_id"])
     mask = np.ones(n, dtype=bool)
     for key, value in where:
@@ -293,8 +292,6 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     Runs that stopped early (status other than completed) are drawn with
     open markers. Logarithmic axes are drawn on log scales.
     """
-    from .errors import DualarmError
-
     mask, x, y, scales = _sweep_selection(table, axes, x, y, where)
     if metric is not None and metric not in SWEEP_METRICS:
         raise DualarmError(f"--metric {metric}: one of {', '.join(SWEEP_METRICS)}")
@@ -361,8 +358,6 @@ def _axis_label(key: str) -> str:
 
 def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls) -> Figure:
     from matplotlib.colors import LogNorm
-
-    from .errors import DualarmError
 
     xu = np.unique(table[x][mask])
     yu = np.unique(table[y][mask])

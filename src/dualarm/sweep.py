@@ -43,7 +43,6 @@ import io
 import itertools
 import json
 import math
-import multiprocessing
 import os
 import signal
 import sys
@@ -60,9 +59,18 @@ import numpy as np
 from ._io import atomic_write
 from ._version import __version__
 from .errors import DualarmError
-from .experiments import METRICS, Case, check_scenario, expand_cases, run_case, warm_up
+from .experiments import (
+    METRICS,
+    Case,
+    check_scenario,
+    expand_cases,
+    run_case,
+    warm_up,
+    worker_context,
+)
 from .scenario import (
     ScenarioError,
+    _fmt,
     assign,
     field_at,
     load_scenario,
@@ -88,6 +96,7 @@ __all__ = [
     "run_sweep_case",
     "read_table",
     "recorded_case_ids",
+    "read_manifest",
     "Progress",
     "table_columns",
 ]
@@ -174,20 +183,14 @@ class Sweep:
 
     def to_toml(self) -> str:
         """The sweep as a TOML file (what ``dualarm sweep`` reads)."""
-        lines = ["[sweep]", f"name = {_toml(self.name)}",
-                 f"description = {_toml(self.description)}",
-                 f"base = {_toml(self.base_source)}", f"combine = {_toml(self.combine)}"]
+        lines = ["[sweep]", f"name = {_fmt(self.name)}",
+                 f"description = {_fmt(self.description)}",
+                 f"base = {_fmt(self.base_source)}", f"combine = {_fmt(self.combine)}"]
         if self.fixed:
-            lines += ["", "[sweep.set]"] + [f"{_toml(k)} = {_toml(v)}" for k, v in self.fixed]
+            lines += ["", "[sweep.set]"] + [f"{_fmt(k)} = {_fmt(v)}" for k, v in self.fixed]
         for a in self.axes:
-            lines += ["", "[[axis]]"] + [f"{k} = {_toml(v)}" for k, v in a.spec.items()]
+            lines += ["", "[[axis]]"] + [f"{k} = {_fmt(v)}" for k, v in a.spec.items()]
         return "\n".join(lines) + "\n"
-
-
-def _toml(v) -> str:
-    from .scenario import _fmt
-
-    return _fmt(v)
 
 
 SWEEP_KEYS = {"name", "description", "base", "combine", "set"}
@@ -572,6 +575,16 @@ def _read_rows(path: Path) -> list[dict]:
             if None not in r and None not in r.values() and len(r) == n and r["case_id"]]
 
 
+def read_manifest(out_dir: str | os.PathLike) -> dict:
+    """A results folder's ``sweep.json`` (its axes, counts, whether it is complete)."""
+    path = Path(out_dir) / MANIFEST
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise DualarmError(f"{out_dir}: not a sweep's results folder (no readable "
+                           f"{MANIFEST})") from None
+
+
 def recorded_case_ids(out_dir: str | os.PathLike) -> set[str]:
     """The ids of the cases recorded in a results folder's table (empty if none)."""
     return {r["case_id"] for r in _read_rows(Path(out_dir) / TABLE)}
@@ -725,9 +738,8 @@ class _Backend:
 def _local_backend(jobs: int) -> _Backend:
     if jobs == 1:
         return _Backend(_InProcess(), 1, lambda: None)
-    ctx = multiprocessing.get_context("fork" if "fork" in
-                                      multiprocessing.get_all_start_methods() else "spawn")
-    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
+                                  initializer=_ignore_sigint)
     # the workers fork (at the first submit) after this process loaded the kernels
     return _Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
 
