@@ -25,10 +25,10 @@ import numpy as np
 from _common import per_call_us
 
 import dualarm as da
-from dualarm import _control_kernels as ck
-from dualarm.closedloop import simulate_closed_loop
-from dualarm.control import FullOrderAdaptive, ReducedOrderAdaptive
-from dualarm.trajectory import BangBang
+from dualarm.control import kernels as ck
+from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.control.trajectory import BangBang
+from dualarm.sim.closedloop import simulate_closed_loop
 
 warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
 

@@ -29,8 +29,8 @@ import timeit
 
 import numpy as np
 
-from dualarm import sweep as swp
-from dualarm.experiments import warm_up
+from dualarm.study import sweep as swp
+from dualarm.study.runner import warm_up
 
 
 def timed_sweep(sweep, out, **kw) -> tuple[float, swp.SweepOutcome]:
@@ -55,9 +55,9 @@ def where_time_goes(sweep: swp.Sweep) -> None:
     """Per controller: wall time of a run on the compiled integrator and on scipy's
     solve_ivp (the same steps), the right-hand-side evaluations per run, and the cost
     of one evaluation called from Python through numba's dispatcher."""
-    from dualarm import _control_kernels as ck
-    from dualarm import closedloop
-    from dualarm import experiments as ex
+    from dualarm.control import kernels as ck
+    from dualarm.sim import closedloop
+    from dualarm.study import runner as ex
 
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
     stats: dict[str, list] = {}

@@ -10,7 +10,7 @@ Run:  python examples/sweep.py
 
 import numpy as np
 
-from dualarm.sweep import parse_sweep, read_table, run_sweep
+from dualarm.study.sweep import parse_sweep, read_table, run_sweep
 
 SWEEP = """
 [sweep]

@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 
 import dualarm as da
-from dualarm import _io, cli
-from dualarm.closedloop import ClosedLoopResult
-from dualarm.experiments import METRICS, error_metrics
-from dualarm.scenario import paper_scenario, parse_scenario, schema_markdown, to_toml
+from dualarm import cli
+from dualarm import files as _io
+from dualarm.sim.closedloop import ClosedLoopResult
+from dualarm.study.runner import METRICS, error_metrics
+from dualarm.study.scenario import paper_scenario, parse_scenario, schema_markdown, to_toml
 
 ROOT = Path(__file__).parents[1]
 SHORT = ["--set", "trajectory.duration=1.0", "--set", "cases.ratios=[1.0]",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import paper, random_arm
 
-from dualarm import closed_form as cf
+from dualarm.model import closed_form as cf
 
 
 def _arms(rng):

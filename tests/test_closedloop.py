@@ -10,10 +10,10 @@ import pytest
 from conftest import paper
 
 import dualarm as da
-from dualarm.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
-from dualarm.control import Controller, FullOrderAdaptive, ReducedOrderAdaptive
-from dualarm.simulate import DEFAULT_GUARD
-from dualarm.trajectory import BangBang
+from dualarm.control.adaptive import Controller, FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.control.trajectory import BangBang
+from dualarm.sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
+from dualarm.sim.openloop import DEFAULT_GUARD
 
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
@@ -160,7 +160,7 @@ def test_tracking_only_run_equals_the_full_run_bit_for_bit(kind):
 
 
 def _both_paths(system, ctrl, traj, integ, guard=DEFAULT_GUARD):
-    from dualarm import closedloop
+    from dualarm.sim import closedloop
 
     args = (system, ctrl, traj, None, None, integ, 100.0, guard)
     a, _, sa = closedloop._run(*args, compiled=False)  # scipy's solve_ivp

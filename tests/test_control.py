@@ -9,18 +9,18 @@ import pytest
 from conftest import paper, random_reachable_state
 
 import dualarm as da
-from dualarm import _control_kernels as ck
-from dualarm import closed_form as cf
-from dualarm.closedloop import simulate_closed_loop
-from dualarm.control import (
+from dualarm.control import kernels as ck
+from dualarm.control.adaptive import (
     PAPER_GAMMA,
     Controller,
     ControlOutput,
     FullOrderAdaptive,
     ReducedOrderAdaptive,
 )
-from dualarm.payload import coriolis_matrix_e, mass_matrix_e
-from dualarm.trajectory import BangBang, Quintic
+from dualarm.control.trajectory import BangBang, Quintic
+from dualarm.model import closed_form as cf
+from dualarm.model.payload import coriolis_matrix_e, mass_matrix_e
+from dualarm.sim.closedloop import simulate_closed_loop
 
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 TIGHT = da.Adaptive(rtol=1e-10, atol=1e-12)

@@ -8,7 +8,7 @@ from conftest import paper, random_reachable_state
 from test_system import _initial_redundant, random_system
 
 import dualarm as da
-from dualarm.distribution import (
+from dualarm.control.distribution import (
     InternalForce,
     LeastSquares,
     WeightedLeastSquares,

@@ -7,7 +7,7 @@ import pytest
 from conftest import paper, random_arm
 
 import dualarm as da
-from dualarm import closed_form as cf
+from dualarm.model import closed_form as cf
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 5])

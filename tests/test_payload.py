@@ -9,7 +9,7 @@ import pytest
 from conftest import fd_jacobian
 
 import dualarm as da
-from dualarm.payload import coriolis_matrix_e, mass_matrix_e
+from dualarm.model.payload import coriolis_matrix_e, mass_matrix_e
 
 
 def _payload(rng):

@@ -8,7 +8,7 @@ from conftest import paper
 from scipy.integrate import simpson
 
 import dualarm as da
-from dualarm.integrate import integrate, sample_times
+from dualarm.sim.integrate import integrate, sample_times
 
 TIGHT = da.Adaptive(rtol=1e-11, atol=1e-13)
 

@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm import cli, experiments
-from dualarm import sweep as swp
-from dualarm.closedloop import ClosedLoopResult
-from dualarm.experiments import METRICS, Case, error_metrics, run_case
-from dualarm.scenario import parse_scenario
+from dualarm import cli
+from dualarm.sim.closedloop import ClosedLoopResult
+from dualarm.study import runner as experiments
+from dualarm.study import sweep as swp
+from dualarm.study.runner import METRICS, Case, error_metrics, run_case
+from dualarm.study.scenario import parse_scenario
 
 ROOT = Path(__file__).parents[1]
 

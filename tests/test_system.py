@@ -250,8 +250,8 @@ def test_elbow_guard_event_equals_the_margins(case):
 
 def test_compiled_guard_margin_equals_the_event(case):
     """The compiled integrator's margin (`_ode_kernels._margin`) is the guard's event."""
-    from dualarm import _ode_kernels as ode
-    from dualarm.simulate import elbow_joints
+    from dualarm.sim import dop853 as ode
+    from dualarm.sim.openloop import elbow_joints
 
     system, states = case
     guard = da.SingularityGuard(min_sin_elbow=0.05)

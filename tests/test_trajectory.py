@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import dualarm as da
-from dualarm.trajectory import BangBang, Quintic, Trajectory, Waypoints
+from dualarm.control.trajectory import BangBang, Quintic, Trajectory, Waypoints
 
 START, GOAL = np.array(da.PAPER_START), np.array(da.PAPER_GOAL)
 

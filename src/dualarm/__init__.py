@@ -22,19 +22,17 @@ Quick tour::
 Symbols, frames, units and the equation map: ``docs/conventions.md``.
 """
 
-from . import closed_form, distribution
 from ._version import __version__ as __version__
-from .arm import Arm, Link
-from .closedloop import ClosedLoopResult, simulate_closed_loop
-from .control import (
+from .control import distribution
+from .control.adaptive import (
     PAPER_GAMMA,
     Controller,
     ControlOutput,
     FullOrderAdaptive,
     ReducedOrderAdaptive,
 )
-from .distribution import InternalForce, LeastSquares, WeightedLeastSquares
-from .equivalence import base_parameters, physically_equivalent_arm
+from .control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
+from .control.trajectory import BangBang, Quintic, Reference, Trajectory, Waypoints
 from .errors import (
     DualarmError,
     NonPhysicalParameterWarning,
@@ -42,11 +40,13 @@ from .errors import (
     SingularityError,
     WorkspaceError,
 )
-from .integrate import Adaptive, FixedStep
-from .lagrange import constraint_residual, full_coordinate_dynamics
-from .mjcf import to_mjcf
-from .payload import Grasp, Payload
-from .presets import (
+from .model import closed_form
+from .model.arm import Arm, Link
+from .model.equivalence import base_parameters, physically_equivalent_arm
+from .model.lagrange import constraint_residual, full_coordinate_dynamics
+from .model.mjcf import to_mjcf
+from .model.payload import Grasp, Payload
+from .model.presets import (
     PAPER_GOAL,
     PAPER_START,
     TABLE_1,
@@ -55,9 +55,10 @@ from .presets import (
     paper_payload,
     paper_system,
 )
-from .simulate import SimulationResult, SingularityGuard, Status, simulate
-from .system import CoopDynamics, CooperativeSystem, CoopState
-from .trajectory import BangBang, Quintic, Reference, Trajectory, Waypoints
+from .model.system import CoopDynamics, CooperativeSystem, CoopState
+from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
+from .sim.integrate import Adaptive, FixedStep
+from .sim.openloop import SimulationResult, SingularityGuard, Status, simulate
 
 __all__ = [
     "Adaptive",

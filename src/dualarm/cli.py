@@ -184,7 +184,7 @@ def _sweep_aux_parser(action: str) -> argparse.ArgumentParser:
 
 
 def _sweep(args) -> int:
-    from . import sweep as swp
+    from .study import sweep as swp
 
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
@@ -196,7 +196,7 @@ def _sweep(args) -> int:
         if not hit:
             raise DualarmError(f"no case {args.case} in this sweep ({len(cases)} cases; ids are "
                                "the case_id column of sweep.csv)")
-        from .scenario import to_toml
+        from .study.scenario import to_toml
 
         c = hit[0]
         scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
@@ -210,7 +210,7 @@ def _sweep(args) -> int:
         print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
               f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")
         return 0
-    from .experiments import nonphysical_note
+    from .study.runner import nonphysical_note
 
     notes = [f"note: {n}" for n in (nonphysical_note(sweep.base),) if n]
 
@@ -249,8 +249,8 @@ def _sweep(args) -> int:
 
 
 def _sweep_plot(args) -> int:
-    from . import sweep as swp
     from .plotting import write_sweep_figure
+    from .study import sweep as swp
 
     d = Path(args.dir)
     manifest = swp.read_manifest(d)
@@ -278,8 +278,8 @@ def _say(args, text: str) -> None:
 
 
 def _study(args, scn: dict, default_out: str) -> int:
-    from . import experiments
-    from .scenario import apply_set
+    from .study import runner as experiments
+    from .study.scenario import apply_set
 
     for s in args.set:
         scn = apply_set(scn, s)
@@ -314,8 +314,8 @@ def _study(args, scn: dict, default_out: str) -> int:
 
 
 def _animate(args) -> int:
-    from .closedloop import ClosedLoopResult
     from .plotting import animate
+    from .sim.closedloop import ClosedLoopResult
 
     src = Path(args.csv)
     if not src.is_file():
@@ -345,16 +345,16 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", NonPhysicalParameterWarning)  # said once as a note
     try:
         if args.command == "reproduce":
-            from .scenario import paper_scenario
+            from .study.scenario import paper_scenario
 
             return _study(args, paper_scenario(), "results/paper")
         if args.command == "run":
-            from .scenario import load_scenario
+            from .study.scenario import load_scenario
 
             scn = load_scenario(args.scenario)
             return _study(args, scn, os.path.join("results", scn["scenario"]["name"]))
         if args.command == "scenario":
-            from .scenario import apply_set, load_scenario, paper_scenario, to_toml
+            from .study.scenario import apply_set, load_scenario, paper_scenario, to_toml
 
             if args.action == "show":
                 sys.stdout.write(to_toml(paper_scenario(), header=(
@@ -363,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
                     "Every field, its unit and default: docs/scenario.md")))
                 return 0
             if args.action == "check":
-                from .experiments import check_scenario
+                from .study.runner import check_scenario
 
                 scn = load_scenario(args.file)
                 for s in args.set:
@@ -380,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sweep-plot":
             return _sweep_plot(args)
         if args.command == "sweep-show":
-            from .sweep import BUILTIN_SWEEPS
+            from .study.sweep import BUILTIN_SWEEPS
 
             sys.stdout.write(BUILTIN_SWEEPS[args.name])
             return 0

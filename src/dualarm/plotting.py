@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._io import FILE_MODE, atomic_write
-from .closedloop import ClosedLoopResult
 from .errors import DualarmError
+from .files import FILE_MODE, atomic_write
+from .sim.closedloop import ClosedLoopResult
 
 __all__ = [
     "arm_points",

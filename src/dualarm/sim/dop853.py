@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import DOP853
 
-from ._control_kernels import closed_loop_rhs
-from ._kernels import STATUS_OK, joint_state, kernel
+from ..control.kernels import closed_loop_rhs
+from ..model.kernels import STATUS_OK, joint_state, kernel
 
 # the method's tableau, from scipy's public DOP853 class
 _A = np.ascontiguousarray(DOP853.A, dtype=np.float64)  # (12, 12)

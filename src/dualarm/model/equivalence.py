@@ -26,8 +26,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize
 
+from ..errors import ParameterError
 from .arm import Arm, Link
-from .errors import ParameterError
 
 __all__ = ["base_parameters", "physically_equivalent_arm"]
 

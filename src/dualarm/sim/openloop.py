@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels as kern
-from . import _ode_kernels as ode
-from .errors import SingularityError
+from ..errors import SingularityError
+from ..model import kernels as kern
+from ..model.system import CooperativeSystem, CoopState, _split
+from . import dop853 as ode
 from .integrate import Adaptive, FixedStep, integrate, sample_times
-from .system import CooperativeSystem, CoopState, _split
 
 __all__ = ["SingularityGuard", "Status", "SimulationResult", "simulate"]
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DualarmError
+from ..errors import DualarmError
 
 __all__ = [
     "ScenarioError",

@@ -38,20 +38,20 @@ from pathlib import Path
 
 import numpy as np
 
-from . import closed_form
-from ._io import atomic_write
-from ._version import __version__
-from .arm import Arm, Link
-from .closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
-from .control import FullOrderAdaptive, ReducedOrderAdaptive
-from .distribution import InternalForce, LeastSquares, WeightedLeastSquares
-from .errors import DualarmError, NonPhysicalParameterWarning
-from .integrate import Adaptive, FixedStep
-from .payload import Grasp, Payload
+from .._version import __version__
+from ..control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
+from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
+from ..errors import DualarmError, NonPhysicalParameterWarning
+from ..files import atomic_write
+from ..model import closed_form
+from ..model.arm import Arm, Link
+from ..model.payload import Grasp, Payload
+from ..model.system import CooperativeSystem
+from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
+from ..sim.integrate import Adaptive, FixedStep
+from ..sim.openloop import SingularityGuard
 from .scenario import ScenarioError, to_toml
-from .simulate import SingularityGuard
-from .system import CooperativeSystem
-from .trajectory import BangBang, Quintic, Trajectory, Waypoints
 
 __all__ = [
     "Case",
@@ -471,7 +471,7 @@ def run_study(
         f"command: {command or '(library call)'}")))
     files += ["summary.csv", "summary.md", "scenario.toml"]
     if figures:
-        from . import plotting
+        from .. import plotting
 
         files += plotting.write_study_figures(out / "figures", outcomes, scn)
     finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")

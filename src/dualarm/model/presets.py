@@ -10,8 +10,8 @@ from __future__ import annotations
 import warnings
 from typing import Literal
 
+from ..errors import NonPhysicalParameterWarning
 from .arm import Arm, Link
-from .errors import NonPhysicalParameterWarning
 from .payload import Grasp, Payload
 from .system import CooperativeSystem
 

@@ -24,9 +24,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _kernels as kern
-from ._validate import finite_float, positive_float, vector
-from .errors import NonPhysicalParameterWarning, ParameterError, WorkspaceError
+from ..errors import NonPhysicalParameterWarning, ParameterError, WorkspaceError
+from . import kernels as kern
+from .checks import finite_float, positive_float, vector
 
 __all__ = ["Link", "Arm"]
 

@@ -22,13 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _control_kernels as ck
-from . import _kernels as kern
-from . import _ode_kernels as ode
-from ._io import atomic_write
-from ._version import __version__
-from .control import Controller
-from .distribution import internal_wrench
+from .._version import __version__
+from ..control import kernels as ck
+from ..control.adaptive import Controller
+from ..control.distribution import internal_wrench
+from ..control.trajectory import Trajectory
+from ..files import atomic_write
+from ..model import kernels as kern
+from ..model.system import CooperativeSystem, CoopState, _split
+from . import dop853 as ode
 from .integrate import (
     Adaptive,
     FixedStep,
@@ -37,7 +39,7 @@ from .integrate import (
     sample_times,
     segment_edges,
 )
-from .simulate import (
+from .openloop import (
     DEFAULT_GUARD,
     DEFAULT_INTEGRATOR,
     SingularityGuard,
@@ -45,8 +47,6 @@ from .simulate import (
     _status,
     elbow_joints,
 )
-from .system import CooperativeSystem, CoopState, _split
-from .trajectory import Trajectory
 
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 
 def finite_float(value, what: str) -> float:

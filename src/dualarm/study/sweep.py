@@ -56,10 +56,10 @@ from typing import Any
 
 import numpy as np
 
-from ._io import atomic_write
-from ._version import __version__
-from .errors import DualarmError
-from .experiments import (
+from .._version import __version__
+from ..errors import DualarmError
+from ..files import atomic_write
+from .runner import (
     METRICS,
     Case,
     check_scenario,

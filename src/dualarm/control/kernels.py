@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._kernels import (
+from ..model.kernels import (
     STATUS_OK,
     STATUS_SINGULAR,
     arm_jdot_qd,

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _control_kernels as ck
-from .system import CooperativeSystem, CoopState
+from ..model.system import CooperativeSystem, CoopState
+from . import kernels as ck
 
 __all__ = [
     "LeastSquares",

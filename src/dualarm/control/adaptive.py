@@ -24,10 +24,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _control_kernels as ck
-from . import closed_form
+from ..model import closed_form
+from ..model.system import CooperativeSystem, CoopState
+from . import kernels as ck
 from .distribution import LeastSquares, Rule
-from .system import CooperativeSystem, CoopState
 from .trajectory import Reference
 
 __all__ = [

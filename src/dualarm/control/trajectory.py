@@ -23,8 +23,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _kernels as kern
-from ._validate import vector
+from ..model import kernels as kern
+from ..model.checks import vector
 
 __all__ = ["Reference", "Trajectory", "BangBang", "Quintic", "Waypoints"]
 

@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _kernels as kern
-from ._validate import vector
+from ..errors import ParameterError, SingularityError, WorkspaceError
+from . import kernels as kern
 from .arm import Arm
-from .errors import ParameterError, SingularityError, WorkspaceError
+from .checks import vector
 from .payload import Payload
 
 __all__ = ["CooperativeSystem", "CoopState", "CoopDynamics"]

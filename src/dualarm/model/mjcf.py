@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
+from ..errors import ParameterError
 from .arm import Arm
-from .errors import ParameterError
 from .system import CooperativeSystem
 
 __all__ = ["to_mjcf"]

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _kernels as kern
-from ._validate import finite_float, positive_float, vector
-from .errors import NonPhysicalParameterWarning, ParameterError
+from ..errors import NonPhysicalParameterWarning, ParameterError
+from . import kernels as kern
+from .checks import finite_float, positive_float, vector
 
 __all__ = ["Grasp", "Payload"]
 
