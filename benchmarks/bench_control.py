@@ -36,21 +36,10 @@ TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
 
 @numba.njit
-def _loop_reduced(Sm, x, xd, q, qd, xr, xdr, xddr, p, lam, ginv, kind, w, tgt, n):
+def _loop(P, x, xd, q, qd, xr, xdr, xddr, c, n):
     acc = 0.0
     for _ in range(n):
-        tau, pdot, f, s, st = ck.reduced_control(Sm, x, xd, q, qd, xr, xdr, xddr, p, lam, ginv,
-                                                 True, False, kind, w, tgt)
-        acc += tau[0]
-    return acc
-
-
-@numba.njit
-def _loop_full(Sm, x, xd, q, qd, xr, xdr, xddr, p, lam, ginv, kind, w, tgt, n):
-    acc = 0.0
-    for _ in range(n):
-        tau, pdot, f, s, st = ck.full_control(Sm, x, xd, q, qd, xr, xdr, xddr, p, lam, ginv,
-                                              True, True, kind, w, tgt)
+        tau, cdot, f, s, st = ck.control_law(P, x, xd, q, qd, xr, xdr, xddr, c)
         acc += tau[0]
     return acc
 
@@ -61,22 +50,23 @@ def bench_steps() -> None:
     state = system.state(ref.x + np.array([1e-3, -2e-3, 3e-3]), ref.xd)
     red = ReducedOrderAdaptive(system)
     full = FullOrderAdaptive(system, gamma=(0.01,) * 9)
-    print("controller step: control law + adaptation + least-squares distribution")
+    ct = da.ComputedTorque(system)
+    print("controller step: control law + adaptation + least-squares distribution "
+          "(control_law dispatcher on the LawRecord)")
     results = {}
-    for name, ctrl, loop in (("reduced-order (4 parameters)", red, _loop_reduced),
-                             ("full-order (9 parameters)", full, _loop_full)):
+    for name, ctrl in (("reduced-order (4 parameters)", red), ("full-order (9 parameters)", full),
+                       ("computed torque (exact model)", ct)):
         c = ctrl.initial_state()
         py = per_call_us(lambda ctrl=ctrl, c=c: ctrl.compute(2.5, state, c, ref), 20000)
-        Sm, _, _, lam, ginv, _, _, kind, w, tgt = ctrl._fused()
-        args = (Sm, state.x, state.xd, state.q_all, state.qd_all, ref.x, ref.xd, ref.xdd, c, lam,
-                ginv, kind, w, tgt)
-        loop(*args, 10)
+        args = (ctrl.compiled_law(), state.x, state.xd, state.q_all, state.qd_all, ref.x, ref.xd,
+                ref.xdd, c)
+        _loop(*args, 10)
         n = 20000
-        inner = min(timeit.repeat(lambda loop=loop, args=args, n=n: loop(*args, n), number=1,
+        inner = min(timeit.repeat(lambda args=args, n=n: _loop(*args, n), number=1,
                                   repeat=5)) / n * 1e6
         results[name] = inner
         print(f"  {name:30s}: {inner:6.2f} us compiled, {py:6.2f} us via Controller.compute")
-    r, f = results.values()
+    r, f, _ = results.values()
     print(f"  full-order / reduced-order step cost: {f / r:.2f}")
 
 

@@ -60,8 +60,8 @@ def bench_forward_dynamics() -> None:
         return acc
 
     n = 20000
-    loop(system._S, y, TAU, 10)
-    t = min(timeit.repeat(lambda: loop(system._S, y, TAU, n), number=1, repeat=5))
+    loop(system.arrays, y, TAU, 10)
+    t = min(timeit.repeat(lambda: loop(system.arrays, y, TAU, n), number=1, repeat=5))
     print(f"  compiled    inside a numba loop (no call overhead):   {t / n * 1e6:7.2f} us")
 
 

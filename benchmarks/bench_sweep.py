@@ -55,8 +55,7 @@ def where_time_goes(sweep: swp.Sweep) -> None:
     """Per controller: wall time of a run on the compiled integrator and on scipy's
     solve_ivp (the same steps), the right-hand-side evaluations per run, and the cost
     of one evaluation called from Python through numba's dispatcher."""
-    from dualarm.control import kernels as ck
-    from dualarm.sim import closedloop
+    from dualarm.sim import closedloop, dop853
     from dualarm.study import runner as ex
 
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
@@ -72,14 +71,13 @@ def where_time_goes(sweep: swp.Sweep) -> None:
         walls = []
         for compiled in (True, False):
             t0 = time.perf_counter()
-            out, _, _ = closedloop._run(*args, compiled=compiled)
+            out, _, _, _ = closedloop._run(*args, compiled=compiled)
             walls.append(time.perf_counter() - t0)
-        Sm, *rest = ctrl._fused()
         y = np.concatenate([system.minimal(state0), np.asarray(ctrl.initial_state())])
-        b, co = traj._tables
+        law = ctrl.compiled_law()
 
-        def call(S=system._S, Sm=Sm, y=y, b=b, co=co, rest=rest):
-            return ck.closed_loop_rhs(S, Sm, y, 1.0, b, co, *rest)
+        def call(S=system.arrays, P=law, ref=traj.tables, y=y):
+            return dop853.closed_loop_rhs(S, P, ref, y, 1.0)
 
         call()
         t_call = min(timeit.repeat(call, number=2000, repeat=3)) / 2000

@@ -10,10 +10,11 @@ import pytest
 from conftest import paper
 
 import dualarm as da
-from dualarm.control.adaptive import Controller, FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.control.base import Controller
 from dualarm.control.trajectory import BangBang
 from dualarm.sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
-from dualarm.sim.openloop import DEFAULT_GUARD
+from dualarm.sim.guard import DEFAULT_GUARD
 
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
@@ -163,8 +164,9 @@ def _both_paths(system, ctrl, traj, integ, guard=DEFAULT_GUARD):
     from dualarm.sim import closedloop
 
     args = (system, ctrl, traj, None, None, integ, 100.0, guard)
-    a, _, sa = closedloop._run(*args, compiled=False)  # scipy's solve_ivp
-    b, _, sb = closedloop._run(*args, compiled=True)  # the compiled DOP853
+    a, _, sa, ea = closedloop._run(*args, compiled=False)  # scipy's solve_ivp
+    b, _, sb, eb = closedloop._run(*args, compiled=True)  # the compiled DOP853
+    assert (ea.path, eb.path) == ("compiled-rhs", "compiled")
     return a, sa, b, sb
 
 

@@ -10,13 +10,8 @@ from conftest import paper, random_reachable_state
 
 import dualarm as da
 from dualarm.control import kernels as ck
-from dualarm.control.adaptive import (
-    PAPER_GAMMA,
-    Controller,
-    ControlOutput,
-    FullOrderAdaptive,
-    ReducedOrderAdaptive,
-)
+from dualarm.control.adaptive import PAPER_GAMMA, FullOrderAdaptive, ReducedOrderAdaptive
+from dualarm.control.base import Controller, ControlOutput
 from dualarm.control.trajectory import BangBang, Quintic
 from dualarm.model import closed_form as cf
 from dualarm.model.payload import coriolis_matrix_e, mass_matrix_e
@@ -62,7 +57,7 @@ def test_arm_jacobian_dot_matches_finite_differences(rng):
     q, qd = rng.uniform(-np.pi, np.pi, 3), rng.normal(size=3)
     h = 1e-6
     fd = (arm.jacobian(q + h * qd) - arm.jacobian(q - h * qd)) / (2 * h)
-    Jd = ck.arm_jacobian_dot(arm._arrays[0], arm._arrays[4], q, qd)
+    Jd = ck.arm_jacobian_dot(arm.lengths, np.array(arm.base, dtype=float), q, qd)
     np.testing.assert_allclose(Jd, fd, atol=1e-8)
     np.testing.assert_allclose(Jd @ qd, arm.jdot_qd(q, qd), atol=1e-12)
 

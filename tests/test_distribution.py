@@ -115,8 +115,8 @@ def test_least_squares_is_geometric_for_square_arms(rng):
 def test_rule_validation():
     system = paper("com")
     with pytest.raises(ValueError, match="needs 6 weights"):
-        WeightedLeastSquares((1.0, 2.0))._pack(system)
+        WeightedLeastSquares((1.0, 2.0)).pack(system)
     with pytest.raises(ValueError, match="must all be > 0"):
         WeightedLeastSquares((1.0, -2.0))
     with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
-        InternalForce(((0, 0, 0),))._pack(system)
+        InternalForce(((0, 0, 0),)).pack(system)

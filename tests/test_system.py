@@ -248,18 +248,25 @@ def test_elbow_guard_event_equals_the_margins(case):
     assert g(0.0, far) == -1.0
 
 
-def test_compiled_guard_margin_equals_the_event(case):
-    """The compiled integrator's margin (`_ode_kernels._margin`) is the guard's event."""
+def test_compiled_guard_margin_matches_the_joint_angles(case):
+    """The compiled guard margin (`dualarm.sim.dop853.margin`, which rebuilds the joint
+    angles from the minimal state) equals min_k |sin q_elbow,k| - min_sin_elbow
+    computed here from joint angles that forward kinematics confirms close the loop."""
     from dualarm.sim import dop853 as ode
-    from dualarm.sim.openloop import elbow_joints
+    from dualarm.sim.guard import elbow_joints
 
     system, states = case
-    guard = da.SingularityGuard(min_sin_elbow=0.05)
-    g = guard.event(system, system.state_size)
     elbows = elbow_joints(system)
     assert [q[-2] for q in states[0].q] == list(states[0].q_all[elbows])
     for st in states:
+        for k, arm in enumerate(system.arms):  # the angles close the chain at the grasp
+            tip = arm.forward_kinematics(st.q[k])
+            grasp = system.payload.grasp_pose(k, st.x)
+            np.testing.assert_allclose(tip[:2], grasp[:2], atol=1e-12)
+            assert abs(np.angle(np.exp(1j * (tip[2] - grasp[2])))) < 1e-12
+        expected = min(abs(math.sin(q[-2])) for q in st.q) - 0.05
         y = system.minimal(st)
-        assert ode.margin(system._S, y, system.state_size, elbows, 0.05) == g(0.0, y)
+        assert ode.margin(system.arrays, y, system.state_size, elbows, 0.05) == pytest.approx(
+            expected, abs=1e-13)
     bad = np.full(system.state_size, np.nan)
-    assert ode.margin(system._S, bad, system.state_size, elbows, 0.05) == -1.0
+    assert ode.margin(system.arrays, bad, system.state_size, elbows, 0.05) == -1.0

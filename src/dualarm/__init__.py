@@ -24,14 +24,11 @@ Symbols, frames, units and the equation map: ``docs/conventions.md``.
 
 from ._version import __version__ as __version__
 from .control import distribution
-from .control.adaptive import (
-    PAPER_GAMMA,
-    Controller,
-    ControlOutput,
-    FullOrderAdaptive,
-    ReducedOrderAdaptive,
-)
+from .control.adaptive import PAPER_GAMMA, FullOrderAdaptive, ReducedOrderAdaptive
+from .control.base import CompiledController, Controller, ControlOutput
+from .control.computed_torque import ComputedTorque
 from .control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
+from .control.law import Law, LawRecord, law_record
 from .control.trajectory import BangBang, Quintic, Reference, Trajectory, Waypoints
 from .errors import (
     DualarmError,
@@ -56,24 +53,31 @@ from .model.presets import (
     paper_system,
 )
 from .model.system import CoopDynamics, CooperativeSystem, CoopState
-from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
+from .sim.closedloop import ClosedLoopResult, Execution, simulate_closed_loop
+from .sim.guard import RunStatus, SingularityGuard, Status
 from .sim.integrate import Adaptive, FixedStep
-from .sim.openloop import SimulationResult, SingularityGuard, Status, simulate
+from .sim.openloop import SimulationResult, simulate
 
 __all__ = [
     "Adaptive",
     "Arm",
     "BangBang",
     "ClosedLoopResult",
+    "CompiledController",
+    "ComputedTorque",
     "ControlOutput",
     "Controller",
     "FullOrderAdaptive",
+    "Execution",
     "InternalForce",
+    "Law",
+    "LawRecord",
     "LeastSquares",
     "PAPER_GAMMA",
     "Quintic",
     "ReducedOrderAdaptive",
     "Reference",
+    "RunStatus",
     "Trajectory",
     "Waypoints",
     "WeightedLeastSquares",
@@ -101,6 +105,7 @@ __all__ = [
     "closed_form",
     "constraint_residual",
     "full_coordinate_dynamics",
+    "law_record",
     "paper_arms",
     "paper_links",
     "paper_payload",

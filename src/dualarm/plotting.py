@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .control.registry import IMPROVEMENT_PAIR, REGISTRY
 from .errors import DualarmError
 from .files import FILE_MODE, atomic_write
 from .sim.closedloop import ClosedLoopResult
@@ -34,11 +35,8 @@ __all__ = [
     "animate",
 ]
 
-STYLE = {
-    "adaptive": {"color": "tab:blue", "linestyle": "-", "label": "adaptive (reduced order)"},
-    "fixed": {"color": "tab:red", "linestyle": "--", "label": "fixed parameters"},
-    "full": {"color": "tab:green", "linestyle": ":", "label": "full-order adaptive"},
-}
+#: Line style and legend label of each built-in controller (from the registry).
+STYLE = {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()}
 COORDS = (("x", "x_e error (m)", "fig5_error_x"), ("y", "y_e error (m)", "fig6_error_y"),
           ("theta", "theta_e error (rad)", "fig7_error_theta"))
 
@@ -193,7 +191,8 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
         fig = Figure(figsize=(4 * len(with_rho), 3.6), layout="constrained")
         axs = np.atleast_1d(fig.subplots(1, len(with_rho), sharey=True))
         for i, r in enumerate(with_rho):
-            name = "adaptive" if "adaptive" in by[r] else next(
+            adapt_c = IMPROVEMENT_PAIR[1]  # the paper's Fig. 4 shows the adaptive runs
+            name = adapt_c if adapt_c in by[r] else next(
                 k for k, v in by[r].items() if v.rho is not None)
             plot_rho(by[r][name], ax=axs[i])
             _panel_title(axs[i], letters[i], r)
@@ -299,7 +298,8 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     if y is not None:
         return _sweep_heatmaps(table, mask, x, y, metric or "rms_x", scales, ctrls)
     metrics = [metric] if metric else ["rms_x", "rms_y", "rms_theta"]
-    pair = metric is None and {"fixed", "adaptive"} <= set(ctrls)
+    base_c, adapt_c = IMPROVEMENT_PAIR
+    pair = metric is None and {base_c, adapt_c} <= set(ctrls)
     n_panels = len(metrics) + pair
     fig = Figure(figsize=(6.4, 2.3 * n_panels + 0.6), layout="constrained")
     axs = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
@@ -326,14 +326,14 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     if pair:
         ax = axs[-1]
         by = {}
-        for c in ("fixed", "adaptive"):
+        for c in IMPROVEMENT_PAIR:
             sel = mask & (table["controller"] == c)
             by[c] = {float(v): i for v, i in zip(xs[sel], np.flatnonzero(sel), strict=True)}
-        common = sorted(set(by["fixed"]) & set(by["adaptive"]))
+        common = sorted(set(by[base_c]) & set(by[adapt_c]))
         for m, color in zip(("rms_x", "rms_y", "rms_theta"), ("tab:purple", "tab:orange",
                                                             "tab:brown"), strict=True):
-            f = np.array([table[m][by["fixed"][v]] for v in common])
-            a = np.array([table[m][by["adaptive"][v]] for v in common])
+            f = np.array([table[m][by[base_c][v]] for v in common])
+            a = np.array([table[m][by[adapt_c][v]] for v in common])
             ax.plot(common, f / a, marker="o", markersize=3, color=color,
                     label=m.replace("rms_", ""))
         ax.axhline(1.0, color="0.5", linewidth=0.8)

@@ -1,102 +1,45 @@
-"""Controllers: the interface, the paper's reduced-order adaptive tracker and a
-full-order rival.
-
-A controller has its own state ``c`` (adaptive estimates; dimension
-``len(state_names)``, initial value `initial_state`) and one method,
-`Controller.compute`, that returns the joint torques of every arm and
-``dc/dt`` from the time, the measured plant state, ``c`` and the reference.
-The simulator integrates ``c`` together with the plant; ``compute`` must be
-a pure function (adaptive integrators call it many times per step and
-reject steps), and ``c`` is handed to it read-only.
+"""The adaptive controllers: the paper's reduced-order tracker and a full-order rival.
 
 Slotine-Li errors in payload coordinates (erratum 5)::
 
     x~ = x_e - x_ed,  dx_r = dx_ed - lam x~,  ddx_r = ddx_ed - lam (dx_e - dx_ed),
     s = dx_e - dx_r
+
+Both are `CompiledController` s: their laws are compiled kernels
+(`dualarm.control.kernels.reduced_order_law`, ``full_order_law``) described by a
+`LawRecord`.
 """
 
 from __future__ import annotations
 
-import abc
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..errors import SingularityError
 from ..model import closed_form
 from ..model.system import CooperativeSystem, CoopState
 from . import kernels as ck
+from .base import CompiledController
 from .distribution import LeastSquares, Rule
-from .trajectory import Reference
+from .law import Law, LawRecord, law_record
 
 __all__ = [
-    "ControlOutput",
-    "Controller",
     "ReducedOrderAdaptive",
     "FullOrderAdaptive",
     "PAPER_GAMMA",
+    "check_lambda",
+    "positive_vector",
 ]
 
 #: The paper's baseline (1:1) adaptation gain matrix, diagonal (section 5).
 PAPER_GAMMA = (0.001, 0.005, 0.001, 0.001)
 
 
-@dataclass(frozen=True)
-class ControlOutput:
-    """What a controller computed at one instant.
-
-    Attributes
-    ----------
-    tau : ndarray, shape (N,)
-        Joint torques of every arm, concatenated arm by arm (N m).
-    c_dot : ndarray, shape (m,)
-        Time derivative of the controller state.
-    f_ec : ndarray, shape (3,), optional
-        Commanded payload wrench (N, N, N m), for logging.
-    s : ndarray, shape (3,), optional
-        Sliding variable ``s = dx_e - dx_r``, for logging.
-    """
-
-    tau: np.ndarray
-    c_dot: np.ndarray
-    f_ec: np.ndarray | None = None
-    s: np.ndarray | None = None
-
-
-class Controller(abc.ABC):
-    """Interface of a controller (subclass it; see `ControlOutput`)."""
-
-    #: Names of the controller's state components, e.g. ``("p_hat1", ...)``.
-    state_names: tuple[str, ...] = ()
-
-    def initial_state(self) -> np.ndarray:
-        """Initial controller state, shape (m,) (default: zeros)."""
-        return np.zeros(len(self.state_names))
-
-    @abc.abstractmethod
-    def compute(self, t: float, state: CoopState, c: np.ndarray, ref: Reference) -> ControlOutput:
-        """Torques and ``dc/dt`` at time ``t`` (a pure function; do not modify ``c``)."""
-
-    def payload_estimate(self, c: np.ndarray) -> np.ndarray | None:
-        """The payload-model estimate ``p^_e`` (4,) within ``c``, if the controller has one."""
-        return None
-
-
-def _compiled_output(kernel, args: tuple, t: float, state: CoopState, c: np.ndarray,
-                     ref: Reference, failure: str) -> ControlOutput:
-    """Evaluate a compiled control law (`_control_kernels.reduced_control` or
-    `full_control`) with a controller's packed arguments."""
-    Sm, _, _, lam, ginv, adapt, flag, kind, weights, target = args
-    tau, c_dot, f, s, status = kernel(
-        Sm, state.x, state.xd, state.q_all, state.qd_all, ref.x, ref.xd, ref.xdd,
-        np.array(c, dtype=float), lam, ginv, adapt, flag, kind, weights, target)
-    if status != 0:
-        raise np.linalg.LinAlgError(f"t = {t:.6g} s: {failure}")
-    return ControlOutput(tau, c_dot, f, s)
-
-
-def _positive_vector(value, size: int, what: str) -> np.ndarray:
+def positive_vector(value, size: int, what: str) -> np.ndarray:
+    """``value`` as a float array of ``size`` entries, all finite and > 0, or ValueError."""
     g = np.array(value, dtype=float).reshape(-1)
     if g.shape != (size,):
         raise ValueError(f"{what} must have {size} entries, got {g.size}")
@@ -105,7 +48,8 @@ def _positive_vector(value, size: int, what: str) -> np.ndarray:
     return g
 
 
-def _check_lambda(lam) -> float:
+def check_lambda(lam) -> float:
+    """The control bandwidth as a float > 0 (rad/s), or ValueError."""
     lam = float(lam)
     if not (lam > 0 and np.isfinite(lam)):
         raise ValueError(f"lam (control bandwidth) must be > 0 rad/s, got {lam}")
@@ -113,7 +57,7 @@ def _check_lambda(lam) -> float:
 
 
 @dataclass(frozen=True)
-class ReducedOrderAdaptive(Controller):
+class ReducedOrderAdaptive(CompiledController):
     """The paper's reduced-order adaptive tracker (eqs. 10-13, Appendix B).
 
     The controller models the whole closed chain as one rigid body with the
@@ -154,11 +98,11 @@ class ReducedOrderAdaptive(Controller):
     distribution: Rule = field(default_factory=LeastSquares)
     state_names: tuple[str, ...] = field(default=("p_hat1", "p_hat2", "p_hat3", "p_hat4"),
                                          init=False)
-    _args: tuple = field(init=False, repr=False, compare=False, default=())
+    _law: LawRecord | None = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lam", _check_lambda(self.lam))
-        object.__setattr__(self, "gamma", tuple(_positive_vector(self.gamma, 4, "gamma")))
+        object.__setattr__(self, "lam", check_lambda(self.lam))
+        object.__setattr__(self, "gamma", tuple(positive_vector(self.gamma, 4, "gamma")))
         p0 = self.model.payload.parameters if self.p_hat0 is None else self.p_hat0
         p0 = np.array(p0, dtype=float).reshape(-1)
         if p0.shape != (4,) or not np.all(np.isfinite(p0)):
@@ -166,10 +110,10 @@ class ReducedOrderAdaptive(Controller):
         object.__setattr__(self, "p_hat0", tuple(float(v) for v in p0))
         if self.regressor not in ("definition", "printed"):
             raise ValueError(f"regressor must be 'definition' or 'printed', got {self.regressor!r}")
-        kind, weights, target = self.distribution._pack(self.model)  # validates the rule
-        object.__setattr__(self, "_args", (
-            self.model._S, ck.CTRL_REDUCED, 4, self.lam, 1.0 / np.array(self.gamma),
-            bool(self.adapt), self.regressor == "printed", kind, weights, target))
+        object.__setattr__(self, "_law", law_record(  # validates the rule too
+            Law.REDUCED_ORDER, self.model.arrays, self.distribution.pack(self.model),
+            n_state=4, lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt,
+            printed=self.regressor == "printed"))
 
     def initial_state(self) -> np.ndarray:
         return np.array(self.p_hat0)
@@ -177,13 +121,9 @@ class ReducedOrderAdaptive(Controller):
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[:4]
 
-    def _fused(self) -> tuple:
-        """Arguments of `_control_kernels.closed_loop_rhs` (the simulator's fast path)."""
-        return self._args
-
-    def compute(self, t: float, state: CoopState, c: np.ndarray, ref: Reference) -> ControlOutput:
-        return _compiled_output(ck.reduced_control, self._args, t, state, c, ref,
-                                "force distribution failed (a model arm is singular)")
+    def compiled_law(self) -> LawRecord:
+        """The `LawRecord` of `Law.REDUCED_ORDER` (``control.kernels.reduced_order_law``)."""
+        return self._law
 
 
 def _identical_arms(model: CooperativeSystem) -> bool:
@@ -192,7 +132,7 @@ def _identical_arms(model: CooperativeSystem) -> bool:
 
 
 @dataclass(frozen=True)
-class FullOrderAdaptive(Controller):
+class FullOrderAdaptive(CompiledController):
     """Slotine-Li adaptive control on the complete payload-space dynamics of eq. (9).
 
     For square (3-link) arms the closed chain in payload coordinates is
@@ -231,7 +171,7 @@ class FullOrderAdaptive(Controller):
     adapt: bool = True
     distribution: Rule = field(default_factory=LeastSquares)
     state_names: tuple[str, ...] = field(default=(), init=False)
-    _args: tuple = field(init=False, repr=False, compare=False, default=())
+    _law: LawRecord | None = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         for a in self.model.arms:
@@ -241,7 +181,7 @@ class FullOrderAdaptive(Controller):
         if shared and not _identical_arms(self.model):
             raise ValueError("shared=True needs identical arm links in the model")
         object.__setattr__(self, "shared", shared)
-        object.__setattr__(self, "lam", _check_lambda(self.lam))
+        object.__setattr__(self, "lam", check_lambda(self.lam))
         arms = self.model.arms[:1] if shared else self.model.arms
         names = []
         for a in arms:
@@ -260,11 +200,10 @@ class FullOrderAdaptive(Controller):
         object.__setattr__(self, "p_hat0", tuple(float(v) for v in p0))
         if self.gamma is None:
             raise ValueError(f"gamma is required: {m} positive gains for {', '.join(names)}")
-        object.__setattr__(self, "gamma", tuple(_positive_vector(self.gamma, m, "gamma")))
-        kind, weights, target = self.distribution._pack(self.model)
-        object.__setattr__(self, "_args", (
-            self.model._S, ck.CTRL_FULL, m, self.lam, 1.0 / np.array(self.gamma),
-            bool(self.adapt), self.shared, kind, weights, target))
+        object.__setattr__(self, "gamma", tuple(positive_vector(self.gamma, m, "gamma")))
+        object.__setattr__(self, "_law", law_record(
+            Law.FULL_ORDER, self.model.arrays, self.distribution.pack(self.model), n_state=m,
+            lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt, shared=shared))
 
     def initial_state(self) -> np.ndarray:
         return np.array(self.p_hat0)
@@ -272,19 +211,16 @@ class FullOrderAdaptive(Controller):
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[-4:]
 
-    def _fused(self) -> tuple:
-        """Arguments of `_control_kernels.closed_loop_rhs` (the simulator's fast path)."""
-        return self._args
+    def compiled_law(self) -> LawRecord:
+        """The `LawRecord` of `Law.FULL_ORDER` (``control.kernels.full_order_law``)."""
+        return self._law
 
     def regressor(self, state: CoopState, v: ArrayLike, a: ArrayLike) -> np.ndarray:
         """``Y (3, m)`` with ``Y p = M_x a + C_x(x, xd) v`` at ``state``."""
-        Y, ok = ck.full_regressor(self.model._S, state.x, state.xd, state.q_all, state.qd_all,
+        Y, ok = ck.full_regressor(self.model.arrays, state.x, state.xd, state.q_all, state.qd_all,
                                   np.asarray(v, dtype=float), np.asarray(a, dtype=float),
                                   self.shared)
         if not ok:
-            raise np.linalg.LinAlgError("an arm Jacobian is singular")
+            raise SingularityError("FullOrderAdaptive.regressor: an arm Jacobian is singular at "
+                                   f"payload pose {np.round(state.x, 6).tolist()}")
         return Y
-
-    def compute(self, t: float, state: CoopState, c: np.ndarray, ref: Reference) -> ControlOutput:
-        return _compiled_output(ck.full_control, self._args, t, state, c, ref,
-                                "the full-order model is singular")

@@ -50,7 +50,8 @@ __all__ = [
 class LeastSquares:
     """Minimum-norm joint torques, eq. (15) generalised to K arms."""
 
-    def _pack(self, system: CooperativeSystem):
+    def pack(self, system: CooperativeSystem) -> tuple:
+        """``(rule code, weights (N,), target (K, 3))``: the rule as `LawRecord` fields."""
         N = sum(system.n_joints)
         return ck.DIST_LS, np.ones(N), np.zeros((system.n_arms, 3))
 
@@ -73,7 +74,8 @@ class WeightedLeastSquares:
             raise ValueError(f"WeightedLeastSquares weights must all be > 0, got {w.tolist()}")
         object.__setattr__(self, "weights", tuple(float(v) for v in w))
 
-    def _pack(self, system: CooperativeSystem):
+    def pack(self, system: CooperativeSystem) -> tuple:
+        """``(rule code, weights (N,), target (K, 3))``: the rule as `LawRecord` fields."""
         N = sum(system.n_joints)
         if len(self.weights) != N:
             raise ValueError(
@@ -104,7 +106,8 @@ class InternalForce:
 
     target: tuple[tuple[float, float, float], ...] | None = None
 
-    def _pack(self, system: CooperativeSystem):
+    def pack(self, system: CooperativeSystem) -> tuple:
+        """``(rule code, weights (N,), target (K, 3))``: the rule as `LawRecord` fields."""
         K = system.n_arms
         N = sum(system.n_joints)
         if self.target is None:
@@ -135,7 +138,7 @@ def internal_wrench(system: CooperativeSystem, state: CoopState, wrenches: Array
     """
     f = np.asarray(wrenches, dtype=float).reshape(system.n_arms, 3)
     Je = _grasp_jacobians(system, state.x[2])
-    l2 = ck.grasp_metric_length2(system._S.grasp, state.x[2])
+    l2 = ck.grasp_metric_length2(system.arrays.grasp, state.x[2])
     return ck.internal_part(Je, l2, -f)
 
 
@@ -179,8 +182,8 @@ def distribute(
         Payload model ``p_e`` for the internal-force rule (default: the
         model's payload).
     """
-    kind, weights, target = rule._pack(model)
-    S = model._S
+    kind, weights, target = rule.pack(model)
+    S = model.arrays
     pe = model.payload.parameters if payload_parameters is None else np.asarray(
         payload_parameters, dtype=float)
     terms = ck.model_terms_links(S, state.x, state.xd, state.q_all, state.qd_all)

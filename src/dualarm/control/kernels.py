@@ -1,7 +1,9 @@
-"""Compiled kernels of the controllers and force distribution rules.
+"""Compiled kernels of the control laws and force distribution rules.
 
-Pure functions of float64 arrays (numba, cached). The documented API is in
-``control.py`` and ``distribution.py``.
+Pure functions of float64 arrays and of the law record (`control.law.LawRecord`),
+numba-compiled and cached. The documented API is in ``adaptive.py``,
+``computed_torque.py`` and ``distribution.py``; `control_law` is the one entry
+point that compiled simulation loops call.
 
 Force distribution works from per-arm *model* quantities stacked in padded
 arrays (``nmax`` = most links of any arm): ``M_all (K, nmax, nmax)``,
@@ -29,20 +31,27 @@ from ..model.kernels import (
     grasp_jacobian,
     grasp_jdot_xd,
     inv3,
-    joint_state,
     kernel,
     matmul,
     matmul_tn,
     matvec,
-    minimal_derivative_q,
     payload_coriolis_force,
     payload_mass_matrix,
-    trajectory_eval,
+    reduced_dynamics,
+    system_mass_matrix,
 )
+from .law import Law
 
 DIST_LS = 0
 DIST_WLS = 1
 DIST_INTERNAL = 2
+
+#: The `Law` identifiers as plain integers (what compiled code compares).
+LAW_REDUCED_ORDER = int(Law.REDUCED_ORDER)
+LAW_FULL_ORDER = int(Law.FULL_ORDER)
+LAW_COMPUTED_TORQUE = int(Law.COMPUTED_TORQUE)
+#: Status of `control_law` for an identifier that names no law.
+STATUS_UNKNOWN_LAW = 5
 
 
 # --------------------------------------------------------------------------
@@ -505,31 +514,31 @@ def slotine_li_errors(x, xd, xr, xdr, xddr, lam):
 
 
 @kernel
-def reduced_control(Sm, x, xd, q, qd, xr, xdr, xddr, phat, lam, ginv, adapt, printed,
-                    kind, weights, target):
-    """Reduced-order adaptive control law.
+def reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
+    """Reduced-order adaptive control law (`Law.REDUCED_ORDER`).
 
     f_ec = M^_e (ddx_r - lam s) + C^_e dx_r (eq. 12, erratum 5), with the
     4-parameter payload model p^ (eq. 10); dp^/dt = -Gamma^-1 Y_e^T s
-    (eq. 13, Appendix B; erratum 6 selects the regressor form); torques by
-    the distribution rule with the model arms ``Sm`` (eqs. 11, 15).
+    (eq. 13, Appendix B; ``P.printed`` selects the regressor form, erratum 6);
+    torques by the distribution rule with the model arms ``P.model`` (eqs. 11, 15).
     Returns ``(tau, pdot, f_ec, s, status)``.
     """
-    s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, lam)
+    Sm = P.model
+    s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, P.lam)
     fec = payload_wrench(phat, x[2], xd[2], a, v)
     pdot = np.zeros(4)
-    if adapt:
-        Y = payload_regressor(x[2], xd[2], a, v, printed)
+    if P.adapt:
+        Y = payload_regressor(x[2], xd[2], a, v, P.printed)
         for j in range(4):
             acc = 0.0
             for i in range(3):
                 acc += Y[i, j] * s[i]
-            pdot[j] = -ginv[j] * acc
+            pdot[j] = -P.ginv[j] * acc
     M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_links(Sm, x, xd, q, qd)
     Me = payload_mass_matrix(phat, x[2])
     ge = payload_coriolis_force(phat, x[2], xd[2])
     tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
-                         x[2], Me, ge, fec, kind, weights, target)
+                         x[2], Me, ge, fec, P.dist_rule, P.dist_weights, P.dist_target)
     return tau, pdot, fec, s, st
 
 
@@ -650,77 +659,97 @@ def model_terms_p(Sm, x, xd, q, qd, phat, shared):
 
 
 @kernel
-def full_control(Sm, x, xd, q, qd, xr, xdr, xddr, phat, lam, ginv, adapt, shared,
-                 kind, weights, target):
-    """Full-order adaptive control law: f = Y(dx_r, ddx_r - lam s) p^,
+def full_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
+    """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
     dp^/dt = -Gamma^-1 Y^T s, torques by the distribution rule with the
     current arm estimates. Returns ``(tau, pdot, f, s, status)``."""
-    s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, lam)
+    Sm = P.model
+    s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, P.lam)
     m = phat.shape[0]
     pdot = np.zeros(m)
-    Y, ok = full_regressor(Sm, x, xd, q, qd, v, a, shared)
+    Y, ok = full_regressor(Sm, x, xd, q, qd, v, a, P.shared)
     if not ok:
         return np.zeros(Sm.L.shape[0]), pdot, np.zeros(3), s, STATUS_SINGULAR
     f = matvec(Y, phat)
-    if adapt:
+    if P.adapt:
         for j in range(m):
             acc = 0.0
             for i in range(3):
                 acc += Y[i, j] * s[i]
-            pdot[j] = -ginv[j] * acc
+            pdot[j] = -P.ginv[j] * acc
     M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_p(
-        Sm, x, xd, q, qd, phat, shared)
+        Sm, x, xd, q, qd, phat, P.shared)
     pe = phat[m - 4:].copy()
     Me = payload_mass_matrix(pe, x[2])
     ge = payload_coriolis_force(pe, x[2], xd[2])
     tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
-                         x[2], Me, ge, f, kind, weights, target)
+                         x[2], Me, ge, f, P.dist_rule, P.dist_weights, P.dist_target)
     return tau, pdot, f, s, st
 
 
 # --------------------------------------------------------------------------
-# fused closed-loop right-hand sides (plant + trajectory + controller)
+# computed torque in payload coordinates (known parameters)
 # --------------------------------------------------------------------------
 
 
-#: Controller codes of `closed_loop_rhs`.
-CTRL_REDUCED = 0
-CTRL_FULL = 1
+@kernel
+def computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c):
+    """Computed torque on the model's eq. (9) (`Law.COMPUTED_TORQUE`).
+
+    The commanded payload acceleration is
+    ``a = xdd_d - K_d (xd - xd_d) - K_p (x - x_d)``. Eq. (9) is affine in the
+    torques: ``M xdd = M xdd_0 + sum_k A_k^T tau_k`` with M the system mass
+    matrix, ``xdd_0`` the acceleration under zero torque and
+    ``A_k^T = J_ek^T Q_k J_k M_k^-1`` (eq. 11), so the wrench
+    ``f = M (a - xdd_0)``, distributed with ``sum_k A_k^T tau_k = f`` (eq. 15
+    or another rule), gives ``xdd = a`` when the model is the plant: the error
+    obeys ``e'' + K_d e' + K_p e = 0``. Returns ``(tau, c_dot (0,), f, s, status)``
+    with ``s = (xd - xd_d) + lam (x - x_d)`` for logging.
+    """
+    Sm = P.model
+    N = Sm.L.shape[0]
+    s = np.empty(3)
+    acc = np.empty(3)
+    for i in range(3):
+        e = x[i] - xr[i]
+        ed = xd[i] - xdr[i]
+        s[i] = ed + P.lam * e
+        acc[i] = xddr[i] - P.kd[i] * ed - P.kp[i] * e
+    xdd0, _, _, st, _ = reduced_dynamics(Sm, x, xd, q, qd, np.zeros(N))
+    if st != STATUS_OK:
+        return np.zeros(N), np.zeros(0), np.zeros(3), s, st
+    Ms, st, _ = system_mass_matrix(Sm, x, q)
+    if st != STATUS_OK:
+        return np.zeros(N), np.zeros(0), np.zeros(3), s, st
+    for i in range(3):
+        acc[i] -= xdd0[i]
+    f = matvec(Ms, acc)
+    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_links(Sm, x, xd, q, qd)
+    Me = payload_mass_matrix(Sm.pe, x[2])
+    ge = payload_coriolis_force(Sm.pe, x[2], xd[2])
+    tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
+                         x[2], Me, ge, f, P.dist_rule, P.dist_weights, P.dist_target)
+    return tau, np.zeros(0), f, s, st
+
+
+# --------------------------------------------------------------------------
+# the dispatcher: one entry point for every compiled law
+# --------------------------------------------------------------------------
 
 
 @kernel
-def closed_loop_rhs(S, Sm, y, t, breaks, coeffs, ctrl, phat_n, lam, ginv, adapt, flag,
-                    kind, weights, target):
-    """d/dt of [plant minimal state, controller estimates] under a built-in
-    controller tracking the trajectory (breaks, coeffs): `reduced_control`
-    (``ctrl`` = CTRL_REDUCED, ``flag`` = printed regressor) or `full_control`
-    (CTRL_FULL, ``flag`` = shared arm parameters). Returns
-    ``(ydot, status, arm)``; NaN when the plant state is invalid or the model
-    singular (an adaptive integrator then retries the step smaller)."""
-    ny = y.shape[0] - phat_n
-    nzt = (ny - 6) // 2
-    ydot = np.empty(y.shape[0])
-    q, qd, st, arm, margin = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
-                                         y[6 + nzt:ny])
-    if st == STATUS_OK:
-        xr, xdr, xddr = trajectory_eval(breaks, coeffs, t)
-        x = y[0:3]
-        xd = y[3 + nzt:6 + nzt]
-        phat = y[ny:].copy()
-        if ctrl == CTRL_REDUCED:
-            tau, pdot, f, s, st = reduced_control(Sm, x, xd, q, qd, xr, xdr, xddr, phat, lam,
-                                                  ginv, adapt, flag, kind, weights, target)
-        else:
-            tau, pdot, f, s, st = full_control(Sm, x, xd, q, qd, xr, xdr, xddr, phat, lam,
-                                               ginv, adapt, flag, kind, weights, target)
-        arm = -1
-    if st == STATUS_OK:
-        yp, st, arm = minimal_derivative_q(S, y[0:ny].copy(), q, qd, tau)
-        for i in range(ny):
-            ydot[i] = yp[i]
-        for i in range(phat_n):
-            ydot[ny + i] = pdot[i]
-    if st != STATUS_OK:
-        for i in range(y.shape[0]):
-            ydot[i] = np.nan
-    return ydot, st, arm
+def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
+    """Evaluate the compiled law ``P.law`` (a `LawRecord`): joint torques ``tau (N,)``,
+    the controller state's rate ``c_dot (m,)``, the commanded payload wrench
+    ``f (3,)``, the sliding variable ``s (3,)`` and a status code.
+
+    An identifier that is not a `Law` gives ``STATUS_UNKNOWN_LAW`` (and zeros).
+    """
+    if P.law == LAW_REDUCED_ORDER:
+        return reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, c)
+    if P.law == LAW_FULL_ORDER:
+        return full_order_law(P, x, xd, q, qd, xr, xdr, xddr, c)
+    if P.law == LAW_COMPUTED_TORQUE:
+        return computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c)
+    return (np.zeros(P.model.L.shape[0]), np.zeros(c.shape[0]), np.zeros(3), np.zeros(3),
+            STATUS_UNKNOWN_LAW)

@@ -17,16 +17,64 @@ breakpoint and after the last, the reference rests at its end poses.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..model import kernels as kern
 from ..model.checks import vector
+from ..model.kernels import kernel
 
-__all__ = ["Reference", "Trajectory", "BangBang", "Quintic", "Waypoints"]
+__all__ = ["Reference", "RefTables", "Trajectory", "BangBang", "Quintic", "Waypoints",
+           "trajectory_eval"]
+
+
+#: The compiled form of a trajectory (what `trajectory_eval` and the compiled
+#: closed loop take): ``breaks (m + 1,)`` and ``coeffs (m, 3, d + 1)``.
+RefTables = namedtuple("RefTables", ["breaks", "coeffs"])
+
+
+@kernel
+def trajectory_eval(breaks, coeffs, t):
+    """Position, velocity and acceleration (each (3,)) of a piecewise
+    polynomial at time t. ``coeffs[i, j, k]`` multiplies ``(t - breaks[i])**k``.
+    Before the first and after the last break the reference rests at its ends;
+    at a break the piece that starts there applies (right-continuous).
+    """
+    m = coeffs.shape[0]
+    d = coeffs.shape[2]
+    x = np.zeros(3)
+    v = np.zeros(3)
+    a = np.zeros(3)
+    rest = False
+    if t < breaks[0]:
+        i = 0
+        tau = 0.0
+        rest = True
+    elif t >= breaks[m]:
+        i = m - 1
+        tau = breaks[m] - breaks[m - 1]
+        rest = True
+    else:
+        i = 0
+        while i < m - 1 and t >= breaks[i + 1]:
+            i += 1
+        tau = t - breaks[i]
+    for j in range(3):
+        p = 0.0
+        dp = 0.0
+        ddp = 0.0
+        for k in range(d - 1, -1, -1):
+            ddp = ddp * tau + 2.0 * dp
+            dp = dp * tau + p
+            p = p * tau + coeffs[i, j, k]
+        x[j] = p
+        if not rest:
+            v[j] = dp
+            a[j] = ddp
+    return x, v, a
 
 
 @dataclass(frozen=True)
@@ -81,11 +129,16 @@ class Trajectory:
     coeffs : array_like, shape (m, 3, d + 1)
         ``coeffs[i, j, k]``: coefficient of ``(t - breaks[i])**k`` of
         coordinate j on piece i.
+
+    Attributes
+    ----------
+    tables : RefTables
+        ``(breaks, coeffs)`` as contiguous float64 arrays, for compiled code.
     """
 
     breaks: np.ndarray
     coeffs: np.ndarray
-    _tables: tuple = field(init=False, repr=False, compare=False)
+    tables: RefTables = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         b = np.array(self.breaks, dtype=float)
@@ -99,7 +152,7 @@ class Trajectory:
             raise ValueError("trajectory breaks and coefficients must be finite")
         object.__setattr__(self, "breaks", b)
         object.__setattr__(self, "coeffs", c)
-        object.__setattr__(self, "_tables", (b.copy(), np.ascontiguousarray(c)))
+        object.__setattr__(self, "tables", RefTables(b.copy(), np.ascontiguousarray(c)))
 
     @property
     def t_start(self) -> float:
@@ -118,7 +171,7 @@ class Trajectory:
 
     def __call__(self, t: float) -> Reference:
         """The reference at time ``t`` (s)."""
-        x, xd, xdd = kern.trajectory_eval(self._tables[0], self._tables[1], float(t))
+        x, xd, xdd = trajectory_eval(self.tables[0], self.tables[1], float(t))
         return Reference(x, xd, xdd)
 
     def sample(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -126,7 +179,7 @@ class Trajectory:
         t = np.asarray(t, dtype=float).reshape(-1)
         out = np.empty((3, t.size, 3))
         for i, ti in enumerate(t):
-            out[0, i], out[1, i], out[2, i] = kern.trajectory_eval(*self._tables, float(ti))
+            out[0, i], out[1, i], out[2, i] = trajectory_eval(*self.tables, float(ti))
         return out[0], out[1], out[2]
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .system import CoopDynamics, CooperativeSystem, CoopState, _split
+from .system import CoopDynamics, CooperativeSystem, CoopState, split_by_arm
 
 __all__ = ["full_coordinate_dynamics", "constraint_residual"]
 
@@ -40,7 +40,7 @@ def full_coordinate_dynamics(system: CooperativeSystem, state: CoopState, tau) -
         Payload and joint accelerations and the multipliers ``f_k`` (the
         wrench the payload exerts on arm k's tip).
     """
-    t = system._tau_vector(tau)
+    t = system.tau_vector(tau)
     sizes = system.n_joints
     N = sum(sizes)
     K = system.n_arms
@@ -52,7 +52,7 @@ def full_coordinate_dynamics(system: CooperativeSystem, state: CoopState, tau) -
     th, thd = state.x[2], state.xd[2]
     A[N:nv, N:nv] = pay.mass_matrix(th)
     b[N:nv] = -pay.coriolis_force(th, thd)
-    taus = _split(t, sizes)
+    taus = split_by_arm(t, sizes)
     s = 0
     for k, arm in enumerate(system.arms):
         n = arm.n
@@ -74,7 +74,7 @@ def full_coordinate_dynamics(system: CooperativeSystem, state: CoopState, tau) -
     qdd = sol[:N]
     xdd = sol[N:nv]
     f = sol[nv:].reshape(K, 3)
-    return CoopDynamics(xdd, _split(qdd, sizes), f)
+    return CoopDynamics(xdd, split_by_arm(qdd, sizes), f)
 
 
 def constraint_residual(

@@ -84,7 +84,8 @@ class CoopDynamics:
     wrenches: np.ndarray
 
 
-def _split(v: np.ndarray, sizes) -> tuple[np.ndarray, ...]:
+def split_by_arm(v: np.ndarray, sizes) -> tuple[np.ndarray, ...]:
+    """Views of a joint vector ``v (N,)``, one per arm of ``sizes`` (links per arm)."""
     out, s = [], 0
     for n in sizes:
         out.append(v[s : s + n])
@@ -108,6 +109,12 @@ class CooperativeSystem:
         of ``sin`` of the arm's second-to-last joint angle (for 3-link arms,
         of ``sin q2``). The paper: arm A ``-1``, arm B ``+1`` (NOTES.md item 10).
 
+    Attributes
+    ----------
+    arrays : SystemArrays
+        The compiled plant record (`dualarm.model.kernels.SystemArrays`): every
+        parameter as flat float64/int64 arrays, what the compiled kernels take.
+
     Raises
     ------
     ParameterError
@@ -118,7 +125,7 @@ class CooperativeSystem:
     arms: tuple[Arm, ...]
     payload: Payload
     elbows: tuple[int, ...]
-    _S: kern.SystemArrays = field(init=False, repr=False, compare=False)
+    arrays: kern.SystemArrays = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         arms = tuple(self.arms)
@@ -161,7 +168,7 @@ class CooperativeSystem:
             n, start, zstart, L, m, c, Ic, base, grasp,
             np.array(self.elbows, dtype=float), self.payload._pe.copy(),
         )
-        object.__setattr__(self, "_S", S)
+        object.__setattr__(self, "arrays", S)
 
     def _check_grasp_reach(self) -> None:
         """Necessary condition: two grasp points at distance d can both be
@@ -244,7 +251,7 @@ class CooperativeSystem:
         return self.from_minimal(np.concatenate([x, zv, xd, zdv]))
 
     def _self_motion(self, x, xd, seeds, z, zd):
-        S = self._S
+        S = self.arrays
         zl, zdl = [], []
         for k, arm in enumerate(self.arms):
             if arm.n == 3:
@@ -281,17 +288,17 @@ class CooperativeSystem:
         nz = arm.n - 3
         y = np.zeros(self.state_size)
         y[:3] = x
-        y[3 + self._S.zstart[k] : 3 + self._S.zstart[k] + nz] = zk
+        y[3 + self.arrays.zstart[k] : 3 + self.arrays.zstart[k] + nz] = zk
         q, _, status, bad, _ = self._joint_state(y)
         if status != kern.STATUS_OK and bad == k:
             self._raise_state_error(status, bad, x)
-        s0 = self._S.start[k]
+        s0 = self.arrays.start[k]
         return q[s0 : s0 + arm.n]
 
     def _joint_state(self, y: np.ndarray):
         nzt = self.n_self_motion
         return kern.joint_state(
-            self._S, y[0:3], y[3 : 3 + nzt], y[3 + nzt : 6 + nzt], y[6 + nzt :]
+            self.arrays, y[0:3], y[3 : 3 + nzt], y[3 + nzt : 6 + nzt], y[6 + nzt :]
         )
 
     def _raise_state_error(self, status: int, k: int, x: np.ndarray) -> None:
@@ -328,7 +335,7 @@ class CooperativeSystem:
         nzt = self.n_self_motion
         return CoopState(
             y[0:3].copy(), y[3 + nzt : 6 + nzt].copy(),
-            _split(q, self.n_joints), _split(qd, self.n_joints),
+            split_by_arm(q, self.n_joints), split_by_arm(qd, self.n_joints),
         )
 
     def minimal(self, state: CoopState) -> np.ndarray:
@@ -346,7 +353,11 @@ class CooperativeSystem:
 
     # ------------------------------------------------------------------
     # dynamics
-    def _tau_vector(self, tau) -> np.ndarray:
+    def tau_vector(self, tau) -> np.ndarray:
+        """Joint torques as one flat float array (N,), from a flat array or one per arm.
+
+        Raises ValueError naming the expected count when the sizes do not match.
+        """
         N = sum(self.n_joints)
         if isinstance(tau, np.ndarray) and tau.ndim == 1:
             t = tau.astype(float, copy=True)
@@ -372,12 +383,12 @@ class CooperativeSystem:
         tau : array_like, shape (N,), or sequence of (n_k,) arrays
             Joint torques of every arm (N m).
         """
-        t = self._tau_vector(tau)
+        t = self.tau_vector(tau)
         xdd, qdd, f, status, bad = kern.reduced_dynamics(
-            self._S, state.x, state.xd, state.q_all, state.qd_all, t
+            self.arrays, state.x, state.xd, state.q_all, state.qd_all, t
         )
         self._check_status(status, bad, state)
-        return CoopDynamics(xdd, _split(qdd, self.n_joints), f)
+        return CoopDynamics(xdd, split_by_arm(qdd, self.n_joints), f)
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:
@@ -408,7 +419,7 @@ class CooperativeSystem:
 
         ``M_e + sum_k J_ek^T Q_k J_ek``; Fig. 4 normalises by its diagonal.
         """
-        M, status, bad = kern.system_mass_matrix(self._S, state.x, state.q_all)
+        M, status, bad = kern.system_mass_matrix(self.arrays, state.x, state.q_all)
         self._check_status(status, bad, state)
         return M
 
@@ -421,7 +432,7 @@ class CooperativeSystem:
 
     def joint_power(self, state: CoopState, tau) -> float:
         """Power delivered by the joint torques, ``sum_k tau_k . qd_k`` (W)."""
-        return float(self._tau_vector(tau) @ state.qd_all)
+        return float(self.tau_vector(tau) @ state.qd_all)
 
     def derivative(self, y: np.ndarray, tau: np.ndarray):
         """Time derivative of the minimal state (no checks; hot path).
@@ -429,4 +440,4 @@ class CooperativeSystem:
         Returns ``(ydot, status, arm)``; ``ydot`` is all-NaN when the state is
         outside the workspace or singular.
         """
-        return kern.minimal_derivative(self._S, y, tau)
+        return kern.minimal_derivative(self.arrays, y, tau)

@@ -2,11 +2,21 @@
 
 The plant's minimal state and the controller's state are integrated together
 as one ODE with the same integrators as the open-loop simulator, split at the
-trajectory's breakpoints, and stopped cleanly by the singularity guard. The
-built-in controllers with the default DOP853 and elbow guard run the whole
-integration in compiled code: a port of scipy's DOP853 that takes the same
-steps (`_ode_kernels`). The
-result is a `ClosedLoopResult`; it exports to a tidy CSV (one row per
+trajectory's breakpoints, and stopped cleanly by the singularity guard.
+
+Which code runs is chosen from the controller and the settings, and reported
+on the result (`Execution`):
+
+* ``"compiled"``: a controller with a compiled law (`Controller.compiled_law`),
+  DOP853 and the elbow guard: the whole integration runs in compiled code, a
+  port of scipy's DOP853 that takes the same steps (`dualarm.sim.dop853`);
+* ``"compiled-rhs"``: a compiled law with another integrator or the
+  condition-number guard: the compiled right-hand side under scipy's
+  ``solve_ivp`` or the Python RK4;
+* ``"python"``: a controller without a compiled law: its `compute` is called
+  from Python at every stage.
+
+The result is a `ClosedLoopResult`; it exports to a tidy CSV (one row per
 sample, one column per named signal, SI units; the columns are listed in
 ``docs/signals.md``) and reads back from it.
 """
@@ -23,34 +33,51 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..control import kernels as ck
-from ..control.adaptive import Controller
+from ..control.base import Controller
 from ..control.distribution import internal_wrench
 from ..control.trajectory import Trajectory
 from ..files import atomic_write
 from ..model import kernels as kern
-from ..model.system import CooperativeSystem, CoopState, _split
+from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from . import dop853 as ode
+from .guard import DEFAULT_GUARD, SingularityGuard, Status, elbow_joints, run_status
 from .integrate import (
     Adaptive,
     FixedStep,
     IntegrationOutcome,
+    RunStatus,
     integrate,
     sample_times,
     segment_edges,
 )
-from .openloop import (
-    DEFAULT_GUARD,
-    DEFAULT_INTEGRATOR,
-    SingularityGuard,
-    Status,
-    _status,
-    elbow_joints,
-)
+from .openloop import DEFAULT_INTEGRATOR
 
-__all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
+__all__ = ["ClosedLoopResult", "Execution", "TrackingResult", "simulate_closed_loop",
+           "simulate_tracking"]
 
 CSV_MAGIC = "# dualarm closed-loop run"
+
+
+#: The compiled integrator's outcome codes as run statuses.
+ODE_OUTCOME = {ode.DONE: RunStatus.COMPLETED, ode.GUARD: RunStatus.SINGULAR,
+               ode.FAILED: RunStatus.FAILED}
+
+
+@dataclass(frozen=True)
+class Execution:
+    """Which code ran a closed loop, and why no faster path was taken.
+
+    Attributes
+    ----------
+    path : {"compiled", "compiled-rhs", "python"}
+        The whole integration compiled; the compiled right-hand side under a
+        Python-driven integrator; or the controller's `compute` from Python.
+    reason : str
+        Empty for ``"compiled"``; else what kept the run off the faster path.
+    """
+
+    path: str
+    reason: str = ""
 
 
 @dataclass(frozen=True)
@@ -94,6 +121,8 @@ class ClosedLoopResult:
     geometry : dict
         What drawing the run needs: per arm its name, base pose and link
         lengths; the grasp frames ``[x, y, angle]`` in the payload frame.
+    execution : Execution
+        Which code ran the integration.
     """
 
     t: np.ndarray
@@ -121,6 +150,7 @@ class ClosedLoopResult:
     estimate_names: tuple[str, ...]
     nfev: int
     geometry: dict
+    execution: Execution = Execution("python", "not recorded")
 
     def arm_slice(self, arm: str | int) -> slice:
         """Columns of `q`, `qd`, `tau` that belong to one arm."""
@@ -183,6 +213,8 @@ class ClosedLoopResult:
             "# estimates: " + ",".join(self.estimate_names),
             "# y_end: " + " ".join(repr(float(v)) for v in self.y_end),
             f"# nfev: {self.nfev}",
+            f"# execution: {self.execution.path}",
+            f"# execution_reason: {self.execution.reason}",
             "# geometry: " + json.dumps(self.geometry, separators=(",", ":")),
         ]
         buf = io.StringIO()
@@ -243,6 +275,8 @@ class ClosedLoopResult:
             y_end=np.array([float(v) for v in meta["y_end"].split()]),
             arm_names=arm_names, n_joints=n_joints, estimate_names=est,
             nfev=int(meta["nfev"]), geometry=json.loads(meta["geometry"]),
+            execution=Execution(meta.get("execution", "python"),
+                                meta.get("execution_reason", "not recorded")),
         )
 
 
@@ -287,9 +321,9 @@ def simulate_closed_loop(
     -------
     ClosedLoopResult
     """
-    out, ny, status = _run(system, controller, trajectory, state0, t_final, integrator,
-                           output_rate, guard)
-    return _assemble(system, controller, trajectory, out, ny, status)
+    out, ny, status, execution = _run(system, controller, trajectory, state0, t_final,
+                                      integrator, output_rate, guard)
+    return _assemble(system, controller, trajectory, out, ny, status, execution)
 
 
 @dataclass(frozen=True)
@@ -308,6 +342,7 @@ class TrackingResult:
     status : Status
     t_end : float
     nfev : int
+    execution : Execution
     """
 
     t: np.ndarray
@@ -317,6 +352,7 @@ class TrackingResult:
     status: Status
     t_end: float
     nfev: int
+    execution: Execution
 
 
 def simulate_tracking(
@@ -337,22 +373,21 @@ def simulate_tracking(
     states, torques and wrenches is skipped. Parameters as in
     `simulate_closed_loop`.
     """
-    out, _, status = _run(system, controller, trajectory, state0, t_final, integrator,
-                          output_rate, guard)
+    out, _, status, execution = _run(system, controller, trajectory, state0, t_final,
+                                     integrator, output_rate, guard)
     x = out.y[:, 0:3].copy()
     x_ref = trajectory.sample(out.t)[0]
     return TrackingResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
-                          t_end=out.t_end, nfev=out.nfev)
+                          t_end=out.t_end, nfev=out.nfev, execution=execution)
 
 
 def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard,
          compiled=True):
     """Integrate plant + controller; returns the integration outcome, the plant's
-    state size and the run's status.
+    state size, the run's status and its `Execution`.
 
-    A built-in controller with `Adaptive` DOP853 and the elbow guard runs in
-    the compiled integrator (`_ode_kernels`, scipy's algorithm step for step);
-    ``compiled=False`` forces scipy's ``solve_ivp`` (the tests compare both).
+    ``compiled=False`` keeps a compiled law off the compiled integrator (the
+    tests compare it with scipy's ``solve_ivp`` on the same right-hand side).
     """
     t0 = trajectory.t_start
     tf = trajectory.t_final if t_final is None else float(t_final)
@@ -368,18 +403,19 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
     yp0 = system.minimal(state0)
     ny = yp0.size
     y0 = np.concatenate([yp0, c0])
-    S = system._S
+    S = system.arrays
     sizes = system.n_joints
     nzt = system.n_self_motion
-    breaks, coeffs = trajectory._tables
+    ref = trajectory.tables
     last_good = [t0]
-    fused = getattr(controller, "_fused", None)
+    law = controller.compiled_law()
+    if law is not None and law.n_state != m:
+        raise ValueError(f"{type(controller).__name__}: its compiled law has {law.n_state} "
+                         f"state entries but the controller {m}")
 
-    if fused is not None:
-        Sm, *args = fused()
-
+    if law is not None:
         def fun(t, y):
-            ydot, st, _ = ck.closed_loop_rhs(S, Sm, y, t, breaks, coeffs, *args)
+            ydot, st, _ = ode.closed_loop_rhs(S, law, ref, y, t)
             if st == 0 and t > last_good[0]:
                 last_good[0] = t
             return ydot
@@ -389,46 +425,65 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                                                y[6 + nzt:ny])
             if st != kern.STATUS_OK:
                 return np.full(y.size, np.nan)
-            state = CoopState(y[0:3], y[3 + nzt:6 + nzt], _split(q, sizes), _split(qd, sizes))
+            state = CoopState(y[0:3], y[3 + nzt:6 + nzt], split_by_arm(q, sizes),
+                              split_by_arm(qd, sizes))
             c = y[ny:].copy()
             c.setflags(write=False)
             out = controller.compute(t, state, c, trajectory(t))
-            tau = system._tau_vector(out.tau)
+            tau = system.tau_vector(out.tau)
             ydot_p, st, _ = kern.minimal_derivative_q(S, y[:ny].copy(), q, qd, tau)
             if st == kern.STATUS_OK and t > last_good[0]:
                 last_good[0] = t
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])
 
     t_out = sample_times(t0, tf, output_rate)
-    if (compiled and fused is not None and isinstance(integrator, Adaptive)
-            and integrator.method == "DOP853" and guard.max_condition is None):
-        out = _integrate_compiled(system, Sm, args, y0, t0, tf, t_out, trajectory, integrator,
-                                  guard, ny, last_good)
+    execution = _execution(controller, law, integrator, guard, compiled)
+    if execution.path == "compiled":
+        out = _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator,
+                                  guard, last_good)
     else:
         out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
                         breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
     plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
-    return out, ny, _status(system, guard, plant_out, last_good[0])
+    return out, ny, run_status(system, guard, plant_out, last_good[0]), execution
 
 
-def _integrate_compiled(system, Sm, args, y0, t0, tf, t_out, trajectory, integrator, guard, ny,
+def _execution(controller, law, integrator, guard, compiled: bool) -> Execution:
+    """The path a run takes (see the module docstring) and why no faster one."""
+    if law is None:
+        return Execution("python", f"{type(controller).__name__} has no compiled law "
+                         "(Controller.compiled_law() returns None)")
+    if not (isinstance(integrator, Adaptive) and integrator.method == "DOP853"):
+        name = integrator.method if isinstance(integrator, Adaptive) else "RK4 (FixedStep)"
+        return Execution("compiled-rhs", f"the compiled integrator is DOP853; {name} runs "
+                         "from Python")
+    if guard.max_condition is not None:
+        return Execution("compiled-rhs", "the condition-number guard (max_condition) runs "
+                         "from Python")
+    if not compiled:
+        return Execution("compiled-rhs", "compiled integration switched off by the caller")
+    return Execution("compiled")
+
+
+def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, guard,
                         last_good) -> IntegrationOutcome:
-    """`integrate` with the elbow guard, in compiled code (`_ode_kernels`)."""
+    """`integrate` with the elbow guard, in compiled code (`dop853.dop853_closed_loop`)."""
     edges = np.array(segment_edges(t0, tf, trajectory.breakpoints))
-    breaks, coeffs = trajectory._tables
-    elbows = elbow_joints(system)
-    rtol = max(integrator.rtol, 100 * np.finfo(float).eps)  # as solve_ivp clamps it
+    opt = ode.DOP853Settings(
+        max(integrator.rtol, 100 * np.finfo(float).eps),  # as solve_ivp clamps it
+        float(integrator.atol), float(integrator.max_step), elbow_joints(system),
+        float(guard.min_sin_elbow))
     ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
-        system._S, Sm, y0, edges, t_out, breaks, coeffs, *args, rtol, integrator.atol,
-        integrator.max_step, elbows, guard.min_sin_elbow, ny)
+        system.arrays, law, trajectory.tables, y0, edges, t_out, opt)
     last_good[0] = max(last_good[0], good)
-    word = {ode.DONE: "completed", ode.GUARD: "guard", ode.FAILED: "failed"}[reason]
+    word = ODE_OUTCOME[reason]
     message = "Required step size is less than spacing between numbers." \
         if reason == ode.FAILED else ""
     return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
 
 
-def _assemble(system, controller, trajectory, out, ny, status) -> ClosedLoopResult:
+def _assemble(system, controller, trajectory, out, ny, status, execution
+              ) -> ClosedLoopResult:
     S = len(out.t)
     K = system.n_arms
     N = sum(system.n_joints)
@@ -448,7 +503,7 @@ def _assemble(system, controller, trajectory, out, ny, status) -> ClosedLoopResu
         c = y[ny:].copy()
         c.setflags(write=False)
         o = controller.compute(float(t), state, c, ref)
-        tq = system._tau_vector(o.tau)
+        tq = system.tau_vector(o.tau)
         dyn = system.forward_dynamics(state, tq)
         arr["x"][i], arr["xd"][i], arr["xdd"][i] = state.x, state.xd, dyn.xdd
         arr["xr"][i], arr["xdr"][i], arr["xddr"][i] = ref.x, ref.xd, ref.xdd
@@ -473,7 +528,7 @@ def _assemble(system, controller, trajectory, out, ny, status) -> ClosedLoopResu
         rho=rho, status=status, t_end=out.t_end, y_end=out.y_end,
         arm_names=tuple(a.name for a in system.arms), n_joints=system.n_joints,
         estimate_names=tuple(controller.state_names), nfev=out.nfev,
-        geometry=geometry(system),
+        geometry=geometry(system), execution=execution,
     )
 
 

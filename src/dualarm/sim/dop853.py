@@ -1,9 +1,10 @@
 """Compiled closed-loop integration: scipy's DOP853, step for step, around the fused RHS.
 
 `integrate` (``integrate.py``) drives scipy's ``solve_ivp`` from Python, which
-costs about as much per step as the compiled right-hand side itself. For the
-built-in controllers (`closed_loop_rhs`) and the elbow singularity guard, this
-kernel runs the same algorithm in compiled code: Hairer's DOP853 as scipy
+costs about as much per step as the compiled right-hand side itself. For any
+controller with a compiled law (a `dualarm.control.law.LawRecord`, evaluated
+through `dualarm.control.kernels.control_law`) and the elbow singularity guard,
+`dop853_closed_loop` runs the same algorithm in compiled code: Hairer's DOP853 as scipy
 implements it (`scipy.integrate.DOP853`: the same coefficients, initial step
 selection, error norm, step-size control, 7th-order dense output, and the
 rejection of a step whose stages return NaN), with solve_ivp's handling of
@@ -16,11 +17,14 @@ included.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from scipy.integrate import DOP853
 
-from ..control.kernels import closed_loop_rhs
-from ..model.kernels import STATUS_OK, joint_state, kernel
+from ..control.kernels import control_law
+from ..control.trajectory import trajectory_eval
+from ..model.kernels import STATUS_OK, joint_state, kernel, minimal_derivative_q
 
 # the method's tableau, from scipy's public DOP853 class
 _A = np.ascontiguousarray(DOP853.A, dtype=np.float64)  # (12, 12)
@@ -36,8 +40,48 @@ ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 EPS = float(np.finfo(float).eps)
 
-#: Outcome codes (`integrate.IntegrationOutcome.reason`).
+#: Outcome codes of `dop853_closed_loop` (mapped to `dualarm.sim.RunStatus`).
 DONE, GUARD, FAILED = 0, 1, 2
+
+#: Settings of `dop853_closed_loop`: the tolerances of `integrate.Adaptive`
+#: (``rtol`` clamped as solve_ivp clamps it), the largest step (s), and the elbow
+#: guard: the index of each arm's elbow joint ``elbows (K,)`` (int64) and the
+#: threshold ``min_sin_elbow`` of `SingularityGuard`.
+DOP853Settings = namedtuple("DOP853Settings",
+                            ["rtol", "atol", "max_step", "elbows", "min_sin_elbow"])
+
+
+@kernel
+def closed_loop_rhs(S, P, ref, y, t):
+    """d/dt of ``y = [plant minimal state, controller state]`` under the compiled law
+    ``P`` (a `LawRecord`) tracking the trajectory ``ref`` (`RefTables`).
+
+    Returns ``(ydot, status, arm)``; all-NaN ``ydot`` when the plant state is
+    invalid, the model singular or the law unknown (an adaptive integrator
+    then retries the step smaller, and fails if it cannot).
+    """
+    m = P.n_state
+    ny = y.shape[0] - m
+    nzt = (ny - 6) // 2
+    ydot = np.empty(y.shape[0])
+    q, qd, st, arm, _ = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+                                    y[6 + nzt:ny])
+    if st == STATUS_OK:
+        xr, xdr, xddr = trajectory_eval(ref.breaks, ref.coeffs, t)
+        x = y[0:3]
+        xd = y[3 + nzt:6 + nzt]
+        tau, cdot, _, _, st = control_law(P, x, xd, q, qd, xr, xdr, xddr, y[ny:].copy())
+        arm = -1
+    if st == STATUS_OK:
+        yp, st, arm = minimal_derivative_q(S, y[0:ny].copy(), q, qd, tau)
+        for i in range(ny):
+            ydot[i] = yp[i]
+        for i in range(m):
+            ydot[ny + i] = cdot[i]
+    if st != STATUS_OK:
+        for i in range(y.shape[0]):
+            ydot[i] = np.nan
+    return ydot, st, arm
 
 
 @kernel
@@ -85,9 +129,10 @@ def _dense(F, y_old, t_old, h, t):
 
 
 @kernel
-def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, lam, ginv, adapt,
-                       flag, kind, weights, target, rtol, atol, max_step, elbows, lo, ny):
-    """Integrate plant + built-in controller from ``edges[0]`` to ``edges[-1]``.
+def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
+    """Integrate plant ``S`` (`SystemArrays`) + compiled law ``P`` (`LawRecord`)
+    tracking ``ref`` (`RefTables`) from ``edges[0]`` to ``edges[-1]``, with the
+    `DOP853Settings` ``opt``; ``y0 = [plant minimal state, controller state]``.
 
     Segments end at the breakpoints ``edges[1:-1]``; within a segment that
     ends at b the right-hand side sees times clamped below b. Samples at
@@ -100,6 +145,12 @@ def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, la
     last time the plant state was valid. (Scalar loops rather than array
     expressions: the same arithmetic, in the same order, compiles faster.)
     """
+    rtol = opt.rtol
+    atol = opt.atol
+    max_step = opt.max_step
+    elbows = opt.elbows
+    lo = opt.min_sin_elbow
+    ny = y0.size - P.n_state
     n = y0.size
     ts = np.empty(t_out.size)
     ys = np.empty((t_out.size, n))
@@ -156,8 +207,7 @@ def dop853_closed_loop(S, Sm, y0, edges, t_out, breaks, coeffs, ctrl, phat_n, la
         min_step = 0.0
         while True:
             tc = tq if tq < b_left else b_left
-            ks, st, _ = closed_loop_rhs(S, Sm, ytmp, tc, breaks, coeffs, ctrl, phat_n, lam,
-                                        ginv, adapt, flag, kind, weights, target)
+            ks, st, _ = closed_loop_rhs(S, P, ref, ytmp, tc)
             nfev += 1
             if st == STATUS_OK and tc > last_good:
                 last_good = tc

@@ -13,13 +13,14 @@ e.g. the jumps of a bang-bang reference acceleration) so that no step
 straddles one, and both stop cleanly when a guard function (the singularity
 margin) crosses zero, keeping every output sample computed so far.
 
-Closed-loop runs of the built-in controllers with DOP853 and the elbow guard
-use a compiled port of this same path (``_ode_kernels``: scipy's DOP853 step
+Closed-loop runs of compiled control laws with DOP853 and the elbow guard use
+a compiled port of this same path (`dualarm.sim.dop853`: scipy's DOP853 step
 for step, about 2.5 times faster); everything else comes here.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,7 +29,22 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome"]
+__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus"]
+
+
+class RunStatus(enum.StrEnum):
+    """How a run (or one case of a study or sweep) ended: the one status vocabulary."""
+
+    #: The run reached its final time.
+    COMPLETED = "completed"
+    #: The singularity guard stopped it (an arm near a straight or folded elbow).
+    SINGULAR = "singular"
+    #: The payload left an arm's reach.
+    WORKSPACE = "workspace"
+    #: The integrator could not continue (a step below the spacing of floats).
+    FAILED = "failed"
+    #: A study or sweep case raised instead of running (its message says why).
+    ERROR = "error"
 
 
 @dataclass(frozen=True)
@@ -86,7 +102,7 @@ class IntegrationOutcome:
     y: np.ndarray  # (S, n) states at those times
     t_end: float  # where integration stopped
     y_end: np.ndarray  # (n,) state there
-    reason: str  # "completed" | "guard" | "failed"
+    reason: RunStatus  # COMPLETED, SINGULAR (the guard stopped it) or FAILED
     message: str
     nfev: int
 
@@ -188,15 +204,15 @@ def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard) -> Integrat
         ys.append(sol.y.T[keep])
         if sol.status == 1 and sol.t_events and sol.t_events[0].size:
             t_end = float(sol.t_events[0][0])
-            return _outcome(ts, ys, t_end, sol.y_events[0][0], "guard", "", nfev, y.size)
+            return _outcome(ts, ys, t_end, sol.y_events[0][0], RunStatus.SINGULAR, "", nfev, y.size)
         if sol.status != 0:
             # solve_ivp keeps only the t_eval points reached; the last of them is
             # the latest state it returns
             t_end = float(sol.t[-1]) if sol.t.size else a
             y_end = sol.y[:, -1] if sol.t.size else y
-            return _outcome(ts, ys, t_end, y_end, "failed", sol.message, nfev, y.size)
+            return _outcome(ts, ys, t_end, y_end, RunStatus.FAILED, sol.message, nfev, y.size)
         y = sol.y[:, -1].copy()
-    return _outcome(ts, ys, edges[-1], y, "completed", "", nfev, y.size)
+    return _outcome(ts, ys, edges[-1], y, RunStatus.COMPLETED, "", nfev, y.size)
 
 
 def _outcome(ts, ys, t_end, y_end, reason, message, nfev, n):
@@ -232,14 +248,14 @@ def _integrate_rk4(fun, y0, edges, t_out, opt: FixedStep, guard) -> IntegrationO
             y_new = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             t_new = b if j == m - 1 else t + h
             if not np.all(np.isfinite(y_new)):
-                return _outcome(ts, ys, t, y, "failed",
+                return _outcome(ts, ys, t, y, RunStatus.FAILED,
                                 f"a Runge-Kutta stage of the step from t = {t:.6g} s left the "
                                 f"workspace or hit a singular state; reduce FixedStep.dt "
                                 f"(now {opt.dt:g} s)", nfev, y.size)
             if guard is not None and not guard(t_new, y_new) > 0.0:
-                return _outcome(ts, ys, t_new, y_new, "guard", "", nfev, y.size)
+                return _outcome(ts, ys, t_new, y_new, RunStatus.SINGULAR, "", nfev, y.size)
             t, y = t_new, y_new
         if b in out_set:
             ts.append(np.array([b]))
             ys.append(y[None, :].copy())
-    return _outcome(ts, ys, t, y, "completed", "", nfev, y.size)
+    return _outcome(ts, ys, t, y, RunStatus.COMPLETED, "", nfev, y.size)

@@ -9,146 +9,21 @@ sample computed so far and says why in `SimulationResult.status`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SingularityError
 from ..model import kernels as kern
-from ..model.system import CooperativeSystem, CoopState, _split
-from . import dop853 as ode
+from ..model.system import CooperativeSystem, CoopState, split_by_arm
+from .guard import DEFAULT_GUARD, SingularityGuard, Status, run_status
 from .integrate import Adaptive, FixedStep, integrate, sample_times
 
-__all__ = ["SingularityGuard", "Status", "SimulationResult", "simulate"]
+__all__ = ["SimulationResult", "simulate", "DEFAULT_INTEGRATOR"]
 
-TorqueInput = Callable[[float, CoopState], "np.ndarray | Sequence[np.ndarray]"]
-
-
-@dataclass(frozen=True)
-class SingularityGuard:
-    """When a run stops because an arm is too close to a singularity.
-
-    Parameters
-    ----------
-    min_sin_elbow : float
-        Stop when ``|sin|`` of any arm's elbow angle (the second-to-last joint,
-        q2 for a 3-link arm) falls to this value: the elbow straightening
-        (or folding) is where a 3-link arm's Jacobian, and the minimal
-        coordinates of a redundant arm, become singular. 0.05 is about 2.9
-        degrees from straight. Must be in [0, 1).
-    max_condition : float or None
-        Also stop when the condition number of any arm's tip Jacobian, with
-        its orientation row scaled by the arm's reach to make the rows
-        commensurate, exceeds this value. ``None`` disables the test.
-    """
-
-    min_sin_elbow: float = 0.05
-    max_condition: float | None = None
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.min_sin_elbow < 1.0:
-            raise ValueError(
-                f"SingularityGuard.min_sin_elbow must be in [0, 1), got {self.min_sin_elbow}"
-            )
-        if self.max_condition is not None and not self.max_condition > 1.0:
-            raise ValueError(
-                f"SingularityGuard.max_condition must be > 1 or None, got {self.max_condition}"
-            )
-
-    def margins(self, system: CooperativeSystem, state: CoopState) -> np.ndarray:
-        """Per-arm margin, (K,): positive while the arm may go on moving."""
-        out = system.elbow_margins(state) - self.min_sin_elbow
-        if self.max_condition is not None:
-            for k, arm in enumerate(system.arms):
-                J = arm.jacobian(state.q[k]).copy()
-                J[2] *= arm.reach
-                cond = np.linalg.cond(J)
-                out[k] = min(out[k], (self.max_condition - cond) / self.max_condition)
-        return out
-
-    def check_start(self, system: CooperativeSystem, state: CoopState) -> None:
-        """Raise SingularityError if ``state`` already violates the guard."""
-        margins = self.margins(system, state)
-        if np.any(margins <= 0):
-            k = int(np.argmin(margins))
-            raise SingularityError(
-                "initial state: " + self.describe(system, state, k)
-                + "; start from a pose where the elbow is bent", arm=system.arms[k].name)
-
-    def event(self, system: CooperativeSystem, ny: int) -> Callable[[float, np.ndarray], float]:
-        """``g(t, y)``: the smallest margin of the plant state ``y[:ny]`` (an
-        integration event; -1 outside the workspace)."""
-        if self.max_condition is None:  # the elbow test alone: the compiled integrator's
-            S, elbows, lo = system._S, elbow_joints(system), self.min_sin_elbow
-
-            def g_elbow(t, y):
-                return float(ode.margin(S, y, ny, elbows, lo))
-
-            return g_elbow
-
-        def g(t, y):
-            try:
-                state = system.from_minimal(y[:ny])
-            except ValueError:
-                return -1.0
-            return float(np.min(self.margins(system, state)))
-
-        return g
-
-    def describe(self, system: CooperativeSystem, state: CoopState, k: int) -> str:
-        """Why arm k tripped the guard, in words."""
-        arm = system.arms[k]
-        s = abs(math.sin(state.q[k][-2]))
-        text = (f"arm '{arm.name}' is near a singular configuration: |sin q{arm.n - 1}| = "
-                f"{s:.4g} (elbow angle {state.q[k][-2]:.4g} rad), guard min_sin_elbow = "
-                f"{self.min_sin_elbow:g}")
-        if self.max_condition is not None:
-            J = arm.jacobian(state.q[k]).copy()
-            J[2] *= arm.reach
-            text += (f"; Jacobian condition number {np.linalg.cond(J):.4g} "
-                     f"(max {self.max_condition:g})")
-        return text
-
-
-def elbow_joints(system: CooperativeSystem) -> np.ndarray:
-    """Index of each arm's elbow (its second-to-last joint) in the joint vector, (K,)."""
-    starts = np.cumsum((0, *system.n_joints[:-1]))
-    return np.array([s + n - 2 for s, n in zip(starts, system.n_joints, strict=True)])
-
-
-DEFAULT_GUARD = SingularityGuard()
 DEFAULT_INTEGRATOR = Adaptive()
 
-
-@dataclass(frozen=True)
-class Status:
-    """How a run ended.
-
-    Attributes
-    ----------
-    code : str
-        ``"completed"``; ``"singular"`` (an arm reached the singularity
-        guard); ``"workspace"`` (the payload left an arm's reach);
-        ``"failed"`` (the integrator could not continue).
-    message : str
-        One sentence: what happened, where, and when.
-    time : float
-        Time the run ended (s).
-    arm : str or None
-        The arm concerned, if any.
-    """
-
-    code: str
-    message: str
-    time: float
-    arm: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True when the run reached its final time."""
-        return self.code == "completed"
+TorqueInput = Callable[[float, CoopState], "np.ndarray | Sequence[np.ndarray]"]
 
 
 @dataclass(frozen=True)
@@ -209,7 +84,7 @@ def _tau_fn(system: CooperativeSystem, tau: TorqueInput | None):
         return lambda t, state: zero
     if not callable(tau):
         raise TypeError("tau must be a callable tau(t, state) -> joint torques, or None")
-    return lambda t, state: system._tau_vector(tau(t, state))
+    return lambda t, state: system.tau_vector(tau(t, state))
 
 
 def simulate(
@@ -265,7 +140,7 @@ def simulate(
     guard.check_start(system, state0)
     sizes = system.n_joints
     nzt = system.n_self_motion
-    S = system._S
+    S = system.arrays
     last_good = [t0]
 
     def fun(t, y):
@@ -273,7 +148,8 @@ def simulate(
                                            y[6 + nzt:])
         if st != kern.STATUS_OK:
             return np.full(y.size, np.nan)
-        state = CoopState(y[0:3], y[3 + nzt:6 + nzt], _split(q, sizes), _split(qd, sizes))
+        state = CoopState(y[0:3], y[3 + nzt:6 + nzt], split_by_arm(q, sizes),
+                          split_by_arm(qd, sizes))
         ydot, st, _ = kern.minimal_derivative_q(S, y, q, qd, torque(t, state))
         if st == kern.STATUS_OK and t > last_good[0]:
             last_good[0] = t
@@ -282,34 +158,8 @@ def simulate(
     t_out = sample_times(t0, t_final, output_rate)
     out = integrate(fun, y0, t0, t_final, t_out, integrator=integrator,
                     breakpoints=breakpoints, guard=guard.event(system, y0.size))
-    status = _status(system, guard, out, last_good[0])
+    status = run_status(system, guard, out, last_good[0])
     return _assemble(system, torque, out, status)
-
-
-def _status(system, guard, out, last_good_t) -> Status:
-    if out.reason == "completed":
-        return Status("completed", f"reached t = {out.t_end:.6g} s", out.t_end)
-    if out.reason == "guard":
-        state = system.from_minimal(out.y_end)
-        k = int(np.argmin(guard.margins(system, state)))
-        return Status(
-            "singular",
-            f"stopped at t = {out.t_end:.6g} s: " + guard.describe(system, state, k)
-            + "; samples up to then are kept",
-            out.t_end, system.arms[k].name)
-    # the integrator gave up: find out whether the payload left the workspace
-    t_fail = max(out.t_end, last_good_t)
-    try:
-        state = system.from_minimal(out.y_end)
-        margins = system.elbow_margins(state)
-        k = int(np.argmin(margins))
-        where = (f"; arm '{system.arms[k].name}' |sin elbow| = {margins[k]:.3g} at the last "
-                 "kept sample")
-    except ValueError as exc:
-        return Status("workspace", f"stopped near t = {t_fail:.6g} s: {exc}", t_fail,
-                      getattr(exc, "arm", None) or None)
-    return Status("failed", f"the integrator stopped near t = {t_fail:.6g} s: {out.message}"
-                  + where, t_fail, None)
 
 
 def _assemble(system: CooperativeSystem, torque, out, status: Status) -> SimulationResult:

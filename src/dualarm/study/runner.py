@@ -39,12 +39,12 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from ..control.base import Controller
 from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
+from ..control.registry import IMPROVEMENT_PAIR, ControllerSettings, controller_entry
 from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
 from ..errors import DualarmError, NonPhysicalParameterWarning
 from ..files import atomic_write
-from ..model import closed_form
 from ..model.arm import Arm, Link
 from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem
@@ -192,24 +192,17 @@ def build_distribution(scn: dict):
     return LeastSquares()
 
 
-def build_controller(scn: dict, case: Case, system: CooperativeSystem):
-    """The controller of a case; its model is the plant itself (the paper: "the arm
-    parameters and configuration geometry were all assumed to be known precisely")."""
+def build_controller(scn: dict, case: Case, system: CooperativeSystem) -> Controller:
+    """The controller of a case, from the registry (`dualarm.control.registry`); its
+    model is the plant itself (the paper: "the arm parameters and configuration
+    geometry were all assumed to be known precisely")."""
     c = scn["controller"]
     gamma = np.array(c["gamma"]) * gamma_factor(case.ratio, c["gamma_scaling"])
-    p0 = system.payload.parameters if "p_hat0" not in c else np.array(c["p_hat0"])
-    rule = build_distribution(scn)
-    if case.controller in ("adaptive", "fixed"):
-        return ReducedOrderAdaptive(system, lam=c["lam"], gamma=tuple(gamma), p_hat0=tuple(p0),
-                                    adapt=case.controller == "adaptive",
-                                    regressor=c["regressor"], distribution=rule)
-    identical = all(a.links == system.arms[0].links for a in system.arms)
-    arms = system.arms[:1] if identical else system.arms
-    g_arm = list(c["full_gamma_arm"]) * len(arms)
-    p_arm = np.concatenate([closed_form.arm_parameters(a) for a in arms])
-    return FullOrderAdaptive(system, lam=c["lam"], gamma=tuple([*g_arm, *gamma]),
-                             p_hat0=tuple(np.concatenate([p_arm, p0])), shared=identical,
-                             distribution=rule)
+    settings = ControllerSettings(
+        lam=c["lam"], gamma=tuple(float(g) for g in gamma),
+        p_hat0=tuple(c["p_hat0"]) if "p_hat0" in c else None, regressor=c["regressor"],
+        full_gamma_arm=tuple(c["full_gamma_arm"]), distribution=build_distribution(scn))
+    return controller_entry(case.controller).build(system, settings)
 
 
 def initial_state(scn: dict, system: CooperativeSystem, traj: Trajectory):
@@ -232,11 +225,13 @@ def check_scenario(scn: dict) -> list[Case]:
         raise ScenarioError("cases.t_final", f"must be after the trajectory start "
                             f"({traj.t_start:g} s), got {t_final:g}")
     guard = build_guard(scn)
-    if "full" in scn["cases"]["controllers"]:
+    for name in scn["cases"]["controllers"]:
+        if not controller_entry(name).square_arms_only:
+            continue
         for i, a in enumerate(scn["arms"]):
             n = len(a.get("links", scn["links"]["table"]))
             if n != 3:
-                raise ScenarioError("cases.controllers", f"'full' needs 3-link arms; arms[{i}] "
+                raise ScenarioError("cases.controllers", f"'{name}' needs 3-link arms; arms[{i}] "
                                     f"('{a['name']}') has {n} links")
     for ratio in sorted({c.ratio for c in cases}):
         system = build_system(scn, ratio)
@@ -319,8 +314,8 @@ def warm_up(scn: dict) -> float:
     t0 = time.perf_counter()
     short = copy.deepcopy(scn)
     short["cases"]["t_final"] = build_trajectory(scn).t_start + 0.02
-    for ctrl in sorted(set(scn["cases"]["controllers"]) & {"adaptive", "full"}):
-        run_case(short, Case(scn["cases"]["ratios"][0], ctrl))
+    # every built-in law is one compiled dispatcher: one short run loads them all
+    run_case(short, Case(scn["cases"]["ratios"][0], scn["cases"]["controllers"][0]))
     return time.perf_counter() - t0
 
 
@@ -397,14 +392,15 @@ def summary_markdown(rows: list[dict], scn: dict) -> str:
         lines.append(f"| {r['case']} | {r['ratio']:g} | {r['controller']} | {r['status']} | "
                      f"{_g(r['t_end'])} | " + " | ".join(_g(r[m]) for m in METRICS) + " |")
     by = {(r["ratio"], r["controller"]): r for r in rows}
+    base_c, adapt_c = IMPROVEMENT_PAIR
     ratios = [q for q in sorted({r["ratio"] for r in rows})
-              if (q, "fixed") in by and (q, "adaptive") in by]
+              if (q, base_c) in by and (q, adapt_c) in by]
     if ratios:
         lines += ["", "RMS error with fixed parameters divided by RMS error with adaptation "
                   "(> 1: adaptation tracks better):", "",
                   "| ratio | x | y | theta | note |", "|---|---|---|---|---|"]
         for q in ratios:
-            a, b = by[(q, "fixed")], by[(q, "adaptive")]
+            a, b = by[(q, base_c)], by[(q, adapt_c)]
             cells = [_g(a[m] / b[m]) if b[m] > 0 else "inf"
                      for m in ("rms_x", "rms_y", "rms_theta")]
             note = "" if a["status"] == b["status"] == "completed" else "a run stopped early"

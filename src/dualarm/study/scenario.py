@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.registry import REGISTRY
 from ..errors import DualarmError
 
 __all__ = [
@@ -77,7 +78,7 @@ class F:
 
 
 POSE = "m, m, rad"
-CONTROLLERS = ("adaptive", "fixed", "full")
+CONTROLLERS = tuple(REGISTRY)
 
 LINK_FIELDS = {
     "length": F("float", doc="distance from the link's proximal to its distal joint", unit="m",
@@ -198,9 +199,8 @@ SCHEMA: dict[str, F] = {
         "scale_inertia": F("bool", True, doc="multiply the payload inertia by the mass ratio "
                            "too, not only the mass (the c.m. position is kept)", note="9"),
         "controllers": F("choices", ["adaptive", "fixed", "full"], choices=CONTROLLERS,
-                         doc="controllers to run: "
-                         "adaptive (reduced order, eqs. 10-13), fixed (its non-adaptive "
-                         "baseline), full (full-order adaptive, beyond the paper)"),
+                         doc="controllers to run: " + "; ".join(
+                             f"{e.name} ({e.description})" for e in REGISTRY.values())),
         "t_final": F("float", None, doc="end time (default: the trajectory's end)", unit="s",
                      positive=True),
     }),

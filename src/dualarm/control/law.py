@@ -1,0 +1,109 @@
+"""The compiled-controller contract: a law identifier and one typed parameter record.
+
+A controller whose law has a compiled kernel says so by returning a
+`LawRecord` from `Controller.compiled_law`. The record is to a controller what
+`dualarm.model.kernels.SystemArrays` is to the plant: every parameter of the
+law, by name, as float64/int64 arrays and scalars that compiled code can take.
+The compiled dispatcher `dualarm.control.kernels.control_law` selects the law
+kernel by ``record.law`` (one of `Law`); an identifier it does not know gives
+``STATUS_UNKNOWN_LAW``, never another law, and `law_record` refuses one at
+construction. The compiled closed loop (`dualarm.sim`) integrates any record
+with the plant's, with no knowledge of the individual laws.
+
+Adding a built-in compiled controller (``docs/extending.md``): its kernel and
+its line in `control_law` (``control/kernels.py``), its `Law` value (here),
+its class, and its registry entry (``control/registry.py``). A law that needs a
+parameter no law had before adds a field to `LawRecord` and its default to
+`law_record`.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import namedtuple
+
+import numpy as np
+
+from ..model.kernels import SystemArrays
+
+__all__ = ["Law", "LawRecord", "law_record"]
+
+
+class Law(enum.IntEnum):
+    """Identifiers of the compiled control laws (``LawRecord.law``)."""
+
+    #: The paper's reduced-order adaptive tracker (eqs. 10-13, Appendix B).
+    REDUCED_ORDER = 1
+    #: Slotine-Li adaptive control on the full payload-space model of eq. (9).
+    FULL_ORDER = 2
+    #: Computed torque in payload coordinates with the model's eq. (9) (known parameters).
+    COMPUTED_TORQUE = 3
+
+
+LawRecord = namedtuple(
+    "LawRecord",
+    [
+        "law",  # int64: a `Law` value
+        "model",  # SystemArrays: the controller's model of the plant (arms, grasps, payload)
+        "n_state",  # int64: size m of the controller state c (its estimates)
+        "lam",  # float64: bandwidth lambda of the Slotine-Li errors (rad/s)
+        "ginv",  # float64 (m,): diagonal of Gamma^-1, the adaptation rate (eq. 13)
+        "adapt",  # bool: integrate the estimates (False holds them: the fixed baseline)
+        "printed",  # bool: reduced order: the printed Appendix B regressor (erratum 6)
+        "shared",  # bool: full order: one set of five arm parameters for all arms
+        "kp",  # float64 (3,): computed torque: position gains (1/s^2)
+        "kd",  # float64 (3,): computed torque: velocity gains (1/s)
+        "dist_rule",  # int64: force distribution rule (`control.kernels.DIST_*`)
+        "dist_weights",  # float64 (N,): weighted least squares: one weight per joint
+        "dist_target",  # float64 (K, 3): internal rule: commanded internal wrenches
+    ],
+)
+LawRecord.__doc__ = """Parameters of one compiled control law (see the module docstring).
+
+Build it with `law_record`, which checks the identifier and fills the fields a
+law does not use with neutral values of the right type (so that every law has
+the same record type and the compiled code one specialisation).
+"""
+
+
+def law_record(law: Law | int, model: SystemArrays, distribution: tuple, *,
+               n_state: int = 0, lam: float = 0.0, ginv=None, adapt: bool = False,
+               printed: bool = False, shared: bool = False, kp=None, kd=None) -> LawRecord:
+    """A checked `LawRecord`.
+
+    Parameters
+    ----------
+    law : Law or int
+        Which compiled law; anything that is not a `Law` raises ValueError.
+    model : SystemArrays
+        The controller's model (``CooperativeSystem.arrays``).
+    distribution : tuple
+        ``(rule code, weights (N,), target (K, 3))`` of a distribution rule
+        (``rule.pack(model_system)``).
+    n_state, lam, ginv, adapt, printed, shared, kp, kd
+        As documented on `LawRecord`; unused ones keep their neutral defaults.
+    """
+    try:
+        law = Law(law)
+    except ValueError:
+        known = ", ".join(f"{m.name} = {m.value}" for m in Law)
+        raise ValueError(f"unknown compiled law {law!r} (known: {known})") from None
+    if not isinstance(model, SystemArrays):
+        raise TypeError(f"law_record: model must be a SystemArrays record, got "
+                        f"{type(model).__name__}")
+    rule, weights, target = distribution
+    g = np.zeros(int(n_state)) if ginv is None else np.ascontiguousarray(ginv, dtype=np.float64)
+    if g.shape != (int(n_state),):
+        raise ValueError(f"law_record: ginv must have {n_state} entries, got {g.size}")
+
+    def gains(v, what):
+        a = np.zeros(3) if v is None else np.ascontiguousarray(v, dtype=np.float64).reshape(-1)
+        if a.shape != (3,):
+            raise ValueError(f"law_record: {what} must have 3 entries, got {a.size}")
+        return a
+
+    return LawRecord(
+        np.int64(law.value), model, np.int64(n_state), float(lam), g, bool(adapt),
+        bool(printed), bool(shared), gains(kp, "kp"), gains(kd, "kd"), np.int64(rule),
+        np.ascontiguousarray(weights, dtype=np.float64),
+        np.ascontiguousarray(target, dtype=np.float64))

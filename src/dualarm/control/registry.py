@@ -1,0 +1,131 @@
+"""The registry of built-in controllers: one entry per name a scenario can use.
+
+Everything outside this file that needs to know about the built-in
+controllers reads it: the scenario's allowed ``cases.controllers``, the
+checks of a study (which arms a controller supports), the kernels' warm-up,
+the plot styles and the summary labels. Adding a controller is one
+`ControllerEntry` here (see ``docs/extending.md``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model import closed_form
+from ..model.system import CooperativeSystem
+from .adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from .base import Controller
+from .computed_torque import ComputedTorque
+from .distribution import LeastSquares, Rule
+
+__all__ = ["ControllerSettings", "ControllerEntry", "REGISTRY", "controller_entry",
+           "IMPROVEMENT_PAIR"]
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """What a study gives a controller builder (the scenario's ``[controller]`` of one case).
+
+    Attributes
+    ----------
+    lam : float
+        Control bandwidth (rad/s).
+    gamma : tuple of 4 float
+        Diagonal of Gamma for the payload parameters, already scaled for the
+        case's mass ratio.
+    p_hat0 : tuple of 4 float
+        Initial payload estimate (the case's payload parameters by default).
+    regressor : {"definition", "printed"}
+        Appendix B regressor form (erratum 6).
+    full_gamma_arm : tuple of 5 float
+        Gamma of the full-order controller's five arm parameters.
+    distribution : LeastSquares, WeightedLeastSquares or InternalForce
+    """
+
+    lam: float = 5.0
+    gamma: tuple[float, ...] = (0.001, 0.005, 0.001, 0.001)
+    p_hat0: tuple[float, ...] | None = None
+    regressor: str = "definition"
+    full_gamma_arm: tuple[float, ...] = (0.01,) * 5
+    distribution: Rule = field(default_factory=LeastSquares)
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One built-in controller.
+
+    Attributes
+    ----------
+    name : str
+        Its name in scenarios (``cases.controllers``), case ids and plots.
+    label : str
+        Legend and summary label.
+    style : dict
+        matplotlib line style (color, linestyle).
+    build : callable
+        ``build(model, settings) -> Controller``; the model is the case's plant
+        (the paper: arms and geometry known precisely).
+    description : str
+        One line for ``docs/scenario.md``.
+    square_arms_only : bool
+        The controller needs 3-link arms (checked before a study runs).
+    """
+
+    name: str
+    label: str
+    style: dict
+    build: Callable[[CooperativeSystem, ControllerSettings], Controller]
+    description: str
+    square_arms_only: bool = False
+
+
+def _reduced(adapt: bool):
+    def build(model: CooperativeSystem, s: ControllerSettings) -> Controller:
+        return ReducedOrderAdaptive(model, lam=s.lam, gamma=s.gamma, p_hat0=s.p_hat0,
+                                    adapt=adapt, regressor=s.regressor,  # type: ignore[arg-type]
+                                    distribution=s.distribution)
+    return build
+
+
+def _full(model: CooperativeSystem, s: ControllerSettings) -> Controller:
+    identical = all(a.links == model.arms[0].links for a in model.arms)
+    arms = model.arms[:1] if identical else model.arms
+    p_arm = np.concatenate([closed_form.arm_parameters(a) for a in arms])
+    p_e = model.payload.parameters if s.p_hat0 is None else np.asarray(s.p_hat0, dtype=float)
+    return FullOrderAdaptive(model, lam=s.lam,
+                             gamma=(*list(s.full_gamma_arm) * len(arms), *s.gamma),
+                             p_hat0=tuple(np.concatenate([p_arm, p_e])), shared=identical,
+                             distribution=s.distribution)
+
+
+def _computed_torque(model: CooperativeSystem, s: ControllerSettings) -> Controller:
+    return ComputedTorque.with_bandwidth(model, s.lam, distribution=s.distribution)
+
+
+REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
+    ControllerEntry("adaptive", "adaptive (reduced order)",
+                    {"color": "tab:blue", "linestyle": "-"}, _reduced(True),
+                    "reduced-order adaptive, eqs. 10-13"),
+    ControllerEntry("fixed", "fixed parameters", {"color": "tab:red", "linestyle": "--"},
+                    _reduced(False), "its non-adaptive baseline"),
+    ControllerEntry("full", "full-order adaptive", {"color": "tab:green", "linestyle": ":"},
+                    _full, "full-order adaptive, beyond the paper", square_arms_only=True),
+    ControllerEntry("computed_torque", "computed torque (known model)",
+                    {"color": "tab:purple", "linestyle": "-."}, _computed_torque,
+                    "computed torque on eq. 9 with the exact model, gains lam^2 and 2 lam"),
+)}
+
+#: The paper's comparison: RMS error of the first divided by the second's.
+IMPROVEMENT_PAIR = ("fixed", "adaptive")
+
+
+def controller_entry(name: str) -> ControllerEntry:
+    """The registry entry of a built-in controller; ValueError naming the known ones."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"no built-in controller {name!r} (built-in: "
+                         f"{', '.join(REGISTRY)})") from None
