@@ -124,7 +124,7 @@ def test_lagrange_equation_from_kinetic_energy(rng, n):
 
 
 def test_paper_arm_mass_matrix_positive_definite_over_joint_space():
-    """NOTES item 7: the literal reading keeps M(q) PD (smallest eigenvalue ~0.0019)."""
+    """paper notes item 7: the literal reading keeps M(q) PD (smallest eigenvalue ~0.0019)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NonPhysicalParameterWarning)
         A, _ = da.paper_arms("distal")
@@ -233,7 +233,7 @@ def test_paper_preset_opts_in_and_says_so_once():
         da.paper_system(1.0)
     notes = [w for w in caught if issubclass(w.category, NonPhysicalParameterWarning)]
     assert len(notes) == 1
-    assert "-0.0125" in str(notes[0].message) and "NOTES.md item 7" in str(notes[0].message)
+    assert "-0.0125" in str(notes[0].message) and "paper notes item 7" in str(notes[0].message)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         da.paper_system(1.0, inertia_about="com")  # the physical reading is silent

@@ -189,7 +189,7 @@ def test_scenario_show_round_trips_and_check(tmp_path, capsys):
     assert cli.main(["scenario", "show", "paper"]) == 0
     text = capsys.readouterr().out
     assert parse_scenario(text) == paper_scenario()
-    assert "# NOTES item 7" in text
+    assert "# paper notes item 7" in text
     p = tmp_path / "paper.toml"
     p.write_text(text)
     assert cli.main(["scenario", "check", str(p)]) == 0

@@ -32,7 +32,7 @@ def test_result_signals(run):
     np.testing.assert_allclose(res.error, res.x - res.x_ref)
     np.testing.assert_allclose(res.x_ref, TRAJ.sample(res.t)[0])
     assert res.q.shape == (501, 6) and res.wrenches.shape == (501, 2, 3)
-    # rho (NOTES item 13) from the system mass matrix of eq. (9)
+    # rho (paper notes item 13) from the system mass matrix of eq. (9)
     i = 250
     st = system.from_minimal(np.concatenate([res.x[i], res.xd[i]]))
     M = system.mass_matrix(st)

@@ -79,7 +79,7 @@ def test_grasp_jacobian_and_bias_match_finite_differences(rng):
 
 
 def test_erratum_2_paper_grasp_jacobians():
-    """NOTES erratum 2: tip_A = (x - l_e sin th, y + l_e cos th, th), so
+    """erratum 2 (paper notes): tip_A = (x - l_e sin th, y + l_e cos th, th), so
     J_ea = [[1,0,-l_e cos th],[0,1,-l_e sin th],[0,0,1]] and J_eb has the opposite
     third column (the printed ones carry the opposite sign)."""
     pay = da.paper_payload(1.0)

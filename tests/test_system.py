@@ -167,7 +167,7 @@ def test_mobility_tensor_square_arm_is_geometric(rng):
 
 
 def test_paper_start_configuration_matches_notes():
-    """NOTES item 10: elbows point away from each other, arm A q2 < 0, arm B q2 > 0."""
+    """paper notes item 10: elbows point away from each other, arm A q2 < 0, arm B q2 > 0."""
     system = paper("distal")
     st = system.state(da.PAPER_START)
     assert st.q[0][1] < 0 < st.q[1][1]

@@ -32,7 +32,7 @@ def test_derivatives_consistent_and_rest_to_rest(traj):
 
 
 def test_bang_bang_is_the_papers_profile():
-    """NOTES item 11: constant acceleration for 2.5 s, the same deceleration for 2.5 s."""
+    """paper notes item 11: constant acceleration for 2.5 s, the same deceleration for 2.5 s."""
     traj = BangBang(START, GOAL, 5.0)
     assert traj.breakpoints == (0.0, 2.5, 5.0)
     a = 4 * (GOAL - START) / 25.0

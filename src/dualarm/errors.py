@@ -58,5 +58,5 @@ class NonPhysicalParameterWarning(UserWarning):
     """Parameters were accepted although no physical body has them.
 
     Raised (as a warning) when a caller opts in with ``allow_nonphysical=True``,
-    for example the paper's Table 1 under its literal reading (NOTES.md item 7).
+    for example the paper's Table 1 under its literal reading (paper notes item 7).
     """

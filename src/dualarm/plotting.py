@@ -274,7 +274,7 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     Parameters
     ----------
     table : dict
-        Columns of a sweep's results table (`dualarm.sweep.read_table`).
+        Columns of a sweep's results table (`dualarm.study.sweep.read_table`).
     axes : list of dict
         The sweep's axes (``key``, ``scale``) from its ``sweep.json``.
     x, y : str, optional

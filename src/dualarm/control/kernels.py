@@ -16,6 +16,7 @@ weighted least squares, ``DIST_INTERNAL`` internal-wrench regulation.
 
 from __future__ import annotations
 
+import enum
 import math
 
 import numpy as np
@@ -40,11 +41,26 @@ from ..model.kernels import (
     reduced_dynamics,
     system_mass_matrix,
 )
-from .law import Law
 
 DIST_LS = 0
 DIST_WLS = 1
 DIST_INTERNAL = 2
+
+
+class Law(enum.IntEnum):
+    """Identifiers of the compiled control laws (``LawRecord.law``).
+
+    A new law adds its member here, its integer constant below and its line in
+    `control_law` (``docs/extending.md``).
+    """
+
+    #: The paper's reduced-order adaptive tracker (eqs. 10-13, Appendix B).
+    REDUCED_ORDER = 1
+    #: Slotine-Li adaptive control on the full payload-space model of eq. (9).
+    FULL_ORDER = 2
+    #: Computed torque in payload coordinates with the model's eq. (9) (known parameters).
+    COMPUTED_TORQUE = 3
+
 
 #: The `Law` identifiers as plain integers (what compiled code compares).
 LAW_REDUCED_ORDER = int(Law.REDUCED_ORDER)

@@ -10,34 +10,23 @@ kernel by ``record.law`` (one of `Law`); an identifier it does not know gives
 construction. The compiled closed loop (`dualarm.sim`) integrates any record
 with the plant's, with no knowledge of the individual laws.
 
-Adding a built-in compiled controller (``docs/extending.md``): its kernel and
-its line in `control_law` (``control/kernels.py``), its `Law` value (here),
-its class, and its registry entry (``control/registry.py``). A law that needs a
+Adding a built-in compiled controller (``docs/extending.md``): its kernel, its
+`Law` value and its line in `control_law` (all in ``control/kernels.py``), its
+class, and its registry entry (``control/registry.py``). A law that needs a
 parameter no law had before adds a field to `LawRecord` and its default to
 `law_record`.
 """
 
 from __future__ import annotations
 
-import enum
 from collections import namedtuple
 
 import numpy as np
 
 from ..model.kernels import SystemArrays
+from .kernels import Law
 
 __all__ = ["Law", "LawRecord", "law_record"]
-
-
-class Law(enum.IntEnum):
-    """Identifiers of the compiled control laws (``LawRecord.law``)."""
-
-    #: The paper's reduced-order adaptive tracker (eqs. 10-13, Appendix B).
-    REDUCED_ORDER = 1
-    #: Slotine-Li adaptive control on the full payload-space model of eq. (9).
-    FULL_ORDER = 2
-    #: Computed torque in payload coordinates with the model's eq. (9) (known parameters).
-    COMPUTED_TORQUE = 3
 
 
 LawRecord = namedtuple(

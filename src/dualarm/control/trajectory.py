@@ -6,7 +6,7 @@ the piece boundaries: the reference acceleration may jump there, so the
 simulators never let an integration step straddle one. Before the first
 breakpoint and after the last, the reference rests at its end poses.
 
-* `BangBang`: the paper's profile (section 5, NOTES.md item 11): each
+* `BangBang`: the paper's profile (section 5, paper notes item 11): each
   coordinate accelerates at a constant rate for half the duration and
   decelerates at the same rate for the other half, rest to rest.
 * `Quintic`: minimum-jerk point-to-point motion, rest to rest with zero

@@ -146,7 +146,7 @@ class Arm:
     allow_nonphysical : bool
         Accept links whose inertia about the centre of mass is negative
         (no physical body has one; the paper's Table 1 read literally does,
-        NOTES.md item 7). A `NonPhysicalParameterWarning` says so. M(q) must
+        paper notes item 7). A `NonPhysicalParameterWarning` says so. M(q) must
         still be positive definite over the joint space.
 
     Raises

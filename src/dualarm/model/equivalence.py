@@ -16,7 +16,7 @@ matter). Appendix A's five parameters are combinations of these for n = 3:
 Two arms with equal lengths and equal base parameters have identical
 ``M(q)``, ``C(q, qd)`` and tip Jacobians, so identical dynamics, also when
 they hold a payload. This is how a non-physical parameter set (the paper's
-Table 1 read literally, NOTES.md item 7) can still describe a real arm:
+Table 1 read literally, paper notes item 7) can still describe a real arm:
 `physically_equivalent_arm` redistributes mass along the chain, keeping the
 base parameters, until every inertia about a centre of mass is positive.
 """

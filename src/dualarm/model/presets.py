@@ -1,4 +1,4 @@
-"""The paper's system (section 5, Table 1; NOTES.md items 7, 9, 10).
+"""The paper's system (section 5, Table 1; paper notes items 7, 9, 10).
 
 Two identical 3-link arms, bases at (0, +0.5) (arm A) and (0, -0.5) (arm B),
 holding a payload at body-frame points (0, +0.5) and (0, -0.5) (l_e = 0.5),
@@ -47,7 +47,7 @@ InertiaReading = Literal["distal", "com"]
 
 _LITERAL_NOTE = (
     "paper preset: Table 1 read literally (inertia of links 1-2 about their distal joint, "
-    "the default, NOTES.md item 7) gives those links an inertia about their centre of mass "
+    "the default, paper notes item 7) gives those links an inertia about their centre of mass "
     "of 0.05 - 1.0 * 0.25^2 = -0.0125 kg m^2, which no physical body has. It is accepted "
     "(allow_nonphysical=True) to reproduce the paper: the arm dynamics depend only on the "
     "Appendix A parameters p1..p5, M(q) stays positive definite, and "
@@ -100,7 +100,7 @@ def paper_arms(inertia_about: InertiaReading = "distal") -> tuple[Arm, Arm]:
 
 
 def paper_payload(ratio: float = 1.0) -> Payload:
-    """The payload at a payload/arm mass ratio (NOTES.md item 9).
+    """The payload at a payload/arm mass ratio (paper notes item 9).
 
     Mass ``ratio * 1.0`` kg and inertia ``ratio * 0.2`` kg m^2 about its
     centre; c.m. at the centre; grasps at (0, +0.5) (arm A) and (0, -0.5)
@@ -130,10 +130,10 @@ def paper_system(
     ratio : float
         Payload/arm mass (and inertia) ratio; 1 is the baseline.
     inertia_about : {"distal", "com"}
-        Reading of Table 1's link 1-2 inertia (NOTES.md item 7).
+        Reading of Table 1's link 1-2 inertia (paper notes item 7).
     elbows : (int, int)
         Elbow branches of arms A and B (sign of sin q2); the paper's
-        configuration is (-1, +1) (NOTES.md item 10).
+        configuration is (-1, +1) (paper notes item 10).
     """
     A, B = _build_arms(inertia_about)
     if inertia_about == "distal":

@@ -12,7 +12,7 @@ minimal vector is ``y = [x, z, xd, zd]``.
 
 Dynamics
 --------
-Eq. (9) generalised to K arms (see `_kernels.reduced_dynamics`):
+Eq. (9) generalised to K arms (see `dualarm.model.kernels.reduced_dynamics`):
 ``(M_e + sum_k J_ek^T Q_k J_ek) xdd = sum_k J_ek^T Q_k J_k M_k^-1 (tau_k - g_k)
 - g_e - sum_k J_ek^T Q_k (Jdot_ek xd - Jdot_k qd_k)``, with the end-point
 mobility tensors ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5); the interaction
@@ -107,7 +107,7 @@ class CooperativeSystem:
     elbows : sequence of int
         Per arm, +1 or -1: the branch of the terminal 3-link chain, the sign
         of ``sin`` of the arm's second-to-last joint angle (for 3-link arms,
-        of ``sin q2``). The paper: arm A ``-1``, arm B ``+1`` (NOTES.md item 10).
+        of ``sin q2``). The paper: arm A ``-1``, arm B ``+1`` (paper notes item 10).
 
     Attributes
     ----------

@@ -108,7 +108,7 @@ class ClosedLoopResult:
         Controller state (e.g. parameter estimates), named by `estimate_names`.
     rho : ndarray, shape (S, 3) or None
         Normalised payload estimates ``[p1/M11, p1/M22, p2/M33]`` with M the
-        system mass matrix of eq. (9) (NOTES.md item 13), for controllers
+        system mass matrix of eq. (9) (paper notes item 13), for controllers
         with payload estimates.
     status : Status
     t_end : float

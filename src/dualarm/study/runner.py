@@ -1,6 +1,6 @@
 """Studies: from a scenario to cases, runs, metrics and the files of a results folder.
 
-A study expands a validated scenario (`dualarm.scenario`) into cases, one
+A study expands a validated scenario (`dualarm.study.scenario`) into cases, one
 per payload/arm mass ratio and controller; checks every case before anything
 is written (bad parameters, unreachable or singular starts are reported with
 their key path); runs the cases in parallel processes; and writes, each file
@@ -109,7 +109,7 @@ def expand_cases(scn: dict) -> list[Case]:
 
 
 def gamma_factor(ratio: float, scaling: str) -> float:
-    """Factor applied to Gamma at a payload/arm mass ratio (NOTES.md item 8).
+    """Factor applied to Gamma at a payload/arm mass ratio (paper notes item 8).
 
     ``"faster"``: ``r**-GAMMA_EXPONENT`` (Gamma/10 at 5:1, x10 at 1:5: faster
     adaptation for the heavier payload, as the paper explains);
@@ -526,6 +526,7 @@ def nonphysical_note(scn: dict) -> str | None:
     values = sorted({round(v, 6) for _, _, v in bad})
     return (f"the scenario's {where} of arms {', '.join(sorted({n for n, _, _ in bad}))} have an "
             f"inertia about the centre of mass of {', '.join(f'{v:g}' for v in values)} kg m^2, "
-            "which no physical body has (for the paper: Table 1 read literally, NOTES.md item 7); "
+            "which no physical body has (for the paper: Table 1 read literally, paper notes "
+            "item 7, docs/paper-notes.md); "
             "accepted because links.allow_nonphysical = true (M(q) stays positive definite). "
             "--set links.inertia_about=com runs the physically valid reading")

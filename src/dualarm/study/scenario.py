@@ -9,7 +9,7 @@ wrong types and bad values are reported with their key path), the commented
 TOML that ``dualarm scenario show`` prints, and ``docs/scenario.md``.
 
 The paper's experiment is the built-in scenario `paper_scenario` (section 5
-with NOTES.md items 7-14); each interpretation decision of NOTES.md is a
+with paper notes items 7-14); each interpretation decision of docs/paper-notes.md is a
 field there with the documented default.
 """
 
@@ -73,7 +73,7 @@ class F:
     low: float | None = None  # inclusive lower bound
     positive: bool = False  # strictly > 0
     fields: dict | None = None
-    note: str = ""  # the NOTES.md item this field encodes
+    note: str = ""  # the item of docs/paper-notes.md this field encodes
     inf_ok: bool = False  # +inf is a meaningful value ("no limit")
 
 
@@ -211,7 +211,7 @@ SCHEMA: dict[str, F] = {
 
 
 def paper_scenario() -> dict:
-    """The paper's experiment (section 5, NOTES.md items 7-14) as a scenario dict."""
+    """The paper's experiment (section 5, paper notes items 7-14) as a scenario dict."""
     table = [
         {"length": 0.5, "mass": 1.0, "com": -0.25, "inertia": 0.05},
         {"length": 0.5, "mass": 1.0, "com": -0.25, "inertia": 0.05},
@@ -244,21 +244,21 @@ def paper_scenario() -> dict:
     })
 
 
-#: Comments printed above some keys of the paper scenario (NOTES.md decisions).
+#: Comments printed above some keys of the paper scenario (docs/paper-notes.md decisions).
 PAPER_COMMENTS = {
-    "links.inertia_about": "NOTES item 7: Table 1 read literally (links 1-2 about the distal "
+    "links.inertia_about": "paper notes item 7: Table 1 read literally (links 1-2 about the distal "
                            "joint) is non-physical; 'com' is the physically valid reading",
     "links.com_from": "Table 1 gives the c.m. of links 1-2 from their distal joint (-0.25 m)",
     "links.allow_nonphysical": "needed by the literal reading (a warning says so)",
     "links.table": "Table 1; link 3's c.m. and inertia are measured from the wrist",
-    "arms": "NOTES item 10: bases at (0, +-0.5); elbows pointing away from each other",
-    "payload": "NOTES item 9: the 1:1 payload; ratios scale mass and inertia",
+    "arms": "paper notes item 10: bases at (0, +-0.5); elbows pointing away from each other",
+    "payload": "paper notes item 9: the 1:1 payload; ratios scale mass and inertia",
     "payload.grasps": "grips at payload-frame (0, +0.5) and (0, -0.5): l_e = 0.5 m",
-    "trajectory": "NOTES item 11: constant acceleration for 2.5 s, deceleration for 2.5 s",
-    "controller.gamma": "section 5 baseline; NOTES item 8: the law uses Gamma^-1",
-    "controller.gamma_scaling": "NOTES item 8: 'faster' (default) or 'literal'",
-    "controller.regressor": "NOTES erratum 6",
-    "cases.ratios": "1:5, 1:1, 5:1 (NOTES item 9)",
+    "trajectory": "paper notes item 11: constant acceleration for 2.5 s, deceleration for 2.5 s",
+    "controller.gamma": "section 5 baseline; paper notes item 8: the law uses Gamma^-1",
+    "controller.gamma_scaling": "paper notes item 8: 'faster' (default) or 'literal'",
+    "controller.regressor": "erratum 6 (paper notes)",
+    "cases.ratios": "1:5, 1:1, 5:1 (paper notes item 9)",
 }
 
 
@@ -615,13 +615,13 @@ def schema_markdown() -> str:
     out = [
         "# Scenario fields",
         "",
-        "Generated from `dualarm.scenario.SCHEMA` (a test keeps this page in step).",
+        "Generated from `dualarm.study.scenario.SCHEMA` (a test keeps this page in step).",
         "Every key of a scenario file, with its unit, its default when omitted, and",
         "the value in the built-in `paper` scenario (`dualarm scenario show paper`).",
-        "`NOTES` names the NOTES.md item a field encodes. For arrays of tables",
+        "`notes` names the item of docs/paper-notes.md a field encodes. For arrays of tables",
         "(`arms`, link tables, grasps) the paper column shows the first entry.",
         "",
-        "| key | type | unit | default | paper | NOTES | meaning |",
+        "| key | type | unit | default | paper | notes | meaning |",
         "|---|---|---|---|---|---|---|",
     ]
 

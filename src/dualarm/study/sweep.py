@@ -2,7 +2,7 @@
 
 A sweep file (``SWEEP.toml``, fields in ``docs/sweep.md``) names a base
 scenario (a scenario file or the built-in ``paper``), optional fixed
-overrides, and axes: scenario fields by key path (`dualarm.scenario`), each
+overrides, and axes: scenario fields by key path (`dualarm.study.scenario`), each
 with explicit values, a linear or logarithmic range, or seeded random
 samples; the axes are combined as a grid (every combination) or zipped (the
 i-th values together). Every point of the sweep is a full scenario; its
