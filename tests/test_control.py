@@ -213,3 +213,90 @@ def test_controller_validation():
     with pytest.raises(ValueError, match="gamma is required: 9"):
         FullOrderAdaptive(system)
     assert ReducedOrderAdaptive(system).gamma == PAPER_GAMMA
+
+
+# --------------------------------------------------------------------------
+# the compiled-law contract and the computed-torque controller
+
+
+def test_computed_torque_gives_the_commanded_acceleration(paper_sys, rng):
+    """Identity of the law: under its torques the plant's eq. (9) acceleration is
+    a = xdd_d - Kd (xd - xd_d) - Kp (x - x_d), at random states and references."""
+    ctrl = da.ComputedTorque(paper_sys, kp=(30.0, 20.0, 40.0), kd=(9.0, 11.0, 7.0))
+    traj = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
+    for _ in range(5):
+        state = random_reachable_state(paper_sys, rng, da.PAPER_START, vel=0.2)
+        ref = traj(float(rng.uniform(0.1, 4.9)))
+        out = ctrl.compute(0.0, state, np.zeros(0), ref)
+        a = ref.xdd - np.array(ctrl.kd) * (state.xd - ref.xd) - np.array(ctrl.kp) * (
+            state.x - ref.x)
+        np.testing.assert_allclose(paper_sys.forward_dynamics(state, out.tau).xdd, a,
+                                   rtol=1e-9, atol=1e-9)
+
+
+def test_computed_torque_tracks_to_integration_precision():
+    """With the exact model and a start on the reference the error stays at zero
+    (integration noise), at every paper ratio, through the compiled integrator."""
+    for ratio in (0.2, 1.0, 5.0):
+        system = paper("distal", ratio)
+        res = simulate_closed_loop(system, da.ComputedTorque(system), TRAJ)
+        assert res.status.ok and res.execution.path == "compiled"
+        assert np.max(np.abs(res.error)) < 1e-9
+        assert res.rho is None and res.estimates.shape == (res.t.size, 0)
+
+
+def test_law_record_refuses_an_unknown_law_and_the_kernel_never_falls_through():
+    system = paper("distal")
+    with pytest.raises(ValueError, match="unknown compiled law 99"):
+        da.law_record(99, system.arrays, da.LeastSquares().pack(system))
+    law = da.ReducedOrderAdaptive(system).compiled_law()._replace(law=np.int64(99))
+    st = system.state(da.PAPER_START)
+    ref = TRAJ(0.0)
+    *_, status = ck.control_law(law, st.x, st.xd, st.q_all, st.qd_all, ref.x, ref.xd, ref.xdd,
+                                np.array(system.payload.parameters))
+    assert status == ck.STATUS_UNKNOWN_LAW
+
+
+class _Bad(ReducedOrderAdaptive):
+    def compiled_law(self):  # a record whose identifier names no law
+        return super().compiled_law()._replace(law=np.int64(42))
+
+
+def test_a_closed_loop_with_an_unknown_law_is_refused_instead_of_running_another():
+    system = paper("distal")
+    with pytest.raises(ValueError, match="names no law"):
+        simulate_closed_loop(system, _Bad(system), TRAJ, t_final=0.5)
+
+
+class _NaN(Controller):
+    def compute(self, t, state, c, ref):
+        return ControlOutput(np.full(6, np.nan), np.zeros(0))
+
+
+def test_a_non_finite_start_is_an_error_not_a_hang():
+    system = paper("distal")
+    with pytest.raises(da.SingularityError, match="not finite at the start"):
+        simulate_closed_loop(system, _NaN(), TRAJ, t_final=0.5)
+
+
+class _PD(Controller):
+    def compute(self, t, state, c, ref):
+        return ControlOutput(np.zeros(6), np.zeros(0))
+
+
+@pytest.mark.parametrize("ctrl, integ, guard, path, reason", [
+    ("reduced", da.Adaptive(), da.SingularityGuard(), "compiled", ""),
+    ("reduced", da.Adaptive(method="RK45"), da.SingularityGuard(), "compiled-rhs", "RK45"),
+    ("reduced", da.FixedStep(0.01), da.SingularityGuard(), "compiled-rhs", "RK4"),
+    ("reduced", da.Adaptive(), da.SingularityGuard(max_condition=1e6), "compiled-rhs",
+     "max_condition"),
+    ("user", da.Adaptive(), da.SingularityGuard(), "python", "_PD has no compiled law"),
+])
+def test_the_result_says_which_path_ran_and_why(ctrl, integ, guard, path, reason, tmp_path):
+    system = paper("distal")
+    c = ReducedOrderAdaptive(system) if ctrl == "reduced" else _PD()
+    res = simulate_closed_loop(system, c, TRAJ, t_final=0.1, integrator=integ, guard=guard)
+    assert res.execution.path == path and reason in res.execution.reason
+    assert (reason == "") == (res.execution.reason == "")
+    back = da.ClosedLoopResult.from_csv(res.to_csv(tmp_path / "r.csv"))
+    assert back.execution == res.execution

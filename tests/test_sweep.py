@@ -16,12 +16,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import dualarm as da
 from dualarm import cli
 from dualarm.sim.closedloop import ClosedLoopResult
+from dualarm.study import executors
 from dualarm.study import runner as experiments
 from dualarm.study import sweep as swp
+from dualarm.study import sweepfile as sf
 from dualarm.study.runner import METRICS, Case, error_metrics, run_case
-from dualarm.study.scenario import parse_scenario
+from dualarm.study.scenario import paper_scenario, parse_scenario
 
 ROOT = Path(__file__).parents[1]
 
@@ -90,7 +93,7 @@ def test_builtin_mass_ratio_sweep():
     # the paper's other settings are unchanged, Gamma follows the ratio rule
     scn = sw.point_scenario((axis.values[0],))
     assert scn["controller"]["gamma_scaling"] == "faster"
-    assert scn["trajectory"] == swp.paper_scenario()["trajectory"]
+    assert scn["trajectory"] == paper_scenario()["trajectory"]
     # the shown sweep file is the one that runs
     assert swp.parse_sweep(swp.BUILTIN_SWEEPS["mass-ratio"]).to_toml() == sw.to_toml()
 
@@ -404,9 +407,9 @@ def test_keep_runs_writes_time_series_and_leaves_the_table_unchanged(tmp_path, r
 def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path):
     out = tmp_path / "s"
     out.mkdir()
-    held = swp._lock(out)
+    held = executors._lock(out)
     try:
-        with pytest.raises(swp.DualarmError, match="another dualarm sweep is writing"):
+        with pytest.raises(da.DualarmError, match="another dualarm sweep is writing"):
             swp.run_sweep(small(), out, jobs=1)
     finally:
         held.close()
@@ -463,8 +466,8 @@ def test_cli_sweep_end_to_end_with_figure(tmp_path):
 
 def test_sweep_docs_page_lists_every_key():
     text = (ROOT / "docs" / "sweep.md").read_text()
-    for key in sorted(swp.SWEEP_KEYS | swp.AXIS_KEYS | swp.RANGE_KEYS | swp.RANDOM_KEYS
-                      | set(swp.DISTRIBUTIONS)):
+    for key in sorted(sf.SWEEP_KEYS | sf.AXIS_KEYS | sf.RANGE_KEYS | sf.RANDOM_KEYS
+                      | set(sf.DISTRIBUTIONS)):
         assert f"`{key}`" in text, key
 
 
@@ -475,7 +478,7 @@ def test_dask_requested_but_not_installed_is_refused_up_front(tmp_path, monkeypa
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "distributed" else real(name, *a))
     out = tmp_path / "s"
-    with pytest.raises(swp.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
+    with pytest.raises(da.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
         swp.run_sweep(small(), out, dask="local")
     assert not out.exists()
 

@@ -23,12 +23,19 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
-#: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
-#: of raising; the kernels test determinants and pivots themselves), which also
-#: shortens compilation.
-kernel = njit(cache=True, error_model="numpy")
+from .jit import kernel  # re-exported: every kernel module uses it
+from .linalg import (
+    cho_solve,
+    cho_solve_jt,
+    cholesky,
+    inv3,
+    matmul,
+    matmul_tn,
+    matvec,
+    nan_fill1,
+    nan_fill2,
+)
 
 # Status codes shared by the kernels and the Python layer.
 STATUS_OK = 0
@@ -53,146 +60,6 @@ SystemArrays = namedtuple(
         "pe",  # float64 (4,): payload parameters (m_e, I_e, m_e x_cme, m_e y_cme)
     ],
 )
-
-
-# --------------------------------------------------------------------------
-# small dense linear algebra (n <= ~10): no LAPACK call overhead
-# --------------------------------------------------------------------------
-
-
-@kernel
-def cholesky(A):
-    """Lower Cholesky factor of SPD ``A`` (n, n); returns (L, ok)."""
-    n = A.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return L, False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            t = A[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-    return L, True
-
-
-@kernel
-def cho_solve(L, b):
-    """Solve ``L L^T x = b`` for a vector b (n,)."""
-    n = L.shape[0]
-    x = b.copy()
-    for i in range(n):
-        s = x[i]
-        for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-    return x
-
-
-@kernel
-def cho_solve_jt(L, J):
-    """``M^-1 J^T`` (n, 3) from the Cholesky factor of M and J (3, n)."""
-    n = L.shape[0]
-    X = np.empty((n, 3))
-    b = np.empty(n)
-    for col in range(3):
-        for i in range(n):
-            b[i] = J[col, i]
-        x = cho_solve(L, b)
-        for i in range(n):
-            X[i, col] = x[i]
-    return X
-
-
-@kernel
-def matvec(A, x):
-    """``A @ x`` for small dense arrays (no BLAS call, any layout)."""
-    r, c = A.shape
-    out = np.zeros(r)
-    for i in range(r):
-        s = 0.0
-        for j in range(c):
-            s += A[i, j] * x[j]
-        out[i] = s
-    return out
-
-
-@kernel
-def matmul_tn(A, B):
-    """``A.T @ B`` for small dense arrays."""
-    m, r = A.shape
-    c = B.shape[1]
-    out = np.zeros((r, c))
-    for k in range(m):
-        for i in range(r):
-            a = A[k, i]
-            for j in range(c):
-                out[i, j] += a * B[k, j]
-    return out
-
-
-@kernel
-def _nan1(a):
-    for i in range(a.shape[0]):
-        a[i] = np.nan
-
-
-@kernel
-def _nan2(a):
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            a[i, j] = np.nan
-
-
-@kernel
-def matmul(A, B):
-    """``A @ B`` for small dense arrays (no BLAS call, any layout)."""
-    r, m = A.shape
-    c = B.shape[1]
-    out = np.zeros((r, c))
-    for i in range(r):
-        for k in range(m):
-            a = A[i, k]
-            for j in range(c):
-                out[i, j] += a * B[k, j]
-    return out
-
-
-@kernel
-def inv3(A):
-    """Inverse of a 3x3 matrix by cofactors; returns (Ainv, det)."""
-    a, b, c = A[0, 0], A[0, 1], A[0, 2]
-    d, e, f = A[1, 0], A[1, 1], A[1, 2]
-    g, h, i = A[2, 0], A[2, 1], A[2, 2]
-    co00 = e * i - f * h
-    co01 = f * g - d * i
-    co02 = d * h - e * g
-    det = a * co00 + b * co01 + c * co02
-    R = np.empty((3, 3))
-    if det == 0.0:
-        _nan2(R)
-        return R, det
-    r = 1.0 / det
-    R[0, 0] = co00 * r
-    R[0, 1] = (c * h - b * i) * r
-    R[0, 2] = (b * f - c * e) * r
-    R[1, 0] = co01 * r
-    R[1, 1] = (a * i - c * g) * r
-    R[1, 2] = (c * d - a * f) * r
-    R[2, 0] = co02 * r
-    R[2, 1] = (b * g - a * h) * r
-    R[2, 2] = (a * e - b * d) * r
-    return R, det
 
 
 # --------------------------------------------------------------------------
@@ -492,10 +359,10 @@ def ik3(L, base, tip, elbow):
     inner = abs(l1 - l2) - d
     c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if c2 > 1.0:
-        _nan1(q)
+        nan_fill1(q)
         return q, STATUS_OUT_OF_REACH, outer, 0.0
     if c2 < -1.0:
-        _nan1(q)
+        nan_fill1(q)
         return q, STATUS_TOO_CLOSE, inner, 0.0
     s2 = elbow * math.sqrt(max(0.0, 1.0 - c2 * c2))
     q2 = math.atan2(s2, c2)
@@ -675,9 +542,9 @@ def _failed(K, N, status, k):
     xdd = np.empty(3)
     qdd = np.empty(N)
     f = np.empty((K, 3))
-    _nan1(xdd)
-    _nan1(qdd)
-    _nan2(f)
+    nan_fill1(xdd)
+    nan_fill1(qdd)
+    nan_fill2(f)
     return xdd, qdd, f, status, k
 
 
@@ -812,7 +679,7 @@ def minimal_derivative(S, y, tau):
     )
     if st != STATUS_OK:
         ydot = np.empty(y.shape[0])
-        _nan1(ydot)
+        nan_fill1(ydot)
         return ydot, st, arm
     return minimal_derivative_q(S, y, q, qd, tau)
 
@@ -824,7 +691,7 @@ def minimal_derivative_q(S, y, q, qd, tau):
     ydot = np.empty(y.shape[0])
     xdd, qdd, f, st, arm = reduced_dynamics(S, y[0:3], y[3 + nzt : 6 + nzt], q, qd, tau)
     if st != STATUS_OK:
-        _nan1(ydot)
+        nan_fill1(ydot)
         return ydot, st, arm
     for i in range(3 + nzt):
         ydot[i] = y[3 + nzt + i]

@@ -35,7 +35,9 @@ import numpy as np
 from .._version import __version__
 from ..control.base import Controller
 from ..control.distribution import internal_wrench
+from ..control.kernels import Law
 from ..control.trajectory import Trajectory
+from ..errors import SingularityError
 from ..files import atomic_write
 from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
@@ -409,9 +411,14 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
     ref = trajectory.tables
     last_good = [t0]
     law = controller.compiled_law()
-    if law is not None and law.n_state != m:
-        raise ValueError(f"{type(controller).__name__}: its compiled law has {law.n_state} "
-                         f"state entries but the controller {m}")
+    if law is not None:
+        if int(law.law) not in set(Law):
+            raise ValueError(f"{type(controller).__name__}: its compiled law names no law "
+                             f"(law = {int(law.law)}; known: "
+                             f"{', '.join(f'{w.name} = {w.value}' for w in Law)})")
+        if law.n_state != m:
+            raise ValueError(f"{type(controller).__name__}: its compiled law has "
+                             f"{law.n_state} state entries but the controller {m}")
 
     if law is not None:
         def fun(t, y):
@@ -436,6 +443,12 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                 last_good[0] = t
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])
 
+    ydot0 = fun(t0, y0)
+    if not np.all(np.isfinite(ydot0)):
+        raise SingularityError(
+            f"t = {t0:.6g} s: the closed loop's state derivative is not finite at the start "
+            f"(its entries {np.flatnonzero(~np.isfinite(ydot0)).tolist()}): the controller "
+            "or the plant is singular there, or the controller returned non-finite values")
     t_out = sample_times(t0, tf, output_rate)
     execution = _execution(controller, law, integrator, guard, compiled)
     if execution.path == "compiled":

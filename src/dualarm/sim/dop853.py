@@ -334,7 +334,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                             h_abs = max_step
                         elif h_abs < min_step:
                             h_abs = min_step
-                    if h_abs < min_step:
+                    if not h_abs >= min_step:  # (a NaN step too: scipy would loop forever)
                         reason = FAILED
                         break
                     t_new = t + h_abs

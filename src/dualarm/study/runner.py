@@ -28,7 +28,6 @@ import datetime as _dt
 import io
 import json
 import math
-import multiprocessing
 import os
 import time
 import warnings
@@ -51,6 +50,7 @@ from ..model.system import CooperativeSystem
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from ..sim.integrate import Adaptive, FixedStep
 from ..sim.openloop import SingularityGuard
+from .executors import worker_context
 from .scenario import ScenarioError, to_toml
 
 __all__ = [
@@ -317,13 +317,6 @@ def warm_up(scn: dict) -> float:
     # every built-in law is one compiled dispatcher: one short run loads them all
     run_case(short, Case(scn["cases"]["ratios"][0], scn["cases"]["controllers"][0]))
     return time.perf_counter() - t0
-
-
-def worker_context():
-    """The multiprocessing context of worker pools: fork where there is one (the
-    workers share the kernels this process compiled or loaded), else spawn."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
 def run_cases(scn: dict, cases: list[Case], runs_dir: Path | None, jobs: int,

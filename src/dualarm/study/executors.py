@@ -1,0 +1,185 @@
+"""Where cases run: one executor layer for studies and sweeps.
+
+A local process pool (fork after this process loaded the kernels; the workers
+leave Ctrl-C to the parent), the in-process executor for one job, or a Dask
+cluster (``--dask local`` or an address); the progress line; and the folder
+lock of a writer.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import DualarmError
+
+__all__ = [
+    "Progress",
+    "worker_context",
+    "NO_DASK",
+]
+
+
+NO_DASK = ("--dask needs dask.distributed: pip install 'dualarm[dask]' (in a source checkout: "
+           "pip install '.[dask]')")
+
+
+def worker_context():
+    """The multiprocessing context of worker pools: fork where there is one (the
+    workers share the kernels this process compiled or loaded), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C reaches the whole process group; the parent decides (finish the running cases)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _InProcess(cf.Executor):
+    """``jobs = 1``: run each case when it is submitted, in this process."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut: cf.Future = cf.Future()
+        fut.set_result(fn(*args, **kwargs))
+        return fut
+
+
+
+class Progress:
+    """A one-line progress bar (a line every few seconds when not a terminal)."""
+
+    def __init__(self, total: int, resumed: int = 0, stream=None, width: int = 24):
+        self.total, self.resumed, self.width = total, resumed, width
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t0 = time.perf_counter()
+        self.done = 0
+        self.counts: dict[str, int] = {}
+        self._last = 0.0
+
+    def update(self, status: str) -> None:
+        self.done += 1
+        self.counts[status] = self.counts.get(status, 0) + 1
+        now = time.perf_counter()
+        if self.tty or now - self._last > 5.0 or self.done == self.total:
+            self._last = now
+            self._draw(now, final=self.done == self.total)
+
+    def _draw(self, now: float, final: bool = False) -> None:
+        el = now - self.t0
+        rate = self.done / el if el > 0 else 0.0
+        left = self.total - self.done
+        eta = _hms(left / rate) if rate > 0 else "?"
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(frac * self.width)
+        other = ", ".join(f"{n} {s}" for s, n in sorted(self.counts.items()) if s != "completed")
+        text = (f"[{bar:<{self.width}}] {self.done}/{self.total} cases  {rate * 60:.0f}/min  "
+                f"elapsed {_hms(el)}  ETA {eta}" + (f"  ({other})" if other else "")
+                + (f"  +{self.resumed} recorded before" if self.resumed else ""))
+        if self.tty:
+            self.stream.write("\r" + text + "\x1b[K" + ("\n" if final else ""))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self.done < self.total:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _hms(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _lock(out: Path):
+    """Hold an exclusive lock on the folder while a sweep writes it."""
+    fh = open(out / ".sweep.lock", "a+")
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return fh
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        raise DualarmError(f"{out}: another dualarm sweep is writing this folder; wait for it "
+                           "or choose another --out") from None
+    return fh
+
+
+@dataclass
+class _Backend:
+    """Where the cases run: a concurrent.futures executor and its parallel slots."""
+
+    executor: cf.Executor
+    slots: int
+    close: Callable[[], None]
+    # loads the kernels in the workers (a process pool forks after this process did)
+    warm_workers: Callable[[dict], object] | None = None
+    drain_timeout: float | None = None  # how long Ctrl-C waits for running cases
+    # after Ctrl-C, cancel the submitted cases that have not started (a process pool
+    # knows which have; a Dask executor's futures do not say, so all are awaited)
+    cancel_pending: bool = True
+
+
+def _local_backend(jobs: int) -> _Backend:
+    if jobs == 1:
+        return _Backend(_InProcess(), 1, lambda: None)
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
+                                  initializer=_ignore_sigint)
+    # the workers fork (at the first submit) after this process loaded the kernels
+    return _Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
+
+
+def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]) -> _Backend:
+    try:
+        import logging
+
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise DualarmError(NO_DASK) from None
+    cluster = None
+    if address == "local":
+        # the worker processes inherit an ignored SIGINT: Ctrl-C is for this process to
+        # handle (finish the running cases), not for the workers to die of
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise DualarmError(f"--dask {address}: cannot reach the Dask scheduler ({exc}); "
+                               "check the address (tcp://HOST:8786) or use --dask local") from None
+
+    def close():
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+    slots = sum(client.nthreads().values())
+    if slots == 0:
+        close()
+        raise DualarmError(f"--dask {address}: the cluster has no workers")
+    if log:
+        log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
+            "slot(s)")
+    return _Backend(client.get_executor(pure=False), slots, close,
+                    warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
+                    cancel_pending=False)

@@ -1,0 +1,375 @@
+"""Sweep files: the grammar of ``SWEEP.toml`` (``docs/sweep.md``) and the built-in sweeps.
+
+A sweep names a base scenario (a scenario file or the built-in ``paper``),
+optional fixed overrides, and axes: scenario fields by key path
+(`dualarm.study.scenario`), each with explicit values, a linear or logarithmic
+range, or seeded random samples, combined as a grid or zipped. `parse_sweep`
+checks everything a file says and returns a frozen `Sweep`.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import os
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DualarmError
+from .scenario import (
+    ScenarioError,
+    _fmt,
+    assign,
+    field_at,
+    load_scenario,
+    paper_scenario,
+    validate,
+)
+
+__all__ = [
+    "SweepError",
+    "Axis",
+    "Sweep",
+    "SweepCase",
+    "BUILTIN_SWEEPS",
+    "parse_sweep",
+    "load_sweep",
+    "builtin_sweep",
+]
+
+
+class SweepError(DualarmError):
+    """A sweep file is malformed or makes an invalid scenario; names the axis or key."""
+
+    def __init__(self, where: str, message: str):
+        super().__init__(f"sweep: {where}: {message}" if where else f"sweep: {message}")
+        self.where = where
+
+
+# ---------------------------------------------------------------------------
+# sweep files
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept scenario field.
+
+    Attributes
+    ----------
+    key : str
+        Scenario key path (``controller.lam``, ``trajectory.goal[0]``); a
+        scalar value for a list field of numbers or choices
+        (``cases.ratios``, ``cases.controllers``) means the one-entry list.
+    values : tuple
+        The axis values, in order.
+    scale : str
+        ``"linear"`` or ``"log"``: the spacing of a range, the distribution
+        of random samples, or a plotting hint for explicit values.
+    spec : dict
+        The axis as written (for ``sweep.toml``).
+    """
+
+    key: str
+    values: tuple
+    scale: str
+    spec: dict = field(compare=False)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed, validated sweep: base scenario, fixed overrides and axes."""
+
+    name: str
+    description: str
+    base_source: str
+    base: dict = field(repr=False)
+    axes: tuple[Axis, ...]
+    combine: str
+    fixed: tuple = ()
+
+    @property
+    def n_points(self) -> int:
+        if not self.axes:
+            return 1
+        sizes = [len(a.values) for a in self.axes]
+        return math.prod(sizes) if self.combine == "grid" else sizes[0]
+
+    def points(self) -> Iterator[tuple]:
+        """The axis values of every point, in order (grid: the last axis fastest)."""
+        if self.combine == "grid":
+            return itertools.product(*(a.values for a in self.axes))
+        return zip(*(a.values for a in self.axes), strict=True)
+
+    def point_scenario(self, values: tuple) -> dict:
+        """The validated scenario of one point (its axis values in axis order)."""
+        scn = copy.deepcopy(self.base)
+        for axis, v in zip(self.axes, values, strict=True):
+            assign(scn, axis.key, _wrap(axis.key, v))
+        return validate(scn)
+
+    def to_toml(self) -> str:
+        """The sweep as a TOML file (what ``dualarm sweep`` reads)."""
+        lines = ["[sweep]", f"name = {_fmt(self.name)}",
+                 f"description = {_fmt(self.description)}",
+                 f"base = {_fmt(self.base_source)}", f"combine = {_fmt(self.combine)}"]
+        if self.fixed:
+            lines += ["", "[sweep.set]"] + [f"{_fmt(k)} = {_fmt(v)}" for k, v in self.fixed]
+        for a in self.axes:
+            lines += ["", "[[axis]]"] + [f"{k} = {_fmt(v)}" for k, v in a.spec.items()]
+        return "\n".join(lines) + "\n"
+
+
+SWEEP_KEYS = {"name", "description", "base", "combine", "set"}
+AXIS_KEYS = {"key", "values", "range", "random", "scale"}
+RANGE_KEYS = {"start", "stop", "num", "scale"}
+RANDOM_KEYS = {"distribution", "low", "high", "mean", "std", "num", "seed"}
+DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"),
+                 "normal": ("mean", "std")}
+
+
+def _wrap(key: str, v):
+    """A scalar for a list field of scalars means the one-entry list."""
+    f = field_at(key)
+    if f is not None and f.kind in ("floats", "choices") and not isinstance(v, list):
+        return [v]
+    return v
+
+
+def _unknown(where: str, got: dict, allowed: set) -> None:
+    extra = sorted(set(got) - allowed)
+    if extra:
+        raise SweepError(where, f"unknown key '{extra[0]}' (allowed: {', '.join(sorted(allowed))})")
+
+
+def _num(where: str, v, *, integer: bool = False, positive: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not
+                                                                 isinstance(v, int)):
+        kind = "an integer" if integer else "a number"
+        raise SweepError(where, f"must be {kind}, got {v!r}")
+    if not math.isfinite(v):
+        raise SweepError(where, f"must be finite, got {v!r}")
+    if positive and not v > 0:
+        raise SweepError(where, f"must be > 0, got {v!r}")
+    return v
+
+
+def _axis(i: int, raw, base: dict) -> Axis:
+    where = f"axis[{i}]"
+    if not isinstance(raw, dict):
+        raise SweepError(where, "must be a table ([[axis]])")
+    _unknown(where, raw, AXIS_KEYS)
+    key = raw.get("key")
+    if not isinstance(key, str) or not key:
+        raise SweepError(where, "needs key = \"scenario.key.path\" (e.g. \"controller.lam\")")
+    where = f"axis[{i}] '{key}'"
+    kinds = [k for k in ("values", "range", "random") if k in raw]
+    if len(kinds) != 1:
+        raise SweepError(where, "needs exactly one of values = [...], range = {start, stop, "
+                         "num, scale} or random = {distribution, ..., num, seed}")
+    kind = kinds[0]
+    spec = raw[kind]
+    scale = raw.get("scale", "linear")
+    if kind == "values":
+        if not isinstance(spec, list) or not spec:
+            raise SweepError(where, "values must be a non-empty array")
+        values = tuple(spec)
+    elif kind == "range":
+        if not isinstance(spec, dict):
+            raise SweepError(where, "range must be a table {start, stop, num, scale}")
+        _unknown(f"{where} range", spec, RANGE_KEYS)
+        for k in ("start", "stop", "num"):
+            if k not in spec:
+                raise SweepError(f"{where} range", f"missing {k}")
+        start = float(_num(f"{where} range.start", spec["start"]))
+        stop = float(_num(f"{where} range.stop", spec["stop"]))
+        num = int(_num(f"{where} range.num", spec["num"], integer=True, positive=True))
+        scale = spec.get("scale", "linear")
+        if scale == "log":
+            if not (start > 0 and stop > 0):
+                raise SweepError(f"{where} range", f"a log range needs start, stop > 0, got "
+                                 f"{start!r}, {stop!r}")
+            arr = np.geomspace(start, stop, num)
+        elif scale == "linear":
+            arr = np.linspace(start, stop, num)
+        else:
+            raise SweepError(f"{where} range.scale", f"must be 'linear' or 'log', got {scale!r}")
+        values = tuple(float(v) for v in arr)
+    else:
+        if not isinstance(spec, dict):
+            raise SweepError(where, "random must be a table {distribution, ..., num, seed}")
+        _unknown(f"{where} random", spec, RANDOM_KEYS)
+        dist = spec.get("distribution")
+        if dist not in DISTRIBUTIONS:
+            raise SweepError(f"{where} random.distribution",
+                             f"must be one of {', '.join(DISTRIBUTIONS)}, got {dist!r}")
+        for k in (*DISTRIBUTIONS[dist], "num", "seed"):
+            if k not in spec:
+                raise SweepError(f"{where} random", f"missing {k} (needed by {dist}; the seed "
+                                 "makes the samples reproducible)")
+        num = int(_num(f"{where} random.num", spec["num"], integer=True, positive=True))
+        seed = int(_num(f"{where} random.seed", spec["seed"], integer=True))
+        if seed < 0:
+            raise SweepError(f"{where} random.seed", f"must be >= 0, got {seed}")
+        rng = np.random.default_rng(seed)
+        a, b = (float(_num(f"{where} random.{k}", spec[k])) for k in DISTRIBUTIONS[dist])
+        if dist == "normal":
+            if not b > 0:
+                raise SweepError(f"{where} random.std", f"must be > 0, got {b!r}")
+            arr = rng.normal(a, b, num)
+        else:
+            if not b > a:
+                raise SweepError(f"{where} random", f"needs high > low, got {a!r}, {b!r}")
+            if dist == "loguniform":
+                if not a > 0:
+                    raise SweepError(f"{where} random.low", f"loguniform needs low > 0, got {a!r}")
+                arr = np.exp(rng.uniform(math.log(a), math.log(b), num))
+            else:
+                arr = rng.uniform(a, b, num)
+        values = tuple(float(v) for v in arr)
+        scale = "log" if dist == "loguniform" else raw.get("scale", "linear")
+    if scale not in ("linear", "log"):
+        raise SweepError(f"{where} scale", f"must be 'linear' or 'log', got {scale!r}")
+    if len(set(map(_canon, values))) != len(values):
+        raise SweepError(where, "lists a value twice (each value must be a different case)")
+    # the field must exist and take each value on its own
+    try:
+        assign(copy.deepcopy(base), key, None)
+    except ScenarioError as exc:
+        raise SweepError(where, f"not a scenario field ({exc}); the fields are listed in "
+                         "docs/scenario.md") from None
+    for v in values:
+        scn = copy.deepcopy(base)
+        assign(scn, key, _wrap(key, v))
+        try:
+            validate(scn)
+        except ScenarioError as exc:
+            raise SweepError(where, f"value {v!r}: {exc}") from None
+    return Axis(key, values, scale, dict(raw))
+
+
+def _canon(v) -> str:
+    return json.dumps(v, sort_keys=True)
+
+
+def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | None = None
+                ) -> Sweep:
+    """Parse and validate a sweep file's text; raises `SweepError` (one line)."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError("", f"{source} is not valid TOML: {exc}") from None
+    _unknown("", raw, {"sweep", "axis"})
+    head = raw.get("sweep")
+    if not isinstance(head, dict):
+        raise SweepError("sweep", "missing: a [sweep] table with base = \"paper\" or a "
+                         "scenario file")
+    _unknown("sweep", head, SWEEP_KEYS)
+    base_source = head.get("base")
+    if not isinstance(base_source, str) or not base_source:
+        raise SweepError("sweep.base", "must name a scenario file or the built-in \"paper\"")
+    if base_source == "paper":
+        base = paper_scenario()
+    else:
+        path = Path(base_source)
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        try:
+            base = load_scenario(path)
+        except ScenarioError as exc:
+            raise SweepError("sweep.base", str(exc)) from None
+        base_source = str(path.resolve())  # sweep.toml in the results folder must find it
+    combine = head.get("combine", "grid")
+    if combine not in ("grid", "zip"):
+        raise SweepError("sweep.combine", f"must be 'grid' or 'zip', got {combine!r}")
+    for k in ("name", "description"):
+        if k in head and not isinstance(head[k], str):
+            raise SweepError(f"sweep.{k}", f"must be a string, got {head[k]!r}")
+    fixed = head.get("set", {})
+    if not isinstance(fixed, dict):
+        raise SweepError("sweep.set", "must be a table of \"key.path\" = value")
+    for key, v in fixed.items():
+        try:
+            assign(base, key, _wrap(key, v))
+            base = validate(base)
+        except ScenarioError as exc:
+            raise SweepError(f"sweep.set '{key}'", str(exc)) from None
+    raw_axes = raw.get("axis", [])
+    if not isinstance(raw_axes, list):
+        raise SweepError("axis", "must be an array of tables ([[axis]])")
+    axes = tuple(_axis(i, a, base) for i, a in enumerate(raw_axes))
+    keys = [a.key for a in axes]
+    for k in keys:
+        if keys.count(k) > 1:
+            raise SweepError(f"axis '{k}'", "is swept twice")
+    for k in keys:
+        if k in fixed:
+            raise SweepError(f"axis '{k}'", "is also fixed in [sweep.set]")
+    if combine == "zip" and len({len(a.values) for a in axes}) > 1:
+        sizes = ", ".join(f"'{a.key}' {len(a.values)}" for a in axes)
+        raise SweepError("sweep.combine", f"'zip' needs axes of equal length, got {sizes}")
+    name = head.get("name", Path(source).stem if source != "sweep" else "sweep")
+    return Sweep(name=name, description=head.get("description", ""),
+                 base_source=base_source, base=base, axes=axes, combine=combine,
+                 fixed=tuple(fixed.items()))
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read a sweep file; a relative ``base`` is taken relative to the file."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise SweepError("", f"cannot read {path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise SweepError("", f"{path} is not UTF-8 text") from None
+    return parse_sweep(text, str(path), path.parent)
+
+
+#: Built-in sweeps (``dualarm sweep --builtin NAME``), as sweep files.
+BUILTIN_SWEEPS = {
+    "mass-ratio": """\
+# How the adaptive controller's advantage over fixed parameters changes with the
+# payload/arm mass ratio: the paper's experiment (section 5) at 41 ratios from
+# 1:20 to 20:1 on a logarithmic grid, reduced-order adaptive vs fixed vs
+# full-order adaptive. Everything else is the paper's scenario; Gamma follows
+# the paper's rule at every ratio (controller.gamma_scaling = "faster":
+# Gamma(r) = Gamma(1:1) * r^(-ln 10 / ln 5), Gamma / 10 at 5:1 and x 10 at 1:5).
+[sweep]
+name = "mass-ratio"
+description = "payload/arm mass ratio 0.05-20 (41 log points) x adaptive, fixed, full"
+base = "paper"
+combine = "grid"
+
+[sweep.set]
+"cases.controllers" = ["adaptive", "fixed", "full"]
+
+[[axis]]
+key = "cases.ratios"
+range = { start = 0.05, stop = 20.0, num = 41, scale = "log" }
+""",
+}
+
+
+def builtin_sweep(name: str) -> Sweep:
+    """A built-in sweep by name (`BUILTIN_SWEEPS`)."""
+    if name not in BUILTIN_SWEEPS:
+        raise SweepError("", f"no built-in sweep '{name}' (built-in: "
+                         f"{', '.join(BUILTIN_SWEEPS)})")
+    return parse_sweep(BUILTIN_SWEEPS[name], name)
+
+
+@dataclass(frozen=True)
+class SweepCase:
+    """One run of a sweep: a point (its axis values) and one of its study cases."""
+
+    id: str
+    point: int
+    values: tuple
+    ratio: float
+    controller: str
