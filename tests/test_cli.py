@@ -209,6 +209,7 @@ def test_animate(short_study, tmp_path):
     assert cli.main(["animate", str(tmp_path / "nope.csv")]) == 2
 
 
+@pytest.mark.slow
 def test_full_reproduce_matches_the_papers_findings(tmp_path):
     """The whole `dualarm reproduce` (as in the README) and the paper's qualitative claims:
     adaptation reduces the tracking error substantially at every mass ratio."""

@@ -214,6 +214,7 @@ def test_table_rows_hold_the_swept_fields_and_the_study_metrics(reference):
     assert swp.parse_sweep((reference / "sweep.toml").read_text()).to_toml() == sw.to_toml()
 
 
+@pytest.mark.slow
 def test_local_pool_and_dask_local_cluster_give_identical_tables(tmp_path, reference):
     pytest.importorskip("distributed")
     local = tmp_path / "local"
@@ -227,6 +228,7 @@ def test_local_pool_and_dask_local_cluster_give_identical_tables(tmp_path, refer
     assert without_wall_time(rows(dask)) == ref
 
 
+@pytest.mark.slow
 def test_sweep_on_an_existing_dask_cluster_by_its_address(tmp_path, reference):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
@@ -285,6 +287,7 @@ def _wait_rows(path: Path, n: int, proc, timeout: float = 120.0) -> None:
 SLOW = SMALL.replace('"cases.t_final" = 0.3', '"cases.t_final" = 3.0')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, extra", [(signal.SIGKILL, []), (signal.SIGINT, []),
                                         (signal.SIGINT, ["--dask", "local"])],
                          ids=["killed", "ctrl-c", "ctrl-c-dask"])

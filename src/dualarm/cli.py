@@ -34,9 +34,12 @@ examples:
   dualarm reproduce --out results/com --set links.inertia_about=com
   dualarm reproduce --set controller.gamma_scaling=literal --set 'cases.ratios=[1]'
   dualarm reproduce --jobs 1 --no-figures
+  dualarm reproduce --set 'cases.controllers=["adaptive", "computed_torque"]'
+  dualarm reproduce --dask local                 # the same results on a Dask LocalCluster
 
 Writes DIR/summary.csv, DIR/summary.md, DIR/runs/<case>.csv, DIR/figures/*.png|pdf,
-DIR/scenario.toml and DIR/manifest.json. A case that stops early (an arm near a
+DIR/scenario.toml and DIR/manifest.json. Ctrl-C stops after the running cases and keeps
+the finished ones (exit code 130). A case that stops early (an arm near a
 singular configuration) is reported with its status; exit code 0 unless a case
 failed with an error (1) or the input is bad (2).
 """
@@ -96,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="parallel processes (default: one per core)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field by its key path (repeatable)")
+        sp.add_argument("--dask", metavar="ADDRESS",
+                        help="run the cases on a Dask cluster: a scheduler address, or 'local' "
+                             "to start one (pip install 'dualarm[dask]')")
         sp.add_argument("--no-figures", action="store_true", help="skip the figures")
         sp.add_argument("--quiet", action="store_true", help="print only errors")
 
@@ -278,6 +284,7 @@ def _say(args, text: str) -> None:
 
 
 def _study(args, scn: dict, default_out: str) -> int:
+    from .study import executors
     from .study import runner as experiments
     from .study.scenario import apply_set
 
@@ -290,17 +297,31 @@ def _study(args, scn: dict, default_out: str) -> int:
     if note:
         _say(args, f"note: {note}")
 
+    bar: list = []
+
     def progress(i, n, o):
         m = o.metrics
         rms = ", ".join("nan" if m[k] != m[k] else f"{m[k]:.1e}"
                         for k in ("rms_x", "rms_y", "rms_theta"))
-        _say(args, f"[{i}/{n}] {o.case.id:16s} {o.status:10s} t_end {o.t_end:5.2f} s  "
-                   f"rms ({rms})  {o.wall_time:.2f} s")
+        if not bar:
+            bar.append(executors.Progress(n))
+        bar[0].update(o.status, f"[{i}/{n}] {o.case.id:16s} {o.status:10s} t_end "
+                                f"{o.t_end:5.2f} s  rms ({rms})  {o.wall_time:.2f} s")
 
     t0 = time.perf_counter()
-    study = experiments.run_study(
-        scn, out, jobs=args.jobs, figures=not args.no_figures, progress=progress,
-        command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))
+    try:
+        study = experiments.run_study(
+            scn, out, jobs=args.jobs, dask=args.dask, figures=not args.no_figures,
+            progress=None if args.quiet else progress,
+            command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))
+    finally:
+        if bar:
+            bar[0].close()
+    if study.interrupted:
+        print(f"dualarm: interrupted: {len(study.outcomes)} of {study.n_cases} cases finished "
+              f"and are kept in {out}/ (runs/, summary.csv; manifest.json says complete: "
+              "false); rerun the same command to run them all", file=sys.stderr)
+        return 130
     stopped = [o for o in study.outcomes if o.status not in ("completed", "error")]
     _say(args, f"wrote {len(study.files)} files to {out}/ in {time.perf_counter() - t0:.1f} s "
                f"(summary.md, summary.csv, runs/, figures/, scenario.toml, manifest.json)"

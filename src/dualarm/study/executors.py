@@ -9,19 +9,29 @@ lock of a writer.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import datetime as _dt
+import importlib.util
+import json
 import multiprocessing
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from .._version import __version__
 from ..errors import DualarmError
+from ..files import atomic_write
 
 __all__ = [
+    "Backend",
     "Progress",
+    "open_backend",
+    "drive",
+    "write_manifest",
     "worker_context",
     "NO_DASK",
 ]
@@ -65,7 +75,10 @@ class Progress:
         self.counts: dict[str, int] = {}
         self._last = 0.0
 
-    def update(self, status: str) -> None:
+    def update(self, status: str, detail: str | None = None) -> None:
+        """Count one finished case; ``detail``, a line about it, is printed above the bar."""
+        if detail is not None:
+            self.stream.write(("\r\x1b[K" if self.tty else "") + detail + "\n")
         self.done += 1
         self.counts[status] = self.counts.get(status, 0) + 1
         now = time.perf_counter()
@@ -118,8 +131,11 @@ def _lock(out: Path):
 
 
 @dataclass
-class _Backend:
-    """Where the cases run: a concurrent.futures executor and its parallel slots."""
+class Backend:
+    """Where the cases run: a concurrent.futures executor and its parallel slots.
+
+    Made by `open_backend`; `drive` runs cases on it; ``close()`` ends it.
+    """
 
     executor: cf.Executor
     slots: int
@@ -132,16 +148,16 @@ class _Backend:
     cancel_pending: bool = True
 
 
-def _local_backend(jobs: int) -> _Backend:
+def _local_backend(jobs: int) -> Backend:
     if jobs == 1:
-        return _Backend(_InProcess(), 1, lambda: None)
+        return Backend(_InProcess(), 1, lambda: None)
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
                                   initializer=_ignore_sigint)
     # the workers fork (at the first submit) after this process loaded the kernels
-    return _Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
+    return Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
 
 
-def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]) -> _Backend:
+def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]) -> Backend:
     try:
         import logging
 
@@ -180,6 +196,112 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
     if log:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
-    return _Backend(client.get_executor(pure=False), slots, close,
+    return Backend(client.get_executor(pure=False), slots, close,
                     warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
                     cancel_pending=False)
+
+
+def open_backend(jobs: int, dask: str | None, log: Callable[[str], None] | None,
+                 warm_up: Callable[[dict], float]) -> Backend:
+    """The executor of a study or a sweep: a local process pool of ``jobs`` workers
+    (in this process when ``jobs == 1``), or Dask (``"local"``: a LocalCluster of
+    ``jobs`` workers; else a scheduler address). Call it after this process has
+    loaded the kernels (forked workers share them). Raises `DualarmError` (before
+    anything runs) when Dask is asked for but missing or unreachable."""
+    if dask is None:
+        return _local_backend(jobs)
+    if importlib.util.find_spec("distributed") is None:
+        raise DualarmError(NO_DASK)
+    return _dask_backend(dask, jobs, log, warm_up)
+
+
+class _Broken(Exception):
+    pass
+
+
+def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
+          record: Callable[[Any, Any], None],
+          worker_failed: Callable[[Any, Exception], Any]) -> str | None:
+    """Run ``fn(*args)`` for each item on the backend (``call(item) -> (fn, args)``), at
+    most two per slot in flight, and ``record(item, result)`` each in this process as
+    it finishes (in completion order).
+
+    An exception raised by the worker rather than by the case (a Dask worker that
+    died) becomes ``worker_failed(item, exc)``, recorded like a result. Returns
+    None when every item ran; ``"interrupted"`` after Ctrl-C: no new item starts,
+    the running ones finish and are recorded (a Dask cluster's are awaited for at
+    most ``drain_timeout``); ``"broken"`` when a worker process died.
+    """
+    queue = iter(items)
+    inflight: dict[cf.Future, Any] = {}
+
+    def submit_more():
+        while len(inflight) < 2 * backend.slots:
+            item = next(queue, None)
+            if item is None:
+                return
+            fn, args = call(item)
+            inflight[backend.executor.submit(fn, *args)] = item
+
+    def finish(fut, draining=False):
+        item = inflight.pop(fut)
+        try:
+            res = fut.result()
+        except cf.BrokenExecutor:
+            raise _Broken() from None
+        except Exception as exc:  # the worker, not the case, failed
+            if draining:
+                return
+            res = worker_failed(item, exc)
+        record(item, res)
+
+    def drain():
+        if backend.cancel_pending:
+            for fut in list(inflight):
+                if not fut.running() and fut.cancel():
+                    inflight.pop(fut)
+        deadline = None if backend.drain_timeout is None else \
+            time.monotonic() + backend.drain_timeout
+        while inflight:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            finished, _ = cf.wait(list(inflight), timeout=left, return_when=cf.FIRST_COMPLETED)
+            if not finished:
+                break
+            for fut in finished:
+                if fut.cancelled():
+                    inflight.pop(fut)
+                else:
+                    finish(fut, draining=True)
+        for fut in inflight:
+            fut.cancel()
+
+    try:
+        submit_more()
+        while inflight:
+            finished, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                finish(fut)
+            submit_more()
+        return None
+    except KeyboardInterrupt:
+        try:
+            drain()
+        except _Broken:
+            pass
+        return "interrupted"
+    except _Broken:
+        try:
+            drain()
+        except _Broken:
+            pass
+        return "broken"
+
+
+def write_manifest(path: Path, fields: dict, *, started: str, complete: bool) -> None:
+    """Write the manifest of a results folder (a study's ``manifest.json``, a sweep's
+    ``sweep.json``) atomically: the dualarm version, ``fields``, when it started and
+    finished, and whether it is complete (``finished`` is null until it is)."""
+    finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds") if complete else None
+    manifest = {"dualarm_version": __version__, **fields, "complete": complete,
+                "started": started, "finished": finished}
+    atomic_write(path, json.dumps(manifest, indent=2) + "\n")

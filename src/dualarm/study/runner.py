@@ -21,7 +21,6 @@ previous manifest that the new study does not produce are removed at the end.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import copy
 import csv
 import datetime as _dt
@@ -48,9 +47,10 @@ from ..model.arm import Arm, Link
 from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
+from ..sim.guard import RunStatus
 from ..sim.integrate import Adaptive, FixedStep
 from ..sim.openloop import SingularityGuard
-from .executors import worker_context
+from .executors import Backend, drive, open_backend, write_manifest
 from .scenario import ScenarioError, to_toml
 
 __all__ = [
@@ -270,18 +270,15 @@ def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
             "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2]}
 
 
-def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *,
-             series: bool = True) -> CaseOutcome:
-    """Run one case; write ``runs_dir/<case>.csv`` when given. Never raises for a
-    physical stop (singular arm: status ``singular``); an unexpected failure is
-    recorded with status ``error`` and its message.
+def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
+    """Run one case (in any process: it writes nothing). Never raises for a physical
+    stop (singular arm: status ``singular``); an unexpected failure is recorded
+    with status ``error`` and its message.
 
     ``series=False`` records only the tracking error (`simulate_tracking`, the
-    sweeps' fast path): the metrics are the same bit for bit, the outcome
-    carries no `ClosedLoopResult` and ``runs_dir`` must be None.
+    sweeps' fast path): the metrics are the same bit for bit and the outcome
+    carries no `ClosedLoopResult`.
     """
-    if not series and runs_dir is not None:
-        raise ValueError("run_case: runs_dir needs series=True (the time series)")
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -295,18 +292,11 @@ def run_case(scn: dict, case: Case, runs_dir: Path | None = None, *,
                       guard=build_guard(scn))
             full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
-        if runs_dir is not None and full is not None:
-            full.to_csv(Path(runs_dir) / f"{case.id}.csv")
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
                            error_metrics(res.t, res.error), time.perf_counter() - t0, full)
     except Exception as exc:  # recorded, the other cases go on
-        return CaseOutcome(case, "error", f"{type(exc).__name__}: {exc}", math.nan,
+        return CaseOutcome(case, RunStatus.ERROR, f"{type(exc).__name__}: {exc}", math.nan,
                            {k: math.nan for k in METRICS}, time.perf_counter() - t0, None)
-
-
-def _worker(args):
-    scn, case, runs_dir = args
-    return run_case(scn, case, runs_dir)
 
 
 def warm_up(scn: dict) -> float:
@@ -319,32 +309,31 @@ def warm_up(scn: dict) -> float:
     return time.perf_counter() - t0
 
 
-def run_cases(scn: dict, cases: list[Case], runs_dir: Path | None, jobs: int,
+def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | None,
               progress: Callable[[int, int, CaseOutcome], None] | None = None
-              ) -> list[CaseOutcome]:
-    """Run cases, in ``jobs`` processes when > 1 (fork: the compiled kernels of this
-    process are shared). Results come back in the order of ``cases``."""
+              ) -> tuple[list[CaseOutcome], str | None]:
+    """Run cases on a backend (`executors.drive`, the executor layer of sweeps too) and
+    write each case's ``runs_dir/<case>.csv`` in this process as it finishes.
+
+    Returns the finished cases' outcomes in the order of ``cases`` and why the
+    run stopped early (``"interrupted"`` by Ctrl-C, ``"broken"``: a worker died)
+    or None.
+    """
     outcomes: dict[Case, CaseOutcome] = {}
-    jobs = max(1, min(jobs, len(cases)))
-    if jobs == 1:
-        for case in cases:
-            outcomes[case] = run_case(scn, case, runs_dir)
-            if progress:
-                progress(len(outcomes), len(cases), outcomes[case])
-    else:
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context()) as pool:
-            futures = {pool.submit(_worker, (scn, c, runs_dir)): c for c in cases}
-            try:
-                for fut in cf.as_completed(futures):
-                    out = fut.result()
-                    outcomes[out.case] = out
-                    if progress:
-                        progress(len(outcomes), len(cases), out)
-            except KeyboardInterrupt:
-                for f in futures:
-                    f.cancel()
-                raise
-    return [outcomes[c] for c in cases]
+
+    def record(case: Case, out: CaseOutcome) -> None:
+        if runs_dir is not None and out.result is not None:
+            out.result.to_csv(Path(runs_dir) / f"{case.id}.csv")
+        outcomes[case] = out
+        if progress:
+            progress(len(outcomes), len(cases), out)
+
+    def worker_failed(case: Case, exc: Exception) -> CaseOutcome:
+        return CaseOutcome(case, RunStatus.ERROR, f"worker failed: {type(exc).__name__}: {exc}",
+                           math.nan, {k: math.nan for k in METRICS}, math.nan, None)
+
+    stop = drive(backend, cases, lambda c: (run_case, (scn, c)), record, worker_failed)
+    return [outcomes[c] for c in cases if c in outcomes], stop
 
 
 # ---------------------------------------------------------------------------
@@ -407,17 +396,35 @@ def summary_markdown(rows: list[dict], scn: dict) -> str:
 
 @dataclass
 class StudyOutcome:
-    """What `run_study` did."""
+    """What `run_study` did.
+
+    Attributes
+    ----------
+    out_dir : Path
+    outcomes : list of CaseOutcome
+        The finished cases, in case order (all of them unless interrupted).
+    files : list of str
+        The files written, relative to ``out_dir``.
+    compile_time, wall_time : float
+        Seconds to load (or compile) the kernels, and in all.
+    n_cases : int
+        Cases of the study.
+    interrupted : bool
+        Ctrl-C stopped it after the running cases; the manifest says
+        ``"complete": false``.
+    """
 
     out_dir: Path
     outcomes: list[CaseOutcome]
     files: list[str]
     compile_time: float
     wall_time: float
+    n_cases: int = 0
+    interrupted: bool = False
 
     @property
     def n_errors(self) -> int:
-        return sum(o.status == "error" for o in self.outcomes)
+        return sum(o.status == RunStatus.ERROR for o in self.outcomes)
 
 
 def run_study(
@@ -425,6 +432,7 @@ def run_study(
     out_dir: str | os.PathLike,
     *,
     jobs: int | None = None,
+    dask: str | None = None,
     command: str = "",
     figures: bool = True,
     progress: Callable[[int, int, CaseOutcome], None] | None = None,
@@ -432,7 +440,27 @@ def run_study(
 ) -> StudyOutcome:
     """Check, run and write a whole study (see the module docstring).
 
-    Raises `ScenarioError` before writing anything if any case is invalid.
+    Parameters
+    ----------
+    scn : dict
+        A validated scenario.
+    out_dir : path
+        The results folder.
+    jobs : int, optional
+        Local worker processes, or the workers of ``dask="local"`` (default: one
+        per core, at most one per case).
+    dask : str, optional
+        ``"local"`` (a Dask LocalCluster) or a scheduler address; None runs on a
+        local process pool. The results are the same to the last bit.
+    command, figures, progress, log
+        The command line recorded in the manifest; whether to draw Figures 3-7;
+        ``progress(done, total, outcome)`` after each case; one-line messages.
+
+    Raises `ScenarioError` before writing anything if any case is invalid, and
+    `DualarmError` (also before writing) if Dask is asked for but missing or
+    unreachable. Ctrl-C stops after the running cases: the finished ones are
+    written with a summary and a manifest marked incomplete
+    (``StudyOutcome.interrupted``).
     """
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -441,16 +469,23 @@ def run_study(
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
             f"{out}/ (loading numerical kernels...)")
-    runs = out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
-    old = _previous_files(out)
-    # until this study's manifest is written last, the folder is not a finished study
-    (out / "manifest.json").unlink(missing_ok=True)
     compile_time = warm_up(scn)
     if log and compile_time > 2.0:
         log(f"numerical kernels compiled in {compile_time:.0f} s (cached for later runs)")
-    jobs = (os.cpu_count() or 1) if jobs is None else jobs
-    outcomes = run_cases(scn, cases, runs, jobs, progress)
+    n_workers = min((os.cpu_count() or 1) if jobs is None else jobs, len(cases))
+    # before any file is written: a cluster that cannot be reached changes nothing
+    backend = open_backend(n_workers, dask, log, warm_up)
+    try:
+        runs = out / "runs"
+        runs.mkdir(parents=True, exist_ok=True)
+        old = _previous_files(out)
+        # until this study's manifest is written last, the folder is not a finished study
+        (out / "manifest.json").unlink(missing_ok=True)
+        if backend.warm_workers is not None:
+            backend.warm_workers(scn)
+        outcomes, stop = run_cases(scn, cases, backend, runs, progress)
+    finally:
+        backend.close()
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
     rows = summary_rows(outcomes)
     atomic_write(out / "summary.csv", summary_csv(rows))
@@ -459,34 +494,35 @@ def run_study(
         f"Scenario of this study, as run by dualarm {__version__}\n"
         f"command: {command or '(library call)'}")))
     files += ["summary.csv", "summary.md", "scenario.toml"]
-    if figures:
+    complete = stop is None
+    if figures and complete:
         from .. import plotting
 
         files += plotting.write_study_figures(out / "figures", outcomes, scn)
-    finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    manifest = {
-        "dualarm_version": __version__,
+    files.append("manifest.json")
+    if complete:  # an interrupted study keeps the earlier files a rerun will replace
+        for stale in sorted(old - set(files)):
+            try:
+                (out / stale).unlink()
+            except FileNotFoundError:
+                pass
+    write_manifest(out / "manifest.json", {
         "command": command,
-        "started": started,
-        "finished": finished,
         "scenario": "scenario.toml",
+        "n_cases": len(cases),
         "cases": [{"case": o.case.id, "ratio": o.case.ratio, "controller": o.case.controller,
                    "status": o.status, "message": o.message,
                    "t_end": None if math.isnan(o.t_end) else o.t_end,
                    "wall_time": round(o.wall_time, 4),
                    "file": f"runs/{o.case.id}.csv" if o.result is not None else None}
                   for o in outcomes],
-        "files": sorted(files),
-    }
-    files.append("manifest.json")
-    for stale in sorted(old - set(files)):
-        try:
-            (out / stale).unlink()
-        except FileNotFoundError:
-            pass
-    atomic_write(out / "manifest.json", json.dumps(manifest, indent=2) + "\n")
+        "files": sorted(f for f in files if f != "manifest.json"),
+    }, started=started, complete=complete)
+    if stop == "broken":
+        raise DualarmError(f"a worker process died; the {len(outcomes)} finished case(s) are "
+                           f"kept in {out}; rerun the same command to run them all")
     return StudyOutcome(out, outcomes, sorted(files), compile_time,
-                        time.perf_counter() - t_start)
+                        time.perf_counter() - t_start, len(cases), stop is not None)
 
 
 def _previous_files(out: Path) -> set[str]:

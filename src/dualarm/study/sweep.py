@@ -33,7 +33,6 @@ apart from the wall-time column.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import copy
 import datetime as _dt
 import hashlib
@@ -50,7 +49,8 @@ from typing import Any
 from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
-from .executors import NO_DASK, Progress, _dask_backend, _local_backend, _lock
+from ..sim.guard import RunStatus
+from .executors import NO_DASK, Progress, _lock, drive, open_backend, write_manifest
 from .runner import (
     METRICS,
     Case,
@@ -210,10 +210,6 @@ class SweepOutcome:
 
 
 
-class _Broken(Exception):
-    pass
-
-
 def run_sweep(
     sweep: Sweep,
     out_dir: str | os.PathLike,
@@ -308,8 +304,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
             log(f"numerical kernels compiled in {t:.0f} s (cached for later runs)")
         n_workers = (os.cpu_count() or 1) if jobs is None else jobs
         # before any file is written: a cluster that cannot be reached changes nothing
-        backend = _local_backend(n_workers) if dask is None else \
-            _dask_backend(dask, n_workers, log, warm_up)
+        backend = open_backend(n_workers, dask, log, warm_up)
     stop = None
     bar = None
     try:
@@ -323,7 +318,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
                      + sweep.to_toml())
         atomic_write(out / "base.toml", to_toml(sweep.base, header=(
             f"Base scenario of sweep '{sweep.name}' (its [sweep.set] applied)")))
-        _write_manifest(out, sweep, cases, results, command, started, None, False)
+        _write_manifest(out, sweep, cases, results, command, started, False)
         if backend is not None:
             if backend.warm_workers is not None:
                 backend.warm_workers(first)
@@ -336,14 +331,13 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
             backend.close()
     interrupted = stop is not None
     if stop == "broken":
-        _write_manifest(out, sweep, cases, results, command, started, None, False)
+        _write_manifest(out, sweep, cases, results, command, started, False)
         raise DualarmError(f"a worker process died; the {len(results)} finished case(s) "
                            f"are kept in {table}; rerun the same command to resume")
     complete = not interrupted
     if complete:  # the whole table again, in case order
         _write_table(table, columns, cases, lines)
-    finished = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    _write_manifest(out, sweep, cases, results, command, started, finished, complete)
+    _write_manifest(out, sweep, cases, results, command, started, complete)
     return SweepOutcome(out, len(cases), n_resumed, len(results) - n_resumed,
                         _counts(results), interrupted, time.perf_counter() - t_start, len(stale))
 
@@ -362,41 +356,18 @@ def _counts(results: dict[str, dict]) -> dict[str, int]:
 
 
 def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> str | None:
-    """Submit the cases (at most 2 per slot in flight) and record each as it finishes
-    (appended to the table file, and into ``lines`` and ``results``).
-
-    Returns None when every case ran; ``"interrupted"`` after Ctrl-C (the
-    running cases are still recorded); ``"broken"`` when a worker process died.
-    """
-    queue = iter(todo)
-    inflight: dict[cf.Future, SweepCase] = {}
+    """Run the cases on the backend (`executors.drive`) and record each as it finishes:
+    appended to the table file, and into ``lines`` and ``results``."""
     point_cache: dict[int, dict] = {}
 
-    def submit_more():
-        while len(inflight) < 2 * backend.slots:
-            c = next(queue, None)
-            if c is None:
-                return
-            scn = point_cache.get(c.point)
-            if scn is None:
-                point_cache.clear()
-                scn = point_cache[c.point] = sweep.point_scenario(c.values)
-            fut = backend.executor.submit(run_sweep_case, case_scenario(scn, c.ratio,
-                                                                        c.controller), keep_runs)
-            inflight[fut] = c
+    def call(c: SweepCase):
+        scn = point_cache.get(c.point)
+        if scn is None:
+            point_cache.clear()
+            scn = point_cache[c.point] = sweep.point_scenario(c.values)
+        return run_sweep_case, (case_scenario(scn, c.ratio, c.controller), keep_runs)
 
-    def record(fut, draining=False):
-        c = inflight.pop(fut)
-        try:
-            res = fut.result()
-        except cf.BrokenExecutor:
-            raise _Broken() from None
-        except Exception as exc:  # the worker, not the case, failed (e.g. a Dask worker died)
-            if draining:
-                return
-            res = {"status": "error", "t_end": math.nan, **{k: math.nan for k in METRICS},
-                   "wall_time": math.nan,
-                   "message": f"worker failed: {type(exc).__name__}: {exc}"}
+    def record(c: SweepCase, res: dict) -> None:
         text = res.pop("csv", None)
         if text is not None:
             atomic_write(out / "runs" / f"{c.id}.csv", text)
@@ -406,51 +377,15 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> 
         if bar:
             bar.update(res["status"])
 
-    def drain():
-        if backend.cancel_pending:
-            for fut in list(inflight):
-                if not fut.running() and fut.cancel():
-                    inflight.pop(fut)
-        deadline = None if backend.drain_timeout is None else \
-            time.monotonic() + backend.drain_timeout
-        while inflight:
-            left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            finished, _ = cf.wait(list(inflight), timeout=left, return_when=cf.FIRST_COMPLETED)
-            if not finished:
-                break
-            for fut in finished:
-                if fut.cancelled():
-                    inflight.pop(fut)
-                else:
-                    record(fut, draining=True)
-        for fut in inflight:
-            fut.cancel()
+    def worker_failed(c: SweepCase, exc: Exception) -> dict:
+        return {"status": RunStatus.ERROR, "t_end": math.nan, **{k: math.nan for k in METRICS},
+                "wall_time": math.nan, "message": f"worker failed: {type(exc).__name__}: {exc}"}
 
-    try:
-        submit_more()
-        while inflight:
-            finished, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
-            for fut in finished:
-                record(fut)
-            submit_more()
-        return None
-    except KeyboardInterrupt:
-        try:
-            drain()
-        except _Broken:
-            pass
-        return "interrupted"
-    except _Broken:
-        try:
-            drain()
-        except _Broken:
-            pass
-        return "broken"
+    return drive(backend, todo, call, record, worker_failed)
 
 
-def _write_manifest(out, sweep, cases, results, command, started, finished, complete):
-    manifest = {
-        "dualarm_version": __version__,
+def _write_manifest(out, sweep, cases, results, command, started, complete):
+    write_manifest(out / MANIFEST, {
         "name": sweep.name,
         "description": sweep.description,
         "command": command,
@@ -461,9 +396,5 @@ def _write_manifest(out, sweep, cases, results, command, started, finished, comp
         "n_cases": len(cases),
         "n_recorded": len(results),
         "counts": _counts(results),
-        "complete": complete,
-        "started": started,
-        "finished": finished,
         "table": TABLE,
-    }
-    atomic_write(out / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    }, started=started, complete=complete)

@@ -1,0 +1,62 @@
+"""The scenario format: the built-in paper scenario is the paper's system, and the
+controller names come from the registry."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import dualarm as da
+from dualarm.control.registry import REGISTRY
+from dualarm.errors import NonPhysicalParameterWarning
+from dualarm.study import runner
+from dualarm.study.scenario import SCHEMA, ScenarioError, apply_set, paper_scenario
+
+
+def _same_system(a: da.CooperativeSystem, b: da.CooperativeSystem) -> None:
+    for name in a.arrays._fields:
+        np.testing.assert_array_equal(getattr(a.arrays, name), getattr(b.arrays, name),
+                                      err_msg=name)
+    assert [x.name for x in a.arms] == [x.name for x in b.arms]
+    assert a.elbows == b.elbows
+
+
+@pytest.mark.parametrize("reading", ["distal", "com"])
+@pytest.mark.parametrize("ratio", [0.2, 1.0, 5.0, 0.05, 20.0])
+def test_the_paper_scenario_builds_the_paper_system(reading, ratio):
+    scn = paper_scenario()
+    if reading == "com":
+        scn = apply_set(scn, "links.inertia_about=com")
+        scn = apply_set(scn, "links.allow_nonphysical=false")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonPhysicalParameterWarning)
+        expected = da.paper_system(ratio, inertia_about=reading)
+    _same_system(runner.build_system(scn, ratio), expected)
+
+
+def test_the_paper_scenario_holds_the_presets_constants():
+    scn = paper_scenario()
+    assert tuple(scn["trajectory"]["start"]) == da.PAPER_START
+    assert tuple(scn["trajectory"]["goal"]) == da.PAPER_GOAL
+    assert tuple(scn["controller"]["gamma"]) == da.PAPER_GAMMA
+    rows = [(r["length"], r["mass"], r["com"], r["inertia"]) for r in scn["links"]["table"]]
+    assert tuple(rows) == da.TABLE_1
+
+
+def test_controller_names_come_from_the_registry():
+    assert SCHEMA["cases"].fields["controllers"].choices == tuple(REGISTRY)
+    scn = apply_set(paper_scenario(), 'cases.controllers=["computed_torque"]')
+    assert scn["cases"]["controllers"] == ["computed_torque"]
+    with pytest.raises(ScenarioError, match="cases.controllers\\[0\\]: must be one of"):
+        apply_set(paper_scenario(), 'cases.controllers=["pid"]')
+
+
+def test_a_square_arms_only_controller_is_refused_for_redundant_arms():
+    scn = paper_scenario()
+    scn["arms"][0]["links"] = [dict(r) for r in scn["links"]["table"]] + [
+        dict(scn["links"]["table"][0])]
+    scn["arms"][0]["links"][-1]["length"] = 0.1
+    with pytest.raises(ScenarioError, match="'full' needs 3-link arms"):
+        runner.check_scenario(scn)

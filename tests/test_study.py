@@ -1,0 +1,138 @@
+"""Studies (`dualarm reproduce` / `dualarm run`): one executor layer with sweeps, the
+same results on every backend, Ctrl-C keeps what finished, built-in controllers from
+the registry."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dualarm.study import runner
+from dualarm.study.scenario import apply_set, paper_scenario
+
+ROOT = Path(__file__).parents[1]
+SHORT = ["--set", "trajectory.duration=1.0", "--set", "cases.ratios=[1.0]",
+         "--set", "trajectory.goal=[0.64, 0.12, 0.21]"]
+
+
+def dualarm(*args):
+    return subprocess.run([sys.executable, "-m", "dualarm", *args], capture_output=True,
+                          text=True, timeout=900)
+
+
+def summary(out: Path) -> list[dict]:
+    with open(out / "summary.csv", newline="") as fh:
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(fh)]
+
+
+def run_data(out: Path) -> dict[str, list[str]]:
+    """Every run CSV, its version and execution lines aside."""
+    return {p.name: [ln for ln in p.read_text().splitlines()
+                     if not ln.startswith(("# dualarm_version", "# execution"))]
+            for p in sorted((out / "runs").glob("*.csv"))}
+
+
+def short_scenario(controllers: str = '["adaptive", "fixed", "full", "computed_torque"]'):
+    scn = paper_scenario()
+    for s in ("trajectory.duration=1.0", "cases.ratios=[0.2, 5.0]",
+              "trajectory.goal=[0.64, 0.12, 0.21]", f"cases.controllers={controllers}"):
+        scn = apply_set(scn, s)
+    return scn
+
+
+@pytest.fixture(scope="module")
+def pooled(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pool") / "res"
+    res = runner.run_study(short_scenario(), out, jobs=2, figures=False)
+    assert not res.interrupted and res.n_errors == 0 and len(res.outcomes) == 8
+    return out
+
+
+def test_in_process_and_pool_give_identical_results(pooled, tmp_path):
+    res = runner.run_study(short_scenario(), tmp_path / "one", jobs=1, figures=False)
+    assert len(res.outcomes) == 8
+    assert summary(tmp_path / "one") == summary(pooled)
+    assert run_data(tmp_path / "one") == run_data(pooled)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_pools_results_to_the_last_bit(pooled, tmp_path):
+    pytest.importorskip("distributed")
+    res = runner.run_study(short_scenario(), tmp_path / "dask", jobs=2, dask="local",
+                           figures=False)
+    assert len(res.outcomes) == 8 and not res.interrupted
+    assert summary(tmp_path / "dask") == summary(pooled)
+    assert run_data(tmp_path / "dask") == run_data(pooled)
+
+
+@pytest.mark.slow
+def test_cli_run_with_dask_local_prints_the_same_summary(tmp_path):
+    pytest.importorskip("distributed")
+    a = dualarm("reproduce", "--out", str(tmp_path / "a"), "--no-figures", *SHORT)
+    b = dualarm("reproduce", "--out", str(tmp_path / "b"), "--no-figures", "--dask", "local",
+                *SHORT)
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    assert "Dask: a LocalCluster of" in b.stderr
+    assert summary(tmp_path / "a") == summary(tmp_path / "b")
+
+
+def test_every_built_in_controller_runs_compiled_in_a_study(pooled):
+    rows = summary(pooled)
+    assert sorted({r["controller"] for r in rows}) == sorted(
+        ["adaptive", "fixed", "full", "computed_torque"])
+    for r in rows:
+        assert r["status"] == "completed"
+        head = (pooled / "runs" / f"{r['case']}.csv").read_text().splitlines()[:16]
+        assert "# execution: compiled" in head, r["case"]
+    for r in rows:
+        if r["controller"] == "computed_torque":  # the exact model: integration noise only
+            assert max(float(r[k]) for k in ("max_x", "max_y", "max_theta")) < 1e-9
+
+
+def test_cli_reproduce_with_the_computed_torque_controller(tmp_path):
+    proc = dualarm("reproduce", "--out", str(tmp_path / "ct"), *SHORT, "--set",
+                   'cases.controllers=["adaptive", "computed_torque"]')
+    assert proc.returncode == 0, proc.stderr
+    assert "r1_computed_torque" in proc.stderr
+    assert (tmp_path / "ct" / "figures" / "fig5_error_x.png").exists()
+    manifest = json.loads((tmp_path / "ct" / "manifest.json").read_text())
+    assert manifest["complete"] is True
+    assert [c["case"] for c in manifest["cases"]] == ["r1_adaptive", "r1_computed_torque"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_reproduce_keeps_the_finished_cases_and_says_so(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dualarm", "reproduce", "--out", str(out), "--jobs", "2",
+         "--no-figures", "--set", "cases.ratios=[0.2, 0.5, 1.0, 2.0, 5.0]",
+         "--set", "integrator.rtol=1e-12", "--set", "integrator.atol=1e-14"],
+        stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not any((out / "runs").glob("*.csv")):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"no case finished before the end: {proc.stderr.read()}")
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the process group
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "interrupted:" in err and "finished and are kept" in err
+    assert "Traceback" not in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is False and manifest["finished"] is None
+    kept = [c["case"] for c in manifest["cases"]]
+    assert 1 <= len(kept) < 15
+    assert sorted(p.stem for p in (out / "runs").glob("*.csv")) == sorted(kept)
+    assert [r["case"] for r in summary(out)] == kept
