@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import SingularityError
 from ..model import closed_form
+from ..model.presets import PAPER_GAMMA, PAPER_LAMBDA
 from ..model.system import CooperativeSystem, CoopState
 from . import kernels as ck
 from .base import CompiledController
@@ -34,8 +35,6 @@ __all__ = [
     "positive_vector",
 ]
 
-#: The paper's baseline (1:1) adaptation gain matrix, diagonal (section 5).
-PAPER_GAMMA = (0.001, 0.005, 0.001, 0.001)
 
 
 def positive_vector(value, size: int, what: str) -> np.ndarray:
@@ -90,7 +89,7 @@ class ReducedOrderAdaptive(CompiledController):
     """
 
     model: CooperativeSystem
-    lam: float = 5.0
+    lam: float = PAPER_LAMBDA
     gamma: tuple[float, ...] = PAPER_GAMMA
     p_hat0: tuple[float, ...] | None = None
     adapt: bool = True

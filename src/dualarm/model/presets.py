@@ -19,6 +19,7 @@ __all__ = [
     "TABLE_1",
     "PAPER_START",
     "PAPER_GOAL",
+    "PAPER_GAMMA",
     "paper_links",
     "paper_arms",
     "paper_payload",
@@ -42,6 +43,14 @@ PAPER_PAYLOAD_INERTIA = 0.2
 #: Half-length of the payload l_e and base offset from the x-axis (m).
 PAPER_LE = 0.5
 PAPER_BASE_Y = 0.5
+#: Duration of the trajectory (s), control bandwidth lambda (rad/s) and the
+#: payload/arm mass ratios 1:5, 1:1, 5:1 of section 5.
+PAPER_DURATION = 5.0
+PAPER_LAMBDA = 5.0
+PAPER_RATIOS = (0.2, 1.0, 5.0)
+#: The baseline (1:1) adaptation gain matrix, diagonal (section 5; the law uses its
+#: inverse, paper notes item 8).
+PAPER_GAMMA = (0.001, 0.005, 0.001, 0.001)
 
 InertiaReading = Literal["distal", "com"]
 

@@ -51,7 +51,7 @@ from ..sim.guard import RunStatus
 from ..sim.integrate import Adaptive, FixedStep
 from ..sim.openloop import SingularityGuard
 from .executors import Backend, drive, open_backend, write_manifest
-from .scenario import ScenarioError, to_toml
+from .scenario import ScenarioError, arm_links, to_toml
 
 __all__ = [
     "Case",
@@ -137,8 +137,7 @@ def build_system(scn: dict, ratio: float = 1.0) -> CooperativeSystem:
     links = scn["links"]
     arms = []
     for i, a in enumerate(scn["arms"]):
-        rows, where = (a["links"], f"arms[{i}].links") if "links" in a else (
-            links["table"], "links.table")
+        rows, where = arm_links(scn, i)
         lks = tuple(_link(r, links, f"{where}[{j}]") for j, r in enumerate(rows))
         try:
             with warnings.catch_warnings():
@@ -229,7 +228,7 @@ def check_scenario(scn: dict) -> list[Case]:
         if not controller_entry(name).square_arms_only:
             continue
         for i, a in enumerate(scn["arms"]):
-            n = len(a.get("links", scn["links"]["table"]))
+            n = len(arm_links(scn, i)[0])
             if n != 3:
                 raise ScenarioError("cases.controllers", f"'{name}' needs 3-link arms; arms[{i}] "
                                     f"('{a['name']}') has {n} links")
@@ -541,7 +540,7 @@ def nonphysical_note(scn: dict) -> str | None:
         return None
     bad = []
     for a in scn["arms"]:
-        rows = a.get("links", scn["links"]["table"])
+        rows, _ = arm_links(scn, scn["arms"].index(a))
         for j, r in enumerate(rows):
             try:
                 lk = _link(r, scn["links"], "")

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..control.registry import REGISTRY
 from ..errors import DualarmError
+from ..model import presets
 
 __all__ = [
     "ScenarioError",
@@ -35,6 +36,7 @@ __all__ = [
     "parse_scenario",
     "validate",
     "apply_set",
+    "arm_links",
     "with_value",
     "assign",
     "field_at",
@@ -152,7 +154,7 @@ SCHEMA: dict[str, F] = {
     }),
     "controller": F("table", {}, doc="the adaptive controllers", fields={
         "lam": F("float", 5.0, doc="control bandwidth lambda", unit="rad/s", positive=True),
-        "gamma": F("floats", [0.001, 0.005, 0.001, 0.001], doc="diagonal of Gamma at the 1:1 "
+        "gamma": F("floats", list(presets.PAPER_GAMMA), doc="diagonal of Gamma at the 1:1 "
                    "ratio; the adaptation rate is Gamma^-1", size=4, positive=True, note="8"),
         "gamma_scaling": F("choice", "faster", doc="how Gamma changes with the mass ratio r: "
                            "'faster' divides it by r^(ln 10 / ln 5) (x10 faster adaptation at "
@@ -211,13 +213,15 @@ SCHEMA: dict[str, F] = {
 
 
 def paper_scenario() -> dict:
-    """The paper's experiment (section 5, paper notes items 7-14) as a scenario dict."""
-    table = [
-        {"length": 0.5, "mass": 1.0, "com": -0.25, "inertia": 0.05},
-        {"length": 0.5, "mass": 1.0, "com": -0.25, "inertia": 0.05},
-        {"length": 0.1, "mass": 0.2, "com": 0.10, "inertia": 0.01, "inertia_about": "proximal",
-         "com_from": "proximal"},
-    ]
+    """The paper's experiment (section 5, paper notes items 7-14) as a scenario dict,
+    generated from the presets (`dualarm.model.presets`: Table 1, the geometry, the
+    trajectory's ends, the payload; `PAPER_GAMMA`)."""
+    l1, l2, l3 = presets.TABLE_1
+    table = [{"length": l, "mass": m, "com": c, "inertia": i} for l, m, c, i in (l1, l2)]
+    # link 3: c.m. and inertia measured from the wrist (paper notes item 7)
+    table.append({"length": l3[0], "mass": l3[1], "com": l3[2], "inertia": l3[3],
+                  "inertia_about": "proximal", "com_from": "proximal"})
+    b, le = presets.PAPER_BASE_Y, presets.PAPER_LE
     return validate({
         "scenario": {"name": "paper", "description": (
             "Adaptive tracking for complex systems using reduced-order models, section 5: two "
@@ -226,22 +230,32 @@ def paper_scenario() -> dict:
             "controller")},
         "links": {"inertia_about": "distal", "com_from": "distal", "allow_nonphysical": True,
                   "table": table},
-        "arms": [{"name": "A", "base": [0.0, 0.5, 0.0], "elbow": -1},
-                 {"name": "B", "base": [0.0, -0.5, 0.0], "elbow": 1}],
-        "payload": {"mass": 1.0, "inertia": 0.2, "com": [0.0, 0.0],
-                    "grasps": [{"x": 0.0, "y": 0.5, "angle": 0.0},
-                               {"x": 0.0, "y": -0.5, "angle": 0.0}]},
-        "trajectory": {"kind": "bangbang", "start": [0.60, 0.20, 0.35],
-                       "goal": [0.80, -0.20, -0.35], "duration": 5.0},
-        "controller": {"lam": 5.0, "gamma": [0.001, 0.005, 0.001, 0.001],
+        "arms": [{"name": "A", "base": [0.0, b, 0.0], "elbow": -1},
+                 {"name": "B", "base": [0.0, -b, 0.0], "elbow": 1}],
+        "payload": {"mass": presets.PAPER_PAYLOAD_MASS, "inertia": presets.PAPER_PAYLOAD_INERTIA,
+                    "com": [0.0, 0.0],
+                    "grasps": [{"x": 0.0, "y": le, "angle": 0.0},
+                               {"x": 0.0, "y": -le, "angle": 0.0}]},
+        "trajectory": {"kind": "bangbang", "start": list(presets.PAPER_START),
+                       "goal": list(presets.PAPER_GOAL), "duration": presets.PAPER_DURATION},
+        "controller": {"lam": presets.PAPER_LAMBDA, "gamma": list(presets.PAPER_GAMMA),
                        "gamma_scaling": "faster", "regressor": "definition"},
         "distribution": {"rule": "least_squares"},
         "integrator": {"method": "DOP853", "rtol": 1e-9, "atol": 1e-11},
         "guard": {"min_sin_elbow": 0.05},
         "output": {"rate": 100.0},
-        "cases": {"ratios": [0.2, 1.0, 5.0], "scale_inertia": True,
+        "cases": {"ratios": list(presets.PAPER_RATIOS), "scale_inertia": True,
                   "controllers": ["adaptive", "fixed", "full"]},
     })
+
+
+def arm_links(scn: dict, i: int) -> tuple[list[dict], str]:
+    """Arm i's link rows and their key path: its own ``arms[i].links``, else the
+    default ``links.table`` (the one place this rule lives)."""
+    arm = scn["arms"][i]
+    if "links" in arm:
+        return arm["links"], f"arms[{i}].links"
+    return scn["links"]["table"], "links.table"
 
 
 #: Comments printed above some keys of the paper scenario (docs/paper-notes.md decisions).
@@ -380,8 +394,8 @@ def validate(raw: dict) -> dict:
     names = [a["name"] for a in arms]
     if len(set(names)) != len(names):
         raise ScenarioError("arms", f"arm names must be distinct, got {names}")
-    for i, a in enumerate(arms):
-        links = a.get("links", scn["links"]["table"])
+    for i in range(len(arms)):
+        links, _ = arm_links(scn, i)
         if not links:
             raise ScenarioError(f"arms[{i}].links", "no links: give arms[i].links or links.table")
     if len(scn["payload"]["grasps"]) != len(arms):
@@ -403,7 +417,7 @@ def validate(raw: dict) -> dict:
         if len(tr["times"]) != len(tr["poses"]) or np.any(np.diff(tr["times"]) <= 0):
             raise ScenarioError("trajectory.times", "must be one increasing time per pose")
     dist = scn["distribution"]
-    n_joints = sum(len(a.get("links", scn["links"]["table"])) for a in arms)
+    n_joints = sum(len(arm_links(scn, i)[0]) for i in range(len(arms)))
     if dist["rule"] == "weighted":
         if "weights" not in dist:
             raise ScenarioError("distribution.weights", "missing (required by rule = 'weighted')")
