@@ -139,7 +139,7 @@ def test_rk4_closed_loop_agrees_with_adaptive():
 def test_bad_csv_is_rejected(tmp_path):
     p = tmp_path / "x.csv"
     p.write_text("t,x\n0,1\n")
-    with pytest.raises(ValueError, match="not a dualarm closed-loop CSV"):
+    with pytest.raises(ValueError, match="not a dualarm run CSV"):
         ClosedLoopResult.from_csv(p)
 
 

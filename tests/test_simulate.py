@@ -180,3 +180,29 @@ def test_adaptive_retries_trial_stages_that_leave_the_domain():
     assert out.reason == "completed"
     assert nan_calls[0] > 0
     np.testing.assert_allclose(out.y[:, 0], 1 - np.exp(-k * t_out), atol=1e-6)
+
+
+def test_open_and_closed_loop_share_one_result_type(tmp_path):
+    """One `SimulationResult`: the open loop's CSV round-trips, closed-loop fields are
+    None there, and both export to pandas and draw themselves."""
+    system = paper("com")
+    st0 = system.state(da.PAPER_START)
+    res = da.simulate(system, lambda t, s: np.full(6, 0.02), st0, 0.3)
+    assert isinstance(res, da.SimulationResult) and res.kind == "open-loop"
+    assert res.x_ref is None and res.error is None and res.estimates is None
+    assert res.execution.path == "python" and res.qdd.shape == res.q.shape
+    back = da.SimulationResult.from_csv(res.to_csv(tmp_path / "open.csv"))
+    for name, col in res.columns().items():
+        np.testing.assert_array_equal(back.columns()[name], col, err_msg=name)
+    assert back.kind == "open-loop" and back.status == res.status and back.x_ref is None
+    assert "qdd_a1" in back.columns() and "e_x" not in back.columns()
+    traj = da.BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
+    closed = da.simulate_closed_loop(system, da.ReducedOrderAdaptive(system), traj, t_final=0.2)
+    assert type(closed) is type(res) and closed.kind == "closed-loop"
+    for r in (res, closed):
+        fig = r.plot()
+        assert len(fig.axes) == (6 if r.kind == "closed-loop" else 3)
+    pd = pytest.importorskip("pandas")
+    df = closed.to_pandas()
+    assert isinstance(df, pd.DataFrame) and list(df.columns) == list(closed.columns())[1:]
+    np.testing.assert_array_equal(df.index.to_numpy(), closed.t)

@@ -53,10 +53,11 @@ from .model.presets import (
     paper_system,
 )
 from .model.system import CoopDynamics, CooperativeSystem, CoopState
-from .sim.closedloop import ClosedLoopResult, Execution, simulate_closed_loop
+from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
 from .sim.guard import RunStatus, SingularityGuard, Status
 from .sim.integrate import Adaptive, FixedStep
-from .sim.openloop import SimulationResult, simulate
+from .sim.openloop import simulate
+from .sim.result import Execution, SimulationResult
 
 __all__ = [
     "Adaptive",

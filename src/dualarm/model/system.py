@@ -193,6 +193,11 @@ class CooperativeSystem:
         return len(self.arms)
 
     @property
+    def arm_names(self) -> tuple[str, ...]:
+        """Names of the arms, in grasp order."""
+        return tuple(a.name for a in self.arms)
+
+    @property
     def n_joints(self) -> tuple[int, ...]:
         """Links per arm."""
         return tuple(a.n for a in self.arms)

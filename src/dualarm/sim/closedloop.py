@@ -24,25 +24,18 @@ sample, one column per named signal, SI units; the columns are listed in
 from __future__ import annotations
 
 import dataclasses
-import io
-import json
-import re
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from .._version import __version__
 from ..control.base import Controller
 from ..control.distribution import internal_wrench
 from ..control.kernels import Law
 from ..control.trajectory import Trajectory
 from ..errors import SingularityError
-from ..files import atomic_write
 from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from . import dop853 as ode
-from .guard import DEFAULT_GUARD, SingularityGuard, Status, elbow_joints, run_status
+from .guard import DEFAULT_GUARD, SingularityGuard, elbow_joints, run_status
 from .integrate import (
     Adaptive,
     FixedStep,
@@ -52,12 +45,12 @@ from .integrate import (
     sample_times,
     segment_edges,
 )
-from .openloop import DEFAULT_INTEGRATOR
+from .openloop import DEFAULT_INTEGRATOR, geometry
+from .result import Execution, SimulationResult
 
-__all__ = ["ClosedLoopResult", "Execution", "TrackingResult", "simulate_closed_loop",
-           "simulate_tracking"]
+__all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking",
+           "geometry"]
 
-CSV_MAGIC = "# dualarm closed-loop run"
 
 
 #: The compiled integrator's outcome codes as run statuses.
@@ -65,229 +58,10 @@ ODE_OUTCOME = {ode.DONE: RunStatus.COMPLETED, ode.GUARD: RunStatus.SINGULAR,
                ode.FAILED: RunStatus.FAILED}
 
 
-@dataclass(frozen=True)
-class Execution:
-    """Which code ran a closed loop, and why no faster path was taken.
-
-    Attributes
-    ----------
-    path : {"compiled", "compiled-rhs", "python"}
-        The whole integration compiled; the compiled right-hand side under a
-        Python-driven integrator; or the controller's `compute` from Python.
-    reason : str
-        Empty for ``"compiled"``; else what kept the run off the faster path.
-    """
-
-    path: str
-    reason: str = ""
-
-
-@dataclass(frozen=True)
-class ClosedLoopResult:
-    """Samples of a closed-loop run, one row per output time.
-
-    Attributes
-    ----------
-    t : ndarray, shape (S,)
-        Sample times (s).
-    x, xd, xdd : ndarray, shape (S, 3)
-        Payload pose, velocity and acceleration.
-    x_ref, xd_ref, xdd_ref : ndarray, shape (S, 3)
-        Desired pose, velocity and acceleration.
-    error : ndarray, shape (S, 3)
-        Tracking error ``x - x_ref`` (m, m, rad).
-    s : ndarray, shape (S, 3)
-        Sliding variable ``s = xd - xd_r`` (NaN where the controller reports none).
-    q, qd, tau : ndarray, shape (S, N)
-        Joint angles (unwrapped in time), rates and torques, arm by arm.
-    wrenches : ndarray, shape (S, K, 3)
-        Interaction wrench the payload exerts on each arm's tip (eqs. 7-8).
-    internal : ndarray, shape (S, K, 3)
-        Internal part of the wrenches the arms exert on the payload.
-    f_ec : ndarray, shape (S, 3)
-        Commanded payload wrench (NaN where the controller reports none).
-    estimates : ndarray, shape (S, m)
-        Controller state (e.g. parameter estimates), named by `estimate_names`.
-    rho : ndarray, shape (S, 3) or None
-        Normalised payload estimates ``[p1/M11, p1/M22, p2/M33]`` with M the
-        system mass matrix of eq. (9) (paper notes item 13), for controllers
-        with payload estimates.
-    status : Status
-    t_end : float
-    y_end : ndarray
-        Plant minimal state and controller state where the run ended.
-    arm_names : tuple of str
-    n_joints : tuple of int
-    estimate_names : tuple of str
-    nfev : int
-    geometry : dict
-        What drawing the run needs: per arm its name, base pose and link
-        lengths; the grasp frames ``[x, y, angle]`` in the payload frame.
-    execution : Execution
-        Which code ran the integration.
-    """
-
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-    x_ref: np.ndarray
-    xd_ref: np.ndarray
-    xdd_ref: np.ndarray
-    error: np.ndarray
-    s: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    tau: np.ndarray
-    wrenches: np.ndarray
-    internal: np.ndarray
-    f_ec: np.ndarray
-    estimates: np.ndarray
-    rho: np.ndarray | None
-    status: Status
-    t_end: float
-    y_end: np.ndarray
-    arm_names: tuple[str, ...]
-    n_joints: tuple[int, ...]
-    estimate_names: tuple[str, ...]
-    nfev: int
-    geometry: dict
-    execution: Execution = Execution("python", "not recorded")
-
-    def arm_slice(self, arm: str | int) -> slice:
-        """Columns of `q`, `qd`, `tau` that belong to one arm."""
-        k = self.arm_names.index(arm) if isinstance(arm, str) else int(arm)
-        s = sum(self.n_joints[:k])
-        return slice(s, s + self.n_joints[k])
-
-    # ------------------------------------------------------------------
-    def columns(self) -> dict[str, np.ndarray]:
-        """Every signal as a named column (the CSV's columns, in order)."""
-        cols: dict[str, np.ndarray] = {"t": self.t}
-        for name, arr in (("", self.x), ("v", self.xd), ("a", self.xdd)):
-            for j, axis in enumerate(_AXES[name]):
-                cols[axis] = arr[:, j]
-        for suffix, arr in (("ref", self.x_ref), ("ref_v", self.xd_ref), ("ref_a", self.xdd_ref)):
-            key = {"ref": "", "ref_v": "v", "ref_a": "a"}[suffix]
-            for j, axis in enumerate(_AXES[key]):
-                cols[f"{axis}_ref"] = arr[:, j]
-        for j, axis in enumerate(("x", "y", "theta")):
-            cols[f"e_{axis}"] = self.error[:, j]
-        for j, axis in enumerate(("x", "y", "theta")):
-            cols[f"s_{axis}"] = self.s[:, j]
-        tags = [_tag(a) for a in self.arm_names]
-        for sig, arr in (("q", self.q), ("qd", self.qd), ("tau", self.tau)):
-            for k, tag in enumerate(tags):
-                sl = self.arm_slice(k)
-                for i in range(self.n_joints[k]):
-                    cols[f"{sig}_{tag}{i + 1}"] = arr[:, sl.start + i]
-        for sig, arr in (("f", self.wrenches), ("fint", self.internal)):
-            for k, tag in enumerate(tags):
-                for j, comp in enumerate(("x", "y", "m")):
-                    cols[f"{sig}_{tag}_{comp}"] = arr[:, k, j]
-        for j, comp in enumerate(("x", "y", "m")):
-            cols[f"fec_{comp}"] = self.f_ec[:, j]
-        order = sorted(range(len(self.estimate_names)),
-                       key=lambda i: (not self.estimate_names[i].startswith("p_hat"), i))
-        for i in order:
-            cols[self.estimate_names[i]] = self.estimates[:, i]
-        if self.rho is not None:
-            for j in range(3):
-                cols[f"rho{j + 1}"] = self.rho[:, j]
-        return cols
-
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the tidy CSV atomically; see ``docs/signals.md`` for the columns."""
-        return atomic_write(path, self.csv_text())
-
-    def csv_text(self) -> str:
-        """The text `to_csv` writes."""
-        cols = self.columns()
-        header = [
-            CSV_MAGIC,
-            f"# dualarm_version: {__version__}",
-            f"# status: {self.status.code}",
-            f"# status_message: {self.status.message}",
-            f"# status_arm: {self.status.arm or ''}",
-            f"# t_end: {self.t_end!r}",
-            "# arms: " + ",".join(f"{a}:{n}" for a, n in zip(self.arm_names, self.n_joints,
-                                                             strict=True)),
-            "# estimates: " + ",".join(self.estimate_names),
-            "# y_end: " + " ".join(repr(float(v)) for v in self.y_end),
-            f"# nfev: {self.nfev}",
-            f"# execution: {self.execution.path}",
-            f"# execution_reason: {self.execution.reason}",
-            "# geometry: " + json.dumps(self.geometry, separators=(",", ":")),
-        ]
-        buf = io.StringIO()
-        buf.write("\n".join(header) + "\n")
-        buf.write(",".join(cols) + "\n")
-        data = np.column_stack(list(cols.values())) if self.t.size else np.zeros((0, len(cols)))
-        for row in data:
-            buf.write(",".join(repr(float(v)) for v in row) + "\n")
-        return buf.getvalue()
-
-    @classmethod
-    def from_csv(cls, path: str | Path) -> ClosedLoopResult:
-        """Read a result written by `to_csv`."""
-        text = Path(path).read_text(encoding="utf-8")
-        lines = text.splitlines()
-        if not lines or lines[0] != CSV_MAGIC:
-            raise ValueError(f"{path}: not a dualarm closed-loop CSV (first line must be "
-                             f"{CSV_MAGIC!r})")
-        meta = {}
-        i = 1
-        while i < len(lines) and lines[i].startswith("# "):
-            key, _, value = lines[i][2:].partition(": ")
-            meta[key] = value
-            i += 1
-        names = lines[i].split(",")
-        rows = [ln for ln in lines[i + 1:] if ln]
-        data = np.array([[float(v) for v in ln.split(",")] for ln in rows]).reshape(-1, len(names))
-        col = {n: data[:, j] for j, n in enumerate(names)}
-        arms = [a.split(":") for a in meta["arms"].split(",")]
-        arm_names = tuple(a for a, _ in arms)
-        n_joints = tuple(int(n) for _, n in arms)
-        est = tuple(e for e in meta["estimates"].split(",") if e)
-        tags = [_tag(a) for a in arm_names]
-
-        def stack(keys):
-            return np.column_stack([col[k] for k in keys]) if keys else np.zeros((len(data), 0))
-
-        per_arm = {sig: stack([f"{sig}_{tag}{i + 1}" for tag, n in zip(tags, n_joints,
-                                                                        strict=True)
-                               for i in range(n)]) for sig in ("q", "qd", "tau")}
-        wr = {sig: np.stack([stack([f"{sig}_{tag}_{c}" for c in ("x", "y", "m")]) for tag in tags],
-                            axis=1) for sig in ("f", "fint")}
-        status = Status(meta["status"], meta["status_message"], float(meta["t_end"]),
-                        meta["status_arm"] or None)
-        return cls(
-            t=col["t"],
-            x=stack(list(_AXES[""])), xd=stack(list(_AXES["v"])), xdd=stack(list(_AXES["a"])),
-            x_ref=stack([f"{a}_ref" for a in _AXES[""]]),
-            xd_ref=stack([f"{a}_ref" for a in _AXES["v"]]),
-            xdd_ref=stack([f"{a}_ref" for a in _AXES["a"]]),
-            error=stack(["e_x", "e_y", "e_theta"]), s=stack(["s_x", "s_y", "s_theta"]),
-            q=per_arm["q"], qd=per_arm["qd"], tau=per_arm["tau"],
-            wrenches=wr["f"], internal=wr["fint"],
-            f_ec=stack(["fec_x", "fec_y", "fec_m"]),
-            estimates=stack(list(est)),
-            rho=stack(["rho1", "rho2", "rho3"]) if "rho1" in col else None,
-            status=status, t_end=float(meta["t_end"]),
-            y_end=np.array([float(v) for v in meta["y_end"].split()]),
-            arm_names=arm_names, n_joints=n_joints, estimate_names=est,
-            nfev=int(meta["nfev"]), geometry=json.loads(meta["geometry"]),
-            execution=Execution(meta.get("execution", "python"),
-                                meta.get("execution_reason", "not recorded")),
-        )
-
-
-_AXES = {"": ("x", "y", "theta"), "v": ("vx", "vy", "omega"), "a": ("ax", "ay", "alpha")}
-
-
-def _tag(name: str) -> str:
-    """Column tag of an arm: its name in lower case, non-alphanumerics as '_'."""
-    return re.sub(r"[^0-9a-z]+", "_", name.lower()).strip("_") or "arm"
+#: The closed loop's result is the one time-series type of dualarm.
+ClosedLoopResult = SimulationResult
+#: What `simulate_tracking` returns: a `SimulationResult` with ``x``, ``x_ref``, ``error``.
+TrackingResult = SimulationResult
 
 
 def simulate_closed_loop(
@@ -328,35 +102,6 @@ def simulate_closed_loop(
     return _assemble(system, controller, trajectory, out, ny, status, execution)
 
 
-@dataclass(frozen=True)
-class TrackingResult:
-    """The payload's tracking of a closed-loop run, without the other signals.
-
-    Attributes
-    ----------
-    t : ndarray, shape (S,)
-        Sample times (s).
-    x, x_ref : ndarray, shape (S, 3)
-        Payload pose and desired pose (m, m, rad).
-    error : ndarray, shape (S, 3)
-        ``x - x_ref``, equal bit for bit to `ClosedLoopResult.error` of the
-        same run.
-    status : Status
-    t_end : float
-    nfev : int
-    execution : Execution
-    """
-
-    t: np.ndarray
-    x: np.ndarray
-    x_ref: np.ndarray
-    error: np.ndarray
-    status: Status
-    t_end: float
-    nfev: int
-    execution: Execution
-
-
 def simulate_tracking(
     system: CooperativeSystem,
     controller: Controller,
@@ -379,8 +124,9 @@ def simulate_tracking(
                                      integrator, output_rate, guard)
     x = out.y[:, 0:3].copy()
     x_ref = trajectory.sample(out.t)[0]
-    return TrackingResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
-                          t_end=out.t_end, nfev=out.nfev, execution=execution)
+    return SimulationResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
+                            t_end=out.t_end, y_end=out.y_end, arm_names=system.arm_names,
+                            n_joints=system.n_joints, nfev=out.nfev, execution=execution)
 
 
 def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard,
@@ -534,22 +280,12 @@ def _assemble(system, controller, trajectory, out, ny, status, execution
             rho[i] = (p[0] / M[0, 0], p[0] / M[1, 1], p[1] / M[2, 2])
     if S > 1:
         q = np.unwrap(q, axis=0)
-    return ClosedLoopResult(
+    return SimulationResult(
         t=out.t.copy(), x=arr["x"], xd=arr["xd"], xdd=arr["xdd"], x_ref=arr["xr"],
         xd_ref=arr["xdr"], xdd_ref=arr["xddr"], error=arr["x"] - arr["xr"], s=arr["s"],
         q=q, qd=qd, tau=tau, wrenches=wr, internal=internal, f_ec=arr["f"], estimates=est,
         rho=rho, status=status, t_end=out.t_end, y_end=out.y_end,
-        arm_names=tuple(a.name for a in system.arms), n_joints=system.n_joints,
+        arm_names=system.arm_names, n_joints=system.n_joints,
         estimate_names=tuple(controller.state_names), nfev=out.nfev,
         geometry=geometry(system), execution=execution,
     )
-
-
-def geometry(system: CooperativeSystem) -> dict:
-    """Arm bases, link lengths and grasp frames of a system (for drawing)."""
-    return {
-        "arms": [{"name": a.name, "base": list(a.base), "lengths": a.lengths.tolist()}
-                 for a in system.arms],
-        "grasps": [g.as_array().tolist() for g in system.payload.grasps],
-    }
-

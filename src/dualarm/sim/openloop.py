@@ -10,7 +10,6 @@ sample computed so far and says why in `SimulationResult.status`.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,63 +17,13 @@ from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from .guard import DEFAULT_GUARD, SingularityGuard, Status, run_status
 from .integrate import Adaptive, FixedStep, integrate, sample_times
+from .result import Execution, SimulationResult
 
-__all__ = ["SimulationResult", "simulate", "DEFAULT_INTEGRATOR"]
+__all__ = ["SimulationResult", "simulate", "DEFAULT_INTEGRATOR", "geometry"]
 
 DEFAULT_INTEGRATOR = Adaptive()
 
 TorqueInput = Callable[[float, CoopState], "np.ndarray | Sequence[np.ndarray]"]
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Samples of an open-loop run, one row per output time.
-
-    Attributes
-    ----------
-    t : ndarray, shape (S,)
-        Sample times (s).
-    x, xd, xdd : ndarray, shape (S, 3)
-        Payload pose, velocity and acceleration.
-    q, qd, qdd : ndarray, shape (S, N)
-        Joint angles, rates and accelerations of all arms, concatenated arm
-        by arm (use `arm_slice`). Angles are unwrapped in time.
-    tau : ndarray, shape (S, N)
-        Joint torques applied (N m).
-    wrenches : ndarray, shape (S, K, 3)
-        Wrench the payload exerts on each arm's tip (eqs. 7-8).
-    status : Status
-    t_end : float
-        Time the run ended (s); samples cover [t0, t_end].
-    y_end : ndarray
-        Minimal state where the run ended.
-    arm_names : tuple of str
-    n_joints : tuple of int
-    nfev : int
-        Right-hand-side evaluations.
-    """
-
-    t: np.ndarray
-    x: np.ndarray
-    xd: np.ndarray
-    xdd: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    wrenches: np.ndarray
-    status: Status
-    t_end: float
-    y_end: np.ndarray
-    arm_names: tuple[str, ...]
-    n_joints: tuple[int, ...]
-    nfev: int
-
-    def arm_slice(self, arm: str | int) -> slice:
-        """Columns of `q`, `qd`, `qdd`, `tau` that belong to one arm."""
-        k = self.arm_names.index(arm) if isinstance(arm, str) else int(arm)
-        s = sum(self.n_joints[:k])
-        return slice(s, s + self.n_joints[k])
 
 
 def _tau_fn(system: CooperativeSystem, tau: TorqueInput | None):
@@ -185,6 +134,16 @@ def _assemble(system: CooperativeSystem, torque, out, status: Status) -> Simulat
     if S > 1:
         q = np.unwrap(q, axis=0)
     return SimulationResult(
-        out.t.copy(), x, xd, xdd, q, qd, qdd, tau, wr, status, out.t_end, out.y_end,
-        tuple(a.name for a in system.arms), system.n_joints, out.nfev,
-    )
+        t=out.t.copy(), x=x, xd=xd, xdd=xdd, q=q, qd=qd, qdd=qdd, tau=tau, wrenches=wr,
+        status=status, t_end=out.t_end, y_end=out.y_end, arm_names=system.arm_names,
+        n_joints=system.n_joints, nfev=out.nfev, geometry=geometry(system),
+        execution=Execution("python", "the open loop calls its torque function from Python"))
+
+
+def geometry(system: CooperativeSystem) -> dict:
+    """Arm bases, link lengths and grasp frames of a system (for drawing)."""
+    return {
+        "arms": [{"name": a.name, "base": list(a.base), "lengths": a.lengths.tolist()}
+                 for a in system.arms],
+        "grasps": [g.as_array().tolist() for g in system.payload.grasps],
+    }
