@@ -56,7 +56,7 @@ def where_time_goes(sweep: swp.Sweep) -> None:
     solve_ivp (the same steps), the right-hand-side evaluations per run, and the cost
     of one evaluation called from Python through numba's dispatcher."""
     from dualarm.sim import closedloop, dop853
-    from dualarm.study import runner as ex
+    from dualarm.study import build as ex
 
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
     stats: dict[str, list] = {}

@@ -11,7 +11,7 @@ import pytest
 import dualarm as da
 from dualarm.control.registry import REGISTRY
 from dualarm.errors import NonPhysicalParameterWarning
-from dualarm.study import runner
+from dualarm.study import build
 from dualarm.study.scenario import SCHEMA, ScenarioError, apply_set, paper_scenario
 
 
@@ -33,7 +33,7 @@ def test_the_paper_scenario_builds_the_paper_system(reading, ratio):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NonPhysicalParameterWarning)
         expected = da.paper_system(ratio, inertia_about=reading)
-    _same_system(runner.build_system(scn, ratio), expected)
+    _same_system(build.build_system(scn, ratio), expected)
 
 
 def test_the_paper_scenario_holds_the_presets_constants():
@@ -59,4 +59,26 @@ def test_a_square_arms_only_controller_is_refused_for_redundant_arms():
         dict(scn["links"]["table"][0])]
     scn["arms"][0]["links"][-1]["length"] = 0.1
     with pytest.raises(ScenarioError, match="'full' needs 3-link arms"):
-        runner.check_scenario(scn)
+        build.check_scenario(scn)
+
+
+def test_the_typed_view_resolves_the_defaults_in_one_place():
+    from dualarm.study.spec import Scenario
+
+    scn = paper_scenario()
+    own = [dict(r, inertia_about="com") for r in scn["links"]["table"]]
+    own[2].pop("inertia_about")
+    own[2].pop("com_from")
+    scn = apply_set(scn, "arms[1].links=" + "[" + ", ".join(
+        "{" + ", ".join(f"{k} = {v!r}".replace("'", '"') for k, v in r.items()) + "}"
+        for r in own) + "]")
+    sc = Scenario.of(scn)
+    a, b = sc.arms
+    assert a.links_path == "links.table" and b.links_path == "arms[1].links"
+    assert [lk.inertia_about for lk in a.links] == ["distal", "distal", "proximal"]
+    assert [lk.inertia_about for lk in b.links] == ["com", "com", "distal"]  # table default
+    assert b.links[2].com_from == "distal" and b.links[2].path == "arms[1].links[2]"
+    assert sc.guard.max_condition is None and sc.cases.t_final is None
+    assert sc.trajectory.start == da.PAPER_START and sc.raw is scn
+    with pytest.raises(AttributeError):
+        sc.name = "other"  # frozen

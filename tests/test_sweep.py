@@ -23,7 +23,8 @@ from dualarm.study import executors
 from dualarm.study import runner as experiments
 from dualarm.study import sweep as swp
 from dualarm.study import sweepfile as sf
-from dualarm.study.runner import METRICS, Case, error_metrics, run_case
+from dualarm.study.build import Case
+from dualarm.study.runner import METRICS, error_metrics, run_case
 from dualarm.study.scenario import paper_scenario, parse_scenario
 
 ROOT = Path(__file__).parents[1]

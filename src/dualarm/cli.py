@@ -216,7 +216,7 @@ def _sweep(args) -> int:
         print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
               f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")
         return 0
-    from .study.runner import nonphysical_note
+    from .study.build import nonphysical_note
 
     notes = [f"note: {n}" for n in (nonphysical_note(sweep.base),) if n]
 
@@ -284,7 +284,7 @@ def _say(args, text: str) -> None:
 
 
 def _study(args, scn: dict, default_out: str) -> int:
-    from .study import executors
+    from .study import build, executors
     from .study import runner as experiments
     from .study.scenario import apply_set
 
@@ -293,7 +293,7 @@ def _study(args, scn: dict, default_out: str) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out or default_out)
-    note = experiments.nonphysical_note(scn)
+    note = build.nonphysical_note(scn)
     if note:
         _say(args, f"note: {note}")
 
@@ -384,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
                     "Every field, its unit and default: docs/scenario.md")))
                 return 0
             if args.action == "check":
-                from .study.runner import check_scenario
+                from .study.build import check_scenario
 
                 scn = load_scenario(args.file)
                 for s in args.set:

@@ -37,57 +37,39 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
-from ..control.base import Controller
-from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
-from ..control.registry import IMPROVEMENT_PAIR, ControllerSettings, controller_entry
-from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
+from ..control.registry import IMPROVEMENT_PAIR
 from ..errors import DualarmError, NonPhysicalParameterWarning
 from ..files import atomic_write
-from ..model.arm import Arm, Link
-from ..model.payload import Grasp, Payload
-from ..model.system import CooperativeSystem
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from ..sim.guard import RunStatus
-from ..sim.integrate import Adaptive, FixedStep
-from ..sim.openloop import SingularityGuard
+from .build import (
+    Case,
+    build_controller,
+    build_guard,
+    build_integrator,
+    build_system,
+    build_trajectory,
+    check_scenario,
+    initial_state,
+)
 from .executors import Backend, drive, open_backend, write_manifest
-from .scenario import ScenarioError, arm_links, to_toml
+from .scenario import to_toml
+from .spec import as_scenario
 
 __all__ = [
-    "Case",
+    "METRICS",
     "CaseOutcome",
-    "expand_cases",
-    "gamma_factor",
-    "build_system",
-    "build_trajectory",
-    "build_controller",
-    "check_scenario",
-    "run_case",
+    "StudyOutcome",
     "error_metrics",
+    "run_case",
+    "run_cases",
     "run_study",
+    "warm_up",
 ]
-
-#: The paper multiplies the adaptation rate by 10 at 5:1 and divides it by 10 at
-#: 1:5 (section 5). `gamma_factor` interpolates that rule smoothly in the ratio:
-#: rate factor r**GAMMA_EXPONENT, equal to 10 at r = 5 and 1/10 at r = 0.2.
-GAMMA_EXPONENT = math.log(10.0) / math.log(5.0)
 
 METRICS = ("rms_x", "rms_y", "rms_theta", "max_x", "max_y", "max_theta")
 SUMMARY_COLUMNS = ("case", "ratio", "controller", "status", "t_end", *METRICS, "wall_time",
                    "message")
-
-
-@dataclass(frozen=True)
-class Case:
-    """One run of a study: a payload/arm mass ratio and a controller."""
-
-    ratio: float
-    controller: str
-
-    @property
-    def id(self) -> str:
-        """File-name-safe identifier, e.g. ``r0.2_adaptive``."""
-        return f"r{self.ratio:g}_{self.controller}"
 
 
 @dataclass
@@ -101,158 +83,6 @@ class CaseOutcome:
     metrics: dict
     wall_time: float
     result: ClosedLoopResult | None = None
-
-
-def expand_cases(scn: dict) -> list[Case]:
-    """Cases of a scenario: every ratio with every controller, ratio-major."""
-    return [Case(float(r), c) for r in scn["cases"]["ratios"] for c in scn["cases"]["controllers"]]
-
-
-def gamma_factor(ratio: float, scaling: str) -> float:
-    """Factor applied to Gamma at a payload/arm mass ratio (paper notes item 8).
-
-    ``"faster"``: ``r**-GAMMA_EXPONENT`` (Gamma/10 at 5:1, x10 at 1:5: faster
-    adaptation for the heavier payload, as the paper explains);
-    ``"literal"``: the inverse (the text's literal reading); ``"none"``: 1.
-    """
-    k = float(ratio) ** GAMMA_EXPONENT
-    return {"faster": 1.0 / k, "literal": k, "none": 1.0}[scaling]
-
-
-# ---------------------------------------------------------------------------
-# building the objects of a case
-
-
-def _link(row: dict, links: dict, path: str) -> Link:
-    try:
-        return Link(row["length"], row["mass"], row["com"], row["inertia"],
-                    inertia_about=row.get("inertia_about", links["inertia_about"]),
-                    com_from=row.get("com_from", links["com_from"]))
-    except DualarmError as exc:
-        raise ScenarioError(path, str(exc)) from None
-
-
-def build_system(scn: dict, ratio: float = 1.0) -> CooperativeSystem:
-    """The plant of a case: the scenario's arms and its payload scaled by ``ratio``."""
-    links = scn["links"]
-    arms = []
-    for i, a in enumerate(scn["arms"]):
-        rows, where = arm_links(scn, i)
-        lks = tuple(_link(r, links, f"{where}[{j}]") for j, r in enumerate(rows))
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", NonPhysicalParameterWarning)
-                arms.append(Arm(lks, base=tuple(a["base"]), name=a["name"],
-                                allow_nonphysical=links["allow_nonphysical"]))
-        except DualarmError as exc:
-            raise ScenarioError(f"arms[{i}] ({where})", str(exc)) from None
-    pay = scn["payload"]
-    scale_i = ratio if scn["cases"]["scale_inertia"] else 1.0
-    try:
-        payload = Payload(pay["mass"] * ratio, pay["inertia"] * scale_i, tuple(pay["com"]),
-                          tuple(Grasp(g["x"], g["y"], g["angle"]) for g in pay["grasps"]))
-    except DualarmError as exc:
-        raise ScenarioError(f"payload (at ratio {ratio:g})", str(exc)) from None
-    try:
-        return CooperativeSystem(tuple(arms), payload, tuple(a["elbow"] for a in scn["arms"]))
-    except DualarmError as exc:
-        raise ScenarioError("arms", str(exc)) from None
-
-
-def build_trajectory(scn: dict) -> Trajectory:
-    """The scenario's reference trajectory."""
-    tr = scn["trajectory"]
-    if tr["kind"] == "bangbang":
-        return BangBang(tr["start"], tr["goal"], tr["duration"])
-    if tr["kind"] == "quintic":
-        return Quintic(tr["start"], tr["goal"], tr["duration"])
-    return Waypoints(tr["poses"], tr["times"], tr["shape"])
-
-
-def build_integrator(scn: dict) -> Adaptive | FixedStep:
-    it = scn["integrator"]
-    if it["method"] == "RK4":
-        return FixedStep(it["dt"])
-    return Adaptive(it["method"], it["rtol"], it["atol"], it["max_step"])
-
-
-def build_guard(scn: dict) -> SingularityGuard:
-    g = scn["guard"]
-    mc = g["max_condition"]
-    return SingularityGuard(g["min_sin_elbow"], None if math.isinf(mc) else mc)
-
-
-def build_distribution(scn: dict):
-    d = scn["distribution"]
-    if d["rule"] == "weighted":
-        return WeightedLeastSquares(tuple(d["weights"]))
-    if d["rule"] == "internal":
-        return InternalForce(tuple(map(tuple, d["target"])) if "target" in d else None)
-    return LeastSquares()
-
-
-def build_controller(scn: dict, case: Case, system: CooperativeSystem) -> Controller:
-    """The controller of a case, from the registry (`dualarm.control.registry`); its
-    model is the plant itself (the paper: "the arm parameters and configuration
-    geometry were all assumed to be known precisely")."""
-    c = scn["controller"]
-    gamma = np.array(c["gamma"]) * gamma_factor(case.ratio, c["gamma_scaling"])
-    settings = ControllerSettings(
-        lam=c["lam"], gamma=tuple(float(g) for g in gamma),
-        p_hat0=tuple(c["p_hat0"]) if "p_hat0" in c else None, regressor=c["regressor"],
-        full_gamma_arm=tuple(c["full_gamma_arm"]), distribution=build_distribution(scn))
-    return controller_entry(case.controller).build(system, settings)
-
-
-def initial_state(scn: dict, system: CooperativeSystem, traj: Trajectory):
-    """The plant at rest (or moving) on the reference's start, with the arms' IK seeds."""
-    ref0 = traj(traj.t_start)
-    seeds = {a["name"]: a["seed"] for a in scn["arms"] if "seed" in a}
-    return system.state(ref0.x, ref0.xd, seeds=seeds)
-
-
-def check_scenario(scn: dict) -> list[Case]:
-    """Build every case and its initial state; raise `ScenarioError` on the first
-    problem (nothing is run or written). Returns the cases."""
-    cases = expand_cases(scn)
-    try:
-        traj = build_trajectory(scn)
-    except (DualarmError, ValueError) as exc:
-        raise ScenarioError("trajectory", str(exc)) from None
-    t_final = scn["cases"].get("t_final", traj.t_final)
-    if not t_final > traj.t_start:
-        raise ScenarioError("cases.t_final", f"must be after the trajectory start "
-                            f"({traj.t_start:g} s), got {t_final:g}")
-    guard = build_guard(scn)
-    for name in scn["cases"]["controllers"]:
-        if not controller_entry(name).square_arms_only:
-            continue
-        for i, a in enumerate(scn["arms"]):
-            n = len(arm_links(scn, i)[0])
-            if n != 3:
-                raise ScenarioError("cases.controllers", f"'{name}' needs 3-link arms; arms[{i}] "
-                                    f"('{a['name']}') has {n} links")
-    for ratio in sorted({c.ratio for c in cases}):
-        system = build_system(scn, ratio)
-        try:
-            state0 = initial_state(scn, system, traj)
-        except DualarmError as exc:
-            key = "trajectory.start" if scn["trajectory"]["kind"] != "waypoints" else \
-                "trajectory.poses[0]"
-            raise ScenarioError(key, str(exc)) from None
-        margins = guard.margins(system, state0)
-        if np.any(margins <= 0):
-            k = int(np.argmin(margins))
-            raise ScenarioError("trajectory.start", "the start is singular: "
-                                + guard.describe(system, state0, k)
-                                + " (guard.min_sin_elbow); start where the elbows are bent")
-        for case in cases:
-            if case.ratio == ratio:
-                try:
-                    build_controller(scn, case, system)
-                except (DualarmError, ValueError) as exc:
-                    raise ScenarioError("controller", f"case {case.id}: {exc}") from None
-    return cases
 
 
 # ---------------------------------------------------------------------------
@@ -282,13 +112,14 @@ def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NonPhysicalParameterWarning)
-            system = build_system(scn, case.ratio)
-            traj = build_trajectory(scn)
-            state0 = initial_state(scn, system, traj)
-            ctrl = build_controller(scn, case, system)
-            kw = dict(state0=state0, t_final=scn["cases"].get("t_final"),
-                      integrator=build_integrator(scn), output_rate=scn["output"]["rate"],
-                      guard=build_guard(scn))
+            sc = as_scenario(scn)
+            system = build_system(sc, case.ratio)
+            traj = build_trajectory(sc)
+            state0 = initial_state(sc, system, traj)
+            ctrl = build_controller(sc, case, system)
+            kw = dict(state0=state0, t_final=sc.cases.t_final,
+                      integrator=build_integrator(sc), output_rate=sc.output_rate,
+                      guard=build_guard(sc))
             full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
@@ -532,29 +363,3 @@ def _previous_files(out: Path) -> set[str]:
     except (OSError, ValueError, KeyError, TypeError):
         pass
     return {f for f in found if not Path(f).is_absolute() and ".." not in Path(f).parts}
-
-
-def nonphysical_note(scn: dict) -> str | None:
-    """One sentence when the scenario accepts links with negative c.m. inertia."""
-    if not scn["links"]["allow_nonphysical"]:
-        return None
-    bad = []
-    for a in scn["arms"]:
-        rows, _ = arm_links(scn, scn["arms"].index(a))
-        for j, r in enumerate(rows):
-            try:
-                lk = _link(r, scn["links"], "")
-            except ScenarioError:
-                continue
-            if lk.inertia_com < 0:
-                bad.append((a["name"], j + 1, lk.inertia_com))
-    if not bad:
-        return None
-    where = ", ".join(sorted({f"link {j}" for _, j, _ in bad}))
-    values = sorted({round(v, 6) for _, _, v in bad})
-    return (f"the scenario's {where} of arms {', '.join(sorted({n for n, _, _ in bad}))} have an "
-            f"inertia about the centre of mass of {', '.join(f'{v:g}' for v in values)} kg m^2, "
-            "which no physical body has (for the paper: Table 1 read literally, paper notes "
-            "item 7, docs/paper-notes.md); "
-            "accepted because links.allow_nonphysical = true (M(q) stays positive definite). "
-            "--set links.inertia_about=com runs the physically valid reading")

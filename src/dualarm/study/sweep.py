@@ -50,15 +50,9 @@ from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
 from ..sim.guard import RunStatus
+from .build import Case, check_scenario, expand_cases
 from .executors import NO_DASK, Progress, _lock, drive, open_backend, write_manifest
-from .runner import (
-    METRICS,
-    Case,
-    check_scenario,
-    expand_cases,
-    run_case,
-    warm_up,
-)
+from .runner import METRICS, run_case, warm_up
 from .scenario import (
     ScenarioError,
     to_toml,

@@ -1,0 +1,237 @@
+"""Building a study's objects from a scenario: its cases, each case's plant,
+trajectory, controller (from the registry), integrator and guard, and the check of
+every case before anything runs.
+
+Every builder takes the typed view (`dualarm.study.spec.Scenario`) or a validated
+scenario dict.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.base import Controller
+from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
+from ..control.registry import ControllerSettings, controller_entry
+from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
+from ..errors import DualarmError, NonPhysicalParameterWarning
+from ..model.arm import Arm, Link
+from ..model.payload import Grasp, Payload
+from ..model.system import CooperativeSystem, CoopState
+from ..sim.guard import SingularityGuard
+from ..sim.integrate import Adaptive, FixedStep
+from .scenario import ScenarioError
+from .spec import LinkSpec, Scenario, as_scenario
+
+__all__ = [
+    "GAMMA_EXPONENT",
+    "Case",
+    "expand_cases",
+    "gamma_factor",
+    "build_system",
+    "build_trajectory",
+    "build_integrator",
+    "build_guard",
+    "build_distribution",
+    "build_controller",
+    "initial_state",
+    "check_scenario",
+    "nonphysical_note",
+]
+
+#: The paper multiplies the adaptation rate by 10 at 5:1 and divides it by 10 at
+#: 1:5 (section 5). `gamma_factor` interpolates that rule smoothly in the ratio:
+#: rate factor r**GAMMA_EXPONENT, equal to 10 at r = 5 and 1/10 at r = 0.2.
+GAMMA_EXPONENT = math.log(10.0) / math.log(5.0)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a study: a payload/arm mass ratio and a controller."""
+
+    ratio: float
+    controller: str
+
+    @property
+    def id(self) -> str:
+        """File-name-safe identifier, e.g. ``r0.2_adaptive``."""
+        return f"r{self.ratio:g}_{self.controller}"
+
+
+def expand_cases(scn: Scenario | dict) -> list[Case]:
+    """Cases of a scenario: every ratio with every controller, ratio-major."""
+    cs = as_scenario(scn).cases
+    return [Case(float(r), c) for r in cs.ratios for c in cs.controllers]
+
+
+def gamma_factor(ratio: float, scaling: str) -> float:
+    """Factor applied to Gamma at a payload/arm mass ratio (paper notes item 8).
+
+    ``"faster"``: ``r**-GAMMA_EXPONENT`` (Gamma/10 at 5:1, x10 at 1:5: faster
+    adaptation for the heavier payload, as the paper explains);
+    ``"literal"``: the inverse (the text's literal reading); ``"none"``: 1.
+    """
+    k = float(ratio) ** GAMMA_EXPONENT
+    return {"faster": 1.0 / k, "literal": k, "none": 1.0}[scaling]
+
+
+def _link(spec: LinkSpec) -> Link:
+    try:
+        return Link(spec.length, spec.mass, spec.com, spec.inertia,
+                    inertia_about=spec.inertia_about,  # type: ignore[arg-type]
+                    com_from=spec.com_from)  # type: ignore[arg-type]
+    except DualarmError as exc:
+        raise ScenarioError(spec.path, str(exc)) from None
+
+
+def build_system(scn: Scenario | dict, ratio: float = 1.0) -> CooperativeSystem:
+    """The plant of a case: the scenario's arms and its payload scaled by ``ratio``."""
+    sc = as_scenario(scn)
+    arms = []
+    for i, a in enumerate(sc.arms):
+        lks = tuple(_link(lk) for lk in a.links)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", NonPhysicalParameterWarning)
+                arms.append(Arm(lks, base=a.base, name=a.name,
+                                allow_nonphysical=sc.allow_nonphysical))
+        except DualarmError as exc:
+            raise ScenarioError(f"arms[{i}] ({a.links_path})", str(exc)) from None
+    p = sc.payload
+    scale_i = ratio if sc.cases.scale_inertia else 1.0
+    try:
+        payload = Payload(p.mass * ratio, p.inertia * scale_i, p.com,
+                          tuple(Grasp(*g) for g in p.grasps))
+    except DualarmError as exc:
+        raise ScenarioError(f"payload (at ratio {ratio:g})", str(exc)) from None
+    try:
+        return CooperativeSystem(tuple(arms), payload, tuple(a.elbow for a in sc.arms))
+    except DualarmError as exc:
+        raise ScenarioError("arms", str(exc)) from None
+
+
+def build_trajectory(scn: Scenario | dict) -> Trajectory:
+    """The scenario's reference trajectory."""
+    tr = as_scenario(scn).trajectory
+    if tr.kind == "bangbang":
+        return BangBang(tr.start, tr.goal, tr.duration)  # type: ignore[arg-type]
+    if tr.kind == "quintic":
+        return Quintic(tr.start, tr.goal, tr.duration)  # type: ignore[arg-type]
+    return Waypoints(tr.poses, tr.times, tr.shape)  # type: ignore[arg-type]
+
+
+def build_integrator(scn: Scenario | dict) -> Adaptive | FixedStep:
+    """The scenario's integration strategy."""
+    it = as_scenario(scn).integrator
+    if it.method == "RK4":
+        return FixedStep(it.dt)
+    return Adaptive(it.method, it.rtol, it.atol, it.max_step)  # type: ignore[arg-type]
+
+
+def build_guard(scn: Scenario | dict) -> SingularityGuard:
+    """The scenario's singularity guard."""
+    g = as_scenario(scn).guard
+    return SingularityGuard(g.min_sin_elbow, g.max_condition)
+
+
+def build_distribution(scn: Scenario | dict):
+    """The scenario's force distribution rule."""
+    d = as_scenario(scn).distribution
+    if d.rule == "weighted":
+        return WeightedLeastSquares(d.weights)  # type: ignore[arg-type]
+    if d.rule == "internal":
+        return InternalForce(d.target)  # type: ignore[arg-type]
+    return LeastSquares()
+
+
+def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem) -> Controller:
+    """The controller of a case, from the registry (`dualarm.control.registry`); its
+    model is the plant itself (the paper: "the arm parameters and configuration
+    geometry were all assumed to be known precisely")."""
+    sc = as_scenario(scn)
+    c = sc.controller
+    gamma = np.array(c.gamma) * gamma_factor(case.ratio, c.gamma_scaling)
+    settings = ControllerSettings(
+        lam=c.lam, gamma=tuple(float(g) for g in gamma), p_hat0=c.p_hat0,
+        regressor=c.regressor, full_gamma_arm=c.full_gamma_arm,
+        distribution=build_distribution(sc))
+    return controller_entry(case.controller).build(system, settings)
+
+
+def initial_state(scn: Scenario | dict, system: CooperativeSystem, traj: Trajectory) -> CoopState:
+    """The plant at rest (or moving) on the reference's start, with the arms' IK seeds."""
+    ref0 = traj(traj.t_start)
+    seeds = {a.name: a.seed for a in as_scenario(scn).arms if a.seed is not None}
+    return system.state(ref0.x, ref0.xd, seeds=seeds)
+
+
+def check_scenario(scn: Scenario | dict) -> list[Case]:
+    """Build every case and its initial state; raise `ScenarioError` on the first
+    problem (nothing is run or written). Returns the cases."""
+    sc = as_scenario(scn)
+    cases = expand_cases(sc)
+    try:
+        traj = build_trajectory(sc)
+    except (DualarmError, ValueError) as exc:
+        raise ScenarioError("trajectory", str(exc)) from None
+    t_final = traj.t_final if sc.cases.t_final is None else sc.cases.t_final
+    if not t_final > traj.t_start:
+        raise ScenarioError("cases.t_final", f"must be after the trajectory start "
+                            f"({traj.t_start:g} s), got {t_final:g}")
+    guard = build_guard(sc)
+    for name in sc.cases.controllers:
+        if not controller_entry(name).square_arms_only:
+            continue
+        for i, a in enumerate(sc.arms):
+            if len(a.links) != 3:
+                raise ScenarioError("cases.controllers", f"'{name}' needs 3-link arms; arms[{i}] "
+                                    f"('{a.name}') has {len(a.links)} links")
+    for ratio in sorted({c.ratio for c in cases}):
+        system = build_system(sc, ratio)
+        try:
+            state0 = initial_state(sc, system, traj)
+        except DualarmError as exc:
+            raise ScenarioError(sc.trajectory.start_key, str(exc)) from None
+        margins = guard.margins(system, state0)
+        if np.any(margins <= 0):
+            k = int(np.argmin(margins))
+            raise ScenarioError("trajectory.start", "the start is singular: "
+                                + guard.describe(system, state0, k)
+                                + " (guard.min_sin_elbow); start where the elbows are bent")
+        for case in cases:
+            if case.ratio == ratio:
+                try:
+                    build_controller(sc, case, system)
+                except (DualarmError, ValueError) as exc:
+                    raise ScenarioError("controller", f"case {case.id}: {exc}") from None
+    return cases
+
+
+def nonphysical_note(scn: Scenario | dict) -> str | None:
+    """One sentence when the scenario accepts links with negative c.m. inertia."""
+    sc = as_scenario(scn)
+    if not sc.allow_nonphysical:
+        return None
+    bad = []
+    for a in sc.arms:
+        for j, spec in enumerate(a.links):
+            try:
+                lk = _link(spec)
+            except ScenarioError:
+                continue
+            if lk.inertia_com < 0:
+                bad.append((a.name, j + 1, lk.inertia_com))
+    if not bad:
+        return None
+    where = ", ".join(sorted({f"link {j}" for _, j, _ in bad}))
+    values = sorted({round(v, 6) for _, _, v in bad})
+    return (f"the scenario's {where} of arms {', '.join(sorted({n for n, _, _ in bad}))} have an "
+            f"inertia about the centre of mass of {', '.join(f'{v:g}' for v in values)} kg m^2, "
+            "which no physical body has (for the paper: Table 1 read literally, paper notes "
+            "item 7, docs/paper-notes.md); "
+            "accepted because links.allow_nonphysical = true (M(q) stays positive definite). "
+            "--set links.inertia_about=com runs the physically valid reading")
