@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from dualarm.study import runner
-from dualarm.study.scenario import apply_set, paper_scenario
+from dualarm.study.scenario import apply_set, paper_scenario, to_toml
 
 ROOT = Path(__file__).parents[1]
 SHORT = ["--set", "trajectory.duration=1.0", "--set", "cases.ratios=[1.0]",
@@ -74,14 +74,16 @@ def test_dask_local_cluster_gives_the_pools_results_to_the_last_bit(pooled, tmp_
 
 
 @pytest.mark.slow
-def test_cli_run_with_dask_local_prints_the_same_summary(tmp_path):
+def test_cli_run_with_dask_local_gives_the_same_summary(tmp_path):
     pytest.importorskip("distributed")
-    a = dualarm("reproduce", "--out", str(tmp_path / "a"), "--no-figures", *SHORT)
-    b = dualarm("reproduce", "--out", str(tmp_path / "b"), "--no-figures", "--dask", "local",
-                *SHORT)
+    f = tmp_path / "short.toml"
+    f.write_text(to_toml(short_scenario('["adaptive", "computed_torque"]')))
+    a = dualarm("run", str(f), "--out", str(tmp_path / "a"), "--no-figures")
+    b = dualarm("run", str(f), "--out", str(tmp_path / "b"), "--no-figures", "--dask", "local")
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     assert "Dask: a LocalCluster of" in b.stderr
     assert summary(tmp_path / "a") == summary(tmp_path / "b")
+    assert run_data(tmp_path / "a") == run_data(tmp_path / "b")
 
 
 def test_every_built_in_controller_runs_compiled_in_a_study(pooled):
@@ -136,3 +138,27 @@ def test_ctrl_c_during_reproduce_keeps_the_finished_cases_and_says_so(tmp_path):
     assert 1 <= len(kept) < 15
     assert sorted(p.stem for p in (out / "runs").glob("*.csv")) == sorted(kept)
     assert [r["case"] for r in summary(out)] == kept
+
+
+def test_the_computed_torque_controller_in_a_sweep(tmp_path):
+    from dualarm.study import sweep as swp
+
+    sweep = swp.parse_sweep("""
+[sweep]
+name = "ct"
+base = "paper"
+[sweep.set]
+"cases.controllers" = ["computed_torque"]
+"cases.t_final" = 1.0
+[[axis]]
+key = "cases.ratios"
+values = [0.2, 1.0, 5.0]
+""", "ct")
+    res = swp.run_sweep(sweep, tmp_path / "ct", jobs=2, keep_runs=True)
+    assert res.complete and res.counts == {"completed": 3}
+    table = swp.read_table(tmp_path / "ct" / swp.TABLE)
+    assert list(table["controller"]) == ["computed_torque"] * 3
+    assert max(table["max_x"].max(), table["max_y"].max(), table["max_theta"].max()) < 1e-9
+    for cid in table["case_id"]:
+        head = (tmp_path / "ct" / "runs" / f"{cid}.csv").read_text().splitlines()[:16]
+        assert "# execution: compiled" in head

@@ -22,6 +22,7 @@ from .control.registry import IMPROVEMENT_PAIR, REGISTRY
 from .errors import DualarmError
 from .files import FILE_MODE, atomic_write
 from .sim.closedloop import ClosedLoopResult
+from .sim.result import SimulationResult
 
 __all__ = [
     "arm_points",
@@ -39,6 +40,16 @@ __all__ = [
 STYLE = {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()}
 COORDS = (("x", "x_e error (m)", "fig5_error_x"), ("y", "y_e error (m)", "fig6_error_y"),
           ("theta", "theta_e error (rad)", "fig7_error_theta"))
+
+
+def _needs(result: SimulationResult, *names: str) -> tuple:
+    """The named fields of a result, or a `DualarmError` naming the missing ones."""
+    values = tuple(getattr(result, n) for n in names)
+    missing = [n for n, v in zip(names, values, strict=True) if v is None]
+    if missing:
+        raise DualarmError(f"this figure needs a run that recorded {', '.join(missing)} "
+                           "(a closed-loop run from simulate_closed_loop or its CSV)")
+    return values
 
 
 def ratio_label(r: float) -> str:
@@ -83,9 +94,9 @@ def plot_configuration(result: ClosedLoopResult, index: int = 0, *, ax=None, gho
     Returns the list of artists.
     """
     ax = _new_ax(ax)
-    geo = result.geometry
+    geo, q = _needs(result, "geometry", "q")
     artists = []
-    if ghost:
+    if ghost and result.x_ref is not None:
         ref = _payload_points(geo, result.x_ref[index])
         for p in ref[1:]:
             artists += ax.plot([ref[0, 0], p[0]], [ref[0, 1], p[1]], color="0.75", lw=9,
@@ -96,7 +107,7 @@ def plot_configuration(result: ClosedLoopResult, index: int = 0, *, ax=None, gho
                            solid_capstyle="round", label="payload" if j == 0 else None)
     artists += ax.plot(*pay[0], marker="+", color="w", ms=8, mew=2)
     for k, name in enumerate(result.arm_names):
-        pts = arm_points(geo, k, result.q[index, result.arm_slice(k)])
+        pts = arm_points(geo, k, q[index, result.arm_slice(k)])
         artists += ax.plot(pts[:, 0], pts[:, 1], "-o", color=f"C{k}", lw=2, ms=4,
                            label=f"arm {name}")
         artists += ax.plot(*pts[0], marker="^", color=f"C{k}", ms=10)
@@ -116,9 +127,10 @@ def plot_errors(runs: dict[str, ClosedLoopResult], coord: str, *, ax=None):
     artists = []
     for name, res in runs.items():
         st = STYLE.get(name, {"label": name})
-        artists += ax.plot(res.t, res.error[:, j], **st)
+        (error,) = _needs(res, "error")
+        artists += ax.plot(res.t, error[:, j], **st)
         if res.status.code != "completed" and res.t.size:
-            artists += ax.plot(res.t[-1], res.error[-1, j], "x", color=st.get("color"), ms=9,
+            artists += ax.plot(res.t[-1], error[-1, j], "x", color=st.get("color"), ms=9,
                                label=f"{name}: stopped ({res.status.code})")
     ax.axhline(0.0, color="0.5", lw=0.5)
     ax.set_xlabel("time (s)")
@@ -429,8 +441,8 @@ def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
     frames = list(range(0, result.t.size, step))
     if frames[-1] != result.t.size - 1:
         frames.append(result.t.size - 1)
-    geo = result.geometry
-    every = np.vstack([arm_points(geo, k, result.q[i, result.arm_slice(k)])
+    geo, q = _needs(result, "geometry", "q")
+    every = np.vstack([arm_points(geo, k, q[i, result.arm_slice(k)])
                        for i in frames for k in range(len(result.arm_names))])
     pad = 0.15
     fig = Figure(figsize=(6, 5), layout="constrained")

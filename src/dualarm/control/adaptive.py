@@ -97,7 +97,7 @@ class ReducedOrderAdaptive(CompiledController):
     distribution: Rule = field(default_factory=LeastSquares)
     state_names: tuple[str, ...] = field(default=("p_hat1", "p_hat2", "p_hat3", "p_hat4"),
                                          init=False)
-    _law: LawRecord | None = field(init=False, repr=False, compare=False, default=None)
+    _law: LawRecord = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -170,7 +170,7 @@ class FullOrderAdaptive(CompiledController):
     adapt: bool = True
     distribution: Rule = field(default_factory=LeastSquares)
     state_names: tuple[str, ...] = field(default=(), init=False)
-    _law: LawRecord | None = field(init=False, repr=False, compare=False, default=None)
+    _law: LawRecord = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for a in self.model.arms:

@@ -57,7 +57,7 @@ class ComputedTorque(CompiledController):
     kd: tuple[float, ...] = (10.0, 10.0, 10.0)
     distribution: Rule = field(default_factory=LeastSquares)
     state_names: tuple[str, ...] = field(default=(), init=False)
-    _law: LawRecord | None = field(init=False, repr=False, compare=False, default=None)
+    _law: LawRecord = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         kp = positive_vector(self.kp, 3, "kp (position gains, 1/s^2)")

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._version import __version__
 from ..files import atomic_write
-from .guard import Status
+from .guard import RunStatus, Status
 
 __all__ = ["Execution", "SimulationResult"]
 
@@ -294,7 +294,7 @@ class SimulationResult:
                               for tag in tags], axis=1) if f"{sig}_{tags[0]}_x" in col else None)
               for sig in ("f", "fint")}
         closed = lines[0] == CSV_MAGIC["closed-loop"]
-        status = Status(meta["status"], meta["status_message"], float(meta["t_end"]),
+        status = Status(RunStatus(meta["status"]), meta["status_message"], float(meta["t_end"]),
                         meta["status_arm"] or None)
         return cls(
             t=col["t"], x=stack(list(_AXES[""])), xd=stack(list(_AXES["v"])),

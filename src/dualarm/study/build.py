@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -97,14 +98,14 @@ def build_system(scn: Scenario | dict, ratio: float = 1.0) -> CooperativeSystem:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", NonPhysicalParameterWarning)
-                arms.append(Arm(lks, base=a.base, name=a.name,
+                arms.append(Arm(lks, base=(a.base[0], a.base[1], a.base[2]), name=a.name,
                                 allow_nonphysical=sc.allow_nonphysical))
         except DualarmError as exc:
             raise ScenarioError(f"arms[{i}] ({a.links_path})", str(exc)) from None
     p = sc.payload
     scale_i = ratio if sc.cases.scale_inertia else 1.0
     try:
-        payload = Payload(p.mass * ratio, p.inertia * scale_i, p.com,
+        payload = Payload(p.mass * ratio, p.inertia * scale_i, (p.com[0], p.com[1]),
                           tuple(Grasp(*g) for g in p.grasps))
     except DualarmError as exc:
         raise ScenarioError(f"payload (at ratio {ratio:g})", str(exc)) from None
@@ -165,7 +166,8 @@ def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem
 def initial_state(scn: Scenario | dict, system: CooperativeSystem, traj: Trajectory) -> CoopState:
     """The plant at rest (or moving) on the reference's start, with the arms' IK seeds."""
     ref0 = traj(traj.t_start)
-    seeds = {a.name: a.seed for a in as_scenario(scn).arms if a.seed is not None}
+    seeds: dict[str, Any] = {a.name: a.seed for a in as_scenario(scn).arms
+                             if a.seed is not None}
     return system.state(ref0.x, ref0.xd, seeds=seeds)
 
 

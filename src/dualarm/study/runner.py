@@ -33,6 +33,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -117,13 +118,14 @@ def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
             traj = build_trajectory(sc)
             state0 = initial_state(sc, system, traj)
             ctrl = build_controller(sc, case, system)
-            kw = dict(state0=state0, t_final=sc.cases.t_final,
+            kw: dict[str, Any] = dict(state0=state0, t_final=sc.cases.t_final,
                       integrator=build_integrator(sc), output_rate=sc.output_rate,
                       guard=build_guard(sc))
             full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
-        return CaseOutcome(case, res.status.code, res.status.message, res.t_end,
-                           error_metrics(res.t, res.error), time.perf_counter() - t0, full)
+        metrics = error_metrics(res.t, cast(np.ndarray, res.error))
+        return CaseOutcome(case, res.status.code, res.status.message, res.t_end, metrics,
+                           time.perf_counter() - t0, full)
     except Exception as exc:  # recorded, the other cases go on
         return CaseOutcome(case, RunStatus.ERROR, f"{type(exc).__name__}: {exc}", math.nan,
                            {k: math.nan for k in METRICS}, time.perf_counter() - t0, None)

@@ -217,7 +217,8 @@ def paper_scenario() -> dict:
     generated from the presets (`dualarm.model.presets`: Table 1, the geometry, the
     trajectory's ends, the payload; `PAPER_GAMMA`)."""
     l1, l2, l3 = presets.TABLE_1
-    table = [{"length": l, "mass": m, "com": c, "inertia": i} for l, m, c, i in (l1, l2)]
+    table: list[dict[str, Any]] = [{"length": l, "mass": m, "com": c, "inertia": i}
+                                   for l, m, c, i in (l1, l2)]
     # link 3: c.m. and inertia measured from the wrist (paper notes item 7)
     table.append({"length": l3[0], "mass": l3[1], "com": l3[2], "inertia": l3[3],
                   "inertia_about": "proximal", "com_from": "proximal"})

@@ -44,7 +44,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from .._version import __version__
 from ..errors import DualarmError
@@ -315,7 +315,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         _write_manifest(out, sweep, cases, results, command, started, False)
         if backend is not None:
             if backend.warm_workers is not None:
-                backend.warm_workers(first)
+                backend.warm_workers(cast(dict, first))
             bar = progress(len(todo), n_resumed) if progress else None
             stop = _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar)
     finally:
