@@ -38,8 +38,6 @@ from ..model.kernels import (
     matvec,
     payload_coriolis_force,
     payload_mass_matrix,
-    reduced_dynamics,
-    system_mass_matrix,
 )
 
 DIST_LS = 0
@@ -530,16 +528,15 @@ def slotine_li_errors(x, xd, xr, xdr, xddr, lam):
 
 
 @kernel
-def reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
+def reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat, terms):
     """Reduced-order adaptive control law (`Law.REDUCED_ORDER`).
 
     f_ec = M^_e (ddx_r - lam s) + C^_e dx_r (eq. 12, erratum 5), with the
     4-parameter payload model p^ (eq. 10); dp^/dt = -Gamma^-1 Y_e^T s
-    (eq. 13, Appendix B; ``P.printed`` selects the regressor form, erratum 6);
-    torques by the distribution rule with the model arms ``P.model`` (eqs. 11, 15).
-    Returns ``(tau, pdot, f_ec, s, status)``.
+    (eq. 13, Appendix B; ``P.printed`` selects the regressor form, erratum 6).
+    `control_law` turns f_ec into torques with the model arms (eqs. 11, 15).
+    Returns ``(f_ec, pdot, s, p_e, status)``, p_e = p^ the payload model.
     """
-    Sm = P.model
     s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, P.lam)
     fec = payload_wrench(phat, x[2], xd[2], a, v)
     pdot = np.zeros(4)
@@ -550,12 +547,7 @@ def reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
             for i in range(3):
                 acc += Y[i, j] * s[i]
             pdot[j] = -P.ginv[j] * acc
-    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_links(Sm, x, xd, q, qd)
-    Me = payload_mass_matrix(phat, x[2])
-    ge = payload_coriolis_force(phat, x[2], xd[2])
-    tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
-                         x[2], Me, ge, fec, P.dist_rule, P.dist_weights, P.dist_target)
-    return tau, pdot, fec, s, st
+    return fec, pdot, s, phat, STATUS_OK
 
 
 # --------------------------------------------------------------------------
@@ -675,17 +667,17 @@ def model_terms_p(Sm, x, xd, q, qd, phat, shared):
 
 
 @kernel
-def full_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
+def full_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat, terms):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
-    dp^/dt = -Gamma^-1 Y^T s, torques by the distribution rule with the
-    current arm estimates. Returns ``(tau, pdot, f, s, status)``."""
+    dp^/dt = -Gamma^-1 Y^T s; `control_law` distributes f with the current arm
+    estimates (``model_terms_p``). Returns ``(f, pdot, s, p_e, status)``."""
     Sm = P.model
     s, a, v = slotine_li_errors(x, xd, xr, xdr, xddr, P.lam)
     m = phat.shape[0]
     pdot = np.zeros(m)
     Y, ok = full_regressor(Sm, x, xd, q, qd, v, a, P.shared)
     if not ok:
-        return np.zeros(Sm.L.shape[0]), pdot, np.zeros(3), s, STATUS_SINGULAR
+        return np.zeros(3), pdot, s, phat[m - 4:].copy(), STATUS_SINGULAR
     f = matvec(Y, phat)
     if P.adapt:
         for j in range(m):
@@ -693,14 +685,7 @@ def full_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
             for i in range(3):
                 acc += Y[i, j] * s[i]
             pdot[j] = -P.ginv[j] * acc
-    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_p(
-        Sm, x, xd, q, qd, phat, P.shared)
-    pe = phat[m - 4:].copy()
-    Me = payload_mass_matrix(pe, x[2])
-    ge = payload_coriolis_force(pe, x[2], xd[2])
-    tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
-                         x[2], Me, ge, f, P.dist_rule, P.dist_weights, P.dist_target)
-    return tau, pdot, f, s, st
+    return f, pdot, s, phat[m - 4:].copy(), STATUS_OK
 
 
 # --------------------------------------------------------------------------
@@ -709,21 +694,25 @@ def full_order_law(P, x, xd, q, qd, xr, xdr, xddr, phat):
 
 
 @kernel
-def computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c):
+def computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c, terms):
     """Computed torque on the model's eq. (9) (`Law.COMPUTED_TORQUE`).
 
     The commanded payload acceleration is
-    ``a = xdd_d - K_d (xd - xd_d) - K_p (x - x_d)``. Eq. (9) is affine in the
-    torques: ``M xdd = M xdd_0 + sum_k A_k^T tau_k`` with M the system mass
-    matrix, ``xdd_0`` the acceleration under zero torque and
-    ``A_k^T = J_ek^T Q_k J_k M_k^-1`` (eq. 11), so the wrench
-    ``f = M (a - xdd_0)``, distributed with ``sum_k A_k^T tau_k = f`` (eq. 15
-    or another rule), gives ``xdd = a`` when the model is the plant: the error
-    obeys ``e'' + K_d e' + K_p e = 0``. Returns ``(tau, c_dot (0,), f, s, status)``
-    with ``s = (xd - xd_d) + lam (x - x_d)`` for logging.
+    ``a = xdd_d - K_d (xd - xd_d) - K_p (x - x_d)``. With the model arms'
+    ``A'_k = Q_k J_k M_k^-1``, ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5) and
+    ``d_k`` (`_arm_wrench_map`), the arm-on-payload wrenches are
+    ``w_k = A'_k tau_k - Q_k J_ek xdd - d_k`` (eqs. 7-8), and the payload's
+    eq. (2) becomes eq. (9):
+    ``M xdd = sum_k A_k^T tau_k - g_e - sum_k J_ek^T d_k`` with
+    ``M = M_e + sum_k J_ek^T Q_k J_ek`` and ``A_k^T = J_ek^T A'_k`` (eq. 11).
+    The wrench ``f = M a + g_e + sum_k J_ek^T d_k``, distributed so that
+    ``sum_k A_k^T tau_k = f`` (eq. 15 or another rule), gives ``xdd = a`` when
+    the model is the plant: the error obeys ``e'' + K_d e' + K_p e = 0``.
+    Returns ``(f, c_dot (0,), s, p_e, status)`` with
+    ``s = (xd - xd_d) + lam (x - x_d)`` for logging and p_e the model payload.
     """
     Sm = P.model
-    N = Sm.L.shape[0]
+    K = Sm.n.shape[0]
     s = np.empty(3)
     acc = np.empty(3)
     for i in range(3):
@@ -731,21 +720,27 @@ def computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c):
         ed = xd[i] - xdr[i]
         s[i] = ed + P.lam * e
         acc[i] = xddr[i] - P.kd[i] * ed - P.kp[i] * e
-    xdd0, _, _, st, _ = reduced_dynamics(Sm, x, xd, q, qd, np.zeros(N))
-    if st != STATUS_OK:
-        return np.zeros(N), np.zeros(0), np.zeros(3), s, st
-    Ms, st, _ = system_mass_matrix(Sm, x, q)
-    if st != STATUS_OK:
-        return np.zeros(N), np.zeros(0), np.zeros(3), s, st
-    for i in range(3):
-        acc[i] -= xdd0[i]
-    f = matvec(Ms, acc)
-    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = model_terms_links(Sm, x, xd, q, qd)
+    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = terms
     Me = payload_mass_matrix(Sm.pe, x[2])
     ge = payload_coriolis_force(Sm.pe, x[2], xd[2])
-    tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
-                         x[2], Me, ge, f, P.dist_rule, P.dist_weights, P.dist_target)
-    return tau, np.zeros(0), f, s, st
+    Ms = Me.copy()
+    f = ge.copy()
+    for k in range(K):
+        nk = Sm.n[k]
+        _, Q, d, ok = _arm_wrench_map(
+            M_all[k, :nk, :nk].copy(), h_all[k, :nk].copy(), J_all[k, :, :nk].copy(),
+            jdqd_all[k], Je_all[k], jedxd_all[k])
+        if not ok:
+            return np.zeros(3), np.zeros(0), s, Sm.pe.copy(), STATUS_SINGULAR
+        A = matmul(matmul_tn(Je_all[k], Q), Je_all[k])
+        for i in range(3):
+            for j in range(3):
+                Ms[i, j] += A[i, j]
+                f[i] += Je_all[k, j, i] * d[j]
+    Ma = matvec(Ms, acc)
+    for i in range(3):
+        f[i] += Ma[i]
+    return f, np.zeros(0), s, Sm.pe.copy(), STATUS_OK
 
 
 # --------------------------------------------------------------------------
@@ -759,13 +754,32 @@ def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
     the controller state's rate ``c_dot (m,)``, the commanded payload wrench
     ``f (3,)``, the sliding variable ``s (3,)`` and a status code.
 
-    An identifier that is not a `Law` gives ``STATUS_UNKNOWN_LAW`` (and zeros).
+    Every law has the signature ``law(P, x, xd, q, qd, xr, xdr, xddr, c, terms)``
+    and returns ``(f, c_dot, s, p_e, status)``: the wrench the payload is to feel,
+    with ``terms`` the model arms' quantities (`model_terms_links`, or the
+    full-order law's estimated arms); the rule ``P.dist_rule`` then turns ``f``
+    into torques (eqs. 11, 15) with the payload model ``p_e``. An identifier
+    that is not a `Law` gives ``STATUS_UNKNOWN_LAW`` (and zeros).
     """
+    Sm = P.model
+    if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
+        terms = model_terms_p(Sm, x, xd, q, qd, c, P.shared)
+    else:
+        terms = model_terms_links(Sm, x, xd, q, qd)
     if P.law == LAW_REDUCED_ORDER:
-        return reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, c)
-    if P.law == LAW_FULL_ORDER:
-        return full_order_law(P, x, xd, q, qd, xr, xdr, xddr, c)
-    if P.law == LAW_COMPUTED_TORQUE:
-        return computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c)
-    return (np.zeros(P.model.L.shape[0]), np.zeros(c.shape[0]), np.zeros(3), np.zeros(3),
-            STATUS_UNKNOWN_LAW)
+        f, cdot, s, pe, st = reduced_order_law(P, x, xd, q, qd, xr, xdr, xddr, c, terms)
+    elif P.law == LAW_FULL_ORDER:
+        f, cdot, s, pe, st = full_order_law(P, x, xd, q, qd, xr, xdr, xddr, c, terms)
+    elif P.law == LAW_COMPUTED_TORQUE:
+        f, cdot, s, pe, st = computed_torque_law(P, x, xd, q, qd, xr, xdr, xddr, c, terms)
+    else:
+        return (np.zeros(Sm.L.shape[0]), np.zeros(c.shape[0]), np.zeros(3), np.zeros(3),
+                STATUS_UNKNOWN_LAW)
+    if st != STATUS_OK:
+        return np.zeros(Sm.L.shape[0]), cdot, f, s, st
+    M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all = terms
+    Me = payload_mass_matrix(pe, x[2])
+    ge = payload_coriolis_force(pe, x[2], xd[2])
+    tau, st = distribute(Sm.n, M_all, h_all, J_all, jdqd_all, Je_all, jedxd_all, Sm.grasp,
+                         x[2], Me, ge, f, P.dist_rule, P.dist_weights, P.dist_target)
+    return tau, cdot, f, s, st

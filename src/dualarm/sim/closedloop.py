@@ -189,14 +189,16 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                 last_good[0] = t
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])
 
-    ydot0 = fun(t0, y0)
-    if not np.all(np.isfinite(ydot0)):
-        raise SingularityError(
-            f"t = {t0:.6g} s: the closed loop's state derivative is not finite at the start "
-            f"(its entries {np.flatnonzero(~np.isfinite(ydot0)).tolist()}): the controller "
-            "or the plant is singular there, or the controller returned non-finite values")
     t_out = sample_times(t0, tf, output_rate)
     execution = _execution(controller, law, integrator, guard, compiled)
+    if execution.path != "compiled":  # (the compiled integrator stops on a NaN start itself)
+        ydot0 = fun(t0, y0)
+        if not np.all(np.isfinite(ydot0)):
+            raise SingularityError(
+                f"t = {t0:.6g} s: the closed loop's state derivative is not finite at the "
+                f"start (its entries {np.flatnonzero(~np.isfinite(ydot0)).tolist()}): the "
+                "controller or the plant is singular there, or the controller returned "
+                "non-finite values")
     if execution.path == "compiled":
         out = _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator,
                                   guard, last_good)

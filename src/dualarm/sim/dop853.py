@@ -151,7 +151,9 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
     elbows = opt.elbows
     lo = opt.min_sin_elbow
     ny = y0.size - P.n_state
+    nzt = (ny - 6) // 2
     n = y0.size
+    ks = np.empty(n)
     ts = np.empty(t_out.size)
     ys = np.empty((t_out.size, n))
     m = 0
@@ -207,7 +209,23 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
         min_step = 0.0
         while True:
             tc = tq if tq < b_left else b_left
-            ks, st, _ = closed_loop_rhs(S, P, ref, ytmp, tc)
+            # closed_loop_rhs(S, P, ref, ytmp, tc), written out: one call level less to
+            # compile (numba re-optimises every callee inside each caller)
+            q, qd, st, _, _ = joint_state(S, ytmp[0:3], ytmp[3:3 + nzt], ytmp[3 + nzt:6 + nzt],
+                                          ytmp[6 + nzt:ny])
+            if st == STATUS_OK:
+                xr, xdr, xddr = trajectory_eval(ref.breaks, ref.coeffs, tc)
+                tau, cdot, _, _, st = control_law(P, ytmp[0:3], ytmp[3 + nzt:6 + nzt], q, qd, xr,
+                                                  xdr, xddr, ytmp[ny:].copy())
+            if st == STATUS_OK:
+                yp, st, _ = minimal_derivative_q(S, ytmp[0:ny].copy(), q, qd, tau)
+                for i in range(ny):
+                    ks[i] = yp[i]
+                for i in range(n - ny):
+                    ks[ny + i] = cdot[i]
+            if st != STATUS_OK:
+                for i in range(n):
+                    ks[i] = np.nan
             nfev += 1
             if st == STATUS_OK and tc > last_good:
                 last_good = tc

@@ -73,7 +73,7 @@ class Progress:
         self.t0 = time.perf_counter()
         self.done = 0
         self.counts: dict[str, int] = {}
-        self._last = 0.0
+        self._last = self.t0  # not a terminal: a line every 5 s, and the last one
 
     def update(self, status: str, detail: str | None = None) -> None:
         """Count one finished case; ``detail``, a line about it, is printed above the bar."""
