@@ -59,6 +59,15 @@ def where_time_goes(sweep: swp.Sweep) -> None:
     from dualarm.study import build as ex
 
     cases = swp.expand_sweep(sweep, check=False)[::4]  # 31 cases: every controller, all ratios
+    # the scipy path's compiled right-hand side is compiled on its first use: not here
+    c0 = cases[0]
+    scn0 = swp.case_scenario(sweep.point_scenario(c0.values), c0.ratio, c0.controller)
+    sys0 = ex.build_system(scn0, c0.ratio)
+    ctrl0 = ex.build_controller(scn0, ex.Case(c0.ratio, c0.controller), sys0)
+    y00 = np.concatenate([sys0.minimal(ex.initial_state(scn0, sys0, ex.build_trajectory(scn0))),
+                          ctrl0.initial_state()])
+    dop853.closed_loop_rhs(sys0.arrays, ctrl0.compiled_law(), ex.build_trajectory(scn0).tables,
+                           y00, 0.0)
     stats: dict[str, list] = {}
     for c in cases:
         scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)

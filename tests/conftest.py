@@ -3,6 +3,7 @@ arms and systems (seeded), and finite-difference helpers."""
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -69,3 +70,51 @@ def random_reachable_state(system: da.CooperativeSystem, rng, center, spread=0.0
         if np.min(system.elbow_margins(st)) > 0.2:
             return st
     raise RuntimeError("no reachable state found")
+
+
+def _compose(a, b):
+    """Planar pose a o b."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
+
+
+def _inverse(a):
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2]])
+
+
+def random_system(rng, links_per_arm=(3, 3, 3)):
+    """K random arms whose bases are placed so that they grasp the payload at rest
+    at x = 0 with a bent elbow."""
+    grasps = [da.Grasp(*rng.uniform(-0.5, 0.5, 2), rng.uniform(-1, 1)) for _ in links_per_arm]
+    pay = da.Payload(rng.uniform(0.5, 3), 0.3, (0.05, -0.02), tuple(grasps))
+    arms, elbows = [], []
+    for k, n in enumerate(links_per_arm):
+        proto = random_arm(rng, n, name=f"arm{k}", base=(0.0, 0.0, 0.0))
+        q = rng.uniform(-np.pi, np.pi, n)
+        q[-2] = rng.choice([-1, 1]) * rng.uniform(0.5, 2.5)
+        tip = proto.forward_kinematics(q)
+        g = pay.grasp_pose(k, np.zeros(3))
+        base = _compose(g, _inverse(tip))
+        arms.append(da.Arm(proto.links, base=tuple(base), name=f"arm{k}"))
+        elbows.append(int(np.sign(math.sin(q[-2]))))
+        seed = q
+    return da.CooperativeSystem(tuple(arms), pay, tuple(elbows)), seed
+
+
+def initial_redundant_state(system, rng):
+    """A state at payload pose 0 with every redundant arm's elbow well bent on its branch."""
+    seeds = {}
+    for k, arm in enumerate(system.arms):
+        if arm.n > 3:
+            # the generating configuration is a valid seed: search around zero pose
+            for _ in range(200):
+                s = rng.uniform(-np.pi, np.pi, arm.n)
+                try:
+                    q = arm.inverse_kinematics(system.payload.grasp_pose(k, np.zeros(3)), seed=s)
+                except da.WorkspaceError:
+                    continue
+                if np.sign(math.sin(q[-2])) == system.elbows[k] and abs(math.sin(q[-2])) > 0.3:
+                    seeds[arm.name] = q
+                    break
+    return system.state(np.zeros(3), seeds=seeds)

@@ -27,7 +27,7 @@ from dualarm.study.build import Case
 from dualarm.study.runner import METRICS, error_metrics, run_case
 from dualarm.study.scenario import paper_scenario, parse_scenario
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 
 #: 12 short cases: 3 ratios x 2 gains x 2 controllers, 0.3 s each.
 SMALL = """\

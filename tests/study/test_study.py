@@ -18,7 +18,7 @@ import pytest
 from dualarm.study import runner
 from dualarm.study.scenario import apply_set, paper_scenario, to_toml
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 SHORT = ["--set", "trajectory.duration=1.0", "--set", "cases.ratios=[1.0]",
          "--set", "trajectory.goal=[0.64, 0.12, 0.21]"]
 

@@ -7,40 +7,15 @@ import math
 
 import numpy as np
 import pytest
-from conftest import paper, random_arm, random_reachable_state
+from conftest import (
+    initial_redundant_state,
+    paper,
+    random_arm,
+    random_reachable_state,
+    random_system,
+)
 
 import dualarm as da
-
-
-def _compose(a, b):
-    """Planar pose a o b."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2]])
-
-
-def _inverse(a):
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([-(c * a[0] + s * a[1]), s * a[0] - c * a[1], -a[2]])
-
-
-def random_system(rng, links_per_arm=(3, 3, 3)):
-    """K random arms whose bases are placed so that they grasp the payload at rest
-    at x = 0 with a bent elbow."""
-    grasps = [da.Grasp(*rng.uniform(-0.5, 0.5, 2), rng.uniform(-1, 1)) for _ in links_per_arm]
-    pay = da.Payload(rng.uniform(0.5, 3), 0.3, (0.05, -0.02), tuple(grasps))
-    arms, elbows = [], []
-    for k, n in enumerate(links_per_arm):
-        proto = random_arm(rng, n, name=f"arm{k}", base=(0.0, 0.0, 0.0))
-        q = rng.uniform(-np.pi, np.pi, n)
-        q[-2] = rng.choice([-1, 1]) * rng.uniform(0.5, 2.5)
-        tip = proto.forward_kinematics(q)
-        g = pay.grasp_pose(k, np.zeros(3))
-        base = _compose(g, _inverse(tip))
-        arms.append(da.Arm(proto.links, base=tuple(base), name=f"arm{k}"))
-        elbows.append(int(np.sign(math.sin(q[-2]))))
-        seed = q
-    return da.CooperativeSystem(tuple(arms), pay, tuple(elbows)), seed
-
 
 SYSTEMS = ["paper-distal", "paper-com", "three-arms", "redundant", "single-arm"]
 
@@ -60,29 +35,12 @@ def case(request, rng):
         y = np.zeros(system.state_size)
         y[3 + system.n_self_motion:] = rng.normal(0, 0.3, 3 + system.n_self_motion)
         # self-motion coordinates at their values for payload pose 0
-        st0 = _initial_redundant(system, rng) if system.n_self_motion else None
+        st0 = initial_redundant_state(system, rng) if system.n_self_motion else None
         if st0 is not None:
             y[3:3 + system.n_self_motion] = system.minimal(st0)[3:3 + system.n_self_motion]
         y[:3] = rng.uniform(-0.02, 0.02, 3)
         states.append(system.from_minimal(y))
     return system, states
-
-
-def _initial_redundant(system, rng):
-    seeds = {}
-    for k, arm in enumerate(system.arms):
-        if arm.n > 3:
-            # the generating configuration is a valid seed: search around zero pose
-            for _ in range(200):
-                s = rng.uniform(-np.pi, np.pi, arm.n)
-                try:
-                    q = arm.inverse_kinematics(system.payload.grasp_pose(k, np.zeros(3)), seed=s)
-                except da.WorkspaceError:
-                    continue
-                if np.sign(math.sin(q[-2])) == system.elbows[k] and abs(math.sin(q[-2])) > 0.3:
-                    seeds[arm.name] = q
-                    break
-    return system.state(np.zeros(3), seeds=seeds)
 
 
 def test_states_close_the_loop(case):
@@ -178,7 +136,7 @@ def test_paper_start_configuration_matches_notes():
 
 def test_redundant_default_rates_are_minimum_norm(rng):
     system, _ = random_system(rng, (5, 3))
-    st0 = _initial_redundant(system, rng)
+    st0 = initial_redundant_state(system, rng)
     xd = np.array([0.1, -0.2, 0.3])
     st = system.state(st0.x, xd, z=system.minimal(st0)[3:5])
     J = system.arms[0].jacobian(st.q[0])

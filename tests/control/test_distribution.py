@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import paper, random_reachable_state
-from test_system import _initial_redundant, random_system
+from conftest import initial_redundant_state, paper, random_reachable_state, random_system
 
 import dualarm as da
 from dualarm.control.distribution import (
@@ -35,7 +34,7 @@ def case(request, rng):
         system = paper("com")
         return system, random_reachable_state(system, rng, da.PAPER_START)
     system, _ = random_system(rng, (5, 3))
-    st0 = _initial_redundant(system, rng)
+    st0 = initial_redundant_state(system, rng)
     return system, system.state(st0.x, (0.05, -0.02, 0.1), z=system.minimal(st0)[3:5])
 
 

@@ -71,7 +71,7 @@ def test_csv_columns_are_documented(run):
     _, res = run
     full = simulate_closed_loop(run[0], FullOrderAdaptive(run[0], gamma=(0.01,) * 9), TRAJ,
                                 t_final=0.05)
-    doc = (pathlib.Path(__file__).parents[1] / "docs" / "signals.md").read_text()
+    doc = (pathlib.Path(__file__).parents[2] / "docs" / "signals.md").read_text()
     for name in [*res.columns(), *full.columns()]:
         assert f"`{_generic(name)}`" in doc, f"column {name} is not in docs/signals.md"
 
