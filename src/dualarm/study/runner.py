@@ -38,7 +38,7 @@ from typing import Any, cast
 import numpy as np
 
 from .._version import __version__
-from ..control.registry import IMPROVEMENT_PAIR
+from ..control.registry import IMPROVEMENT_PAIR, REGISTRY
 from ..errors import DualarmError, NonPhysicalParameterWarning
 from ..files import atomic_write
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
@@ -210,8 +210,8 @@ def summary_markdown(rows: list[dict], scn: dict) -> str:
     ratios = [q for q in sorted({r["ratio"] for r in rows})
               if (q, base_c) in by and (q, adapt_c) in by]
     if ratios:
-        lines += ["", "RMS error with fixed parameters divided by RMS error with adaptation "
-                  "(> 1: adaptation tracks better):", "",
+        lines += ["", f"RMS error of {REGISTRY[base_c].label} divided by RMS error of "
+                  f"{REGISTRY[adapt_c].label} (> 1: adaptation tracks better):", "",
                   "| ratio | x | y | theta | note |", "|---|---|---|---|---|"]
         for q in ratios:
             a, b = by[(q, base_c)], by[(q, adapt_c)]
@@ -346,7 +346,8 @@ def run_study(
                    "status": o.status, "message": o.message,
                    "t_end": None if math.isnan(o.t_end) else o.t_end,
                    "wall_time": round(o.wall_time, 4),
-                   "file": f"runs/{o.case.id}.csv" if o.result is not None else None}
+                   "file": f"runs/{o.case.id}.csv" if o.result is not None else None,
+                   "execution": o.result.execution.path if o.result is not None else None}
                   for o in outcomes],
         "files": sorted(f for f in files if f != "manifest.json"),
     }, started=started, complete=complete)
