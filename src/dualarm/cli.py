@@ -284,8 +284,7 @@ def _say(args, text: str) -> None:
 
 
 def _study(args, scn: dict, default_out: str) -> int:
-    from .study import build, executors
-    from .study import runner as experiments
+    from .study import build, executors, runner
     from .study.scenario import apply_set
 
     for s in args.set:
@@ -310,7 +309,7 @@ def _study(args, scn: dict, default_out: str) -> int:
 
     t0 = time.perf_counter()
     try:
-        study = experiments.run_study(
+        study = runner.run_study(
             scn, out, jobs=args.jobs, dask=args.dask, figures=not args.no_figures,
             progress=None if args.quiet else progress,
             command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))

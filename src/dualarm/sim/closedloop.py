@@ -16,9 +16,9 @@ on the result (`Execution`):
 * ``"python"``: a controller without a compiled law: its `compute` is called
   from Python at every stage.
 
-The result is a `ClosedLoopResult`; it exports to a tidy CSV (one row per
-sample, one column per named signal, SI units; the columns are listed in
-``docs/signals.md``) and reads back from it.
+The result is a `SimulationResult` (`dualarm.sim.result`), the one time-series
+type of open and closed loops; it exports to a tidy CSV (the columns are listed
+in ``docs/signals.md``) and reads back from it.
 """
 
 from __future__ import annotations
@@ -48,9 +48,7 @@ from .integrate import (
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult
 
-__all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking",
-           "geometry"]
-
+__all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
 
 
 #: The compiled integrator's outcome codes as run statuses.

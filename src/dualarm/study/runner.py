@@ -1,22 +1,26 @@
 """Studies: from a scenario to cases, runs, metrics and the files of a results folder.
 
 A study expands a validated scenario (`dualarm.study.scenario`) into cases, one
-per payload/arm mass ratio and controller; checks every case before anything
-is written (bad parameters, unreachable or singular starts are reported with
-their key path); runs the cases in parallel processes; and writes, each file
-atomically:
+per payload/arm mass ratio and controller (`dualarm.study.build`); checks every
+case before anything is written (bad parameters, unreachable or singular starts
+are reported with their key path); runs the cases on the executor layer it
+shares with sweeps (`dualarm.study.executors`: a local process pool, or Dask);
+and writes, each file atomically, from this process:
 
 * ``runs/<case>.csv``: each case's time series (as soon as it finishes);
 * ``summary.csv`` and ``summary.md``: one row per case, tracking-error
   metrics, and the fixed/adaptive RMS ratios;
 * ``figures/``: the paper's Figures 3-7 (PNG and PDF);
 * ``scenario.toml``: the exact scenario; ``manifest.json`` (written last):
-  version, command, times, every case's status, the files.
+  version, command, times, every case's status and execution path, the files,
+  and whether the study is ``complete``.
 
 Rerunning into the same folder replaces the results: the old manifest is
 removed first (a folder without ``manifest.json`` holds an unfinished study;
 the run CSVs of the cases that finished are kept), and files listed by the
 previous manifest that the new study does not produce are removed at the end.
+Ctrl-C stops after the running cases: the finished ones are written with their
+summary and a manifest marked ``"complete": false`` (no figures).
 """
 
 from __future__ import annotations
