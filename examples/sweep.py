@@ -10,7 +10,7 @@ Run:  python examples/sweep.py
 
 import numpy as np
 
-from dualarm.study.sweep import parse_sweep, read_table, run_sweep
+from dualarm import parse_sweep, read_table, run_sweep
 
 SWEEP = """
 [sweep]

@@ -58,6 +58,17 @@ from .sim.guard import RunStatus, SingularityGuard, Status
 from .sim.integrate import Adaptive, FixedStep
 from .sim.openloop import simulate
 from .sim.result import Execution, SimulationResult
+from .study import (
+    builtin_sweep,
+    load_scenario,
+    load_sweep,
+    paper_scenario,
+    parse_scenario,
+    parse_sweep,
+    read_table,
+    run_study,
+    run_sweep,
+)
 
 __all__ = [
     "Adaptive",
@@ -103,6 +114,15 @@ __all__ = [
     "TABLE_1",
     "WorkspaceError",
     "base_parameters",
+    "builtin_sweep",
+    "load_scenario",
+    "load_sweep",
+    "paper_scenario",
+    "parse_scenario",
+    "parse_sweep",
+    "read_table",
+    "run_study",
+    "run_sweep",
     "closed_form",
     "constraint_residual",
     "full_coordinate_dynamics",
