@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -231,6 +233,7 @@ def _sweep(args) -> int:
                         command=shlex.join(["dualarm", *sys.argv[1:]]), log=log)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
     if res.interrupted:
+        _stop_listening()
         print(f"dualarm: interrupted: {res.n_resumed + res.n_run} of {res.n_cases} cases are "
               f"recorded in {out / swp.TABLE}; rerun the same command to resume",
               file=sys.stderr)
@@ -278,6 +281,13 @@ def _sweep_plot(args) -> int:
     return 0
 
 
+def _stop_listening() -> None:
+    """After an interruption has been handled, a further Ctrl-C while the process
+    exits changes nothing (and must not end it with a traceback)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _say(args, text: str) -> None:
     if not getattr(args, "quiet", False):
         print(text, file=sys.stderr, flush=True)
@@ -317,6 +327,7 @@ def _study(args, scn: dict, default_out: str) -> int:
         if bar:
             bar[0].close()
     if study.interrupted:
+        _stop_listening()
         print(f"dualarm: interrupted: {len(study.outcomes)} of {study.n_cases} cases finished "
               f"and are kept in {out}/ (runs/, summary.csv; manifest.json says complete: "
               "false); rerun the same command to run them all", file=sys.stderr)
@@ -410,6 +421,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"dualarm: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        _stop_listening()
         print("dualarm: interrupted; finished runs are kept", file=sys.stderr)
         return 130
 

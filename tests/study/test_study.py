@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+import dualarm as da
 from dualarm.study import runner
 from dualarm.study.scenario import apply_set, paper_scenario, to_toml
 
@@ -162,3 +163,110 @@ values = [0.2, 1.0, 5.0]
     for cid in table["case_id"]:
         head = (tmp_path / "ct" / "runs" / f"{cid}.csv").read_text().splitlines()[:16]
         assert "# execution: compiled" in head
+
+
+def _children(pid: int) -> set[int]:
+    """Pids of the live child processes of ``pid`` (Linux /proc)."""
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has exited
+
+
+def _start(args, out: Path):
+    proc = subprocess.Popen([sys.executable, "-m", "dualarm", *args], stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while not any((out / "runs").glob("*.csv")) and not (out / "sweep.csv").exists() or \
+            len(_children(proc.pid)) < 2:
+        if proc.poll() is not None or time.monotonic() > deadline:
+            pytest.fail(f"the run ended before it could be killed: {proc.stderr.read()}")
+        time.sleep(0.01)
+    return proc
+
+
+SLOW_STUDY = ["--jobs", "2", "--no-figures", "--set", "cases.ratios=[0.2, 0.5, 1.0, 2.0, 5.0]",
+              "--set", "integrator.rtol=1e-12", "--set", "integrator.atol=1e-14"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("command", ["reproduce", "sweep"])
+def test_kill_9_of_the_parent_leaves_no_worker_and_the_rerun_works(tmp_path, command):
+    out = tmp_path / "out"
+    if command == "sweep":
+        f = tmp_path / "s.toml"
+        f.write_text('[sweep]\nname = "k"\nbase = "paper"\n[sweep.set]\n'
+                     '"integrator.rtol" = 1e-12\n"integrator.atol" = 1e-14\n'
+                     '[[axis]]\nkey = "cases.ratios"\nvalues = [0.2, 0.5, 1.0, 2.0, 5.0]\n')
+        args = ["sweep", str(f), "--out", str(out), "--jobs", "2", "--no-figures"]
+    else:
+        args = ["reproduce", "--out", str(out), *SLOW_STUDY]
+    proc = _start(args, out)
+    workers = _children(proc.pid)
+    try:
+        os.kill(proc.pid, signal.SIGKILL)  # the parent alone, not its process group
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [w for w in workers if _alive(w)], "workers outlived their parent"
+    finally:
+        for w in workers:
+            try:
+                os.kill(w, signal.SIGKILL)
+            except OSError:
+                pass
+    again = dualarm(*args)  # the folder lock died with its holder
+    assert again.returncode == 0, again.stderr
+
+
+@pytest.mark.slow
+def test_a_second_ctrl_c_stops_at_once_without_a_traceback(tmp_path):
+    """The first Ctrl-C waits for the running cases (each takes seconds here); the
+    second ends them at once, keeps the finished ones and exits 130."""
+    out = tmp_path / "out"
+    proc = _start(["reproduce", "--out", str(out), "--jobs", "2", "--no-figures", "--set",
+                   "integrator.max_step=2e-4", "--set", "cases.ratios=[0.2, 1.0]"], out)
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert time.monotonic() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted:" in err
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] is False
+    assert sorted(p.stem for p in (out / "runs").glob("*.csv")) == sorted(
+        c["case"] for c in manifest["cases"])
+
+
+def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
+    from dualarm.study import executors
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    held = executors._lock(out)
+    try:
+        with pytest.raises(da.DualarmError, match="another dualarm run or sweep is writing"):
+            runner.run_study(short_scenario('["fixed"]'), out, jobs=1, figures=False)
+    finally:
+        held.close()
+    res = runner.run_study(short_scenario('["fixed"]'), out, jobs=1, figures=False)
+    assert len(res.outcomes) == 2

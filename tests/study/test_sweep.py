@@ -413,7 +413,7 @@ def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path):
     out.mkdir()
     held = executors._lock(out)
     try:
-        with pytest.raises(da.DualarmError, match="another dualarm sweep is writing"):
+        with pytest.raises(da.DualarmError, match="another dualarm run or sweep is writing"):
             swp.run_sweep(small(), out, jobs=1)
     finally:
         held.close()

@@ -13,6 +13,7 @@ import datetime as _dt
 import importlib.util
 import json
 import multiprocessing
+import os
 import signal
 import sys
 import threading
@@ -48,9 +49,44 @@ def worker_context():
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
-def _ignore_sigint() -> None:
-    # Ctrl-C reaches the whole process group; the parent decides (finish the running cases)
+#: Descriptors of the folder locks this process holds (`_lock`): a forked worker
+#: closes its copies (`_worker_init`), so that only the holder keeps a lock alive.
+_HELD_LOCKS: set[int] = set()
+
+
+def _worker_init() -> None:
+    """Initialiser of a pool worker process.
+
+    * Ctrl-C reaches the whole process group; the parent decides (finish the
+      running cases), so the worker ignores it.
+    * The worker closes the parent's folder locks it inherited: a lock lives only
+      as long as the process that took it.
+    * On Linux the worker is killed when its parent dies (any signal, kill -9
+      included), so no worker outlives a dead run.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for fd in list(_HELD_LOCKS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+    _die_with_parent()
+
+
+def _die_with_parent() -> None:
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - no prctl
+        return
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
 
 
 class _InProcess(cf.Executor):
@@ -115,8 +151,12 @@ def _hms(s: float) -> str:
 
 
 def _lock(out: Path):
-    """Hold an exclusive lock on the folder while a sweep writes it."""
-    fh = open(out / ".sweep.lock", "a+")
+    """Hold an exclusive lock on the folder while a run or a sweep writes it.
+
+    The lock (``flock`` on ``.dualarm.lock``) is released when this process closes
+    it or dies; pool workers close their inherited copies (`_worker_init`).
+    """
+    fh = open(out / ".dualarm.lock", "a+")
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
@@ -125,9 +165,21 @@ def _lock(out: Path):
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         fh.close()
-        raise DualarmError(f"{out}: another dualarm sweep is writing this folder; wait for it "
-                           "or choose another --out") from None
-    return fh
+        raise DualarmError(f"{out}: another dualarm run or sweep is writing this folder; wait "
+                           "for it or choose another --out") from None
+    _HELD_LOCKS.add(fh.fileno())
+    return _Lock(fh)
+
+
+class _Lock:
+    """A held folder lock; ``close()`` releases it."""
+
+    def __init__(self, fh):
+        self.fh = fh
+
+    def close(self) -> None:
+        _HELD_LOCKS.discard(self.fh.fileno())
+        self.fh.close()
 
 
 @dataclass
@@ -146,15 +198,35 @@ class Backend:
     # after Ctrl-C, cancel the submitted cases that have not started (a process pool
     # knows which have; a Dask executor's futures do not say, so all are awaited)
     cancel_pending: bool = True
+    # a second Ctrl-C: end the running cases at once (the workers are killed)
+    abort: Callable[[], None] = lambda: None
 
 
 def _local_backend(jobs: int) -> Backend:
     if jobs == 1:
         return Backend(_InProcess(), 1, lambda: None)
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
-                                  initializer=_ignore_sigint)
+                                  initializer=_worker_init)
+    aborted = []
+
+    def abort():
+        aborted.append(True)
+        _kill_children()
+        pool.shutdown(wait=False, cancel_futures=True)
+
+    def close():
+        pool.shutdown(wait=not aborted, cancel_futures=True)
+
     # the workers fork (at the first submit) after this process loaded the kernels
-    return Backend(pool, jobs, lambda: pool.shutdown(wait=True, cancel_futures=True))
+    return Backend(pool, jobs, close, abort=abort)
+
+
+def _kill_children() -> None:
+    """End every worker process this process started (a second Ctrl-C)."""
+    for child in multiprocessing.active_children():
+        child.kill()
+    for child in multiprocessing.active_children():
+        child.join(timeout=5)
 
 
 def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]) -> Backend:
@@ -196,9 +268,15 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
     if log:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
+    def abort():
+        try:
+            client.close(timeout=2)
+        finally:
+            _kill_children()
+
     return Backend(client.get_executor(pure=False), slots, close,
-                    warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
-                    cancel_pending=False)
+                   warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
+                   cancel_pending=False, abort=abort)
 
 
 def open_backend(jobs: int, dask: str | None, log: Callable[[str], None] | None,
@@ -230,7 +308,9 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     died) becomes ``worker_failed(item, exc)``, recorded like a result. Returns
     None when every item ran; ``"interrupted"`` after Ctrl-C: no new item starts,
     the running ones finish and are recorded (a Dask cluster's are awaited for at
-    most ``drain_timeout``); ``"broken"`` when a worker process died.
+    most ``drain_timeout``); ``"aborted"`` after a second Ctrl-C while waiting:
+    the workers are killed and the running items are lost; ``"broken"`` when a
+    worker process died.
     """
     queue = iter(items)
     inflight: dict[cf.Future, Any] = {}
@@ -286,6 +366,9 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     except KeyboardInterrupt:
         try:
             drain()
+        except KeyboardInterrupt:  # a second Ctrl-C: stop at once
+            backend.abort()
+            return "aborted"
         except _Broken:
             pass
         return "interrupted"

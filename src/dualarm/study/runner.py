@@ -57,7 +57,7 @@ from .build import (
     check_scenario,
     initial_state,
 )
-from .executors import Backend, drive, open_backend, write_manifest
+from .executors import Backend, _lock, drive, open_backend, write_manifest
 from .scenario import to_toml
 from .spec import as_scenario
 
@@ -246,8 +246,8 @@ class StudyOutcome:
     n_cases : int
         Cases of the study.
     interrupted : bool
-        Ctrl-C stopped it after the running cases; the manifest says
-        ``"complete": false``.
+        Ctrl-C stopped it after the running cases (a second Ctrl-C: at once); the
+        manifest says ``"complete": false``.
     """
 
     out_dir: Path
@@ -311,17 +311,33 @@ def run_study(
     n_workers = min((os.cpu_count() or 1) if jobs is None else jobs, len(cases))
     # before any file is written: a cluster that cannot be reached changes nothing
     backend = open_backend(n_workers, dask, log, warm_up)
+    lock = None
     try:
         runs = out / "runs"
         runs.mkdir(parents=True, exist_ok=True)
+        lock = _lock(out)  # one writer per folder, as for sweeps
         old = _previous_files(out)
         # until this study's manifest is written last, the folder is not a finished study
         (out / "manifest.json").unlink(missing_ok=True)
         if backend.warm_workers is not None:
             backend.warm_workers(scn)
         outcomes, stop = run_cases(scn, cases, backend, runs, progress)
+    except BaseException:
+        if lock is not None:
+            lock.close()
+        raise
     finally:
         backend.close()
+    try:
+        return _write_study(scn, out, cases, outcomes, stop, old, command, figures, started,
+                            compile_time, t_start)
+    finally:
+        lock.close()
+
+
+def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started,
+                 compile_time, t_start) -> StudyOutcome:
+    """Write the summary, scenario, figures and (last) the manifest of a study."""
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
     rows = summary_rows(outcomes)
     atomic_write(out / "summary.csv", summary_csv(rows))
