@@ -82,3 +82,44 @@ def test_the_typed_view_resolves_the_defaults_in_one_place():
     assert sc.trajectory.start == da.PAPER_START and sc.raw is scn
     with pytest.raises(AttributeError):
         sc.name = "other"  # frozen
+
+
+hypothesis = pytest.importorskip("hypothesis")
+st = hypothesis.strategies
+
+
+@hypothesis.settings(max_examples=200, deadline=None)
+@hypothesis.given(name=st.text(max_size=40), description=st.text(max_size=200))
+def test_a_written_scenario_always_reads_back_the_same(name, description):
+    """Every string (newlines, quotes, backslashes, control characters) survives the
+    TOML writer: scenario.toml reloads to the same scenario."""
+    from dualarm.study.scenario import parse_scenario, to_toml
+
+    scn = paper_scenario()
+    scn["scenario"] = {"name": name, "description": description}
+    for comments in (True, False):
+        text = to_toml(scn, comments=comments, header=f"run of {description}")
+        assert parse_scenario(text) == scn
+
+
+@hypothesis.settings(max_examples=100, deadline=None)
+@hypothesis.given(description=st.text(max_size=200))
+def test_a_written_sweep_file_always_reads_back_the_same(description):
+    from dualarm.study import sweepfile
+
+    sweep = sweepfile.parse_sweep(
+        '[sweep]\nname = "s"\nbase = "paper"\n[[axis]]\nkey = "controller.lam"\n'
+        'values = [3.0, 6.0]\n', "s")
+    import dataclasses
+
+    sweep = dataclasses.replace(sweep, description=description)
+    back = sweepfile.parse_sweep(sweep.to_toml(), "s")
+    assert back.description == description and back.axes == sweep.axes
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    from dualarm.study.scenario import load_scenario, to_toml
+
+    f = tmp_path / "bom.toml"
+    f.write_bytes(b"\xef\xbb\xbf" + to_toml(paper_scenario()).encode())
+    assert load_scenario(f) == paper_scenario()

@@ -40,6 +40,7 @@ __all__ = [
     "with_value",
     "assign",
     "field_at",
+    "toml_string",
     "to_toml",
     "schema_markdown",
 ]
@@ -445,7 +446,7 @@ def load_scenario(path) -> dict:
     """Read and validate a scenario file."""
     try:
         with open(path, "rb") as fh:
-            text = fh.read().decode("utf-8")
+            text = fh.read().decode("utf-8-sig")  # a byte-order mark is allowed
     except OSError as exc:
         raise ScenarioError("", f"cannot read {path}: {exc.strerror}") from None
     except UnicodeDecodeError:
@@ -551,6 +552,32 @@ def _known(path: str) -> bool:
 # writing TOML (commented)
 
 
+#: TOML basic-string escapes; other control characters become \\uXXXX.
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n",
+                 "\f": "\\f", "\r": "\\r"}
+
+
+def toml_string(text: str) -> str:
+    """``text`` as a TOML basic string: every character that TOML does not allow
+    raw in one (quote, backslash, control characters) escaped, so that a file
+    written with it always reads back to the same text."""
+    out = []
+    for ch in text:
+        esc = _TOML_ESCAPES.get(ch)
+        if esc is None and (ord(ch) < 0x20 or ord(ch) == 0x7F):
+            esc = f"\\u{ord(ch):04x}"
+        out.append(esc or ch)
+    return '"' + "".join(out) + '"'
+
+
+def toml_comment(text: str) -> str:
+    """One TOML comment line per line of ``text``, control characters replaced by '?'."""
+    lines = text.split("\n")
+    clean = ["".join("?" if (ord(c) < 0x20 and c != "\t") or ord(c) == 0x7F else c
+                     for c in ln) for ln in lines]
+    return "\n".join(f"# {ln}" if ln else "#" for ln in clean)
+
+
 def _fmt(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -562,7 +589,7 @@ def _fmt(v) -> str:
         r = repr(v)
         return r if ("." in r or "e" in r or "n" in r) else r + ".0"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return toml_string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     if isinstance(v, dict):
@@ -581,7 +608,7 @@ def to_toml(scn: dict, *, comments: bool = True, header: str = "") -> str:
     """TOML text of a (validated) scenario, optionally commented from `SCHEMA`."""
     lines: list[str] = []
     if header:
-        lines += [f"# {ln}" if ln else "#" for ln in header.splitlines()] + [""]
+        lines += [toml_comment(header), ""]
 
     def note(path: str):
         if comments and path in PAPER_COMMENTS and scn.get("scenario", {}).get("name") == "paper":

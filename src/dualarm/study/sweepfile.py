@@ -323,7 +323,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read a sweep file; a relative ``base`` is taken relative to the file."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a byte-order mark is allowed
     except OSError as exc:
         raise SweepError("", f"cannot read {path}: {exc.strerror}") from None
     except UnicodeDecodeError:
