@@ -42,8 +42,9 @@ examples:
 Writes DIR/summary.csv, DIR/summary.md, DIR/runs/<case>.csv, DIR/figures/*.png|pdf,
 DIR/scenario.toml and DIR/manifest.json. Ctrl-C stops after the running cases and keeps
 the finished ones (exit code 130). A case that stops early (an arm near a
-singular configuration) is reported with its status; exit code 0 unless a case
-failed with an error (1) or the input is bad (2).
+singular configuration) is reported with its status and its metrics up to the stop;
+a case that failed (an error, or the integrator could not go on) has NaN metrics.
+Exit code 0 unless a case failed (1) or the input is bad (2).
 """
 
 EXAMPLES_RUN = """\
@@ -75,8 +76,8 @@ Writes DIR/sweep.csv (one row per case, appended as cases finish), DIR/sweep.jso
 DIR/sweep.toml, DIR/base.toml and DIR/figures/sweep.png|pdf; --keep-runs adds
 DIR/runs/<case_id>.csv. Rerunning the same command resumes: recorded cases are
 skipped. Ctrl-C stops after the running cases (exit code 130). The sweep file's
-fields are in docs/sweep.md. Exit code 0, 1 if a case failed with an error, 2 on
-bad input.
+fields are in docs/sweep.md. Exit code 0, 1 if a case failed (an error, or the
+integrator could not go on: its metrics are NaN), 2 on bad input.
 """
 
 EXAMPLES_ANIMATE = """\
@@ -294,6 +295,7 @@ def _say(args, text: str) -> None:
 
 
 def _study(args, scn: dict, default_out: str) -> int:
+    from .sim.guard import RunStatus
     from .study import build, executors, runner
     from .study.scenario import apply_set
 
@@ -332,12 +334,12 @@ def _study(args, scn: dict, default_out: str) -> int:
               f"and are kept in {out}/ (runs/, summary.csv; manifest.json says complete: "
               "false); rerun the same command to run them all", file=sys.stderr)
         return 130
-    stopped = [o for o in study.outcomes if o.status not in ("completed", "error")]
+    stopped = [o for o in study.outcomes if o.status != RunStatus.COMPLETED]
     _say(args, f"wrote {len(study.files)} files to {out}/ in {time.perf_counter() - t0:.1f} s "
                f"(summary.md, summary.csv, runs/, figures/, scenario.toml, manifest.json)"
                + (f"; {len(stopped)} case(s) stopped early, see summary.md" if stopped else ""))
     if study.n_errors:
-        bad = [o for o in study.outcomes if o.status == "error"]
+        bad = [o for o in study.outcomes if not RunStatus(o.status).measured]
         print(f"dualarm: error: {len(bad)} case(s) failed: "
               + "; ".join(f"{o.case.id}: {o.message}" for o in bad), file=sys.stderr)
         return 1

@@ -270,3 +270,20 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
         held.close()
     res = runner.run_study(short_scenario('["fixed"]'), out, jobs=1, figures=False)
     assert len(res.outcomes) == 2
+
+
+def test_a_failed_case_has_nan_metrics_and_a_non_zero_exit(tmp_path):
+    """With the guard off the elbow straightens and the integrator gives up: the case
+    is 'failed', its metrics are NaN (not the 0.0 of a lone sample), and the command
+    says so with exit code 1."""
+    args = ["reproduce", "--out", str(tmp_path / "f"), "--no-figures", "--jobs", "1",
+            "--set", "guard.min_sin_elbow=0", "--set", "trajectory.goal=[1.4, 0.0, 0.0]",
+            "--set", "trajectory.duration=3.0", "--set", "cases.ratios=[1.0]",
+            "--set", 'cases.controllers=["adaptive"]',
+            "--set", "integrator.rtol=1e-6", "--set", "integrator.atol=1e-8"]
+    proc = dualarm(*args)
+    assert proc.returncode == 1, proc.stderr
+    assert "1 case(s) failed" in proc.stderr and "r1_adaptive" in proc.stderr
+    (row,) = summary(tmp_path / "f")
+    assert row["status"] == "failed"
+    assert all(row[k] == "nan" for k in ("rms_x", "rms_y", "rms_theta", "max_x"))

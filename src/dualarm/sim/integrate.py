@@ -46,6 +46,13 @@ class RunStatus(enum.StrEnum):
     #: A study or sweep case raised instead of running (its message says why).
     ERROR = "error"
 
+    @property
+    def measured(self) -> bool:
+        """The run's samples describe the motion asked for, up to its end: it
+        completed, or the guard stopped it at a singular arm. A run that failed
+        (integrator, workspace, error) has no trustworthy metrics."""
+        return self in (RunStatus.COMPLETED, RunStatus.SINGULAR)
+
 
 @dataclass(frozen=True)
 class Adaptive:

@@ -127,7 +127,9 @@ def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
                       guard=build_guard(sc))
             full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
-        metrics = error_metrics(res.t, cast(np.ndarray, res.error))
+        # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
+        metrics = error_metrics(res.t, cast(np.ndarray, res.error)) if res.status.code.measured \
+            else {k: math.nan for k in METRICS}
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end, metrics,
                            time.perf_counter() - t0, full)
     except Exception as exc:  # recorded, the other cases go on
@@ -260,7 +262,8 @@ class StudyOutcome:
 
     @property
     def n_errors(self) -> int:
-        return sum(o.status == RunStatus.ERROR for o in self.outcomes)
+        """Cases that failed (raised, or the integrator could not go on): no metrics."""
+        return sum(not RunStatus(o.status).measured for o in self.outcomes)
 
 
 def run_study(

@@ -196,7 +196,8 @@ class SweepOutcome:
 
     @property
     def n_errors(self) -> int:
-        return self.counts.get("error", 0)
+        """Cases that failed (raised, or the integrator could not go on): no metrics."""
+        return sum(n for st, n in self.counts.items() if not RunStatus(st).measured)
 
     @property
     def complete(self) -> bool:
