@@ -7,7 +7,6 @@ on each command shows examples.
 from __future__ import annotations
 
 import argparse
-import os
 import shlex
 import signal
 import sys
@@ -106,6 +105,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="run the cases on a Dask cluster: a scheduler address, or 'local' "
                              "to start one (pip install 'dualarm[dask]')")
         sp.add_argument("--no-figures", action="store_true", help="skip the figures")
+        sp.add_argument("--force", action="store_true",
+                        help="write into a folder that holds other files (only dualarm's own "
+                             "files are ever replaced or removed)")
         sp.add_argument("--quiet", action="store_true", help="print only errors")
 
     rp = sub.add_parser("reproduce", formatter_class=fmt, epilog=EXAMPLES_REPRODUCE,
@@ -153,6 +155,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--case", metavar="ID",
                     help="print the full scenario of one case (its case_id) and exit")
     sw.add_argument("--no-figures", action="store_true", help="skip the figure")
+    sw.add_argument("--force", action="store_true",
+                    help="write into a folder that holds other files")
     sw.add_argument("--quiet", action="store_true", help="print only errors")
     an = sub.add_parser("animate", formatter_class=fmt, epilog=EXAMPLES_ANIMATE,
                         help="animate a run CSV as a GIF",
@@ -198,7 +202,7 @@ def _sweep(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
     sweep = swp.builtin_sweep(args.builtin) if args.builtin else swp.load_sweep(args.file)
-    out = Path(args.out or os.path.join("results", sweep.name))
+    out = Path(args.out) if args.out else _default_out(args, sweep.name, "sweep")
     if args.case:
         cases = swp.expand_sweep(sweep, check=False)
         hit = [c for c in cases if c.id == args.case]
@@ -230,7 +234,7 @@ def _sweep(args) -> int:
 
     progress = None if args.quiet else (lambda n, r: swp.Progress(n, r))
     res = swp.run_sweep(sweep, out, jobs=args.jobs, dask=args.dask, keep_runs=args.keep_runs,
-                        retry_errors=args.retry_errors, progress=progress,
+                        retry_errors=args.retry_errors, force=args.force, progress=progress,
                         command=shlex.join(["dualarm", *sys.argv[1:]]), log=log)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
     if res.interrupted:
@@ -294,7 +298,18 @@ def _say(args, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
 
-def _study(args, scn: dict, default_out: str) -> int:
+def _default_out(args, name: str, what: str) -> Path:
+    """``results/<name>``, the name made a safe single folder name (said when changed)."""
+    from .study.folder import safe_name
+
+    safe = safe_name(name, what)
+    if safe != name:
+        _say(args, f"note: the {what} name {name!r} is not a safe folder name; writing to "
+                   f"results/{safe}/ (choose the folder with --out)")
+    return Path("results") / safe
+
+
+def _study(args, scn: dict, default_name: str) -> int:
     from .sim.guard import RunStatus
     from .study import build, executors, runner
     from .study.scenario import apply_set
@@ -303,7 +318,7 @@ def _study(args, scn: dict, default_out: str) -> int:
         scn = apply_set(scn, s)
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
-    out = Path(args.out or default_out)
+    out = Path(args.out) if args.out else _default_out(args, default_name, "scenario")
     note = build.nonphysical_note(scn)
     if note:
         _say(args, f"note: {note}")
@@ -323,6 +338,7 @@ def _study(args, scn: dict, default_out: str) -> int:
     try:
         study = runner.run_study(
             scn, out, jobs=args.jobs, dask=args.dask, figures=not args.no_figures,
+            force=args.force,
             progress=None if args.quiet else progress,
             command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))
     finally:
@@ -380,12 +396,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "reproduce":
             from .study.scenario import paper_scenario
 
-            return _study(args, paper_scenario(), "results/paper")
+            return _study(args, paper_scenario(), "paper")
         if args.command == "run":
             from .study.scenario import load_scenario
 
             scn = load_scenario(args.scenario)
-            return _study(args, scn, os.path.join("results", scn["scenario"]["name"]))
+            return _study(args, scn, scn["scenario"]["name"])
         if args.command == "scenario":
             from .study.scenario import apply_set, load_scenario, paper_scenario, to_toml
 

@@ -15,10 +15,12 @@ and writes, each file atomically, from this process:
   version, command, times, every case's status and execution path, the files,
   and whether the study is ``complete``.
 
-Rerunning into the same folder replaces the results: the old manifest is
-removed first (a folder without ``manifest.json`` holds an unfinished study;
-the run CSVs of the cases that finished are kept), and files listed by the
-previous manifest that the new study does not produce are removed at the end.
+The folder must be new, empty or a dualarm study (`dualarm.study.folder`).
+Rerunning into it replaces the results: the manifest is first rewritten as
+incomplete (``"complete": false``), listing every file dualarm wrote or will
+write there, and files of the previous study that the new one does not produce
+are removed at the end: only files of the shapes dualarm writes, listed in its
+manifest, inside the folder and not through a symbolic link.
 Ctrl-C stops after the running cases: the finished ones are written with their
 summary and a manifest marked ``"complete": false`` (no figures).
 """
@@ -29,7 +31,6 @@ import copy
 import csv
 import datetime as _dt
 import io
-import json
 import math
 import os
 import time
@@ -58,6 +59,7 @@ from .build import (
     initial_state,
 )
 from .executors import Backend, _lock, drive, open_backend, write_manifest
+from .folder import check_folder, manifest_files, own_files
 from .scenario import to_toml
 from .spec import as_scenario
 
@@ -274,6 +276,7 @@ def run_study(
     dask: str | None = None,
     command: str = "",
     figures: bool = True,
+    force: bool = False,
     progress: Callable[[int, int, CaseOutcome], None] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> StudyOutcome:
@@ -294,6 +297,9 @@ def run_study(
     command, figures, progress, log
         The command line recorded in the manifest; whether to draw Figures 3-7;
         ``progress(done, total, outcome)`` after each case; one-line messages.
+    force : bool
+        Write into a folder that is not empty and holds no dualarm study
+        (`dualarm.study.folder.check_folder`); only dualarm's files are touched.
 
     Raises `ScenarioError` before writing anything if any case is invalid, and
     `DualarmError` (also before writing) if Dask is asked for but missing or
@@ -305,6 +311,7 @@ def run_study(
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     cases = check_scenario(scn)
     out = Path(out_dir)
+    check_folder(out, "study", force=force)
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
             f"{out}/ (loading numerical kernels...)")
@@ -319,9 +326,15 @@ def run_study(
         runs = out / "runs"
         runs.mkdir(parents=True, exist_ok=True)
         lock = _lock(out)  # one writer per folder, as for sweeps
-        old = _previous_files(out)
-        # until this study's manifest is written last, the folder is not a finished study
-        (out / "manifest.json").unlink(missing_ok=True)
+        old = own_files(out, manifest_files(out))
+        # until this study's manifest is written last, the folder is not a finished study;
+        # meanwhile the manifest lists every file dualarm wrote or may write here, so that
+        # a rerun after a crash still knows which files are dualarm's
+        planned = {f"runs/{c.id}.csv" for c in cases} | {
+            "summary.csv", "summary.md", "scenario.toml"}
+        write_manifest(out / "manifest.json", {
+            "command": command, "scenario": "scenario.toml", "n_cases": len(cases),
+            "cases": [], "files": sorted(old | planned)}, started=started, complete=False)
         if backend.warm_workers is not None:
             backend.warm_workers(scn)
         outcomes, stop = run_cases(scn, cases, backend, runs, progress)
@@ -356,11 +369,13 @@ def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started
         files += plotting.write_study_figures(out / "figures", outcomes, scn)
     files.append("manifest.json")
     if complete:  # an interrupted study keeps the earlier files a rerun will replace
-        for stale in sorted(old - set(files)):
+        for stale in sorted(own_files(out, old - set(files))):
             try:
                 (out / stale).unlink()
             except FileNotFoundError:
                 pass
+    else:  # the manifest keeps listing what the interrupted rerun did not replace
+        files = sorted(set(files) | own_files(out, old))
     write_manifest(out / "manifest.json", {
         "command": command,
         "scenario": "scenario.toml",
@@ -379,13 +394,3 @@ def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started
                            f"kept in {out}; rerun the same command to run them all")
     return StudyOutcome(out, outcomes, sorted(files), compile_time,
                         time.perf_counter() - t_start, len(cases), stop is not None)
-
-
-def _previous_files(out: Path) -> set[str]:
-    """Files of an earlier study in this folder (from its manifest, and run CSVs)."""
-    found = {str(p.relative_to(out)) for p in (out / "runs").glob("*.csv")}
-    try:
-        found |= set(json.loads((out / "manifest.json").read_text())["files"])
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    return {f for f in found if not Path(f).is_absolute() and ".." not in Path(f).parts}

@@ -52,6 +52,7 @@ from ..files import atomic_write
 from ..sim.guard import RunStatus
 from .build import Case, check_scenario, expand_cases
 from .executors import NO_DASK, Progress, _lock, drive, open_backend, write_manifest
+from .folder import check_folder
 from .runner import METRICS, run_case, warm_up
 from .scenario import (
     ScenarioError,
@@ -213,6 +214,7 @@ def run_sweep(
     dask: str | None = None,
     keep_runs: bool = False,
     retry_errors: bool = False,
+    force: bool = False,
     command: str = "",
     progress: Callable[[int, int], Progress] | None = None,
     log: Callable[[str], None] | None = None,
@@ -235,6 +237,8 @@ def run_sweep(
     retry_errors : bool
         Rerun cases recorded with status ``error`` (otherwise they count as
         done, like every recorded case).
+    force : bool
+        Write into a folder that is not empty and holds no dualarm sweep.
     progress : callable, optional
         ``progress(total, resumed)`` returns a `Progress` to update.
     log : callable, optional
@@ -250,6 +254,7 @@ def run_sweep(
         raise DualarmError(NO_DASK)
     cases = expand_sweep(sweep)
     out = Path(out_dir)
+    check_folder(out, "sweep", force=force)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     try:
