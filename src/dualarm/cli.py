@@ -64,12 +64,14 @@ EXAMPLES_SWEEP = """\
 examples:
   dualarm sweep --builtin mass-ratio             # ratio 0.05-20 -> results/mass-ratio
   dualarm sweep show mass-ratio > my-sweep.toml  # a sweep file to edit
-  dualarm sweep my-sweep.toml --out results/my-sweep
+  dualarm sweep my-sweep.toml                    # -> results/my-mass-ratio
   dualarm sweep my-sweep.toml --check            # validate every case, run nothing
   dualarm sweep my-sweep.toml --dask local       # Dask LocalCluster: pip install 'dualarm[dask]'
   dualarm sweep my-sweep.toml --dask tcp://scheduler:8786
-  dualarm sweep plot results/my-sweep --x controller.lam --where cases.ratios=1
-  dualarm sweep plot results/my-sweep --x cases.ratios --y controller.lam --metric rms_theta
+  dualarm sweep plot results/my-mass-ratio --x cases.ratios
+  # with a second axis (say controller.lam) in the file: a heatmap, or a slice
+  dualarm sweep plot results/my-mass-ratio --x cases.ratios --y controller.lam --metric rms_theta
+  dualarm sweep plot results/my-mass-ratio --x cases.ratios --where controller.lam=5.0
 
 Writes DIR/sweep.csv (one row per case, appended as cases finish), DIR/sweep.json,
 DIR/sweep.toml, DIR/base.toml and DIR/figures/sweep.png|pdf; --keep-runs adds
@@ -431,7 +433,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sweep-show":
             from .study.sweep import BUILTIN_SWEEPS
 
-            sys.stdout.write(BUILTIN_SWEEPS[args.name])
+            # a copy to edit gets its own name, so that it does not resume into the
+            # built-in's results folder
+            mine = f"my-{args.name}"
+            text = BUILTIN_SWEEPS[args.name].replace(f'name = "{args.name}"', f'name = "{mine}"')
+            sys.stdout.write(f"# A copy of the built-in sweep '{args.name}', renamed '{mine}': "
+                             f"its results go to results/{mine}\n# (edit the name, or choose "
+                             f"the folder with --out).\n{text}")
             return 0
         parser.print_help(sys.stderr)
         return 2

@@ -444,7 +444,10 @@ def test_cli_sweep_check_case_show_and_plot(tmp_path, capsys, reference):
     scn = parse_scenario(capsys.readouterr().out)
     assert swp.case_id(scn) == cid  # the printed scenario is the case, runnable as is
     assert cli.main(["sweep", "show", "mass-ratio"]) == 0
-    assert capsys.readouterr().out == swp.BUILTIN_SWEEPS["mass-ratio"]
+    shown = swp.parse_sweep(capsys.readouterr().out, "shown")
+    builtin = swp.builtin_sweep("mass-ratio")
+    assert shown.name == "my-mass-ratio" and shown.axes == builtin.axes  # its own folder
+    assert shown.fixed == builtin.fixed and shown.base == builtin.base
     # lines against the ratio need one gain; the heatmap takes both
     assert cli.main(["sweep", "plot", str(reference)]) == 2
     assert "axis 'controller.lam' varies too" in capsys.readouterr().err
