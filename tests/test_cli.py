@@ -136,7 +136,7 @@ def test_missing_field_and_singular_start(tmp_path, capsys):
     assert "payload.mass: missing (required (kg): mass)" in capsys.readouterr().err
     # a start with arm A's elbow straight: |sin q2| below the guard
     assert cli.main(["reproduce", "--out", str(tmp_path / "o"), "--quiet", "--set",
-                     "guard.min_sin_elbow=0.999"]) == 2
+                     "guard.min_sin_elbow=0.99"]) == 2
     err = capsys.readouterr().err
     assert "trajectory.start: the start is singular: arm 'A'" in err
     assert not (tmp_path / "o").exists()

@@ -159,6 +159,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-figures", action="store_true", help="skip the figure")
     sw.add_argument("--force", action="store_true",
                     help="write into a folder that holds other files")
+    sw.add_argument("--max-cases", type=int, metavar="N", default=100_000,
+                    help="refuse a sweep of more cases than this (default 100000)")
     sw.add_argument("--quiet", action="store_true", help="print only errors")
     an = sub.add_parser("animate", formatter_class=fmt, epilog=EXAMPLES_ANIMATE,
                         help="animate a run CSV as a GIF",
@@ -203,7 +205,10 @@ def _sweep(args) -> int:
 
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
-    sweep = swp.builtin_sweep(args.builtin) if args.builtin else swp.load_sweep(args.file)
+    if args.max_cases < 1:
+        raise DualarmError(f"--max-cases must be >= 1, got {args.max_cases}")
+    sweep = swp.builtin_sweep(args.builtin) if args.builtin else swp.load_sweep(
+        args.file, max_cases=args.max_cases)
     out = Path(args.out) if args.out else _default_out(args, sweep.name, "sweep")
     if args.case:
         cases = swp.expand_sweep(sweep, check=False)

@@ -493,6 +493,6 @@ def test_dask_requested_but_not_installed_is_refused_up_front(tmp_path, monkeypa
 def test_every_builtin_sweep_is_offered_by_the_command_line(capsys, tmp_path):
     for name in swp.BUILTIN_SWEEPS:
         assert cli.main(["sweep", "show", name]) == 0
-        assert swp.parse_sweep(capsys.readouterr().out).name == name
+        assert swp.parse_sweep(capsys.readouterr().out).name == f"my-{name}"
         assert cli.main(["sweep", "--builtin", name, "--check", "--out", str(tmp_path)]) == 0
         assert "ok," in capsys.readouterr().out

@@ -16,6 +16,7 @@ field there with the documented default.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 import tomllib
@@ -74,6 +75,7 @@ class F:
     choices: tuple = ()
     size: int | None = None
     low: float | None = None  # inclusive lower bound
+    high: float | None = None  # inclusive upper bound (a plausible range, `RANGES`)
     positive: bool = False  # strictly > 0
     fields: dict | None = None
     note: str = ""  # the item of docs/paper-notes.md this field encodes
@@ -81,6 +83,7 @@ class F:
 
 
 POSE = "m, m, rad"
+_ARM_NAME = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 CONTROLLERS = tuple(REGISTRY)
 
 LINK_FIELDS = {
@@ -209,6 +212,43 @@ SCHEMA: dict[str, F] = {
     }),
 }
 
+#: Plausible ranges (inclusive) of the numeric fields, by key path ("[]": every entry
+#: of an array of tables). A value outside is a typo or a unit slip (or would run for
+#: ever, or not fit in memory); the error names the field and its range.
+RANGES = {
+    "links.table[].length": (None, 100.0), "links.table[].mass": (None, 1e6),
+    "links.table[].com": (-100.0, 100.0), "links.table[].inertia": (0.0, 1e6),
+    "arms[].base": (-1e3, 1e3), "arms[].seed": (-1e3, 1e3),
+    "payload.mass": (None, 1e6), "payload.inertia": (0.0, 1e6), "payload.com": (-100.0, 100.0),
+    "payload.grasps[].x": (-100.0, 100.0), "payload.grasps[].y": (-100.0, 100.0),
+    "payload.grasps[].angle": (-100.0, 100.0),
+    "trajectory.start": (-1e3, 1e3), "trajectory.goal": (-1e3, 1e3),
+    "trajectory.duration": (1e-3, 1e5), "trajectory.poses": (-1e3, 1e3),
+    "trajectory.times": (-1e5, 1e5),
+    "controller.lam": (None, 1e4), "controller.gamma": (1e-12, 1e12),
+    "controller.p_hat0": (-1e9, 1e9), "controller.full_gamma_arm": (1e-12, 1e12),
+    "distribution.weights": (1e-12, 1e12), "distribution.target": (-1e9, 1e9),
+    "integrator.rtol": (1e-14, 0.1), "integrator.atol": (1e-30, 1.0),
+    "integrator.max_step": (1e-6, None), "integrator.dt": (1e-6, 1.0),
+    "guard.min_sin_elbow": (0.0, 0.99), "guard.max_condition": (1.0, None),
+    "output.rate": (None, 1e5),
+    "cases.ratios": (1e-6, 1e6), "cases.t_final": (1e-3, 1e5),
+}
+#: The most output samples one run may record (duration x output.rate).
+MAX_SAMPLES = 10_000_000
+
+
+def _apply_ranges() -> None:
+    for path, (lo, hi) in RANGES.items():
+        *parents, key = path.replace("[]", "").split(".")
+        fields = SCHEMA
+        for seg in parents:
+            fields = fields[seg].fields  # type: ignore[assignment]
+        fields[key] = dataclasses.replace(fields[key], low=lo, high=hi)
+
+
+_apply_ranges()
+
 # ---------------------------------------------------------------------------
 # the paper's scenario
 
@@ -289,17 +329,38 @@ def _type_name(v) -> str:
 
 def _number(v, path: str, f: F) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(path, f"must be a number{_unit(f)}, got {_type_name(v)} {v!r}")
-    x = float(v)
+        raise ScenarioError(path, f"must be a number{_unit(f)}, got {_type_name(v)} "
+                            f"{_short(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise ScenarioError(path, f"must be a number{_range(f)}, got an integer of "
+                            f"{len(str(abs(v)))} digits") from None
     if math.isnan(x):
         raise ScenarioError(path, "must be a number, got nan")
     if f.positive and not x > 0:
         raise ScenarioError(path, f"must be > 0{_unit(f)}, got {v!r}")
-    if f.low is not None and x < f.low:
-        raise ScenarioError(path, f"must be >= {f.low:g}{_unit(f)}, got {v!r}")
     if not math.isfinite(x) and not (f.inf_ok and x > 0):
         raise ScenarioError(path, f"must be finite, got {v!r}")
+    if math.isfinite(x) and ((f.low is not None and x < f.low)
+                             or (f.high is not None and x > f.high)):
+        raise ScenarioError(path, f"must be{_range(f)}, got {v!r}")
     return x
+
+
+def _range(f: F) -> str:
+    """`` in [low, high] unit`` for messages (the field's plausible range)."""
+    if f.low is None and f.high is None:
+        return _unit(f)
+    lo = "0 (excluded)" if f.positive and (f.low is None or f.low <= 0) else (
+        "-inf" if f.low is None else f"{f.low:g}")
+    hi = "inf" if f.high is None else f"{f.high:g}"
+    return f" in [{lo}, {hi}]" + (f" {f.unit}" if f.unit else "")
+
+
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _unit(f: F) -> str:
@@ -333,7 +394,7 @@ def _value(v, path: str, f: F):
             raise ScenarioError(path, f"must have {f.size} entries{_unit(f)}, got {len(v)}")
         if not v:
             raise ScenarioError(path, "must not be empty")
-        sub = F("float", positive=f.positive, low=f.low, unit=f.unit)
+        sub = F("float", positive=f.positive, low=f.low, high=f.high, unit=f.unit)
         return [_number(x, f"{path}[{i}]", sub) for i, x in enumerate(v)]
     if f.kind == "choices":
         if not isinstance(v, list) or not v:
@@ -346,7 +407,7 @@ def _value(v, path: str, f: F):
     if f.kind == "matrix":
         if not isinstance(v, list) or not all(isinstance(r, list) for r in v):
             raise ScenarioError(path, f"must be an array of arrays of numbers, got {v!r}")
-        sub = F("float", unit=f.unit)
+        sub = F("float", unit=f.unit, low=f.low, high=f.high)
         return [[_number(x, f"{path}[{i}][{j}]", sub) for j, x in enumerate(r)]
                 for i, r in enumerate(v)]
     if f.kind == "table":
@@ -394,8 +455,13 @@ def validate(raw: dict) -> dict:
     if not arms:
         raise ScenarioError("arms", "needs at least one arm")
     names = [a["name"] for a in arms]
-    if len(set(names)) != len(names):
-        raise ScenarioError("arms", f"arm names must be distinct, got {names}")
+    for i, name in enumerate(names):
+        if not _ARM_NAME.match(name):
+            raise ScenarioError(f"arms[{i}].name", f"must be 1-32 letters, digits, '_' or '-' "
+                                f"(it names the arm's CSV columns), got {_short(name)}")
+    if len({n.lower() for n in names}) != len(names):
+        raise ScenarioError("arms", f"arm names must be distinct ignoring case (they name CSV "
+                            f"columns in lower case), got {names}")
     for i in range(len(arms)):
         links, _ = arm_links(scn, i)
         if not links:
@@ -403,6 +469,10 @@ def validate(raw: dict) -> dict:
     if len(scn["payload"]["grasps"]) != len(arms):
         raise ScenarioError("payload.grasps", f"needs one grasp per arm ({len(arms)}), got "
                             f"{len(scn['payload']['grasps'])}")
+    ids = [f"{r:g}" for r in scn["cases"]["ratios"]]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError("cases.ratios", f"lists a ratio twice (to 6 significant digits, "
+                            f"which name the cases): {scn['cases']['ratios']}")
     tr = scn["trajectory"]
     if tr["kind"] in ("bangbang", "quintic"):
         for key in ("start", "goal", "duration"):
@@ -418,6 +488,13 @@ def validate(raw: dict) -> dict:
             raise ScenarioError("trajectory.poses", "must be >= 2 poses of 3 numbers")
         if len(tr["times"]) != len(tr["poses"]) or np.any(np.diff(tr["times"]) <= 0):
             raise ScenarioError("trajectory.times", "must be one increasing time per pose")
+    span = scn["cases"].get("t_final") or (
+        tr["duration"] if tr["kind"] != "waypoints" else tr["times"][-1] - tr["times"][0])
+    samples = span * scn["output"]["rate"]
+    if samples > MAX_SAMPLES:
+        raise ScenarioError("output.rate", f"a run would record {samples:.3g} samples "
+                            f"({span:g} s x {scn['output']['rate']:g} Hz); at most "
+                            f"{MAX_SAMPLES:,}: lower the rate or the duration")
     dist = scn["distribution"]
     n_joints = sum(len(arm_links(scn, i)[0]) for i in range(len(arms)))
     if dist["rule"] == "weighted":
@@ -439,6 +516,8 @@ def parse_scenario(text: str, source: str = "scenario") -> dict:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("", f"{source} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError("", f"{source}: arrays or tables nested too deeply") from None
     return validate(raw)
 
 
@@ -474,6 +553,8 @@ def apply_set(scn: dict, assignment: str) -> dict:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    except RecursionError:
+        raise ScenarioError(key.strip(), "the value is nested too deeply") from None
     return with_value(scn, key.strip(), value)
 
 
@@ -663,8 +744,8 @@ def schema_markdown() -> str:
         "`notes` names the item of docs/paper-notes.md a field encodes. For arrays of tables",
         "(`arms`, link tables, grasps) the paper column shows the first entry.",
         "",
-        "| key | type | unit | default | paper | notes | meaning |",
-        "|---|---|---|---|---|---|---|",
+        "| key | type | unit | range | default | paper | notes | meaning |",
+        "|---|---|---|---|---|---|---|---|",
     ]
 
     def dflt(f: F) -> str:
@@ -698,8 +779,10 @@ def schema_markdown() -> str:
                     "choice": " \\| ".join(str(c) for c in f.choices)}.get(f.kind, f.kind)
             if f.kind == "choices":
                 kind = "array of " + " \\| ".join(f.choices)
-            out.append(f"| `{path}` | {kind} | {f.unit} | {dflt(f)} | {paper_value(path)} | "
-                       f"{f.note} | {f.doc} |")
+            rng = _range(f).strip().removeprefix("in ").removesuffix(f" {f.unit}") \
+                if (f.low is not None or f.high is not None) else ("> 0" if f.positive else "")
+            out.append(f"| `{path}` | {kind} | {f.unit} | {rng} | {dflt(f)} | "
+                       f"{paper_value(path)} | {f.note} | {f.doc} |")
             if f.fields:
                 walk(f.fields, path + ("[]" if f.kind == "tables" else ""))
 

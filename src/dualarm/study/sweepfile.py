@@ -125,6 +125,9 @@ class Sweep:
         return "\n".join(lines) + "\n"
 
 
+#: The most cases a sweep may have unless the caller raises the limit.
+MAX_CASES = 100_000
+
 SWEEP_KEYS = {"name", "description", "base", "combine", "set"}
 AXIS_KEYS = {"key", "values", "range", "random", "scale"}
 RANGE_KEYS = {"start", "stop", "num", "scale"}
@@ -159,7 +162,7 @@ def _num(where: str, v, *, integer: bool = False, positive: bool = False) -> flo
     return v
 
 
-def _axis(i: int, raw, base: dict) -> Axis:
+def _axis(i: int, raw, base: dict, max_cases: int) -> Axis:
     where = f"axis[{i}]"
     if not isinstance(raw, dict):
         raise SweepError(where, "must be a table ([[axis]])")
@@ -189,6 +192,9 @@ def _axis(i: int, raw, base: dict) -> Axis:
         start = float(_num(f"{where} range.start", spec["start"]))
         stop = float(_num(f"{where} range.stop", spec["stop"]))
         num = int(_num(f"{where} range.num", spec["num"], integer=True, positive=True))
+        if num > max_cases:
+            raise SweepError(f"{where} range.num", f"{num:,} values; a sweep may have at most "
+                             f"{max_cases:,} cases (--max-cases raises the limit)")
         scale = spec.get("scale", "linear")
         if scale == "log":
             if not (start > 0 and stop > 0):
@@ -213,6 +219,9 @@ def _axis(i: int, raw, base: dict) -> Axis:
                 raise SweepError(f"{where} random", f"missing {k} (needed by {dist}; the seed "
                                  "makes the samples reproducible)")
         num = int(_num(f"{where} random.num", spec["num"], integer=True, positive=True))
+        if num > max_cases:
+            raise SweepError(f"{where} random.num", f"{num:,} values; a sweep may have at most "
+                             f"{max_cases:,} cases (--max-cases raises the limit)")
         seed = int(_num(f"{where} random.seed", spec["seed"], integer=True))
         if seed < 0:
             raise SweepError(f"{where} random.seed", f"must be >= 0, got {seed}")
@@ -257,13 +266,19 @@ def _canon(v) -> str:
     return json.dumps(v, sort_keys=True)
 
 
-def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | None = None
-                ) -> Sweep:
-    """Parse and validate a sweep file's text; raises `SweepError` (one line)."""
+def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | None = None,
+                *, max_cases: int = MAX_CASES) -> Sweep:
+    """Parse and validate a sweep file's text; raises `SweepError` (one line).
+
+    A sweep of more than ``max_cases`` cases is refused before anything is
+    allocated for its points.
+    """
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError("", f"{source} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SweepError("", f"{source}: arrays or tables nested too deeply") from None
     _unknown("", raw, {"sweep", "axis"})
     head = raw.get("sweep")
     if not isinstance(head, dict):
@@ -302,7 +317,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
     raw_axes = raw.get("axis", [])
     if not isinstance(raw_axes, list):
         raise SweepError("axis", "must be an array of tables ([[axis]])")
-    axes = tuple(_axis(i, a, base) for i, a in enumerate(raw_axes))
+    axes = tuple(_axis(i, a, base, max_cases) for i, a in enumerate(raw_axes))
     keys = [a.key for a in axes]
     for k in keys:
         if keys.count(k) > 1:
@@ -313,13 +328,32 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
     if combine == "zip" and len({len(a.values) for a in axes}) > 1:
         sizes = ", ".join(f"'{a.key}' {len(a.values)}" for a in axes)
         raise SweepError("sweep.combine", f"'zip' needs axes of equal length, got {sizes}")
+    n_cases = _case_bound(axes, combine, base)
+    if n_cases > max_cases:
+        raise SweepError("axis", f"the sweep has up to {n_cases:,} cases; at most {max_cases:,} "
+                         "(split it, or raise the limit with --max-cases)")
     name = head.get("name", Path(source).stem if source != "sweep" else "sweep")
     return Sweep(name=name, description=head.get("description", ""),
                  base_source=base_source, base=base, axes=axes, combine=combine,
                  fixed=tuple(fixed.items()))
 
 
-def load_sweep(path: str | os.PathLike) -> Sweep:
+def _case_bound(axes, combine: str, base: dict) -> int:
+    """An upper bound of the cases of a sweep, from its axis sizes and the ratios and
+    controllers of each point (computed before any point is built)."""
+    sizes = [len(a.values) for a in axes]
+    points = (math.prod(sizes) if combine == "grid" else sizes[0]) if axes else 1
+    per_point = 1
+    for key in ("cases.ratios", "cases.controllers"):
+        axis = next((a for a in axes if a.key == key), None)
+        if axis is None:
+            per_point *= len(base["cases"][key.split(".")[1]])
+        else:
+            per_point *= max(len(v) if isinstance(v, list) else 1 for v in axis.values)
+    return points * per_point
+
+
+def load_sweep(path: str | os.PathLike, *, max_cases: int = MAX_CASES) -> Sweep:
     """Read a sweep file; a relative ``base`` is taken relative to the file."""
     path = Path(path)
     try:
@@ -328,7 +362,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         raise SweepError("", f"cannot read {path}: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise SweepError("", f"{path} is not UTF-8 text") from None
-    return parse_sweep(text, str(path), path.parent)
+    return parse_sweep(text, str(path), path.parent, max_cases=max_cases)
 
 
 #: Built-in sweeps (``dualarm sweep --builtin NAME``), as sweep files.
