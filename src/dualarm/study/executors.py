@@ -268,6 +268,7 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
     if log:
         log(f"Dask: {'a LocalCluster of' if cluster else address + ':'} {slots} worker "
             "slot(s)")
+
     def abort():
         try:
             client.close(timeout=2)
