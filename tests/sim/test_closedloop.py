@@ -211,3 +211,16 @@ def test_compiled_integrator_fails_where_scipy_fails():
     assert sa.message == sb.message and a.message == b.message
     assert np.array_equal(a.t, b.t) and abs(a.t_end - b.t_end) < 1e-12
     np.testing.assert_allclose(a.y, b.y, atol=1e-9)
+
+
+@pytest.mark.parametrize("integ", [da.Adaptive(max_evaluations=1000),
+                                   da.Adaptive(method="RK45", max_evaluations=1000),
+                                   da.FixedStep(1e-3, max_evaluations=1000)],
+                         ids=["compiled", "scipy", "rk4"])
+def test_a_run_stops_at_its_evaluation_budget_and_keeps_its_samples(integ):
+    system = paper("distal")
+    res = simulate_closed_loop(system, ReducedOrderAdaptive(system), TRAJ, integrator=integ)
+    assert res.status.code == da.RunStatus.TIMED_OUT and not res.status.code.measured
+    assert "budget of 1,000 right-hand-side evaluations" in res.status.message
+    assert 0.2 < res.t_end < 5.0 and res.t.size > 10 and res.t[-1] <= res.t_end
+    assert 1000 <= res.nfev < 1500

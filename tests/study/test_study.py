@@ -287,3 +287,11 @@ def test_a_failed_case_has_nan_metrics_and_a_non_zero_exit(tmp_path):
     (row,) = summary(tmp_path / "f")
     assert row["status"] == "failed"
     assert all(row[k] == "nan" for k in ("rms_x", "rms_y", "rms_theta", "max_x"))
+
+
+def test_a_runaway_case_is_timed_out_with_nan_metrics(tmp_path):
+    scn = apply_set(short_scenario('["adaptive"]'), "integrator.max_evaluations=1000")
+    res = runner.run_study(scn, tmp_path / "t", jobs=1, figures=False)
+    assert [o.status for o in res.outcomes] == ["timed_out", "timed_out"] and res.n_errors == 2
+    assert all(v != v for o in res.outcomes for v in o.metrics.values())  # NaN
+    assert "max_evaluations" in res.outcomes[0].message

@@ -41,6 +41,7 @@ from .integrate import (
     FixedStep,
     IntegrationOutcome,
     RunStatus,
+    budget_message,
     integrate,
     sample_times,
     segment_edges,
@@ -53,7 +54,7 @@ __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simula
 
 #: The compiled integrator's outcome codes as run statuses.
 ODE_OUTCOME = {ode.DONE: RunStatus.COMPLETED, ode.GUARD: RunStatus.SINGULAR,
-               ode.FAILED: RunStatus.FAILED}
+               ode.FAILED: RunStatus.FAILED, ode.BUDGET: RunStatus.TIMED_OUT}
 
 
 #: The closed loop's result is the one time-series type of dualarm.
@@ -231,13 +232,13 @@ def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, 
     opt = ode.DOP853Settings(
         max(integrator.rtol, 100 * np.finfo(float).eps),  # as solve_ivp clamps it
         float(integrator.atol), float(integrator.max_step), elbow_joints(system),
-        float(guard.min_sin_elbow))
+        float(guard.min_sin_elbow), int(integrator.max_evaluations))
     ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
         system.arrays, law, trajectory.tables, y0, edges, t_out, opt)
     last_good[0] = max(last_good[0], good)
     word = ODE_OUTCOME[reason]
-    message = "Required step size is less than spacing between numbers." \
-        if reason == ode.FAILED else ""
+    message = {ode.FAILED: "Required step size is less than spacing between numbers.",
+               ode.BUDGET: budget_message(integrator)}.get(reason, "")
     return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
 
 

@@ -41,14 +41,16 @@ SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 EPS = float(np.finfo(float).eps)
 
 #: Outcome codes of `dop853_closed_loop` (mapped to `dualarm.sim.RunStatus`).
-DONE, GUARD, FAILED = 0, 1, 2
+DONE, GUARD, FAILED, BUDGET = 0, 1, 2, 3
 
 #: Settings of `dop853_closed_loop`: the tolerances of `integrate.Adaptive`
 #: (``rtol`` clamped as solve_ivp clamps it), the largest step (s), and the elbow
 #: guard: the index of each arm's elbow joint ``elbows (K,)`` (int64) and the
-#: threshold ``min_sin_elbow`` of `SingularityGuard`.
+#: threshold ``min_sin_elbow`` of `SingularityGuard`; the run stops (`BUDGET`) when it
+#: has used ``max_evaluations`` right-hand-side evaluations (a runaway case).
 DOP853Settings = namedtuple("DOP853Settings",
-                            ["rtol", "atol", "max_step", "elbows", "min_sin_elbow"])
+                            ["rtol", "atol", "max_step", "elbows", "min_sin_elbow",
+                             "max_evaluations"])
 
 
 @kernel
@@ -141,7 +143,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
 
     Returns ``(ts, ys, t_end, y_end, reason, nfev, last_good)``: the samples
     reached, where the run ended, `DONE` / `GUARD` / `FAILED` (a step below
-    the spacing of floats), the number of right-hand-side evaluations and the
+    the spacing of floats) / `BUDGET`, the number of right-hand-side evaluations and the
     last time the plant state was valid. (Scalar loops rather than array
     expressions: the same arithmetic, in the same order, compiles faster.)
     """
@@ -227,6 +229,9 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                 for i in range(n):
                     ks[i] = np.nan
             nfev += 1
+            if nfev >= opt.max_evaluations:
+                reason = BUDGET
+                break
             if st == STATUS_OK and tc > last_good:
                 last_good = tc
             if phase == 0:  # RungeKutta.__init__ then select_initial_step
@@ -388,7 +393,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                         acc += K[j, i] * _A_EXTRA[row, j]
                     ytmp[i] = y_old[i] + acc * h
                 tq = t_old + _C_EXTRA[row] * h
-        if reason == FAILED:
+        if reason == FAILED or reason == BUDGET:
             # solve_ivp keeps the samples reached; the last is the latest state
             if i_eval > 0:
                 t_end = t_eval[i_eval - 1]

@@ -29,7 +29,11 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus"]
+__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus", "MAX_EVALUATIONS"]
+
+#: The default budget of right-hand-side evaluations of one run (about two minutes of
+#: a closed loop at 11 us an evaluation).
+MAX_EVALUATIONS = 10_000_000
 
 
 class RunStatus(enum.StrEnum):
@@ -43,6 +47,8 @@ class RunStatus(enum.StrEnum):
     WORKSPACE = "workspace"
     #: The integrator could not continue (a step below the spacing of floats).
     FAILED = "failed"
+    #: The run used its budget of right-hand-side evaluations (a runaway case).
+    TIMED_OUT = "timed_out"
     #: A study or sweep case raised instead of running (its message says why).
     ERROR = "error"
 
@@ -66,12 +72,16 @@ class Adaptive:
         Relative and absolute local error tolerances.
     max_step : float
         Largest step (s); ``inf`` lets the error control decide.
+    max_evaluations : int
+        Stop (status ``timed_out``) after this many right-hand-side evaluations:
+        the budget of a runaway case (the paper's runs need 1 000 to 5 000).
     """
 
     method: Literal["DOP853", "RK45"] = "DOP853"
     rtol: float = 1e-9
     atol: float = 1e-11
     max_step: float = math.inf
+    max_evaluations: int = MAX_EVALUATIONS
 
     def __post_init__(self) -> None:
         if self.method not in ("DOP853", "RK45"):
@@ -81,6 +91,7 @@ class Adaptive:
                 f"Adaptive tolerances must be > 0, got rtol={self.rtol}, atol={self.atol}")
         if not self.max_step > 0:
             raise ValueError(f"Adaptive.max_step must be > 0 s, got {self.max_step}")
+        _check_budget(self.max_evaluations)
 
 
 @dataclass(frozen=True)
@@ -92,13 +103,22 @@ class FixedStep:
     dt : float
         Step (s). Steps are shortened where needed to land exactly on output
         samples and breakpoints.
+    max_evaluations : int
+        As for `Adaptive` (four per step).
     """
 
     dt: float = 1e-3
+    max_evaluations: int = MAX_EVALUATIONS
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ValueError(f"FixedStep.dt must be a positive number of seconds, got {self.dt}")
+        _check_budget(self.max_evaluations)
+
+
+def _check_budget(n) -> None:
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"max_evaluations must be a positive integer, got {n!r}")
 
 
 @dataclass
@@ -190,11 +210,27 @@ def _segment_samples(t_out, a, b, last):
     return t_out[(t_out >= a) & (t_out < b)]
 
 
+def _budgeted(fun, budget: int):
+    """``fun`` that counts its calls and returns NaN from the ``budget``-th on: solve_ivp
+    then rejects its steps until it gives up, keeping the samples reached."""
+    calls = [0]
+
+    def f(t, y):
+        calls[0] += 1
+        if calls[0] >= budget:
+            return np.full(np.shape(y), np.nan)
+        return fun(t, y)
+
+    f.calls = calls  # type: ignore[attr-defined]
+    return f
+
+
 def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard) -> IntegrationOutcome:
     ts, ys = [], []
     nfev = 0
     y = np.array(y0, dtype=float)
     events = None if guard is None else [_TerminalEvent(guard)]
+    fun = _budgeted(fun, opt.max_evaluations)
     for i in range(len(edges) - 1):
         a, b = edges[i], edges[i + 1]
         last = i == len(edges) - 2
@@ -217,9 +253,19 @@ def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard) -> Integrat
             # the latest state it returns
             t_end = float(sol.t[-1]) if sol.t.size else a
             y_end = sol.y[:, -1] if sol.t.size else y
+            if fun.calls[0] >= opt.max_evaluations:
+                return _outcome(ts, ys, t_end, y_end, RunStatus.TIMED_OUT, budget_message(opt),
+                                nfev, y.size)
             return _outcome(ts, ys, t_end, y_end, RunStatus.FAILED, sol.message, nfev, y.size)
         y = sol.y[:, -1].copy()
     return _outcome(ts, ys, edges[-1], y, RunStatus.COMPLETED, "", nfev, y.size)
+
+
+def budget_message(opt) -> str:
+    """Why a run stopped at its evaluation budget."""
+    return (f"it used its budget of {opt.max_evaluations:,} right-hand-side evaluations "
+            "(integrator.max_evaluations): a runaway case (tiny steps: a stiff or absurd "
+            "setting)")
 
 
 def _outcome(ts, ys, t_end, y_end, reason, message, nfev, n):
@@ -252,6 +298,9 @@ def _integrate_rk4(fun, y0, edges, t_out, opt: FixedStep, guard) -> IntegrationO
             k3 = f(t + 0.5 * h, y + 0.5 * h * k2)
             k4 = f(t + h, y + h * k3)
             nfev += 4
+            if nfev >= opt.max_evaluations:
+                return _outcome(ts, ys, t, y, RunStatus.TIMED_OUT, budget_message(opt), nfev,
+                                y.size)
             y_new = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             t_new = b if j == m - 1 else t + h
             if not np.all(np.isfinite(y_new)):

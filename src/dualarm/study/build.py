@@ -24,7 +24,7 @@ from ..model.arm import Arm, Link
 from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem, CoopState
 from ..sim.guard import SingularityGuard
-from ..sim.integrate import Adaptive, FixedStep
+from ..sim.integrate import MAX_EVALUATIONS, Adaptive, FixedStep
 from .scenario import ScenarioError
 from .spec import LinkSpec, Scenario, as_scenario
 
@@ -128,9 +128,10 @@ def build_trajectory(scn: Scenario | dict) -> Trajectory:
 def build_integrator(scn: Scenario | dict) -> Adaptive | FixedStep:
     """The scenario's integration strategy."""
     it = as_scenario(scn).integrator
+    budget = MAX_EVALUATIONS if it.max_evaluations is None else it.max_evaluations
     if it.method == "RK4":
-        return FixedStep(it.dt)
-    return Adaptive(it.method, it.rtol, it.atol, it.max_step)  # type: ignore[arg-type]
+        return FixedStep(it.dt, budget)
+    return Adaptive(it.method, it.rtol, it.atol, it.max_step, budget)  # type: ignore[arg-type]
 
 
 def build_guard(scn: Scenario | dict) -> SingularityGuard:

@@ -189,6 +189,9 @@ SCHEMA: dict[str, F] = {
         "max_step": F("float", math.inf, doc="largest step (adaptive)", unit="s", positive=True,
                       inf_ok=True),
         "dt": F("float", 1e-3, doc="step (RK4)", unit="s", positive=True),
+        "max_evaluations": F("int", None, doc="stop a run (status timed_out, NaN metrics) "
+                             "after this many right-hand-side evaluations (default 10 000 000, "
+                             "about two minutes)"),
     }),
     "guard": F("table", {}, doc="when a run stops near a singular arm", fields={
         "min_sin_elbow": F("float", 0.05, doc="stop when |sin| of an elbow angle falls to this",
@@ -230,6 +233,7 @@ RANGES = {
     "distribution.weights": (1e-12, 1e12), "distribution.target": (-1e9, 1e9),
     "integrator.rtol": (1e-14, 0.1), "integrator.atol": (1e-30, 1.0),
     "integrator.max_step": (1e-6, None), "integrator.dt": (1e-6, 1.0),
+    "integrator.max_evaluations": (1000, 1_000_000_000),
     "guard.min_sin_elbow": (0.0, 0.99), "guard.max_condition": (1.0, None),
     "output.rate": (None, 1e5),
     "cases.ratios": (1e-6, 1e6), "cases.t_final": (1e-3, 1e5),
@@ -372,7 +376,9 @@ def _value(v, path: str, f: F):
         return _number(v, path, f)
     if f.kind == "int":
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ScenarioError(path, f"must be an integer, got {_type_name(v)} {v!r}")
+            raise ScenarioError(path, f"must be an integer, got {_type_name(v)} {_short(v)}")
+        if (f.low is not None and v < f.low) or (f.high is not None and v > f.high):
+            raise ScenarioError(path, f"must be{_range(f)}, got {_short(v)}")
         return v
     if f.kind == "bool":
         if not isinstance(v, bool):

@@ -112,13 +112,15 @@ class DistributionSpec:
 
 @dataclass(frozen=True)
 class IntegratorSpec:
-    """Integration method, tolerances, largest step (s) and the RK4 step (s)."""
+    """Integration method, tolerances, largest step (s), the RK4 step (s) and the
+    evaluation budget of a run (None: the default)."""
 
     method: str
     rtol: float
     atol: float
     max_step: float
     dt: float
+    max_evaluations: int | None
 
 
 @dataclass(frozen=True)
@@ -194,7 +196,7 @@ class Scenario:
                 d["rule"], _opt(d, "weights"),
                 tuple(_vec(r) for r in d["target"]) if "target" in d else None),
             integrator=IntegratorSpec(it["method"], it["rtol"], it["atol"], it["max_step"],
-                                      it["dt"]),
+                                      it["dt"], it.get("max_evaluations")),
             guard=GuardSpec(g["min_sin_elbow"],
                             None if math.isinf(g["max_condition"]) else g["max_condition"]),
             output_rate=scn["output"]["rate"],
