@@ -273,20 +273,38 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path):
 
 
 def test_a_failed_case_has_nan_metrics_and_a_non_zero_exit(tmp_path):
-    """With the guard off the elbow straightens and the integrator gives up: the case
-    is 'failed', its metrics are NaN (not the 0.0 of a lone sample), and the command
-    says so with exit code 1."""
+    """A case that does not finish (here: out of its evaluation budget) has NaN
+    metrics (not the 0.0 of a lone sample), and the command says so with exit 1."""
     args = ["reproduce", "--out", str(tmp_path / "f"), "--no-figures", "--jobs", "1",
-            "--set", "guard.min_sin_elbow=0", "--set", "trajectory.goal=[1.4, 0.0, 0.0]",
-            "--set", "trajectory.duration=3.0", "--set", "cases.ratios=[1.0]",
-            "--set", 'cases.controllers=["adaptive"]',
-            "--set", "integrator.rtol=1e-6", "--set", "integrator.atol=1e-8"]
+            "--set", "integrator.max_evaluations=1000", "--set", "cases.ratios=[1.0]",
+            "--set", 'cases.controllers=["adaptive"]']
     proc = dualarm(*args)
     assert proc.returncode == 1, proc.stderr
     assert "1 case(s) failed" in proc.stderr and "r1_adaptive" in proc.stderr
     (row,) = summary(tmp_path / "f")
-    assert row["status"] == "failed"
+    assert row["status"] == "timed_out"
     assert all(row[k] == "nan" for k in ("rms_x", "rms_y", "rms_theta", "max_x"))
+
+
+def test_an_integrator_failure_has_nan_metrics():
+    """With the guard off the elbow straightens and the integrator gives up."""
+    from dualarm.study.build import Case
+
+    scn = short_scenario('["adaptive"]')
+    for s in ("guard.min_sin_elbow=0", "trajectory.goal=[1.4, 0.0, 0.0]",
+              "trajectory.duration=3.0", "integrator.rtol=1e-6", "integrator.atol=1e-8"):
+        scn = apply_set(scn, s)
+    out = runner.run_case(scn, Case(1.0, "adaptive"))
+    assert out.status == "failed" and all(v != v for v in out.metrics.values())
+
+
+def test_scenario_check_refuses_a_goal_out_of_reach():
+    from dualarm.study.build import check_scenario
+    from dualarm.study.scenario import ScenarioError
+
+    scn = apply_set(short_scenario('["adaptive"]'), "trajectory.goal=[1.4, 0.0, 0.0]")
+    with pytest.raises(ScenarioError, match="the reference leaves the arms' reach at t = "):
+        check_scenario(scn)
 
 
 def test_a_runaway_case_is_timed_out_with_nan_metrics(tmp_path):

@@ -19,7 +19,8 @@ from ..control.base import Controller
 from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
 from ..control.registry import ControllerSettings, controller_entry
 from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
-from ..errors import DualarmError, NonPhysicalParameterWarning
+from ..errors import DualarmError, NonPhysicalParameterWarning, WorkspaceError
+from ..model import kernels as kern
 from ..model.arm import Arm, Link
 from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem, CoopState
@@ -199,6 +200,8 @@ def check_scenario(scn: Scenario | dict) -> list[Case]:
             state0 = initial_state(sc, system, traj)
         except DualarmError as exc:
             raise ScenarioError(sc.trajectory.start_key, str(exc)) from None
+        if ratio == min(c.ratio for c in cases):  # the geometry is the same at every ratio
+            _check_reach(sc, system, traj, t_final)
         margins = guard.margins(system, state0)
         if np.any(margins <= 0):
             k = int(np.argmin(margins))
@@ -212,6 +215,36 @@ def check_scenario(scn: Scenario | dict) -> list[Case]:
                 except (DualarmError, ValueError) as exc:
                     raise ScenarioError("controller", f"case {case.id}: {exc}") from None
     return cases
+
+
+#: Reference poses sampled along a trajectory to check that the arms can reach them.
+REACH_SAMPLES = 64
+
+
+def _check_reach(sc: Scenario, system: CooperativeSystem, traj: Trajectory,
+                 t_final: float) -> None:
+    """Every arm reaches the reference along the whole run (sampled), or the run
+    would stop there: a `ScenarioError` naming the arm, the time and the pose."""
+    seeds: dict[str, Any] = {a.name: a.seed for a in sc.arms if a.seed is not None}
+    times = np.unique(np.concatenate([
+        np.linspace(traj.t_start, min(t_final, traj.t_final), REACH_SAMPLES),
+        [b for b in traj.breakpoints if traj.t_start <= b <= t_final]]))
+    S = system.arrays
+    empty = np.zeros(0)
+    for t in times:
+        ref = traj(float(t))
+        if system.n_self_motion == 0:  # the compiled IK's status: fast enough for sweeps
+            _, _, status, _, _ = kern.joint_state(S, ref.x, empty, np.zeros(3), empty)
+            if status not in (kern.STATUS_OUT_OF_REACH, kern.STATUS_TOO_CLOSE):
+                continue
+        try:
+            system.state(ref.x, seeds=seeds)  # (also the detailed message)
+        except DualarmError as exc:
+            if not isinstance(exc, WorkspaceError):
+                continue  # a singular pose is the guard's business
+            raise ScenarioError("trajectory", f"the reference leaves the arms' reach at t = "
+                                f"{t:.4g} s (pose {np.round(ref.x, 4).tolist()}): {exc}; every "
+                                "run would stop there, so move the goal or the bases") from None
 
 
 def nonphysical_note(scn: Scenario | dict) -> str | None:
