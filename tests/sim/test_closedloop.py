@@ -224,3 +224,16 @@ def test_a_run_stops_at_its_evaluation_budget_and_keeps_its_samples(integ):
     assert "budget of 1,000 right-hand-side evaluations" in res.status.message
     assert 0.2 < res.t_end < 5.0 and res.t.size > 10 and res.t[-1] <= res.t_end
     assert 1000 <= res.nfev < 1500
+
+
+def test_a_truncated_run_csv_gets_one_clear_error(tmp_path):
+    system = paper("distal")
+    res = simulate_closed_loop(system, ReducedOrderAdaptive(system), TRAJ, t_final=0.1)
+    text = res.csv_text()
+    p = tmp_path / "cut.csv"
+    p.write_text(text[: len(text) - 40])  # cut in the middle of the last row
+    with pytest.raises(da.DualarmError, match="values, the header .* truncated"):
+        ClosedLoopResult.from_csv(p)
+    p.write_text("\n".join(text.splitlines()[:5]) + "\n")
+    with pytest.raises(da.DualarmError, match="header of a dualarm run CSV is incomplete"):
+        ClosedLoopResult.from_csv(p)

@@ -159,3 +159,9 @@ def test_a_run_that_would_not_fit_in_memory_is_refused():
     scn = paper_scenario()
     with pytest.raises(da.DualarmError, match="would record 5e\\+07 samples"):
         apply_set(apply_set(scn, "output.rate=1e5"), "cases.t_final=500")
+
+
+def test_an_rk4_step_longer_than_the_output_interval_is_refused():
+    scn = apply_set(paper_scenario(), "integrator.method=RK4")
+    with pytest.raises(da.DualarmError, match="integrator.dt: 0.02 s is longer than the output"):
+        apply_set(scn, "integrator.dt=0.02")

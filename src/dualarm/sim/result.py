@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
+from ..errors import DualarmError
 from ..files import atomic_write
 from .guard import RunStatus, Status
 
@@ -272,9 +273,20 @@ class SimulationResult:
             key, _, value = lines[i][2:].partition(": ")
             meta[key] = value
             i += 1
+        if i >= len(lines) or "arms" not in meta or "t_end" not in meta:
+            raise DualarmError(f"{path}: the header of a dualarm run CSV is incomplete (a "
+                               "truncated or edited file?)")
         names = lines[i].split(",")
         rows = [ln for ln in lines[i + 1:] if ln]
-        data = np.array([[float(v) for v in ln.split(",")] for ln in rows]).reshape(-1, len(names))
+        for n, ln in enumerate(rows):
+            if ln.count(",") != len(names) - 1:
+                raise DualarmError(f"{path}: line {i + 2 + n} has {ln.count(',') + 1} values, "
+                                   f"the header {len(names)} (a truncated or edited file?)")
+        try:
+            data = np.array([[float(v) for v in ln.split(",")] for ln in rows]).reshape(
+                -1, len(names))
+        except ValueError as exc:
+            raise DualarmError(f"{path}: a value is not a number ({exc})") from None
         col = {n: data[:, j] for j, n in enumerate(names)}
         arms = [a.split(":") for a in meta["arms"].split(",")]
         arm_names = tuple(a for a, _ in arms)

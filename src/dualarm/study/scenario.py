@@ -494,6 +494,12 @@ def validate(raw: dict) -> dict:
             raise ScenarioError("trajectory.poses", "must be >= 2 poses of 3 numbers")
         if len(tr["times"]) != len(tr["poses"]) or np.any(np.diff(tr["times"]) <= 0):
             raise ScenarioError("trajectory.times", "must be one increasing time per pose")
+    it = scn["integrator"]
+    if it["method"] == "RK4" and it["dt"] > 1.0 / scn["output"]["rate"] * (1 + 1e-12):
+        raise ScenarioError("integrator.dt", f"{it['dt']:g} s is longer than the output "
+                            f"interval 1/output.rate = {1.0 / scn['output']['rate']:g} s; RK4 "
+                            "steps end at every sample, so the step would be that interval: "
+                            "lower dt or output.rate")
     span = scn["cases"].get("t_final") or (
         tr["duration"] if tr["kind"] != "waypoints" else tr["times"][-1] - tr["times"][0])
     samples = span * scn["output"]["rate"]
