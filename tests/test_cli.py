@@ -18,7 +18,8 @@ from dualarm import cli
 from dualarm import files as _io
 from dualarm.sim.closedloop import ClosedLoopResult
 from dualarm.study.runner import METRICS, error_metrics
-from dualarm.study.scenario import paper_scenario, parse_scenario, schema_markdown, to_toml
+from dualarm.study.scenario import paper_scenario, parse_scenario, to_toml
+from dualarm.study.schema_doc import schema_markdown
 
 ROOT = Path(__file__).parents[1]
 SHORT = ["--set", "trajectory.duration=1.0", "--set", "cases.ratios=[1.0]",
