@@ -6,6 +6,8 @@ exception (a traceback), never a hang. The case checks run; nothing is simulated
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 import dualarm as da
@@ -55,7 +57,7 @@ def _check(scn) -> None:
     build.check_scenario(scn)
 
 
-@hypothesis.settings(max_examples=250, deadline=None, derandomize=True,
+@hypothesis.settings(max_examples=250, deadline=None, derandomize=True, database=None,
                      suppress_health_check=list(hypothesis.HealthCheck))
 @hypothesis.given(edits=st.lists(st.tuples(st.sampled_from(PATHS), VALUES), min_size=1,
                                  max_size=3))
@@ -69,7 +71,7 @@ def test_set_overrides_never_crash(edits):
     _answers(run)
 
 
-@hypothesis.settings(max_examples=150, deadline=None, derandomize=True,
+@hypothesis.settings(max_examples=150, deadline=None, derandomize=True, database=None,
                      suppress_health_check=list(hypothesis.HealthCheck))
 @hypothesis.given(text=st.one_of(
     st.text(max_size=200),
@@ -77,6 +79,7 @@ def test_set_overrides_never_crash(edits):
               st.just(to_toml(paper_scenario(), comments=False)),
               st.integers(0, 2000), st.text(max_size=30)),
     st.builds(lambda depth: "a = " + "[" * depth + "]" * depth, st.integers(1, 5000))))
+@hypothesis.example(text="[payload]\nmass = " + "9" * 400)
 def test_scenario_files_never_crash(text):
     _answers(lambda: _check(parse_scenario(text)))
 
@@ -93,9 +96,12 @@ AXIS = st.fixed_dictionaries({"key": st.one_of(st.sampled_from(PATHS), st.text(m
                                            "std": SCALARS, "num": SCALARS, "seed": SCALARS})})
 
 
-@hypothesis.settings(max_examples=120, deadline=None, derandomize=True,
+@hypothesis.settings(max_examples=120, deadline=None, derandomize=True, database=None,
                      suppress_health_check=list(hypothesis.HealthCheck))
 @hypothesis.given(axes=st.lists(AXIS, max_size=2), combine=st.sampled_from(["grid", "zip", 3]))
+@hypothesis.example(axes=[{"key": "scenario.name", "range": {"start": 10**400, "stop": 0,
+                                                             "num": 0}}], combine="grid")
+@hypothesis.example(axes=[{"key": "controller.lam", "values": [10**5000]}], combine="grid")
 def test_sweep_files_never_crash(axes, combine):
     lines = ["[sweep]", 'base = "paper"', f"combine = {_toml_value(combine)}"]
     for a in axes:
@@ -119,7 +125,12 @@ def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
-        return str(v)
+        limit = sys.get_int_max_str_digits()
+        sys.set_int_max_str_digits(0)  # write even a huge integer (the reader has the limit)
+        try:
+            return str(v)
+        finally:
+            sys.set_int_max_str_digits(limit)
     if isinstance(v, float):
         return {"inf": "inf", "-inf": "-inf", "nan": "nan"}.get(repr(v), repr(v))
     if isinstance(v, str):
@@ -133,6 +144,7 @@ def _toml_value(v) -> str:
 
 @pytest.mark.parametrize("assignment, key", [
     ("payload.mass=" + "1" * 401, "payload.mass"),  # 10**400: overflows a float
+    ("payload.mass=" + "1" * 5000, "payload.mass"),  # too long for Python to read
     ("cases.ratios=[1e-300]", "cases.ratios[0]"),
     ("trajectory.duration=1e308", "trajectory.duration"),
     ("integrator.atol=5e-324", "integrator.atol"),

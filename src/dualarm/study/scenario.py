@@ -337,8 +337,7 @@ def _number(v, path: str, f: F) -> float:
     try:
         x = float(v)
     except OverflowError:
-        raise ScenarioError(path, f"must be a number{_range(f)}, got an integer of "
-                            f"{len(str(abs(v)))} digits") from None
+        raise ScenarioError(path, f"must be a number{_range(f)}, got {_short(v)}") from None
     if math.isnan(x):
         raise ScenarioError(path, "must be a number, got nan")
     if f.positive and not x > 0:
@@ -362,6 +361,9 @@ def _range(f: F) -> str:
 
 
 def _short(v) -> str:
+    """``repr(v)``, shortened for a message (an integer too long to print by its size)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v).bit_length() > 190:
+        return f"an integer of about {int(abs(v).bit_length() * 0.30103) + 1} digits"
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -525,7 +527,7 @@ def parse_scenario(text: str, source: str = "scenario") -> dict:
     """Parse and validate TOML text."""
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer too long to read
         raise ScenarioError("", f"{source} is not valid TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError("", f"{source}: arrays or tables nested too deeply") from None
@@ -564,6 +566,8 @@ def apply_set(scn: dict, assignment: str) -> dict:
         value = tomllib.loads(f"v = {text.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    except ValueError as exc:  # an integer too long to read
+        raise ScenarioError(key.strip(), str(exc)) from None
     except RecursionError:
         raise ScenarioError(key.strip(), "the value is nested too deeply") from None
     return with_value(scn, key.strip(), value)

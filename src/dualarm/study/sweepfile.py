@@ -25,6 +25,7 @@ from ..errors import DualarmError
 from .scenario import (
     ScenarioError,
     _fmt,
+    _short,
     assign,
     field_at,
     load_scenario,
@@ -154,8 +155,12 @@ def _num(where: str, v, *, integer: bool = False, positive: bool = False) -> flo
     if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not
                                                                  isinstance(v, int)):
         kind = "an integer" if integer else "a number"
-        raise SweepError(where, f"must be {kind}, got {v!r}")
-    if not math.isfinite(v):
+        raise SweepError(where, f"must be {kind}, got {_short(v)}")
+    try:
+        finite = math.isfinite(v)
+    except OverflowError:
+        raise SweepError(where, f"must be a number below 1e308, got {_short(v)}") from None
+    if not finite:
         raise SweepError(where, f"must be finite, got {v!r}")
     if positive and not v > 0:
         raise SweepError(where, f"must be > 0, got {v!r}")
@@ -275,7 +280,7 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
     """
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer too long to read
         raise SweepError("", f"{source} is not valid TOML: {exc}") from None
     except RecursionError:
         raise SweepError("", f"{source}: arrays or tables nested too deeply") from None
