@@ -38,8 +38,10 @@ __all__ = [
 
 #: Line style and legend label of each built-in controller (from the registry).
 STYLE = {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()}
-COORDS = (("x", "x_e error (m)", "fig5_error_x"), ("y", "y_e error (m)", "fig6_error_y"),
-          ("theta", "theta_e error (rad)", "fig7_error_theta"))
+COORDS = (("x", "x_e error (mm)", "fig5_error_x"), ("y", "y_e error (mm)", "fig6_error_y"),
+          ("theta", "theta_e error (mrad)", "fig7_error_theta"))
+#: Tracking errors are drawn in mm and mrad, the units the summaries quote.
+ERROR_SCALE = 1e3
 
 
 def _needs(result: SimulationResult, *names: str) -> tuple:
@@ -128,14 +130,13 @@ def plot_errors(runs: dict[str, ClosedLoopResult], coord: str, *, ax=None):
     for name, res in runs.items():
         st = STYLE.get(name, {"label": name})
         (error,) = _needs(res, "error")
-        artists += ax.plot(res.t, error[:, j], **st)
+        artists += ax.plot(res.t, ERROR_SCALE * error[:, j], **st)
         if res.status.code != "completed" and res.t.size:
-            artists += ax.plot(res.t[-1], error[-1, j], "x", color=st.get("color"), ms=9,
-                               label=f"{name}: stopped ({res.status.code})")
+            artists += ax.plot(res.t[-1], ERROR_SCALE * error[-1, j], "x", color=st.get("color"),
+                               ms=9, label=f"{name}: stopped ({res.status.code})")
     ax.axhline(0.0, color="0.5", lw=0.5)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel({"x": "x_e error (m)", "y": "y_e error (m)",
-                   "theta": "theta_e error (rad)"}[coord])
+    ax.set_ylabel(next(label for c, label, _ in COORDS if c == coord))
     ax.grid(True, alpha=0.3)
     return artists
 
