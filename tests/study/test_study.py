@@ -313,3 +313,14 @@ def test_a_runaway_case_is_timed_out_with_nan_metrics(tmp_path):
     assert [o.status for o in res.outcomes] == ["timed_out", "timed_out"] and res.n_errors == 2
     assert all(v != v for o in res.outcomes for v in o.metrics.values())  # NaN
     assert "max_evaluations" in res.outcomes[0].message
+
+
+def test_dask_asked_for_but_missing_is_refused_before_anything_runs(tmp_path, monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "distributed" else real(name, *a))
+    with pytest.raises(da.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
+        runner.run_study(short_scenario('["fixed"]'), tmp_path / "d", dask="local")
+    assert not (tmp_path / "d").exists()

@@ -163,7 +163,7 @@ class FullOrderAdaptive(CompiledController):
     """
 
     model: CooperativeSystem
-    lam: float = 5.0
+    lam: float = PAPER_LAMBDA
     gamma: tuple[float, ...] | None = None
     p_hat0: tuple[float, ...] | None = None
     shared: bool | None = None

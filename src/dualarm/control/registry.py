@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model import closed_form
+from ..model.presets import PAPER_GAMMA, PAPER_LAMBDA
 from ..model.system import CooperativeSystem
 from .adaptive import FullOrderAdaptive, ReducedOrderAdaptive
 from .base import Controller
@@ -22,7 +23,10 @@ from .computed_torque import ComputedTorque
 from .distribution import LeastSquares, Rule
 
 __all__ = ["ControllerSettings", "ControllerEntry", "REGISTRY", "controller_entry",
-           "IMPROVEMENT_PAIR"]
+           "IMPROVEMENT_PAIR", "FULL_GAMMA_ARM"]
+
+#: Default Gamma of the full-order controller's five arm parameters (beyond the paper).
+FULL_GAMMA_ARM = (0.01,) * 5
 
 
 @dataclass(frozen=True)
@@ -45,11 +49,11 @@ class ControllerSettings:
     distribution : LeastSquares, WeightedLeastSquares or InternalForce
     """
 
-    lam: float = 5.0
-    gamma: tuple[float, ...] = (0.001, 0.005, 0.001, 0.001)
+    lam: float = PAPER_LAMBDA
+    gamma: tuple[float, ...] = PAPER_GAMMA
     p_hat0: tuple[float, ...] | None = None
     regressor: str = "definition"
-    full_gamma_arm: tuple[float, ...] = (0.01,) * 5
+    full_gamma_arm: tuple[float, ...] = FULL_GAMMA_ARM
     distribution: Rule = field(default_factory=LeastSquares)
 
 

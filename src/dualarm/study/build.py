@@ -168,9 +168,12 @@ def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem
 def initial_state(scn: Scenario | dict, system: CooperativeSystem, traj: Trajectory) -> CoopState:
     """The plant at rest (or moving) on the reference's start, with the arms' IK seeds."""
     ref0 = traj(traj.t_start)
-    seeds: dict[str, Any] = {a.name: a.seed for a in as_scenario(scn).arms
-                             if a.seed is not None}
-    return system.state(ref0.x, ref0.xd, seeds=seeds)
+    return system.state(ref0.x, ref0.xd, seeds=_seeds(as_scenario(scn)))
+
+
+def _seeds(sc: Scenario) -> dict[str, Any]:
+    """The IK seeds of the redundant arms that give one (``arms[i].seed``)."""
+    return {a.name: a.seed for a in sc.arms if a.seed is not None}
 
 
 def check_scenario(scn: Scenario | dict) -> list[Case]:
@@ -225,7 +228,7 @@ def _check_reach(sc: Scenario, system: CooperativeSystem, traj: Trajectory,
                  t_final: float) -> None:
     """Every arm reaches the reference along the whole run (sampled), or the run
     would stop there: a `ScenarioError` naming the arm, the time and the pose."""
-    seeds: dict[str, Any] = {a.name: a.seed for a in sc.arms if a.seed is not None}
+    seeds = _seeds(sc)
     times = np.unique(np.concatenate([
         np.linspace(traj.t_start, min(t_final, traj.t_final), REACH_SAMPLES),
         [b for b in traj.breakpoints if traj.t_start <= b <= t_final]]))

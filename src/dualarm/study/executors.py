@@ -31,6 +31,7 @@ __all__ = [
     "Backend",
     "Progress",
     "open_backend",
+    "require_dask",
     "drive",
     "write_manifest",
     "worker_context",
@@ -289,9 +290,15 @@ def open_backend(jobs: int, dask: str | None, log: Callable[[str], None] | None,
     anything runs) when Dask is asked for but missing or unreachable."""
     if dask is None:
         return _local_backend(jobs)
-    if importlib.util.find_spec("distributed") is None:
-        raise DualarmError(NO_DASK)
+    require_dask(dask)
     return _dask_backend(dask, jobs, log, warm_up)
+
+
+def require_dask(dask: str | None) -> None:
+    """Raise `DualarmError` when Dask is asked for (``dask`` not None) but not installed:
+    called first by studies and sweeps, so that nothing is compiled or written."""
+    if dask is not None and importlib.util.find_spec("distributed") is None:
+        raise DualarmError(NO_DASK)
 
 
 class _Broken(Exception):

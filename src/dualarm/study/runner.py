@@ -58,7 +58,7 @@ from .build import (
     check_scenario,
     initial_state,
 )
-from .executors import Backend, _lock, drive, open_backend, write_manifest
+from .executors import Backend, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder, manifest_files, own_files
 from .scenario import to_toml
 from .spec import as_scenario
@@ -309,6 +309,7 @@ def run_study(
     """
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+    require_dask(dask)  # before the kernels compile
     cases = check_scenario(scn)
     out = Path(out_dir)
     check_folder(out, "study", force=force)

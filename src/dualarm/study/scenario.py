@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.registry import REGISTRY
+from ..control.registry import FULL_GAMMA_ARM, REGISTRY
 from ..errors import DualarmError
 from ..model import presets
 
@@ -156,7 +156,8 @@ SCHEMA: dict[str, F] = {
                    choices=("quintic", "bangbang")),
     }),
     "controller": F("table", {}, doc="the adaptive controllers", fields={
-        "lam": F("float", 5.0, doc="control bandwidth lambda", unit="rad/s", positive=True),
+        "lam": F("float", presets.PAPER_LAMBDA, doc="control bandwidth lambda", unit="rad/s",
+                 positive=True),
         "gamma": F("floats", list(presets.PAPER_GAMMA), doc="diagonal of Gamma at the 1:1 "
                    "ratio; the adaptation rate is Gamma^-1", size=4, positive=True, note="8"),
         "gamma_scaling": F("choice", "faster", doc="how Gamma changes with the mass ratio r: "
@@ -167,7 +168,7 @@ SCHEMA: dict[str, F] = {
                        "or the printed matrix", choices=("definition", "printed"), note="6"),
         "p_hat0": F("floats", None, doc="initial payload estimate [m, I, m x_cm, m y_cm] "
                     "(default: the case's payload parameters)", size=4, note="9"),
-        "full_gamma_arm": F("floats", [0.01, 0.01, 0.01, 0.01, 0.01], doc="full-order "
+        "full_gamma_arm": F("floats", list(FULL_GAMMA_ARM), doc="full-order "
                             "controller: Gamma of the five shared arm parameters (its payload "
                             "part is the scaled gamma)", size=5, positive=True),
     }),

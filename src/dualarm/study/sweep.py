@@ -36,7 +36,6 @@ from __future__ import annotations
 import copy
 import datetime as _dt
 import hashlib
-import importlib.util
 import json
 import math
 import os
@@ -51,7 +50,7 @@ from ..errors import DualarmError
 from ..files import atomic_write
 from ..sim.guard import RunStatus
 from .build import Case, check_scenario, expand_cases
-from .executors import NO_DASK, Progress, _lock, drive, open_backend, write_manifest
+from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
 from .runner import METRICS, run_case, warm_up
 from .scenario import (
@@ -250,8 +249,7 @@ def run_sweep(
     """
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-    if dask is not None and importlib.util.find_spec("distributed") is None:
-        raise DualarmError(NO_DASK)
+    require_dask(dask)
     cases = expand_sweep(sweep)
     out = Path(out_dir)
     check_folder(out, "sweep", force=force)
