@@ -190,18 +190,17 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
 
     t_out = sample_times(t0, tf, output_rate)
     execution = _execution(controller, law, integrator, guard, compiled)
-    if execution.path != "compiled":  # (the compiled integrator stops on a NaN start itself)
-        ydot0 = fun(t0, y0)
+    if execution.path == "compiled":  # (it stops on a non-finite start by itself)
+        out = _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator,
+                                  guard, last_good)
+    else:
+        ydot0 = fun(t0, y0)  # scipy would shrink a NaN step for ever
         if not np.all(np.isfinite(ydot0)):
             raise SingularityError(
                 f"t = {t0:.6g} s: the closed loop's state derivative is not finite at the "
                 f"start (its entries {np.flatnonzero(~np.isfinite(ydot0)).tolist()}): the "
                 "controller or the plant is singular there, or the controller returned "
                 "non-finite values")
-    if execution.path == "compiled":
-        out = _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator,
-                                  guard, last_good)
-    else:
         out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
                         breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
     plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
