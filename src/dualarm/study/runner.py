@@ -68,6 +68,7 @@ __all__ = [
     "CaseOutcome",
     "StudyOutcome",
     "error_metrics",
+    "nan_metrics",
     "run_case",
     "run_cases",
     "run_study",
@@ -96,10 +97,15 @@ class CaseOutcome:
 # running
 
 
+def nan_metrics() -> dict:
+    """The metrics of a case that has none (it failed): NaN, never 0.0."""
+    return {k: math.nan for k in METRICS}
+
+
 def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
     """RMS and maximum absolute tracking error per coordinate over the samples."""
     if t.size == 0:
-        return {k: math.nan for k in METRICS}
+        return nan_metrics()
     rms = np.sqrt(np.mean(error**2, axis=0))
     mx = np.max(np.abs(error), axis=0)
     return {"rms_x": rms[0], "rms_y": rms[1], "rms_theta": rms[2],
@@ -131,12 +137,12 @@ def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
         # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
         metrics = error_metrics(res.t, cast(np.ndarray, res.error)) if res.status.code.measured \
-            else {k: math.nan for k in METRICS}
+            else nan_metrics()
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end, metrics,
                            time.perf_counter() - t0, full)
     except Exception as exc:  # recorded, the other cases go on
         return CaseOutcome(case, RunStatus.ERROR, f"{type(exc).__name__}: {exc}", math.nan,
-                           {k: math.nan for k in METRICS}, time.perf_counter() - t0, None)
+                           nan_metrics(), time.perf_counter() - t0, None)
 
 
 def warm_up(scn: dict) -> float:
@@ -170,7 +176,7 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
 
     def worker_failed(case: Case, exc: Exception) -> CaseOutcome:
         return CaseOutcome(case, RunStatus.ERROR, f"worker failed: {type(exc).__name__}: {exc}",
-                           math.nan, {k: math.nan for k in METRICS}, math.nan, None)
+                           math.nan, nan_metrics(), math.nan, None)
 
     stop = drive(backend, cases, lambda c: (run_case, (scn, c)), record, worker_failed)
     return [outcomes[c] for c in cases if c in outcomes], stop

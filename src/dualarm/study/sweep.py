@@ -52,7 +52,7 @@ from ..sim.guard import RunStatus
 from .build import Case, check_scenario, expand_cases
 from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
-from .runner import METRICS, run_case, warm_up
+from .runner import nan_metrics, run_case, warm_up
 from .scenario import (
     ScenarioError,
     to_toml,
@@ -376,7 +376,7 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> 
             bar.update(res["status"])
 
     def worker_failed(c: SweepCase, exc: Exception) -> dict:
-        return {"status": RunStatus.ERROR, "t_end": math.nan, **{k: math.nan for k in METRICS},
+        return {"status": RunStatus.ERROR, "t_end": math.nan, **nan_metrics(),
                 "wall_time": math.nan, "message": f"worker failed: {type(exc).__name__}: {exc}"}
 
     return drive(backend, todo, call, record, worker_failed)
