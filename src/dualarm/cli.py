@@ -355,7 +355,9 @@ def _study(args, scn: dict, default_name: str) -> int:
         _stop_listening()
         print(f"dualarm: interrupted: {len(study.outcomes)} of {study.n_cases} cases finished "
               f"and are kept in {out}/ (runs/, summary.csv; manifest.json says complete: "
-              "false); rerun the same command to run them all", file=sys.stderr)
+              "false); rerun the same command to run them all"
+              + (f"; the previous study is kept in {study.previous}/ until then"
+                 if study.previous else ""), file=sys.stderr)
         return 130
     stopped = [o for o in study.outcomes if o.status != RunStatus.COMPLETED]
     _say(args, f"wrote {len(study.files)} files to {out}/ in {time.perf_counter() - t0:.1f} s "

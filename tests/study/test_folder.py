@@ -100,3 +100,88 @@ def test_own_files_keeps_only_dualarm_shaped_names_inside_the_folder(tmp_path):
     (other / "runs").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
     (tmp_path / "elsewhere" / "x.csv").write_text("")
     assert folder.own_files(other, ["runs/x.csv"]) == set()  # through a linked folder
+
+
+def _coherent(out) -> dict:
+    """The folder holds one study: every dualarm file in it is one its manifest lists."""
+    manifest = json.loads((out / "manifest.json").read_text())
+    present = {p.relative_to(out).as_posix() for p in out.rglob("*")
+               if p.is_file() and folder.PREVIOUS not in p.parts and p.name != folder.LOCK_FILE}
+    assert present - {"manifest.json"} <= set(manifest["files"]), present
+    return manifest
+
+
+def test_a_rerun_sets_the_previous_study_aside_until_the_new_one_completes(tmp_path):
+    out = tmp_path / "res"
+    runner.run_study(quick(), out, jobs=1, figures=False)
+    first = (out / "summary.csv").read_text()
+    prev = folder.set_aside(out)  # what a rerun does first (then it would be killed)
+    assert not (out / "manifest.json").exists() and not any((out / "runs").iterdir())
+    assert (prev / "summary.csv").read_text() == first
+    assert _coherent(prev)["complete"] is True
+    # the rerun after the kill: the folder is still a study folder; it completes and
+    # the previous study is gone
+    res = runner.run_study(quick('["adaptive"]'), out, jobs=1, figures=False)
+    assert res.previous is None and not prev.exists()
+    assert _coherent(out)["complete"] is True
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["r1_adaptive.csv"]
+
+
+def test_a_set_aside_cut_off_by_a_kill_is_finished_by_the_rerun(tmp_path):
+    out = tmp_path / "res"
+    runner.run_study(quick(), out, jobs=1, figures=False)
+    # killed after moving one file: the manifest moves last, so it is still in out
+    (out / folder.PREVIOUS / "runs").mkdir(parents=True)
+    (out / "runs" / "r1_fixed.csv").rename(out / folder.PREVIOUS / "runs" / "r1_fixed.csv")
+    prev = folder.set_aside(out)
+    assert sorted(p.relative_to(prev).as_posix() for p in prev.rglob("*.csv")) == [
+        "runs/r1_adaptive.csv", "runs/r1_fixed.csv", "summary.csv"]
+    assert not (out / "manifest.json").exists() and not (out / "summary.csv").exists()
+
+
+def test_an_interrupted_rerun_is_replaced_and_the_complete_study_kept(tmp_path):
+    out = tmp_path / "res"
+    runner.run_study(quick(), out, jobs=1, figures=False)
+    complete = (out / "summary.csv").read_text()
+    folder.set_aside(out)
+    # the new study was stopped after one case: its incomplete manifest lists its files
+    (out / "runs" / "r1_fixed.csv").write_text("new, incomplete")
+    (out / "manifest.json").write_text(json.dumps({
+        "dualarm_version": da.__version__, "complete": False, "files": ["runs/r1_fixed.csv"]}))
+    (out / "runs" / "mine.csv").write_text("the user's")
+    prev = folder.set_aside(out)  # the next rerun: the complete study stays aside
+    assert (prev / "summary.csv").read_text() == complete
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["mine.csv"]
+    assert not (out / "manifest.json").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_rerun_leaves_the_new_study_incomplete_and_the_old_one_aside(tmp_path):
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "res"
+    runner.run_study(quick(), out, jobs=1, figures=False)
+    old = (out / "summary.csv").read_text()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dualarm", "reproduce", "--out", str(out), "--jobs", "1",
+         "--no-figures", "--set", "cases.ratios=[0.2, 1.0]", "--set",
+         'cases.controllers=["fixed"]', "--set", "integrator.max_step=2e-4"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    def started():  # the new study's first case is written
+        try:
+            manifest = json.loads((out / "manifest.json").read_text())
+        except (OSError, ValueError):
+            return False
+        return manifest["complete"] is False and any((out / "runs").glob("*.csv"))
+
+    while not started():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert ".previous" in err
+    assert _coherent(out)["complete"] is False
+    assert (out / folder.PREVIOUS / "summary.csv").read_text() == old

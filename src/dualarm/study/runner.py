@@ -16,13 +16,15 @@ and writes, each file atomically, from this process:
   and whether the study is ``complete``.
 
 The folder must be new, empty or a dualarm study (`dualarm.study.folder`).
-Rerunning into it replaces the results: the manifest is first rewritten as
-incomplete (``"complete": false``), listing every file dualarm wrote or will
-write there, and files of the previous study that the new one does not produce
-are removed at the end: only files of the shapes dualarm writes, listed in its
-manifest, inside the folder and not through a symbolic link.
+Rerunning into it replaces the results: the previous study is first moved into
+``.previous/`` inside the folder, then the new study's manifest is written as
+incomplete (``"complete": false``), listing every file it will write; the
+previous study is removed once the new one is complete. dualarm removes only
+files of the shapes it writes, listed in its manifest, inside the folder and not
+through a symbolic link.
 Ctrl-C stops after the running cases: the finished ones are written with their
-summary and a manifest marked ``"complete": false`` (no figures).
+summary and a manifest marked ``"complete": false`` (no figures); the previous
+study stays in ``.previous/``.
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ from .build import (
     initial_state,
 )
 from .executors import Backend, _lock, drive, open_backend, require_dask, write_manifest
-from .folder import check_folder, manifest_files, own_files
+from .folder import check_folder, discard, set_aside
 from .scenario import to_toml
 from .spec import as_scenario
 
@@ -258,6 +260,9 @@ class StudyOutcome:
     interrupted : bool
         Ctrl-C stopped it after the running cases (a second Ctrl-C: at once); the
         manifest says ``"complete": false``.
+    previous : Path or None
+        Where the previous study of the folder is kept (``.previous/``) when this
+        one did not complete; None otherwise (it was removed, or there was none).
     """
 
     out_dir: Path
@@ -267,6 +272,7 @@ class StudyOutcome:
     wall_time: float
     n_cases: int = 0
     interrupted: bool = False
+    previous: Path | None = None
 
     @property
     def n_errors(self) -> int:
@@ -333,15 +339,15 @@ def run_study(
         runs = out / "runs"
         runs.mkdir(parents=True, exist_ok=True)
         lock = _lock(out)  # one writer per folder, as for sweeps
-        old = own_files(out, manifest_files(out))
+        previous = set_aside(out)  # never a mix of two studies, whenever this stops
         # until this study's manifest is written last, the folder is not a finished study;
-        # meanwhile the manifest lists every file dualarm wrote or may write here, so that
-        # a rerun after a crash still knows which files are dualarm's
+        # meanwhile the manifest lists every file this study may write, so that a rerun
+        # after a crash knows which files are dualarm's
         planned = {f"runs/{c.id}.csv" for c in cases} | {
             "summary.csv", "summary.md", "scenario.toml"}
         write_manifest(out / "manifest.json", {
             "command": command, "scenario": "scenario.toml", "n_cases": len(cases),
-            "cases": [], "files": sorted(old | planned)}, started=started, complete=False)
+            "cases": [], "files": sorted(planned)}, started=started, complete=False)
         if backend.warm_workers is not None:
             backend.warm_workers(scn)
         outcomes, stop = run_cases(scn, cases, backend, runs, progress)
@@ -352,13 +358,13 @@ def run_study(
     finally:
         backend.close()
     try:
-        return _write_study(scn, out, cases, outcomes, stop, old, command, figures, started,
-                            compile_time, t_start)
+        return _write_study(scn, out, cases, outcomes, stop, previous, command, figures,
+                            started, compile_time, t_start)
     finally:
         lock.close()
 
 
-def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started,
+def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, started,
                  compile_time, t_start) -> StudyOutcome:
     """Write the summary, scenario, figures and (last) the manifest of a study."""
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
@@ -375,14 +381,6 @@ def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started
 
         files += plotting.write_study_figures(out / "figures", outcomes, scn)
     files.append("manifest.json")
-    if complete:  # an interrupted study keeps the earlier files a rerun will replace
-        for stale in sorted(own_files(out, old - set(files))):
-            try:
-                (out / stale).unlink()
-            except FileNotFoundError:
-                pass
-    else:  # the manifest keeps listing what the interrupted rerun did not replace
-        files = sorted(set(files) | own_files(out, old))
     write_manifest(out / "manifest.json", {
         "command": command,
         "scenario": "scenario.toml",
@@ -396,8 +394,11 @@ def _write_study(scn, out, cases, outcomes, stop, old, command, figures, started
                   for o in outcomes],
         "files": sorted(f for f in files if f != "manifest.json"),
     }, started=started, complete=complete)
+    if complete and previous is not None:
+        discard(previous)  # the new study is complete: the previous one goes
     if stop == "broken":
         raise DualarmError(f"a worker process died; the {len(outcomes)} finished case(s) are "
                            f"kept in {out}; rerun the same command to run them all")
     return StudyOutcome(out, outcomes, sorted(files), compile_time,
-                        time.perf_counter() - t_start, len(cases), stop is not None)
+                        time.perf_counter() - t_start, len(cases), stop is not None,
+                        None if complete else previous)
