@@ -55,7 +55,7 @@ from .model.presets import (
 from .model.system import CoopDynamics, CooperativeSystem, CoopState
 from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
 from .sim.guard import RunStatus, SingularityGuard, Status
-from .sim.integrate import Adaptive, FixedStep
+from .sim.integrate import Adaptive, FixedStep, StopFlag
 from .sim.openloop import simulate
 from .sim.result import Execution, SimulationResult
 from .study import (
@@ -108,6 +108,7 @@ __all__ = [
     "ParameterError",
     "Payload",
     "SimulationResult",
+    "StopFlag",
     "SingularityError",
     "SingularityGuard",
     "Status",

@@ -7,6 +7,7 @@ on each command shows examples.
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import signal
 import sys
@@ -110,6 +111,9 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--force", action="store_true",
                         help="write into a folder that holds other files (only dualarm's own "
                              "files are ever replaced or removed)")
+        sp.add_argument("--case-timeout", type=_seconds, metavar="SECONDS", default=None,
+                        help="wall-clock limit of one case: past it the case stops as "
+                             "timed_out (default: none)")
         sp.add_argument("--quiet", action="store_true", help="print only errors")
 
     rp = sub.add_parser("reproduce", formatter_class=fmt, epilog=EXAMPLES_REPRODUCE,
@@ -151,7 +155,10 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--keep-runs", action="store_true",
                     help="also write each case's time series (DIR/runs/<case_id>.csv)")
     sw.add_argument("--retry-errors", action="store_true",
-                    help="rerun the recorded cases whose status is 'error'")
+                    help="rerun the recorded cases whose status is 'error' or 'timed_out'")
+    sw.add_argument("--case-timeout", type=_seconds, metavar="SECONDS", default=None,
+                    help="wall-clock limit of one case: past it the case is recorded as "
+                         "timed_out (default 300; 0: none)")
     sw.add_argument("--check", action="store_true",
                     help="validate every case and say what would run; run nothing")
     sw.add_argument("--case", metavar="ID",
@@ -241,7 +248,9 @@ def _sweep(args) -> int:
 
     progress = None if args.quiet else (lambda n, r: swp.Progress(n, r))
     res = swp.run_sweep(sweep, out, jobs=args.jobs, dask=args.dask, keep_runs=args.keep_runs,
-                        retry_errors=args.retry_errors, force=args.force, progress=progress,
+                        retry_errors=args.retry_errors, force=args.force,
+                        case_timeout=swp.CASE_TIMEOUT if args.case_timeout is None
+                        else args.case_timeout or None, progress=progress,
                         command=shlex.join(["dualarm", *sys.argv[1:]]), log=log)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
     if res.interrupted:
@@ -300,6 +309,17 @@ def _stop_listening() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _seconds(text: str) -> float:
+    """A ``--case-timeout`` value: seconds >= 0 (0: no limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (0 <= value < math.inf):
+        raise argparse.ArgumentTypeError(f"expected seconds >= 0 (0: no limit), got {text!r}")
+    return value
+
+
 def _say(args, text: str) -> None:
     if not getattr(args, "quiet", False):
         print(text, file=sys.stderr, flush=True)
@@ -345,7 +365,7 @@ def _study(args, scn: dict, default_name: str) -> int:
     try:
         study = runner.run_study(
             scn, out, jobs=args.jobs, dask=args.dask, figures=not args.no_figures,
-            force=args.force,
+            force=args.force, case_timeout=args.case_timeout or None,
             progress=None if args.quiet else progress,
             command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))
     finally:

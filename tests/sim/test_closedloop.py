@@ -15,6 +15,7 @@ from dualarm.control.base import Controller
 from dualarm.control.trajectory import BangBang
 from dualarm.sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from dualarm.sim.guard import DEFAULT_GUARD
+from dualarm.sim.integrate import StopFlag
 
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
@@ -237,3 +238,51 @@ def test_a_truncated_run_csv_gets_one_clear_error(tmp_path):
     p.write_text("\n".join(text.splitlines()[:5]) + "\n")
     with pytest.raises(da.DualarmError, match="header of a dualarm run CSV is incomplete"):
         ClosedLoopResult.from_csv(p)
+
+
+# a run of hours: the error control would take 0.01 s steps, max_step forces 1e-7 s
+SLOW = {"compiled": da.Adaptive(max_step=1e-7), "scipy": da.Adaptive(method="RK45",
+        max_step=1e-7), "rk4": da.FixedStep(1e-7)}
+
+
+@pytest.mark.parametrize("path", SLOW)
+def test_a_run_stops_at_its_wall_clock_limit_and_keeps_its_samples(path):
+    import time
+
+    system = paper("distal")
+    t0 = time.perf_counter()
+    res = simulate_closed_loop(system, ReducedOrderAdaptive(system), TRAJ,
+                               integrator=SLOW[path], time_limit=0.5)
+    took = time.perf_counter() - t0
+    assert res.status.code == da.RunStatus.TIMED_OUT, res.status.message
+    assert "wall-clock limit of 0.5 s" in res.status.message
+    assert 0.5 < took < 3.0  # the check comes every 64 evaluations
+    assert res.t.size >= 1 and res.t_end < 5.0
+    assert res.execution.path == ("compiled" if path == "compiled" else "compiled-rhs")
+
+
+@pytest.mark.parametrize("path", ["compiled", "rk4"])
+def test_a_stop_flag_set_from_another_thread_ends_a_compiled_run(path):
+    """The compiled integration runs without the GIL: another thread sets the flag
+    and the run ends with status interrupted, its samples kept."""
+    import threading
+    import time
+
+    system = paper("distal")
+    flag = StopFlag()
+    box = {}
+
+    def run():
+        box["res"] = simulate_closed_loop(system, ReducedOrderAdaptive(system), TRAJ,
+                                          integrator=SLOW[path], stop=flag)
+
+    worker = threading.Thread(target=run)
+    worker.start()
+    time.sleep(0.5)
+    t_set = time.perf_counter()
+    flag.set()  # this thread runs while the kernel does: it holds no GIL
+    worker.join(timeout=30)
+    assert not worker.is_alive() and time.perf_counter() - t_set < 2.0
+    res = box["res"]
+    assert res.status.code == da.RunStatus.INTERRUPTED and not res.status.code.measured
+    assert "asked to stop" in res.status.message and res.t_end < 5.0

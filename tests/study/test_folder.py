@@ -167,8 +167,10 @@ def test_ctrl_c_during_a_rerun_leaves_the_new_study_incomplete_and_the_old_one_a
     proc = subprocess.Popen(
         [sys.executable, "-m", "dualarm", "reproduce", "--out", str(out), "--jobs", "1",
          "--no-figures", "--set", "cases.ratios=[0.2, 1.0]", "--set",
-         'cases.controllers=["fixed"]', "--set", "integrator.max_step=2e-4"], stderr=subprocess.PIPE, text=True)
+         'cases.controllers=["fixed"]', "--set", "integrator.max_step=2e-4"],
+        stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
+
     def started():  # the new study's first case is written
         try:
             manifest = json.loads((out / "manifest.json").read_text())

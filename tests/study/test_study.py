@@ -324,3 +324,59 @@ def test_dask_asked_for_but_missing_is_refused_before_anything_runs(tmp_path, mo
     with pytest.raises(da.DualarmError, match=r"pip install 'dualarm\[dask\]'"):
         runner.run_study(short_scenario('["fixed"]'), tmp_path / "d", dask="local")
     assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_twice_ends_a_long_compiled_case_running_in_this_process(tmp_path):
+    """--jobs 1 runs the case in a thread of the CLI's process: the first Ctrl-C
+    waits for it, the second sets its stop flag and the compiled integration ends
+    at once."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "dualarm", "reproduce", "--out", str(out),
+                             "--jobs", "1", "--no-figures", "--set", "integrator.max_step=1e-6",
+                             "--set", "cases.ratios=[1.0]"], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while not (out / "manifest.json").exists():  # the cases are running
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.05)
+        time.sleep(0.5)
+        os.kill(proc.pid, signal.SIGINT)
+        time.sleep(0.5)
+        assert proc.poll() is None  # the first Ctrl-C waits for the running case
+        t0 = time.monotonic()
+        os.kill(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert time.monotonic() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted:" in err
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+
+
+def test_case_timeout_ends_a_runaway_case_in_a_run_and_a_sweep(tmp_path):
+    scn = apply_set(short_scenario('["adaptive"]'), "integrator.max_step=1e-6")
+    scn = apply_set(scn, "cases.ratios=[1.0]")
+    f = tmp_path / "slow.toml"
+    f.write_text(to_toml(scn))
+    proc = dualarm("run", str(f), "--out", str(tmp_path / "r"), "--no-figures", "--jobs", "1",
+                   "--case-timeout", "1")
+    assert proc.returncode == 1, proc.stderr
+    assert "wall-clock limit of 1 s" in proc.stderr and "Traceback" not in proc.stderr
+    rows = summary(tmp_path / "r")
+    assert [r["status"] for r in rows] == ["timed_out"] and rows[0]["rms_x"] == "nan"
+    sw = tmp_path / "s.toml"
+    sw.write_text(f'[sweep]\nname = "slow"\nbase = "{f.as_posix()}"\n'
+                  '[[axis]]\nkey = "controller.lam"\nvalues = [5.0]\n')
+    proc = dualarm("sweep", str(sw), "--out", str(tmp_path / "s"), "--no-figures", "--jobs",
+                   "1", "--case-timeout", "1")
+    assert proc.returncode == 1, proc.stderr
+    table = da.read_table(tmp_path / "s" / "sweep.csv")
+    assert list(table["status"]) == ["timed_out"]
+    proc = dualarm("sweep", str(sw), "--out", str(tmp_path / "s"), "--no-figures", "--jobs",
+                   "1", "--case-timeout", "0.5", "--retry-errors")
+    assert "0 already recorded, 1 to run" in proc.stderr, proc.stderr
+    bad = dualarm("run", str(f), "--case-timeout", "-1")
+    assert bad.returncode == 2 and "expected seconds >= 0" in bad.stderr

@@ -246,11 +246,11 @@ def test_interrupted_sweep_resumes_with_only_the_missing_cases(tmp_path, monkeyp
     calls = []
     real = swp.run_sweep_case
 
-    def interrupt_after_four(scn, keep):
+    def interrupt_after_four(scn, *rest):
         if len(calls) == 4:
             raise KeyboardInterrupt
         calls.append(swp.case_id(scn))
-        return real(scn, keep)
+        return real(scn, *rest)
 
     monkeypatch.setattr(swp, "run_sweep_case", interrupt_after_four)
     out = tmp_path / "s"
@@ -259,8 +259,8 @@ def test_interrupted_sweep_resumes_with_only_the_missing_cases(tmp_path, monkeyp
     assert not json.loads((out / swp.MANIFEST).read_text())["complete"]
     # rerun: only the 8 missing cases run, each case ends up exactly once
     calls.clear()
-    monkeypatch.setattr(swp, "run_sweep_case", lambda scn, keep: (calls.append(
-        swp.case_id(scn)), real(scn, keep))[1])
+    monkeypatch.setattr(swp, "run_sweep_case", lambda scn, *rest: (calls.append(
+        swp.case_id(scn)), real(scn, *rest))[1])
     res = swp.run_sweep(small(), out, jobs=1)
     assert res.complete and res.n_resumed == 4 and res.n_run == 8 and len(calls) == 8
     assert not set(calls) & {r["case_id"] for r in rows(reference)[:4]}

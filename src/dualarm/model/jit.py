@@ -1,12 +1,55 @@
-"""The decorator of every compiled kernel in dualarm."""
+"""The decorator of every compiled kernel in dualarm, and a clock compiled code can read."""
 
 from __future__ import annotations
 
-from numba import njit
+import time
 
-__all__ = ["kernel"]
+from numba import njit, types
+from numba.extending import intrinsic
+
+__all__ = ["kernel", "monotonic"]
 
 #: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
 #: of raising; the kernels test determinants and pivots themselves), which also
-#: shortens compilation.
-kernel = njit(cache=True, error_model="numpy")
+#: shortens compilation; the GIL released while it runs (so that another thread,
+#: e.g. the one that handles Ctrl-C, can ask a long integration to stop).
+kernel = njit(cache=True, error_model="numpy", nogil=True)
+
+#: The clock `monotonic` reads: the one of Python's ``time.monotonic`` (POSIX).
+_CLOCK = getattr(time, "CLOCK_MONOTONIC", None)
+
+
+@intrinsic
+def _clock_gettime(typingctx):
+    """Seconds on the POSIX clock ``_CLOCK`` (libc ``clock_gettime``, called by its
+    symbol name, so that the kernels that use it stay cacheable)."""
+    from llvmlite import ir
+    from numba.core import cgutils
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        f64 = ir.DoubleType()
+        timespec = ir.LiteralStructType([i64, i64])  # (tv_sec, tv_nsec) on LP64 systems
+        ts = cgutils.alloca_once(builder, timespec)
+        fnty = ir.FunctionType(ir.IntType(32), [ir.IntType(32), timespec.as_pointer()])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "clock_gettime")
+        builder.call(fn, [ir.Constant(ir.IntType(32), _CLOCK), ts])
+        sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
+        nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
+        return builder.fadd(builder.sitofp(sec, f64),
+                            builder.fmul(builder.sitofp(nsec, f64), ir.Constant(f64, 1e-9)))
+
+    return types.float64(), codegen
+
+
+if _CLOCK is not None:
+    @kernel
+    def monotonic():
+        """``time.monotonic()`` in compiled code (s): a wall-clock deadline check
+        costs about 25 ns."""
+        return _clock_gettime()
+else:  # pragma: no cover - no POSIX clock (Windows): no wall-clock limit in compiled code
+    @kernel
+    def monotonic():
+        """No clock here: always 0.0 (only the evaluation budget bounds a run)."""
+        return 0.0

@@ -40,11 +40,13 @@ from .integrate import (
     Adaptive,
     FixedStep,
     IntegrationOutcome,
+    Limits,
     RunStatus,
-    budget_message,
+    StopFlag,
     integrate,
     sample_times,
     segment_edges,
+    stopped_short,
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult
@@ -52,9 +54,10 @@ from .result import Execution, SimulationResult
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
 
 
-#: The compiled integrator's outcome codes as run statuses.
+#: The compiled integrator's outcome codes that end a run as run statuses (the
+#: codes of a run stopped short: `ode.SHORT`).
 ODE_OUTCOME = {ode.DONE: RunStatus.COMPLETED, ode.GUARD: RunStatus.SINGULAR,
-               ode.FAILED: RunStatus.FAILED, ode.BUDGET: RunStatus.TIMED_OUT}
+               ode.FAILED: RunStatus.FAILED}
 
 
 #: The closed loop's result is the one time-series type of dualarm.
@@ -73,6 +76,8 @@ def simulate_closed_loop(
     integrator: Adaptive | FixedStep = DEFAULT_INTEGRATOR,
     output_rate: float = 100.0,
     guard: SingularityGuard = DEFAULT_GUARD,
+    time_limit: float | None = None,
+    stop: StopFlag | None = None,
 ) -> ClosedLoopResult:
     """Simulate the plant under a controller tracking a payload trajectory.
 
@@ -91,13 +96,21 @@ def simulate_closed_loop(
         End time; default the trajectory's end.
     integrator, output_rate, guard
         As in `dualarm.simulate`.
+    time_limit : float, optional
+        Wall-clock seconds the run may take; past them it stops with status
+        ``timed_out`` (checked every 64 right-hand-side evaluations, compiled
+        code included). The integrator's ``max_evaluations`` bounds it too.
+    stop : StopFlag, optional
+        Setting it (from another thread) stops the run at its next check with
+        status ``interrupted``.
 
     Returns
     -------
     ClosedLoopResult
     """
     out, ny, status, execution = _run(system, controller, trajectory, state0, t_final,
-                                      integrator, output_rate, guard)
+                                      integrator, output_rate, guard,
+                                      Limits.start(time_limit, stop))
     return _assemble(system, controller, trajectory, out, ny, status, execution)
 
 
@@ -111,16 +124,19 @@ def simulate_tracking(
     integrator: Adaptive | FixedStep = DEFAULT_INTEGRATOR,
     output_rate: float = 100.0,
     guard: SingularityGuard = DEFAULT_GUARD,
+    time_limit: float | None = None,
+    stop: StopFlag | None = None,
 ) -> TrackingResult:
     """The same run as `simulate_closed_loop`, recording only the payload's tracking.
 
     The fast path of sweeps: the payload pose is part of the integrated state
     (``y = [x, z, xd, zd]``), so the per-sample reconstruction of joint
-    states, torques and wrenches is skipped. Parameters as in
-    `simulate_closed_loop`.
+    states, torques and wrenches is skipped. Parameters (``time_limit`` and
+    ``stop`` included) as in `simulate_closed_loop`.
     """
     out, _, status, execution = _run(system, controller, trajectory, state0, t_final,
-                                     integrator, output_rate, guard)
+                                     integrator, output_rate, guard,
+                                     Limits.start(time_limit, stop))
     x = out.y[:, 0:3].copy()
     x_ref = trajectory.sample(out.t)[0]
     return SimulationResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
@@ -129,13 +145,14 @@ def simulate_tracking(
 
 
 def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard,
-         compiled=True):
+         limits: Limits | None = None, compiled=True):
     """Integrate plant + controller; returns the integration outcome, the plant's
     state size, the run's status and its `Execution`.
 
     ``compiled=False`` keeps a compiled law off the compiled integrator (the
     tests compare it with scipy's ``solve_ivp`` on the same right-hand side).
     """
+    limits = Limits() if limits is None else limits
     t0 = trajectory.t_start
     tf = trajectory.t_final if t_final is None else float(t_final)
     if state0 is None:
@@ -192,7 +209,7 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
     execution = _execution(controller, law, integrator, guard, compiled)
     if execution.path == "compiled":  # (it stops on a non-finite start by itself)
         out = _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator,
-                                  guard, last_good)
+                                  guard, last_good, limits)
     else:
         ydot0 = fun(t0, y0)  # scipy would shrink a NaN step for ever
         if not np.all(np.isfinite(ydot0)):
@@ -202,7 +219,8 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                 "controller or the plant is singular there, or the controller returned "
                 "non-finite values")
         out = integrate(fun, y0, t0, tf, t_out, integrator=integrator,
-                        breakpoints=trajectory.breakpoints, guard=guard.event(system, ny))
+                        breakpoints=trajectory.breakpoints, guard=guard.event(system, ny),
+                        limits=limits)
     plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
     return out, ny, run_status(system, guard, plant_out, last_good[0]), execution
 
@@ -225,19 +243,23 @@ def _execution(controller, law, integrator, guard, compiled: bool) -> Execution:
 
 
 def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, guard,
-                        last_good) -> IntegrationOutcome:
+                        last_good, limits) -> IntegrationOutcome:
     """`integrate` with the elbow guard, in compiled code (`dop853.dop853_closed_loop`)."""
     edges = np.array(segment_edges(t0, tf, trajectory.breakpoints))
     opt = ode.DOP853Settings(
         max(integrator.rtol, 100 * np.finfo(float).eps),  # as solve_ivp clamps it
         float(integrator.atol), float(integrator.max_step), elbow_joints(system),
-        float(guard.min_sin_elbow), int(integrator.max_evaluations))
+        float(guard.min_sin_elbow), int(integrator.max_evaluations), float(limits.deadline),
+        limits.stop.array)
     ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
         system.arrays, law, trajectory.tables, y0, edges, t_out, opt)
     last_good[0] = max(last_good[0], good)
-    word = ODE_OUTCOME[reason]
-    message = {ode.FAILED: "Required step size is less than spacing between numbers.",
-               ode.BUDGET: budget_message(integrator)}.get(reason, "")
+    if reason in ode.SHORT:
+        word, message = stopped_short(ode.SHORT[reason], integrator, limits)
+    else:
+        word = ODE_OUTCOME[reason]
+        message = "Required step size is less than spacing between numbers." \
+            if reason == ode.FAILED else ""
     return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
 
 

@@ -24,7 +24,9 @@ from scipy.integrate import DOP853
 
 from ..control.kernels import control_law
 from ..control.trajectory import trajectory_eval
+from ..model.jit import monotonic
 from ..model.kernels import STATUS_OK, joint_state, kernel, minimal_derivative_q
+from .integrate import CHECK_EVERY
 
 # the method's tableau, from scipy's public DOP853 class
 _A = np.ascontiguousarray(DOP853.A, dtype=np.float64)  # (12, 12)
@@ -40,17 +42,24 @@ ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 EPS = float(np.finfo(float).eps)
 
-#: Outcome codes of `dop853_closed_loop` (mapped to `dualarm.sim.RunStatus`).
-DONE, GUARD, FAILED, BUDGET = 0, 1, 2, 3
+#: Outcome codes of `dop853_closed_loop` (mapped to `dualarm.sim.RunStatus`): done,
+#: stopped by the guard, failed, and stopped short: at the evaluation budget, at the
+#: wall-clock deadline, or asked to stop.
+DONE, GUARD, FAILED, BUDGET, CLOCK, STOPPED = 0, 1, 2, 3, 4, 5
+#: The `integrate.stopped_short` reason of each code that stops a run short.
+SHORT = {BUDGET: "budget", CLOCK: "clock", STOPPED: "stop"}
 
 #: Settings of `dop853_closed_loop`: the tolerances of `integrate.Adaptive`
 #: (``rtol`` clamped as solve_ivp clamps it), the largest step (s), and the elbow
 #: guard: the index of each arm's elbow joint ``elbows (K,)`` (int64) and the
-#: threshold ``min_sin_elbow`` of `SingularityGuard`; the run stops (`BUDGET`) when it
-#: has used ``max_evaluations`` right-hand-side evaluations (a runaway case).
+#: threshold ``min_sin_elbow`` of `SingularityGuard`; the run stops short when it has
+#: used ``max_evaluations`` right-hand-side evaluations (`BUDGET`), and, checked
+#: every `integrate.CHECK_EVERY` evaluations, when ``stop (1,)`` (int64, a
+#: `integrate.StopFlag`'s array) is nonzero (`STOPPED`) or the clock passes
+#: ``deadline`` (``time.monotonic()`` seconds: `CLOCK`).
 DOP853Settings = namedtuple("DOP853Settings",
                             ["rtol", "atol", "max_step", "elbows", "min_sin_elbow",
-                             "max_evaluations"])
+                             "max_evaluations", "deadline", "stop"])
 
 
 @kernel
@@ -143,9 +152,10 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
 
     Returns ``(ts, ys, t_end, y_end, reason, nfev, last_good)``: the samples
     reached, where the run ended, `DONE` / `GUARD` / `FAILED` (a step below
-    the spacing of floats) / `BUDGET`, the number of right-hand-side evaluations and the
-    last time the plant state was valid. (Scalar loops rather than array
-    expressions: the same arithmetic, in the same order, compiles faster.)
+    the spacing of floats) / `BUDGET` / `CLOCK` / `STOPPED`, the number of
+    right-hand-side evaluations and the last time the plant state was valid.
+    (Scalar loops rather than array expressions: the same arithmetic, in the same
+    order, compiles faster.)
     """
     rtol = opt.rtol
     atol = opt.atol
@@ -232,6 +242,15 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
             if nfev >= opt.max_evaluations:
                 reason = BUDGET
                 break
+            if nfev % CHECK_EVERY == 0:
+                # the flag is read after an external call, so it is read afresh each time
+                now = monotonic()
+                if opt.stop[0] != 0:
+                    reason = STOPPED
+                    break
+                if now > opt.deadline:
+                    reason = CLOCK
+                    break
             if st == STATUS_OK and tc > last_good:
                 last_good = tc
             if phase == 0:  # RungeKutta.__init__ then select_initial_step
@@ -393,7 +412,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                         acc += K[j, i] * _A_EXTRA[row, j]
                     ytmp[i] = y_old[i] + acc * h
                 tq = t_old + _C_EXTRA[row] * h
-        if reason == FAILED or reason == BUDGET:
+        if reason != DONE and reason != GUARD:
             # solve_ivp keeps the samples reached; the last is the latest state
             if i_eval > 0:
                 t_end = t_eval[i_eval - 1]

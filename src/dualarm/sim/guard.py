@@ -165,9 +165,9 @@ def run_status(system: CooperativeSystem, guard: SingularityGuard, out: Integrat
             f"stopped at t = {out.t_end:.6g} s: " + guard.describe(system, state, k)
             + "; samples up to then are kept",
             out.t_end, system.arms[k].name)
-    if out.reason == RunStatus.TIMED_OUT:
+    if out.reason in (RunStatus.TIMED_OUT, RunStatus.INTERRUPTED):
         t_stop = max(out.t_end, last_good_t)
-        return Status(RunStatus.TIMED_OUT, f"stopped near t = {t_stop:.6g} s: {out.message}; "
+        return Status(out.reason, f"stopped near t = {t_stop:.6g} s: {out.message}; "
                       "samples up to then are kept", t_stop)
     # the integrator gave up: find out whether the payload left the workspace
     t_fail = max(out.t_end, last_good_t)

@@ -22,14 +22,16 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus", "MAX_EVALUATIONS"]
+__all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus", "StopFlag", "Limits",
+           "MAX_EVALUATIONS"]
 
 #: The default budget of right-hand-side evaluations of one run (about two minutes of
 #: a closed loop at 11 us an evaluation).
@@ -47,8 +49,11 @@ class RunStatus(enum.StrEnum):
     WORKSPACE = "workspace"
     #: The integrator could not continue (a step below the spacing of floats).
     FAILED = "failed"
-    #: The run used its budget of right-hand-side evaluations (a runaway case).
+    #: The run used its budget of right-hand-side evaluations or its wall-clock time
+    #: limit (a runaway case).
     TIMED_OUT = "timed_out"
+    #: It was asked to stop (`StopFlag`: a second Ctrl-C) before its end.
+    INTERRUPTED = "interrupted"
     #: A study or sweep case raised instead of running (its message says why).
     ERROR = "error"
 
@@ -116,6 +121,71 @@ class FixedStep:
         _check_budget(self.max_evaluations)
 
 
+class StopFlag:
+    """Asks runs in progress to stop: `set` it (from any thread, e.g. the one that
+    handles Ctrl-C) and every run given this flag ends at its next check, within
+    64 right-hand-side evaluations, with status ``interrupted`` and the samples it
+    reached. Compiled integrations read it too (they run without the GIL).
+    """
+
+    def __init__(self) -> None:
+        self.array = np.zeros(1, dtype=np.int64)  # what compiled code reads
+
+    def set(self) -> None:
+        """Ask every run given this flag to stop."""
+        self.array[0] = 1
+
+    def clear(self) -> None:
+        """Let runs go on (a run started while the flag is set stops at once)."""
+        self.array[0] = 0
+
+    @property
+    def is_set(self) -> bool:
+        return bool(self.array[0])
+
+
+#: How often (in right-hand-side evaluations) a run looks at its clock and stop flag.
+CHECK_EVERY = 64
+
+
+@dataclass(frozen=True)
+class Limits:
+    """When a run must stop short of its end, besides the integrator's evaluation
+    budget: a wall-clock ``deadline`` (``time.monotonic()`` seconds; ``inf``: none),
+    set from a ``time_limit`` (s) when the run starts, and a `StopFlag`."""
+
+    time_limit: float = math.inf
+    deadline: float = math.inf
+    stop: StopFlag = field(default_factory=StopFlag)
+
+    @classmethod
+    def start(cls, time_limit: float | None = None, stop: StopFlag | None = None) -> Limits:
+        """The limits of a run starting now."""
+        limit = math.inf if time_limit is None else float(time_limit)
+        if not limit > 0:
+            raise ValueError(f"time_limit must be > 0 s, got {time_limit}")
+        return cls(limit, time.monotonic() + limit, stop if stop is not None else StopFlag())
+
+    def reached(self) -> str | None:
+        """``"stop"`` (the flag is set) or ``"clock"`` (past the deadline) if the run
+        must stop now, else None."""
+        if self.stop.is_set:
+            return "stop"
+        return "clock" if time.monotonic() > self.deadline else None
+
+
+def stopped_short(why: str, opt, limits: Limits) -> tuple[RunStatus, str]:
+    """The status and message of a run that stopped short: ``why`` is ``"budget"``
+    (the integrator's ``max_evaluations``), ``"clock"`` or ``"stop"`` (`Limits`)."""
+    if why == "stop":
+        return RunStatus.INTERRUPTED, "interrupted: asked to stop (a second Ctrl-C) before its end"
+    if why == "clock":
+        return RunStatus.TIMED_OUT, (
+            f"it ran past its wall-clock limit of {limits.time_limit:g} s (--case-timeout): a "
+            "runaway case (tiny steps: a stiff or absurd setting)")
+    return RunStatus.TIMED_OUT, budget_message(opt)
+
+
 def _check_budget(n) -> None:
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"max_evaluations must be a positive integer, got {n!r}")
@@ -152,6 +222,7 @@ def integrate(
     integrator: Adaptive | FixedStep,
     breakpoints=(),
     guard: Callable[[float, np.ndarray], float] | None = None,
+    limits: Limits | None = None,
 ) -> IntegrationOutcome:
     """Integrate ``y' = fun(t, y)`` from t0 to t_final, sampling at ``t_out``.
 
@@ -164,12 +235,16 @@ def integrate(
     ``t >= b`` is the new one): within the segment that ends at b, ``fun`` is
     called with ``t`` clamped to the float just below b, so its last stages
     see the left limit.
+
+    The run stops short (status ``timed_out`` or ``interrupted``, keeping its
+    samples) at the integrator's ``max_evaluations`` or at the `Limits`.
     """
     edges = segment_edges(t0, t_final, breakpoints)
+    limits = Limits() if limits is None else limits
     if isinstance(integrator, Adaptive):
-        return _integrate_adaptive(fun, y0, edges, t_out, integrator, guard)
+        return _integrate_adaptive(fun, y0, edges, t_out, integrator, guard, limits)
     if isinstance(integrator, FixedStep):
-        return _integrate_rk4(fun, y0, edges, t_out, integrator, guard)
+        return _integrate_rk4(fun, y0, edges, t_out, integrator, guard, limits)
     raise TypeError(f"integrator must be Adaptive or FixedStep, got {type(integrator).__name__}")
 
 
@@ -210,27 +285,35 @@ def _segment_samples(t_out, a, b, last):
     return t_out[(t_out >= a) & (t_out < b)]
 
 
-def _budgeted(fun, budget: int):
-    """``fun`` that counts its calls and returns NaN from the ``budget``-th on: solve_ivp
-    then rejects its steps until it gives up, keeping the samples reached."""
+def _budgeted(fun, budget: int, limits: Limits):
+    """``fun`` that counts its calls and returns NaN once the run must stop (its
+    ``budget``-th call, or `Limits.reached`): solve_ivp then rejects its steps
+    until it gives up, keeping the samples reached. ``f.why`` says why."""
     calls = [0]
 
     def f(t, y):
         calls[0] += 1
-        if calls[0] >= budget:
+        if f.why is None:
+            if calls[0] >= budget:
+                f.why = "budget"
+            elif calls[0] % CHECK_EVERY == 0:
+                f.why = limits.reached()
+        if f.why is not None:
             return np.full(np.shape(y), np.nan)
         return fun(t, y)
 
     f.calls = calls  # type: ignore[attr-defined]
+    f.why = None  # type: ignore[attr-defined]
     return f
 
 
-def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard) -> IntegrationOutcome:
+def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard, limits
+                        ) -> IntegrationOutcome:
     ts, ys = [], []
     nfev = 0
     y = np.array(y0, dtype=float)
     events = None if guard is None else [_TerminalEvent(guard)]
-    fun = _budgeted(fun, opt.max_evaluations)
+    fun = _budgeted(fun, opt.max_evaluations, limits)
     for i in range(len(edges) - 1):
         a, b = edges[i], edges[i + 1]
         last = i == len(edges) - 2
@@ -253,9 +336,9 @@ def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard) -> Integrat
             # the latest state it returns
             t_end = float(sol.t[-1]) if sol.t.size else a
             y_end = sol.y[:, -1] if sol.t.size else y
-            if fun.calls[0] >= opt.max_evaluations:
-                return _outcome(ts, ys, t_end, y_end, RunStatus.TIMED_OUT, budget_message(opt),
-                                nfev, y.size)
+            if fun.why is not None:
+                status, message = stopped_short(fun.why, opt, limits)
+                return _outcome(ts, ys, t_end, y_end, status, message, nfev, y.size)
             return _outcome(ts, ys, t_end, y_end, RunStatus.FAILED, sol.message, nfev, y.size)
         y = sol.y[:, -1].copy()
     return _outcome(ts, ys, edges[-1], y, RunStatus.COMPLETED, "", nfev, y.size)
@@ -268,6 +351,7 @@ def budget_message(opt) -> str:
             "setting)")
 
 
+
 def _outcome(ts, ys, t_end, y_end, reason, message, nfev, n):
     t = np.concatenate(ts) if ts else np.zeros(0)
     y = np.concatenate(ys) if ys else np.zeros((0, n))
@@ -275,7 +359,7 @@ def _outcome(ts, ys, t_end, y_end, reason, message, nfev, n):
                               message, nfev)
 
 
-def _integrate_rk4(fun, y0, edges, t_out, opt: FixedStep, guard) -> IntegrationOutcome:
+def _integrate_rk4(fun, y0, edges, t_out, opt: FixedStep, guard, limits) -> IntegrationOutcome:
     stops = np.union1d(np.asarray(edges, dtype=float), t_out)
     stops = stops[(stops >= edges[0]) & (stops <= edges[-1])]
     out_set = {float(t) for t in t_out}
@@ -298,9 +382,11 @@ def _integrate_rk4(fun, y0, edges, t_out, opt: FixedStep, guard) -> IntegrationO
             k3 = f(t + 0.5 * h, y + 0.5 * h * k2)
             k4 = f(t + h, y + h * k3)
             nfev += 4
-            if nfev >= opt.max_evaluations:
-                return _outcome(ts, ys, t, y, RunStatus.TIMED_OUT, budget_message(opt), nfev,
-                                y.size)
+            why = "budget" if nfev >= opt.max_evaluations else (
+                limits.reached() if nfev % CHECK_EVERY == 0 else None)
+            if why is not None:
+                status, message = stopped_short(why, opt, limits)
+                return _outcome(ts, ys, t, y, status, message, nfev, y.size)
             y_new = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             t_new = b if j == m - 1 else t + h
             if not np.all(np.isfinite(y_new)):

@@ -1,7 +1,7 @@
 """Where cases run: one executor layer for studies and sweeps.
 
 A local process pool (fork after this process loaded the kernels; the workers
-leave Ctrl-C to the parent), the in-process executor for one job, or a Dask
+leave Ctrl-C to the parent), one thread of this process for one job, or a Dask
 cluster (``--dask local`` or an address); the progress line; and the folder
 lock of a writer.
 """
@@ -26,6 +26,7 @@ from typing import Any
 from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
+from ..sim.integrate import StopFlag
 
 __all__ = [
     "Backend",
@@ -88,16 +89,6 @@ def _die_with_parent() -> None:
         return
     if os.getppid() != parent:  # the parent died before the request took effect
         os._exit(1)
-
-
-class _InProcess(cf.Executor):
-    """``jobs = 1``: run each case when it is submitted, in this process."""
-
-    def submit(self, fn, /, *args, **kwargs):
-        fut: cf.Future = cf.Future()
-        fut.set_result(fn(*args, **kwargs))
-        return fut
-
 
 
 class Progress:
@@ -201,11 +192,19 @@ class Backend:
     cancel_pending: bool = True
     # a second Ctrl-C: end the running cases at once (the workers are killed)
     abort: Callable[[], None] = lambda: None
+    # cases running in this process (jobs = 1) take this flag: abort sets it
+    stop: StopFlag | None = None
 
 
 def _local_backend(jobs: int) -> Backend:
     if jobs == 1:
-        return Backend(_InProcess(), 1, lambda: None)
+        # one thread of this process: the main thread stays free to handle Ctrl-C while
+        # a case runs (compiled integrations release the GIL), and a second Ctrl-C ends
+        # the running case through its stop flag
+        threads = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="dualarm-case")
+        stop = StopFlag()
+        return Backend(threads, 1, lambda: threads.shutdown(wait=True, cancel_futures=True),
+                       abort=stop.set, stop=stop)
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
                                   initializer=_worker_init)
     aborted = []
@@ -284,7 +283,7 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
 def open_backend(jobs: int, dask: str | None, log: Callable[[str], None] | None,
                  warm_up: Callable[[dict], float]) -> Backend:
     """The executor of a study or a sweep: a local process pool of ``jobs`` workers
-    (in this process when ``jobs == 1``), or Dask (``"local"``: a LocalCluster of
+    (a thread of this process when ``jobs == 1``), or Dask (``"local"``: a LocalCluster of
     ``jobs`` workers; else a scheduler address). Call it after this process has
     loaded the kernels (forked workers share them). Raises `DualarmError` (before
     anything runs) when Dask is asked for but missing or unreachable."""
@@ -305,9 +304,15 @@ class _Broken(Exception):
     pass
 
 
+#: What a first Ctrl-C prints (through the caller's ``log``).
+INTERRUPT_NOTICE = ("dualarm: Ctrl-C: finishing the running cases and keeping every finished "
+                    "one; press Ctrl-C again to stop at once")
+
+
 def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
           record: Callable[[Any, Any], None],
-          worker_failed: Callable[[Any, Exception], Any]) -> str | None:
+          worker_failed: Callable[[Any, Exception], Any],
+          log: Callable[[str], None] | None = None) -> str | None:
     """Run ``fn(*args)`` for each item on the backend (``call(item) -> (fn, args)``), at
     most two per slot in flight, and ``record(item, result)`` each in this process as
     it finishes (in completion order).
@@ -318,7 +323,7 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     the running ones finish and are recorded (a Dask cluster's are awaited for at
     most ``drain_timeout``); ``"aborted"`` after a second Ctrl-C while waiting:
     the workers are killed and the running items are lost; ``"broken"`` when a
-    worker process died.
+    worker process died. ``log`` gets `INTERRUPT_NOTICE` at the first Ctrl-C.
     """
     queue = iter(items)
     inflight: dict[cf.Future, Any] = {}
@@ -373,6 +378,8 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
         return None
     except KeyboardInterrupt:
         try:
+            if log and inflight:
+                log(INTERRUPT_NOTICE)
             drain()
         except KeyboardInterrupt:  # a second Ctrl-C: stop at once
             backend.abort()

@@ -32,6 +32,7 @@ from __future__ import annotations
 import copy
 import csv
 import datetime as _dt
+import functools
 import io
 import math
 import os
@@ -50,6 +51,7 @@ from ..errors import DualarmError, NonPhysicalParameterWarning
 from ..files import atomic_write
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from ..sim.guard import RunStatus
+from ..sim.integrate import StopFlag
 from .build import (
     Case,
     build_controller,
@@ -114,14 +116,16 @@ def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
             "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2]}
 
 
-def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
+def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | None = None,
+             stop: StopFlag | None = None) -> CaseOutcome:
     """Run one case (in any process: it writes nothing). Never raises for a physical
     stop (singular arm: status ``singular``); an unexpected failure is recorded
     with status ``error`` and its message.
 
     ``series=False`` records only the tracking error (`simulate_tracking`, the
     sweeps' fast path): the metrics are the same bit for bit and the outcome
-    carries no `ClosedLoopResult`.
+    carries no `ClosedLoopResult`. ``time_limit`` (wall-clock seconds) and ``stop``
+    end the run short (status ``timed_out`` / ``interrupted``: `simulate_closed_loop`).
     """
     t0 = time.perf_counter()
     try:
@@ -134,7 +138,7 @@ def run_case(scn: dict, case: Case, *, series: bool = True) -> CaseOutcome:
             ctrl = build_controller(sc, case, system)
             kw: dict[str, Any] = dict(state0=state0, t_final=sc.cases.t_final,
                       integrator=build_integrator(sc), output_rate=sc.output_rate,
-                      guard=build_guard(sc))
+                      guard=build_guard(sc), time_limit=time_limit, stop=stop)
             full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
             res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
         # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
@@ -158,10 +162,13 @@ def warm_up(scn: dict) -> float:
 
 
 def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | None,
-              progress: Callable[[int, int, CaseOutcome], None] | None = None
+              progress: Callable[[int, int, CaseOutcome], None] | None = None,
+              case_timeout: float | None = None, log: Callable[[str], None] | None = None
               ) -> tuple[list[CaseOutcome], str | None]:
     """Run cases on a backend (`executors.drive`, the executor layer of sweeps too) and
     write each case's ``runs_dir/<case>.csv`` in this process as it finishes.
+    ``case_timeout``: the wall-clock seconds a case may take (`run_case`); ``log``:
+    one-line messages (what a first Ctrl-C does).
 
     Returns the finished cases' outcomes in the order of ``cases`` and why the
     run stopped early (``"interrupted"`` by Ctrl-C, ``"broken"``: a worker died)
@@ -180,7 +187,8 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
         return CaseOutcome(case, RunStatus.ERROR, f"worker failed: {type(exc).__name__}: {exc}",
                            math.nan, nan_metrics(), math.nan, None)
 
-    stop = drive(backend, cases, lambda c: (run_case, (scn, c)), record, worker_failed)
+    run = functools.partial(run_case, time_limit=case_timeout, stop=backend.stop)
+    stop = drive(backend, cases, lambda c: (run, (scn, c)), record, worker_failed, log)
     return [outcomes[c] for c in cases if c in outcomes], stop
 
 
@@ -289,6 +297,7 @@ def run_study(
     command: str = "",
     figures: bool = True,
     force: bool = False,
+    case_timeout: float | None = None,
     progress: Callable[[int, int, CaseOutcome], None] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> StudyOutcome:
@@ -312,6 +321,10 @@ def run_study(
     force : bool
         Write into a folder that is not empty and holds no dualarm study
         (`dualarm.study.folder.check_folder`); only dualarm's files are touched.
+    case_timeout : float, optional
+        Wall-clock seconds a case may take; a case past them stops with status
+        ``timed_out`` and NaN metrics (default: no limit but the integrator's
+        ``max_evaluations``).
 
     Raises `ScenarioError` before writing anything if any case is invalid, and
     `DualarmError` (also before writing) if Dask is asked for but missing or
@@ -350,7 +363,7 @@ def run_study(
             "cases": [], "files": sorted(planned)}, started=started, complete=False)
         if backend.warm_workers is not None:
             backend.warm_workers(scn)
-        outcomes, stop = run_cases(scn, cases, backend, runs, progress)
+        outcomes, stop = run_cases(scn, cases, backend, runs, progress, case_timeout, log)
     except BaseException:
         if lock is not None:
             lock.close()

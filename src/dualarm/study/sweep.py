@@ -49,6 +49,7 @@ from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
 from ..sim.guard import RunStatus
+from ..sim.integrate import StopFlag
 from .build import Case, check_scenario, expand_cases
 from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
@@ -105,6 +106,11 @@ __all__ = [
     "Progress",
     "table_columns",
 ]
+
+#: The default wall-clock limit of one sweep case (s): a paper case takes 0.03 s.
+CASE_TIMEOUT = 300.0
+#: Recorded statuses that ``--retry-errors`` runs again.
+RETRIED = (RunStatus.ERROR, RunStatus.TIMED_OUT)
 
 
 # ---------------------------------------------------------------------------
@@ -163,12 +169,15 @@ def expand_sweep(sweep: Sweep, *, check: bool = True) -> list[SweepCase]:
 # the case function (the same on every executor)
 
 
-def run_sweep_case(case_scn: dict, keep_run: bool = False) -> dict:
+def run_sweep_case(case_scn: dict, keep_run: bool = False, time_limit: float | None = None,
+                   stop: StopFlag | None = None) -> dict:
     """Run one case's full scenario; returns its table entries (and, with
     ``keep_run``, the time-series CSV text under ``"csv"``). Never raises for a
-    case that fails: its status is ``error`` with the message."""
+    case that fails: its status is ``error`` with the message. ``time_limit`` and
+    ``stop``: as for `run_case`."""
     c = case_scn["cases"]
-    o = run_case(case_scn, Case(float(c["ratios"][0]), c["controllers"][0]), series=keep_run)
+    o = run_case(case_scn, Case(float(c["ratios"][0]), c["controllers"][0]), series=keep_run,
+                 time_limit=time_limit, stop=stop)
     out: dict[str, Any] = {"status": o.status, "t_end": o.t_end, **o.metrics,
                            "wall_time": o.wall_time, "message": o.message}
     if keep_run and o.result is not None:
@@ -214,6 +223,7 @@ def run_sweep(
     keep_runs: bool = False,
     retry_errors: bool = False,
     force: bool = False,
+    case_timeout: float | None = CASE_TIMEOUT,
     command: str = "",
     progress: Callable[[int, int], Progress] | None = None,
     log: Callable[[str], None] | None = None,
@@ -234,10 +244,14 @@ def run_sweep(
     keep_runs : bool
         Also write each case's time series to ``runs/<case_id>.csv``.
     retry_errors : bool
-        Rerun cases recorded with status ``error`` (otherwise they count as
-        done, like every recorded case).
+        Rerun cases recorded with status ``error`` or ``timed_out`` (otherwise
+        they count as done, like every recorded case).
     force : bool
         Write into a folder that is not empty and holds no dualarm sweep.
+    case_timeout : float or None
+        Wall-clock seconds a case may take (default `CASE_TIMEOUT`); past them it
+        is recorded as ``timed_out`` with NaN metrics. None: no limit but the
+        integrator's ``max_evaluations``.
     progress : callable, optional
         ``progress(total, resumed)`` returns a `Progress` to update.
     log : callable, optional
@@ -257,13 +271,13 @@ def run_sweep(
     lock = _lock(out)
     try:
         return _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
-                           progress, log, started, t_start)
+                           progress, log, started, t_start, case_timeout)
     finally:
         lock.close()
 
 
 def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command, progress, log,
-                started, t_start) -> SweepOutcome:
+                started, t_start, case_timeout) -> SweepOutcome:
     columns = table_columns(sweep)
     table = out / TABLE
     if keep_runs:
@@ -279,7 +293,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
         c = ids.get(r["case_id"])
         if c is None:
             stale.append(r)
-        elif not (retry_errors and r["status"] == "error") and c.id not in lines:
+        elif not (retry_errors and r["status"] in RETRIED) and c.id not in lines:
             try:
                 res = {k: (r[k] if k in ("status", "message") else float(r[k]))
                        for k in RESULT_COLUMNS[2:]}
@@ -321,7 +335,8 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
             if backend.warm_workers is not None:
                 backend.warm_workers(cast(dict, first))
             bar = progress(len(todo), n_resumed) if progress else None
-            stop = _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar)
+            stop = _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar,
+                          case_timeout, log)
     finally:
         if bar:
             bar.close()
@@ -353,7 +368,8 @@ def _counts(results: dict[str, dict]) -> dict[str, int]:
     return counts
 
 
-def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> str | None:
+def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar, case_timeout,
+           log) -> str | None:
     """Run the cases on the backend (`executors.drive`) and record each as it finishes:
     appended to the table file, and into ``lines`` and ``results``."""
     point_cache: dict[int, dict] = {}
@@ -363,7 +379,8 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> 
         if scn is None:
             point_cache.clear()
             scn = point_cache[c.point] = sweep.point_scenario(c.values)
-        return run_sweep_case, (case_scenario(scn, c.ratio, c.controller), keep_runs)
+        return run_sweep_case, (case_scenario(scn, c.ratio, c.controller), keep_runs,
+                                case_timeout, backend.stop)
 
     def record(c: SweepCase, res: dict) -> None:
         text = res.pop("csv", None)
@@ -379,7 +396,7 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar) -> 
         return {"status": RunStatus.ERROR, "t_end": math.nan, **nan_metrics(),
                 "wall_time": math.nan, "message": f"worker failed: {type(exc).__name__}: {exc}"}
 
-    return drive(backend, todo, call, record, worker_failed)
+    return drive(backend, todo, call, record, worker_failed, log)
 
 
 def _write_manifest(out, sweep, cases, results, command, started, complete):
