@@ -251,7 +251,8 @@ def _sweep(args) -> int:
                         retry_errors=args.retry_errors, force=args.force,
                         case_timeout=swp.CASE_TIMEOUT if args.case_timeout is None
                         else args.case_timeout or None, progress=progress,
-                        command=shlex.join(["dualarm", *sys.argv[1:]]), log=log)
+                        command=shlex.join(["dualarm", *sys.argv[1:]]), log=log,
+                        busy=_busy(args))
     counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
     if res.interrupted:
         _stop_listening()
@@ -263,11 +264,13 @@ def _sweep(args) -> int:
                f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
     if not args.no_figures:
         from .plotting import write_sweep_figure
+        from .study.labels import labelled_axes
 
-        axes = swp.read_manifest(out)["axes"]
+        axes = labelled_axes(swp.read_manifest(out)["axes"])
         try:
-            paths = write_sweep_figure(out / "figures" / "sweep", swp.read_table(out / swp.TABLE),
-                                       axes)
+            with _busy(args)("drawing the sweep figure"):
+                paths = write_sweep_figure(out / "figures" / "sweep",
+                                           swp.read_table(out / swp.TABLE), axes)
             _say(args, f"figure: {paths[0]}")
         except DualarmError as exc:
             _say(args, f"no default figure ({exc}); draw one with: dualarm sweep plot {out} ...")
@@ -281,6 +284,7 @@ def _sweep(args) -> int:
 def _sweep_plot(args) -> int:
     from .plotting import write_sweep_figure
     from .study import sweep as swp
+    from .study.labels import labelled_axes
 
     d = Path(args.dir)
     manifest = swp.read_manifest(d)
@@ -296,7 +300,7 @@ def _sweep_plot(args) -> int:
     else:
         parts = ["sweep", *(k.replace("[", "").replace("]", "") for k in (args.x, args.y) if k)]
         stem = d / "figures" / "-".join(parts)
-    paths = write_sweep_figure(stem, swp.read_table(d / swp.TABLE), manifest["axes"],
+    paths = write_sweep_figure(stem, swp.read_table(d / swp.TABLE), labelled_axes(manifest["axes"]),
                                x=args.x, y=args.y, metric=args.metric, where=where)
     print(f"wrote {paths[0]} and {paths[1]}", file=sys.stderr)
     return 0
@@ -307,6 +311,18 @@ def _stop_listening() -> None:
     exits changes nothing (and must not end it with a traceback)."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _busy(args):
+    """``busy(text)``: a spinner with the elapsed time while text is being done
+    (`executors.Busy`), or nothing with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        import contextlib
+
+        return lambda text: contextlib.nullcontext()
+    from .study.executors import Busy
+
+    return Busy
 
 
 def _seconds(text: str) -> float:
@@ -367,7 +383,8 @@ def _study(args, scn: dict, default_name: str) -> int:
             scn, out, jobs=args.jobs, dask=args.dask, figures=not args.no_figures,
             force=args.force, case_timeout=args.case_timeout or None,
             progress=None if args.quiet else progress,
-            command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m))
+            command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m),
+            busy=_busy(args))
     finally:
         if bar:
             bar[0].close()
@@ -402,7 +419,8 @@ def _animate(args) -> int:
         raise DualarmError("--fps and --speed must be > 0")
     res = ClosedLoopResult.from_csv(src)
     out = Path(args.out) if args.out else src.with_suffix(".gif")
-    animate(res, out, fps=args.fps, speed=args.speed)
+    with _busy(args)(f"writing {out}"):
+        animate(res, out, fps=args.fps, speed=args.speed)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

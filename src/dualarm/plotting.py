@@ -27,6 +27,7 @@ from .sim.result import SimulationResult
 __all__ = [
     "arm_points",
     "plot_configuration",
+    "configuration_legend",
     "plot_errors",
     "plot_rho",
     "ratio_label",
@@ -38,8 +39,8 @@ __all__ = [
 
 #: Line style and legend label of each built-in controller (from the registry).
 STYLE = {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()}
-COORDS = (("x", "x_e error (mm)", "fig5_error_x"), ("y", "y_e error (mm)", "fig6_error_y"),
-          ("theta", "theta_e error (mrad)", "fig7_error_theta"))
+COORDS = (("x", r"$x_e$ error (mm)", "fig5_error_x"), ("y", r"$y_e$ error (mm)", "fig6_error_y"),
+          ("theta", r"$\theta_e$ error (mrad)", "fig7_error_theta"))
 #: Tracking errors are drawn in mm and mrad, the units the summaries quote.
 ERROR_SCALE = 1e3
 
@@ -90,35 +91,58 @@ def _new_ax(ax, **kw):
     return fig.add_subplot(1, 1, 1)
 
 
-def plot_configuration(result: ClosedLoopResult, index: int = 0, *, ax=None, ghost: bool = True):
-    """The arms and payload at one sample, to scale; the desired payload pose ghosted.
+#: The marks of `plot_configuration`, for a legend (`configuration_legend`).
+_DESIRED = dict(color="C2", lw=1.6, ls="--", zorder=5)
+_REFERENCE = dict(marker="P", color="w", mec="k", mew=0.8, ms=8, ls="none", zorder=6)
 
-    Returns the list of artists.
+
+def plot_configuration(result: ClosedLoopResult, index: int = 0, *, ax=None, ghost: bool = True):
+    """The arms and payload at one sample, to scale, with the desired payload pose
+    drawn over it (dashed: visible where it coincides with the actual one).
+
+    Marks: arm bases (triangles), joints (dots), grasps (open squares), the
+    payload (thick grey) and its reference point x_e (a plus). Returns the list
+    of artists; `configuration_legend` explains them.
     """
     ax = _new_ax(ax)
     geo, q = _needs(result, "geometry", "q")
     artists = []
+    pay = _payload_points(geo, result.x[index])
+    for p in pay[1:]:
+        artists += ax.plot([pay[0, 0], p[0]], [pay[0, 1], p[1]], color="0.35", lw=6,
+                           solid_capstyle="round", zorder=3)
+    artists += ax.plot(*pay[0], **_REFERENCE)
     if ghost and result.x_ref is not None:
         ref = _payload_points(geo, result.x_ref[index])
         for p in ref[1:]:
-            artists += ax.plot([ref[0, 0], p[0]], [ref[0, 1], p[1]], color="0.75", lw=9,
-                               solid_capstyle="round")
-    pay = _payload_points(geo, result.x[index])
-    for j, p in enumerate(pay[1:]):
-        artists += ax.plot([pay[0, 0], p[0]], [pay[0, 1], p[1]], color="0.2", lw=5,
-                           solid_capstyle="round", label="payload" if j == 0 else None)
-    artists += ax.plot(*pay[0], marker="+", color="w", ms=8, mew=2)
-    for k, name in enumerate(result.arm_names):
+            artists += ax.plot([ref[0, 0], p[0]], [ref[0, 1], p[1]], **_DESIRED)
+    for k in range(len(result.arm_names)):
         pts = arm_points(geo, k, q[index, result.arm_slice(k)])
-        artists += ax.plot(pts[:, 0], pts[:, 1], "-o", color=f"C{k}", lw=2, ms=4,
-                           label=f"arm {name}")
-        artists += ax.plot(*pts[0], marker="^", color=f"C{k}", ms=10)
-        artists += ax.plot(*pts[-1], marker="s", color=f"C{k}", ms=6, mfc="none")
+        artists += ax.plot(pts[:, 0], pts[:, 1], "-o", color=f"C{k}", lw=2, ms=4, zorder=4)
+        artists += ax.plot(*pts[0], marker="^", color=f"C{k}", ms=10, zorder=4)
+        artists += ax.plot(*pts[-1], marker="s", color=f"C{k}", ms=7, mfc="none", mew=1.5,
+                           zorder=4)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(True, alpha=0.3)
     return artists
+
+
+def configuration_legend(arm_names) -> tuple[list, list[str]]:
+    """Legend handles and labels for every mark of `plot_configuration`."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color="0.35", lw=6), Line2D([], [], **_DESIRED),
+               Line2D([], [], **_REFERENCE)]
+    labels = ["payload", "desired payload pose", "payload reference point"]
+    for k, name in enumerate(arm_names):
+        handles.append(Line2D([], [], color=f"C{k}", lw=2, marker="o", ms=4))
+        labels.append(f"arm {name} (links, joints)")
+    handles += [Line2D([], [], color="0.3", marker="^", ms=9, ls="none"),
+                Line2D([], [], color="0.3", marker="s", ms=7, mfc="none", mew=1.5, ls="none")]
+    labels += ["arm base", "grasp (end effector)"]
+    return handles, labels
 
 
 def plot_errors(runs: dict[str, ClosedLoopResult], coord: str, *, ax=None):
@@ -147,12 +171,13 @@ def plot_rho(result: ClosedLoopResult, *, ax=None):
     artists: list = []
     if result.rho is None:
         return artists
-    for j, (lab, ls) in enumerate((("rho1 = p1/M11", "-"), ("rho2 = p1/M22", "--"),
-                                   ("rho3 = p2/M33", ":"))):
+    for j, (lab, ls) in enumerate(((r"$\rho_1 = p_1/M_{11}$", "-"),
+                                   (r"$\rho_2 = p_1/M_{22}$", "--"),
+                                   (r"$\rho_3 = p_2/M_{33}$", ":"))):
         artists += ax.plot(result.t, result.rho[:, j], ls, label=lab)
     ax.axhline(1.0, color="0.5", lw=0.5)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("normalised parameter (1)")
+    ax.set_ylabel(r"normalised parameter $\rho$ (1)")
     ax.grid(True, alpha=0.3)
     return artists
 
@@ -168,6 +193,33 @@ def _save(fig: Figure, stem: Path) -> list[Path]:
 
 def _panel_title(ax, letter: str, ratio: float) -> None:
     ax.set_title(f"({letter}) payload/arm {ratio_label(ratio)}", fontsize=10)
+
+
+def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
+    """Fig. 3: the initial and final configurations side by side, sized to the
+    drawing (equal axes), the legend to the right."""
+    probe = Figure()
+    ax = probe.add_subplot(1, 1, 1)
+    for i in (0, res.t.size - 1):
+        plot_configuration(res, i, ax=ax)
+    ax.margins(0.06)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    height = 4.4
+    panel = max(1.6, min(4.5, (height - 1.2) * (x1 - x0) / (y1 - y0)))
+    fig = Figure(figsize=(2 * panel + 3.4, height), layout="constrained")
+    axs = fig.subplots(1, 2, sharex=True, sharey=True)
+    for ax, i, title in ((axs[0], 0, "(a) initial configuration"),
+                         (axs[1], res.t.size - 1, f"(b) final configuration, t = "
+                                                  f"{res.t[-1]:.2f} s")):
+        plot_configuration(res, i, ax=ax)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+    axs[1].set_ylabel("")
+    handles, labels = configuration_legend(res.arm_names)
+    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
+    fig.suptitle(f"Configurations ({what})", fontsize=11)
+    return fig
 
 
 def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
@@ -188,16 +240,8 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
     mid = ratios[len(ratios) // 2]
     ctrl = next(iter(by[mid]))
     res = by[mid][ctrl]
-    fig = Figure(figsize=(10, 4.6), layout="constrained")
-    axs = fig.subplots(1, 2, sharex=True, sharey=True)
-    plot_configuration(res, 0, ax=axs[0])
-    axs[0].set_title("(a) initial configuration", fontsize=10)
-    plot_configuration(res, res.t.size - 1, ax=axs[1])
-    axs[1].set_title(f"(b) final configuration, t = {res.t[-1]:.2f} s", fontsize=10)
-    axs[1].legend(loc="best", fontsize=8)
-    fig.suptitle(f"Configurations ({ratio_label(mid)}, {ctrl}; grey: desired payload pose)",
-                 fontsize=11)
-    written += _save(fig, fig_dir / "fig3_configurations")
+    written += _save(_configurations_figure(res, f"{ratio_label(mid)}, {ctrl}"),
+                     fig_dir / "fig3_configurations")
     # Fig. 4: normalised parameters of the adaptive runs
     with_rho = [r for r in ratios if any(v.rho is not None for v in by[r].values())]
     if with_rho:
@@ -210,7 +254,7 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
             plot_rho(by[r][name], ax=axs[i])
             _panel_title(axs[i], letters[i], r)
         axs[0].legend(fontsize=8)
-        fig.suptitle("Normalised parameters rho (adaptive, reduced order)", fontsize=11)
+        fig.suptitle(r"Normalised parameters $\rho$ (adaptive, reduced order)", fontsize=11)
         written += _save(fig, fig_dir / "fig4_rho")
     # Figs. 5-7: tracking errors
     for coord, _, stem in COORDS:
@@ -220,7 +264,8 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
             plot_errors(by[r], coord, ax=axs[i])
             _panel_title(axs[i], letters[i], r)
         axs[0].legend(fontsize=8)
-        fig.suptitle(f"{coord} tracking error, adaptation on and off", fontsize=11)
+        symbol = {"x": "$x_e$", "y": "$y_e$", "theta": r"$\theta_e$"}[coord]
+        fig.suptitle(f"{symbol} tracking error, adaptation on and off", fontsize=11)
         written += _save(fig, fig_dir / stem)
     base = fig_dir.parent
     return [str(p.relative_to(base)) for p in written]
@@ -229,10 +274,16 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
 # ---------------------------------------------------------------------------
 # sweeps
 
-SWEEP_METRICS = {"rms_x": "RMS x_e error (m)", "rms_y": "RMS y_e error (m)",
-                 "rms_theta": "RMS theta_e error (rad)", "max_x": "max |x_e error| (m)",
-                 "max_y": "max |y_e error| (m)", "max_theta": "max |theta_e error| (rad)",
+SWEEP_METRICS = {"rms_x": "RMS $x_e$ error (m)", "rms_y": "RMS $y_e$ error (m)",
+                 "rms_theta": r"RMS $\theta_e$ error (rad)", "max_x": "max $|x_e|$ error (m)",
+                 "max_y": "max $|y_e|$ error (m)", "max_theta": r"max $|\theta_e|$ error (rad)",
                  "t_end": "end time (s)", "wall_time": "wall time per run (s)"}
+#: A curve whose largest value is this many times below every other curve's smallest
+#: (the exact-model controller at rounding level, 1e-16) is left off the log axis,
+#: with a note, so that it does not squeeze the others.
+OFF_SCALE = 1e4
+#: At most this many tick labels along a heatmap axis (at sampled values).
+MAX_TICKS = 8
 
 
 def _match(col: np.ndarray, value: str) -> np.ndarray:
@@ -301,117 +352,204 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
         Keep only the rows whose column equals the value (needed when more
         axes vary than are drawn).
 
-    Runs that stopped early (status other than completed) are drawn with
-    open markers. Logarithmic axes are drawn on log scales.
+    Runs that stopped early at a singular arm are drawn with open circles;
+    failed runs (NaN metrics: failed, timed out, error) as x marks. A swept axis
+    of ``scale = "log"`` is drawn on a log scale; metric axes are logarithmic when
+    every value is positive, and a curve far below the others (the exact-model
+    controller at 1e-16) is left off with a note (`OFF_SCALE`). Heatmap cells
+    are one per sampled pair, ticks at the sampled values. The axes' ``label``
+    entries (`dualarm.study.labels.labelled_axes`) name them.
     """
     mask, x, y, scales = _sweep_selection(table, axes, x, y, where)
+    labels = {a["key"]: a.get("label") or _axis_label(a["key"]) for a in axes}
     if metric is not None and metric not in SWEEP_METRICS:
         raise DualarmError(f"--metric {metric}: one of {', '.join(SWEEP_METRICS)}")
     ctrls = _controllers(table["controller"][mask])
     if y is not None:
-        return _sweep_heatmaps(table, mask, x, y, metric or "rms_x", scales, ctrls)
+        return _sweep_heatmaps(table, mask, x, y, metric or "rms_x", scales, ctrls, labels)
     metrics = [metric] if metric else ["rms_x", "rms_y", "rms_theta"]
     base_c, adapt_c = IMPROVEMENT_PAIR
     pair = metric is None and {base_c, adapt_c} <= set(ctrls)
     n_panels = len(metrics) + pair
-    fig = Figure(figsize=(6.4, 2.3 * n_panels + 0.6), layout="constrained")
+    fig = Figure(figsize=(6.4, 2.3 * n_panels + 0.8), layout="constrained")
     axs = fig.subplots(n_panels, 1, sharex=True, squeeze=False)[:, 0]
     xs = table[x]
-    stopped_any = False
+    marks: set[str] = set()
     for ax, m in zip(axs, metrics, strict=False):
-        for c in ctrls:
-            sel = mask & (table["controller"] == c)
-            order = np.argsort(xs[sel])
-            xv, yv = xs[sel][order], table[m][sel][order]
-            ok = (table["status"][sel][order] == "completed")
-            st = STYLE.get(c, {"label": c})
-            (line,) = ax.plot(xv, yv, color=st.get("color"), linestyle=st.get("linestyle", "-"),
-                              marker="o", markersize=3, label=st["label"])
-            if (~ok).any():
-                stopped_any = True
-                ax.plot(xv[~ok], yv[~ok], linestyle="none", marker="o", markersize=6,
-                        markerfacecolor="white", color=line.get_color())
-        vals = table[m][mask]
-        if np.all(vals[np.isfinite(vals)] > 0):
-            ax.set_yscale("log")
-        ax.set_ylabel(SWEEP_METRICS[m])
-        ax.grid(True, alpha=0.3, which="both")
+        marks |= _metric_panel(ax, table, mask, xs, m, ctrls)
     if pair:
-        ax = axs[-1]
-        by = {}
-        for c in IMPROVEMENT_PAIR:
-            sel = mask & (table["controller"] == c)
-            by[c] = {float(v): i for v, i in zip(xs[sel], np.flatnonzero(sel), strict=True)}
-        common = sorted(set(by[base_c]) & set(by[adapt_c]))
-        for m, color in zip(("rms_x", "rms_y", "rms_theta"), ("tab:purple", "tab:orange",
-                                                            "tab:brown"), strict=True):
-            f = np.array([table[m][by[base_c][v]] for v in common])
-            a = np.array([table[m][by[adapt_c][v]] for v in common])
-            ax.plot(common, f / a, marker="o", markersize=3, color=color,
-                    label=m.replace("rms_", ""))
-        ax.axhline(1.0, color="0.5", linewidth=0.8)
-        ax.set_yscale("log")
-        ax.set_ylabel("RMS fixed / adaptive (1)")
-        ax.legend(fontsize=8, ncol=3, title="improvement factor", title_fontsize=8)
-        ax.grid(True, alpha=0.3, which="both")
+        _improvement_panel(axs[-1], table, mask, xs)
     axs[0].legend(fontsize=8, loc="best")
-    if stopped_any:
-        axs[0].set_title("open markers: the run stopped early (an arm near a singularity)",
-                         fontsize=8)
+    notes = {"stopped": "open circles: the run stopped early (an arm near a singularity)",
+             "failed": "x at the bottom: the run failed or timed out (no metrics)"}
+    if marks:
+        axs[0].set_title("; ".join(notes[k] for k in sorted(marks, reverse=True)), fontsize=8)
     for ax in axs:
         if scales.get(x) == "log":
             ax.set_xscale("log")
-    axs[-1].set_xlabel(_axis_label(x))
+    axs[-1].set_xlabel(labels.get(x, _axis_label(x)))
     return fig
+
+
+def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:
+    """One metric against x, a curve per controller: runs that stopped early with open
+    circles, failed runs (NaN metrics) as x marks along the bottom; a curve far below
+    the others on a log axis is left off it with a note (`OFF_SCALE`). Returns the
+    kinds of marks drawn."""
+    marks: set[str] = set()
+    ranges = {}
+    for c in ctrls:
+        sel = mask & (table["controller"] == c)
+        order = np.argsort(xs[sel])
+        xv, yv = xs[sel][order], table[m][sel][order]
+        status = table["status"][sel][order]
+        st = STYLE.get(c, {"label": c})
+        (line,) = ax.plot(xv, yv, color=st.get("color"), linestyle=st.get("linestyle", "-"),
+                          marker="o", markersize=3, label=st["label"])
+        finite = np.isfinite(yv)
+        early = finite & (status != "completed")
+        if early.any():
+            marks.add("stopped")
+            ax.plot(xv[early], yv[early], linestyle="none", marker="o", markersize=6,
+                    markerfacecolor="white", color=line.get_color())
+        if (~finite).any():
+            marks.add("failed")
+            ax.plot(xv[~finite], np.full((~finite).sum(), 0.03), linestyle="none", marker="x",
+                    markersize=7, mew=1.5, color=line.get_color(), clip_on=False,
+                    transform=ax.get_xaxis_transform())
+        if finite.any():
+            ranges[c] = (float(yv[finite].min()), float(yv[finite].max()))
+    vals = np.array([v for r in ranges.values() for v in r])
+    if vals.size and np.all(vals > 0):
+        ax.set_yscale("log")
+        low = _off_scale(ranges)
+        if low:
+            kept = [r for c, r in ranges.items() if c not in low]
+            lo, hi = min(r[0] for r in kept), max(r[1] for r in kept)
+            ax.set_ylim(lo / 2, hi * 2)
+            ax.text(0.01, 0.04, "; ".join(
+                f"{STYLE.get(c, {'label': c})['label']}: {ranges[c][0]:.1e} to "
+                f"{ranges[c][1]:.1e}, below this axis" for c in low),
+                transform=ax.transAxes, fontsize=7, color="0.3", va="bottom")
+    ax.set_ylabel(SWEEP_METRICS[m])
+    ax.grid(True, alpha=0.3, which="both")
+    return marks
+
+
+def _off_scale(ranges: dict) -> list[str]:
+    """Controllers whose curves lie more than `OFF_SCALE` below all the others."""
+    low: list[str] = []
+    rest = dict(ranges)
+    while len(rest) > 1:
+        c = min(rest, key=lambda k: rest[k][1])
+        if rest[c][1] * OFF_SCALE > min(r[0] for k, r in rest.items() if k != c):
+            break
+        low.append(c)
+        del rest[c]
+    return low
+
+
+def _improvement_panel(ax, table, mask, xs) -> None:
+    """RMS error of the fixed-parameter controller over the adaptive one's."""
+    base_c, adapt_c = IMPROVEMENT_PAIR
+    by = {}
+    for c in IMPROVEMENT_PAIR:
+        sel = mask & (table["controller"] == c)
+        by[c] = {float(v): i for v, i in zip(xs[sel], np.flatnonzero(sel), strict=True)}
+    common = sorted(set(by[base_c]) & set(by[adapt_c]))
+    for m, color, name in (("rms_x", "tab:purple", "$x_e$"), ("rms_y", "tab:orange", "$y_e$"),
+                           ("rms_theta", "tab:brown", r"$\theta_e$")):
+        f = np.array([table[m][by[base_c][v]] for v in common])
+        a = np.array([table[m][by[adapt_c][v]] for v in common])
+        ax.plot(common, f / a, marker="o", markersize=3, color=color, label=name)
+    ax.axhline(1.0, color="0.5", linewidth=0.8)
+    ax.set_yscale("log")
+    ax.set_ylabel("RMS fixed / adaptive (1)")
+    ax.legend(fontsize=8, ncol=3, title="improvement factor", title_fontsize=8)
+    ax.grid(True, alpha=0.3, which="both")
 
 
 def _axis_label(key: str) -> str:
     return "payload/arm mass ratio" if key == "cases.ratios" else key
 
 
-def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls) -> Figure:
-    from matplotlib.colors import LogNorm
+def _sampled_ticks(axis, values: np.ndarray) -> None:
+    """Ticks of a heatmap axis (cells at 0, 1, ...) labelled with the sampled values
+    (at most `MAX_TICKS` of them, evenly picked)."""
+    step = max(1, math.ceil(values.size / MAX_TICKS))
+    idx = np.arange(0, values.size, step)
+    axis.set_ticks(idx, labels=[_tick_text(v) for v in values[idx]])
 
+
+def _tick_text(v: float) -> str:
+    v = float(v)
+    return f"{int(v):,}" if v.is_integer() and abs(v) < 1e7 else f"{v:.3g}"
+
+
+def _heat_norm(vals: np.ndarray):
+    from matplotlib.colors import LogNorm, Normalize
+
+    fin = vals[np.isfinite(vals)]
+    if not fin.size:
+        return Normalize(0.0, 1.0)
+    return LogNorm(fin.min(), fin.max()) if np.all(fin > 0) else Normalize(fin.min(), fin.max())
+
+
+def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls, labels) -> Figure:
+    """One heatmap of ``metric`` per controller: a cell per sampled (x, y) pair, equal
+    in size whatever the spacing, ticks at the sampled values; failed runs marked x.
+    A controller far below the others (`OFF_SCALE`) gets its own colour scale."""
     xu = np.unique(table[x][mask])
     yu = np.unique(table[y][mask])
-    fig = Figure(figsize=(4.0 * len(ctrls) + 0.8, 3.6), layout="constrained")
-    axs = fig.subplots(1, len(ctrls), squeeze=False)[0]
-    vals = table[metric][mask]
-    fin = vals[np.isfinite(vals)]
-    norm = LogNorm(fin.min(), fin.max()) if fin.size and np.all(fin > 0) else None
-    mesh = None
-    for ax, c in zip(axs, ctrls, strict=True):
+    grids, failed, ranges = {}, {}, {}
+    for c in ctrls:
         grid = np.full((yu.size, xu.size), np.nan)
-        sel = np.flatnonzero(mask & (table["controller"] == c))
-        for i in sel:
+        bad = []
+        seen = set()
+        for i in np.flatnonzero(mask & (table["controller"] == c)):
             jx = int(np.searchsorted(xu, table[x][i]))
             jy = int(np.searchsorted(yu, table[y][i]))
-            if not math.isnan(grid[jy, jx]):
+            if (jy, jx) in seen:
                 raise DualarmError(f"two rows of controller {c} at {x} = {table[x][i]:g}, "
                                    f"{y} = {table[y][i]:g}: choose with --where")
+            seen.add((jy, jx))
             grid[jy, jx] = table[metric][i]
-        mesh = ax.pcolormesh(_edges(xu, scales.get(x)), _edges(yu, scales.get(y)), grid,
-                             norm=norm, shading="flat")
-        ax.set_title(STYLE.get(c, {"label": c})["label"], fontsize=9)
-        ax.set_xlabel(_axis_label(x))
-        if scales.get(x) == "log":
-            ax.set_xscale("log")
-        if scales.get(y) == "log":
-            ax.set_yscale("log")
-    axs[0].set_ylabel(_axis_label(y))
-    if mesh is not None:
-        fig.colorbar(mesh, ax=list(axs), label=SWEEP_METRICS[metric])
+            if not math.isfinite(table[metric][i]):
+                bad.append((jx, jy))
+        grids[c], failed[c] = grid, bad
+        fin = grid[np.isfinite(grid)]
+        if fin.size:
+            ranges[c] = (float(fin.min()), float(fin.max()))
+    positive = all(r[0] > 0 for r in ranges.values())
+    apart = set(_off_scale(ranges)) if positive else set()
+    shared = [c for c in ctrls if c not in apart]
+    main_norm = _heat_norm(np.concatenate([grids[c].ravel() for c in shared] or [[]]))
+    fig = Figure(figsize=(4.0 * len(ctrls) + 0.8 * (1 + len(apart)), 3.8), layout="constrained")
+    axs = fig.subplots(1, len(ctrls), squeeze=False)[0]
+    shared_mesh = None
+    for ax, c in zip(axs, ctrls, strict=True):
+        norm = _heat_norm(grids[c].ravel()) if c in apart else main_norm
+        mesh = ax.pcolormesh(np.arange(xu.size + 1) - 0.5, np.arange(yu.size + 1) - 0.5,
+                             grids[c], norm=norm, shading="flat")
+        if failed[c]:
+            fx, fy = zip(*failed[c], strict=True)
+            ax.plot(fx, fy, linestyle="none", marker="x", color="k", markersize=8, mew=1.5)
+        ax.set_title(STYLE.get(c, {"label": c})["label"]
+                     + (" (own colour scale)" if c in apart else ""), fontsize=9)
+        ax.set_xlabel(labels.get(x, x))
+        _sampled_ticks(ax.xaxis, xu)
+        _sampled_ticks(ax.yaxis, yu)
+        if c in apart:
+            fig.colorbar(mesh, ax=ax, label=SWEEP_METRICS[metric])
+        else:
+            shared_mesh = mesh
+    axs[0].set_ylabel(labels.get(y, y))
+    if any(failed.values()):
+        fig.suptitle("x: the run failed or timed out (no metrics)", fontsize=8)
+    if shared_mesh is not None:
+        fig.colorbar(shared_mesh, ax=[a for a, c in zip(axs, ctrls, strict=True)
+                                      if c not in apart], label=SWEEP_METRICS[metric])
     return fig
-
-
-def _edges(v: np.ndarray, scale: str | None) -> np.ndarray:
-    """Cell edges around sorted centres (geometric midpoints on a log axis)."""
-    if v.size == 1:
-        return np.array([v[0] * 0.9, v[0] * 1.1]) if scale == "log" else v[0] + np.array([-.5, .5])
-    u = np.log(v) if scale == "log" else v
-    mid = 0.5 * (u[1:] + u[:-1])
-    e = np.concatenate([[u[0] - (mid[0] - u[0])], mid, [u[-1] + (u[-1] - mid[-1])]])
-    return np.exp(e) if scale == "log" else e
 
 
 def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], **kw) -> list[str]:
@@ -422,7 +560,9 @@ def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *
 
 def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
             speed: float = 1.0) -> Path:
-    """Write a GIF of a run: arms and payload moving, the desired payload pose ghosted.
+    """Write a GIF of a run: arms and payload moving, the desired payload pose dashed
+    over it, the paths of the payload's reference point (actual so far, desired
+    whole), and a legend of every mark.
 
     Parameters
     ----------
@@ -446,13 +586,27 @@ def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
     every = np.vstack([arm_points(geo, k, q[i, result.arm_slice(k)])
                        for i in frames for k in range(len(result.arm_names))])
     pad = 0.15
-    fig = Figure(figsize=(6, 5), layout="constrained")
-    ax = fig.add_subplot(1, 1, 1)
     xlim = (every[:, 0].min() - pad, every[:, 0].max() + pad)
     ylim = (every[:, 1].min() - pad, every[:, 1].max() + pad)
+    height = 5.0
+    width = max(2.0, min(6.0, (height - 1.0) * (xlim[1] - xlim[0]) / (ylim[1] - ylim[0])))
+    fig = Figure(figsize=(width + 2.6, height), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    handles, labels = configuration_legend(result.arm_names)
+    from matplotlib.lines import Line2D
+
+    handles += [Line2D([], [], color="0.35", lw=1), Line2D([], [], **{**_DESIRED, "lw": 1})]
+    labels += ["payload path", "desired path"]
+    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
+    ref_path = result.x_ref[:, :2] if result.x_ref is not None else None
 
     def draw(i):
         ax.clear()
+        # the path of the payload reference point so far, and the whole desired path
+        if ref_path is not None:
+            ax.plot(ref_path[:, 0], ref_path[:, 1], color=_DESIRED["color"], lw=1, ls="--",
+                    alpha=0.7)
+        ax.plot(result.x[: i + 1, 0], result.x[: i + 1, 1], color="0.35", lw=1)
         plot_configuration(result, i, ax=ax)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)

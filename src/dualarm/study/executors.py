@@ -30,6 +30,7 @@ from ..sim.integrate import StopFlag
 
 __all__ = [
     "Backend",
+    "Busy",
     "Progress",
     "open_backend",
     "require_dask",
@@ -135,6 +136,55 @@ class Progress:
         if self.tty and self.done < self.total:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class Busy:
+    """What is being done and for how long, while it is done (a context manager).
+
+    On a terminal, a line with a spinner and the elapsed seconds, redrawn by a
+    thread every 0.25 s and replaced at the end by ``text: done in N s``;
+    elsewhere one line at the start and one at the end (when it took over a
+    second). For the pauses a progress bar cannot count: compiling the kernels,
+    drawing figures, writing an animation.
+    """
+
+    FRAMES = "|/-\\"
+
+    def __init__(self, text: str, stream=None):
+        self.text = text
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> Busy:
+        self.t0 = time.perf_counter()
+        if self.tty:
+            self._thread = threading.Thread(target=self._spin, daemon=True)
+            self._thread.start()
+        else:
+            self.stream.write(f"{self.text}...\n")
+            self.stream.flush()
+        return self
+
+    def _spin(self) -> None:
+        i = 0
+        while not self._stop.wait(0.25 if i else 0.0):
+            el = time.perf_counter() - self.t0
+            self.stream.write(f"\r{self.FRAMES[i % 4]} {self.text}... {el:.0f} s\x1b[K")
+            self.stream.flush()
+            i += 1
+
+    def __exit__(self, kind, exc, tb) -> None:
+        el = time.perf_counter() - self.t0
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            end = f"done in {el:.1f} s" if kind is None else "stopped"
+            self.stream.write(f"\r{self.text}: {end}\x1b[K\n")
+        elif kind is None and el > 1.0:
+            self.stream.write(f"{self.text}: done in {el:.1f} s\n")
+        self.stream.flush()
 
 
 def _hms(s: float) -> str:

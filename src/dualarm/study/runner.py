@@ -29,6 +29,7 @@ study stays in ``.previous/``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import datetime as _dt
@@ -39,6 +40,7 @@ import os
 import time
 import warnings
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -99,6 +101,14 @@ class CaseOutcome:
 
 # ---------------------------------------------------------------------------
 # running
+
+
+#: What loading the kernels is called while it runs (`run_study`'s ``busy``).
+KERNELS = "loading the numerical kernels (the first run after an install compiles them: ~30 s)"
+
+
+def _quiet(text: str) -> AbstractContextManager:
+    return contextlib.nullcontext()
 
 
 def nan_metrics() -> dict:
@@ -300,6 +310,7 @@ def run_study(
     case_timeout: float | None = None,
     progress: Callable[[int, int, CaseOutcome], None] | None = None,
     log: Callable[[str], None] | None = None,
+    busy: Callable[[str], AbstractContextManager] | None = None,
 ) -> StudyOutcome:
     """Check, run and write a whole study (see the module docstring).
 
@@ -315,9 +326,11 @@ def run_study(
     dask : str, optional
         ``"local"`` (a Dask LocalCluster) or a scheduler address; None runs on a
         local process pool. The results are the same to the last bit.
-    command, figures, progress, log
+    command, figures, progress, log, busy
         The command line recorded in the manifest; whether to draw Figures 3-7;
-        ``progress(done, total, outcome)`` after each case; one-line messages.
+        ``progress(done, total, outcome)`` after each case; one-line messages;
+        ``busy(text)``, a context manager around the pauses a progress bar cannot
+        count (loading the kernels, drawing the figures), e.g. `executors.Busy`.
     force : bool
         Write into a folder that is not empty and holds no dualarm study
         (`dualarm.study.folder.check_folder`); only dualarm's files are touched.
@@ -338,11 +351,13 @@ def run_study(
     cases = check_scenario(scn)
     out = Path(out_dir)
     check_folder(out, "study", force=force)
+    busy = busy or _quiet
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
-            f"{out}/ (loading numerical kernels...)")
-    compile_time = warm_up(scn)
-    if log and compile_time > 2.0:
+            f"{out}/")
+    with busy(KERNELS):
+        compile_time = warm_up(scn)
+    if log and compile_time > 2.0 and busy is _quiet:
         log(f"numerical kernels compiled in {compile_time:.0f} s (cached for later runs)")
     n_workers = min((os.cpu_count() or 1) if jobs is None else jobs, len(cases))
     # before any file is written: a cluster that cannot be reached changes nothing
@@ -372,13 +387,13 @@ def run_study(
         backend.close()
     try:
         return _write_study(scn, out, cases, outcomes, stop, previous, command, figures,
-                            started, compile_time, t_start)
+                            started, compile_time, t_start, busy)
     finally:
         lock.close()
 
 
 def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, started,
-                 compile_time, t_start) -> StudyOutcome:
+                 compile_time, t_start, busy) -> StudyOutcome:
     """Write the summary, scenario, figures and (last) the manifest of a study."""
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
     rows = summary_rows(outcomes)
@@ -392,7 +407,8 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
     if figures and complete:
         from .. import plotting
 
-        files += plotting.write_study_figures(out / "figures", outcomes, scn)
+        with busy("drawing Figures 3-7"):
+            files += plotting.write_study_figures(out / "figures", outcomes, scn)
     files.append("manifest.json")
     write_manifest(out / "manifest.json", {
         "command": command,

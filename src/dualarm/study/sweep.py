@@ -41,6 +41,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -53,7 +54,7 @@ from ..sim.integrate import StopFlag
 from .build import Case, check_scenario, expand_cases
 from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
-from .runner import nan_metrics, run_case, warm_up
+from .runner import KERNELS, _quiet, nan_metrics, run_case, warm_up
 from .scenario import (
     ScenarioError,
     to_toml,
@@ -227,6 +228,7 @@ def run_sweep(
     command: str = "",
     progress: Callable[[int, int], Progress] | None = None,
     log: Callable[[str], None] | None = None,
+    busy: Callable[[str], AbstractContextManager] | None = None,
 ) -> SweepOutcome:
     """Check and run a sweep into ``out_dir``, resuming a previous run of it.
 
@@ -256,6 +258,9 @@ def run_sweep(
         ``progress(total, resumed)`` returns a `Progress` to update.
     log : callable, optional
         Receives one-line messages.
+    busy : callable, optional
+        ``busy(text)``: a context manager around loading the kernels (as for
+        `run_study`).
 
     Raises `SweepError` before anything is written if a case is invalid. A
     KeyboardInterrupt stops submitting cases, lets the running ones finish
@@ -271,13 +276,14 @@ def run_sweep(
     lock = _lock(out)
     try:
         return _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
-                           progress, log, started, t_start, case_timeout)
+                           progress, log, started, t_start, case_timeout,
+                           busy)
     finally:
         lock.close()
 
 
 def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command, progress, log,
-                started, t_start, case_timeout) -> SweepOutcome:
+                started, t_start, case_timeout, busy) -> SweepOutcome:
     columns = table_columns(sweep)
     table = out / TABLE
     if keep_runs:
@@ -311,8 +317,9 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
     if first is not None:
         # compile (or load) the kernels here first: forked workers share them, and
         # the workers of a Dask LocalCluster load them from the cache written here
-        t = warm_up(first)
-        if log and t > 2.0:
+        with (busy or _quiet)(KERNELS):
+            t = warm_up(first)
+        if log and t > 2.0 and busy is None:
             log(f"numerical kernels compiled in {t:.0f} s (cached for later runs)")
         n_workers = (os.cpu_count() or 1) if jobs is None else jobs
         # before any file is written: a cluster that cannot be reached changes nothing
