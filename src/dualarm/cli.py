@@ -105,8 +105,9 @@ def _parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario field by its key path (repeatable)")
         sp.add_argument("--dask", metavar="ADDRESS",
-                        help="run the cases on a Dask cluster: a scheduler address, or 'local' "
-                             "to start one (pip install 'dualarm[dask]')")
+                        help="run the cases on a Dask cluster: a scheduler address (one you "
+                             "trust: Dask moves data with pickle), or 'local' to start one (pip "
+                             "install 'dualarm[dask]')")
         sp.add_argument("--no-figures", action="store_true", help="skip the figures")
         sp.add_argument("--force", action="store_true",
                         help="write into a folder that holds other files (only dualarm's own "
@@ -151,7 +152,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="local worker processes, or workers of --dask local (default: one "
                          "per core)")
     sw.add_argument("--dask", metavar="ADDRESS",
-                    help="run on a Dask cluster: a scheduler address, or 'local' to start one")
+                    help="run on a Dask cluster: a scheduler address (one you trust: Dask "
+                         "moves data with pickle), or 'local' to start one")
     sw.add_argument("--keep-runs", action="store_true",
                     help="also write each case's time series (DIR/runs/<case_id>.csv)")
     sw.add_argument("--retry-errors", action="store_true",
