@@ -235,7 +235,8 @@ class SimulationResult:
             CSV_MAGIC[self.kind],
             f"# dualarm_version: {__version__}",
             f"# status: {self.status.code}",
-            f"# status_message: {self.status.message}",
+            # one header line whatever the message holds
+            f"# status_message: {' '.join(self.status.message.split())}",
             f"# status_arm: {self.status.arm or ''}",
             f"# t_end: {self.t_end!r}",
             "# arms: " + ",".join(f"{a}:{n}" for a, n in zip(self.arm_names, self.n_joints,
@@ -247,7 +248,7 @@ class SimulationResult:
             "# y_end: " + " ".join(repr(float(v)) for v in self.y_end),
             f"# nfev: {self.nfev}",
             f"# execution: {self.execution.path}",
-            f"# execution_reason: {self.execution.reason}",
+            f"# execution_reason: {' '.join(self.execution.reason.split())}",
         ]
         if self.geometry is not None:
             header.append("# geometry: " + json.dumps(self.geometry, separators=(",", ":")))

@@ -649,22 +649,10 @@ def _known(path: str) -> bool:
 # writing TOML (commented)
 
 
-#: TOML basic-string escapes; other control characters become \\uXXXX.
-_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n",
-                 "\f": "\\f", "\r": "\\r"}
-
-
 def toml_string(text: str) -> str:
-    """``text`` as a TOML basic string: every character that TOML does not allow
-    raw in one (quote, backslash, control characters) escaped, so that a file
-    written with it always reads back to the same text."""
-    out = []
-    for ch in text:
-        esc = _TOML_ESCAPES.get(ch)
-        if esc is None and (ord(ch) < 0x20 or ord(ch) == 0x7F):
-            esc = f"\\u{ord(ch):04x}"
-        out.append(esc or ch)
-    return '"' + "".join(out) + '"'
+    """``text`` as a TOML string (tomlkit's escaping: quotes, backslashes and control
+    characters), so that a file written with it always reads back to the same text."""
+    return _fmt(text)
 
 
 def toml_comment(text: str) -> str:
@@ -676,21 +664,26 @@ def toml_comment(text: str) -> str:
 
 
 def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        r = repr(v)
-        return r if ("." in r or "e" in r or "n" in r) else r + ".0"
-    if isinstance(v, str):
-        return toml_string(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    """``v`` (bool, int, float, str, list, dict) as one TOML value, rendered by
+    tomlkit (a dict as an inline table)."""
+    return _item(v).as_string()
+
+
+def _item(v):
+    import tomlkit  # the writer only: reading is the standard library's tomllib
+
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_fmt(x)}" for k, x in v.items()) + " }"
+        table = tomlkit.inline_table()
+        for k, x in v.items():
+            table.append(k, _item(x))
+        return table
+    if isinstance(v, list):
+        array = tomlkit.array()
+        for x in v:
+            array.append(_item(x))
+        return array
+    if isinstance(v, (bool, int, float, str)):
+        return tomlkit.item(v)
     raise TypeError(type(v))
 
 
