@@ -380,3 +380,17 @@ def test_case_timeout_ends_a_runaway_case_in_a_run_and_a_sweep(tmp_path):
     assert "0 already recorded, 1 to run" in proc.stderr, proc.stderr
     bad = dualarm("run", str(f), "--case-timeout", "-1")
     assert bad.returncode == 2 and "expected seconds >= 0" in bad.stderr
+
+
+def test_a_run_that_would_not_fit_in_memory_is_refused_before_it_starts(monkeypatch):
+    from dualarm.study import build
+    from dualarm.study.build import check_scenario
+    from dualarm.study.scenario import ScenarioError
+
+    monkeypatch.setattr(build, "_memory", lambda: 2.0**30)  # a 1 GiB machine
+    scn = apply_set(short_scenario('["adaptive"]'), "output.rate=100000")
+    scn = apply_set(scn, "trajectory.duration=100.0")
+    with pytest.raises(ScenarioError, match=r"output.rate: a run would hold about .* GiB of "
+                       r"samples .* this machine has 1.0 GiB"):
+        check_scenario(scn)
+    check_scenario(short_scenario('["adaptive"]'))  # the paper's size fits

@@ -9,6 +9,7 @@ scenario dict.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -189,6 +190,7 @@ def check_scenario(scn: Scenario | dict) -> list[Case]:
     if not t_final > traj.t_start:
         raise ScenarioError("cases.t_final", f"must be after the trajectory start "
                             f"({traj.t_start:g} s), got {t_final:g}")
+    _check_memory(sc, t_final - traj.t_start)
     guard = build_guard(sc)
     for name in sc.cases.controllers:
         if not controller_entry(name).square_arms_only:
@@ -218,6 +220,35 @@ def check_scenario(scn: Scenario | dict) -> list[Case]:
                 except (DualarmError, ValueError) as exc:
                     raise ScenarioError("controller", f"case {case.id}: {exc}") from None
     return cases
+
+
+#: Copies of a run's samples held at once (the integrator's states, the result's
+#: arrays, the CSV text), for the memory estimate of `_check_memory`.
+SAMPLE_COPIES = 3
+
+
+def _memory() -> float | None:
+    """Bytes of physical memory of this machine (None where it cannot be read)."""
+    try:
+        return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_memory(sc: Scenario, span: float) -> None:
+    """Refuse a run whose samples (samples x columns of a run CSV) would need more
+    than half of this machine's memory."""
+    n = sum(len(a.links) for a in sc.arms)
+    k = len(sc.arms)
+    columns = 1 + 8 * 3 + 3 * n + 6 * k + 3 + 9  # docs/signals.md; at most 9 estimates
+    samples = span * sc.output_rate + 1
+    need = samples * columns * 8.0 * SAMPLE_COPIES
+    have = _memory()
+    if have is not None and need > have / 2:
+        raise ScenarioError("output.rate", f"a run would hold about {need / 2**30:.1f} GiB of "
+                            f"samples ({samples:.3g} samples x {columns} columns, "
+                            f"{span:g} s x {sc.output_rate:g} Hz); this machine has "
+                            f"{have / 2**30:.1f} GiB: lower output.rate or the duration")
 
 
 #: Reference poses sampled along a trajectory to check that the arms can reach them.
