@@ -83,3 +83,25 @@ def test_no_source_file_is_over_800_lines():
     long = {str(p.relative_to(SRC)): n for p in FILES
             if (n := len(p.read_text().splitlines())) > 800}
     assert not long, long
+
+
+def test_the_package_loads_its_parts_when_first_used():
+    """``import dualarm`` (and the command line's module) load no numerical code, so
+    a command starts at once and a Ctrl-C while it starts is its own to handle;
+    every public name still resolves."""
+    import subprocess
+    import sys
+
+    code = ("import sys, dualarm, dualarm.cli; "
+            "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'matplotlib') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+    import dualarm
+
+    assert set(dualarm.__all__) <= set(dualarm._EXPORTS) | {
+        "DualarmError", "NonPhysicalParameterWarning", "ParameterError", "SingularityError",
+        "WorkspaceError", "__version__"}
+    for name in dualarm.__all__:
+        assert getattr(dualarm, name) is not None, name
