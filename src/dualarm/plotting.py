@@ -253,6 +253,8 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
                 k for k, v in by[r].items() if v.rho is not None)
             plot_rho(by[r][name], ax=axs[i])
             _panel_title(axs[i], letters[i], r)
+            if i:
+                axs[i].set_ylabel("")  # the panels share the y axis
         axs[0].legend(fontsize=8)
         fig.suptitle(r"Normalised parameters $\rho$ (adaptive, reduced order)", fontsize=11)
         written += _save(fig, fig_dir / "fig4_rho")
