@@ -202,10 +202,14 @@ SLOW_STUDY = ["--jobs", "2", "--no-figures", "--set", "cases.ratios=[0.2, 0.5, 1
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("command", ["reproduce", "sweep"])
+@pytest.mark.parametrize("command", ["reproduce", "run", "sweep"])
 def test_kill_9_of_the_parent_leaves_no_worker_and_the_rerun_works(tmp_path, command):
     out = tmp_path / "out"
-    if command == "sweep":
+    if command == "run":
+        f = tmp_path / "paper.toml"
+        f.write_text(to_toml(paper_scenario()))
+        args = ["run", str(f), "--out", str(out), *SLOW_STUDY]
+    elif command == "sweep":
         f = tmp_path / "s.toml"
         f.write_text('[sweep]\nname = "k"\nbase = "paper"\n[sweep.set]\n'
                      '"integrator.rtol" = 1e-12\n"integrator.atol" = 1e-14\n'
