@@ -398,3 +398,31 @@ def test_a_run_that_would_not_fit_in_memory_is_refused_before_it_starts(monkeypa
                        r"samples .* this machine has 1.0 GiB"):
         check_scenario(scn)
     check_scenario(short_scenario('["adaptive"]'))  # the paper's size fits
+
+
+def test_a_fresh_process_loads_a_studys_kernels_from_the_cache_without_compiling():
+    """What ``pip install .`` ships (numba's cache, compiled at build time by
+    ``study.kernel_cache``) or a previous run left: a new process that runs a study's
+    kernels compiles none of them."""
+    code = (
+        "from dualarm.study.kernel_cache import build; build(log=lambda m: None)\n"
+        "from dualarm.sim import dop853\n"
+        "from dualarm.control import kernels as ck\n"
+        "from dualarm.model import kernels as mk\n"
+        "for f in (dop853.dop853_closed_loop, ck.control_law, mk.reduced_dynamics,\n"
+        "          mk.joint_state, mk.system_mass_matrix):\n"
+        "    assert f.stats.cache_hits and not f.stats.cache_misses, (f, f.stats)\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=600)  # fills the cache
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_the_installed_package_ships_the_compiled_kernels():
+    """A non-editable install (``pip install .``, as in CI) carries numba's cache of
+    the study kernels beside their sources."""
+    pkg = Path(da.__file__).parent
+    if "site-packages" not in pkg.parts and "dist-packages" not in pkg.parts:
+        pytest.skip("dualarm is imported from a source tree, not an installed wheel")
+    cached = {p.name.split("-")[0] for p in (pkg / "sim" / "__pycache__").glob("*.nbi")}
+    assert "dop853.dop853_closed_loop" in cached

@@ -1,0 +1,34 @@
+"""dualarm's build step: compile the numerical kernels into the wheel.
+
+Everything else is in pyproject.toml. After the sources are copied, the kernels
+a study uses are compiled once in the build environment (numba writes its cache
+beside them) so that the first ``dualarm reproduce`` after ``pip install .``
+loads them instead of compiling for about 30 s
+(``dualarm.study.kernel_cache``). Set ``DUALARM_NO_KERNEL_CACHE=1`` to skip it.
+A failure here only costs that first-run compile: the build goes on.
+"""
+
+import os
+import subprocess
+import sys
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+
+class BuildPyWithKernels(build_py):
+    def run(self):
+        super().run()
+        if getattr(self, "editable_mode", False) or os.environ.get("DUALARM_NO_KERNEL_CACHE"):
+            return
+        lib = os.path.abspath(self.build_lib)
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+        code = ("import sys; sys.path.insert(0, sys.argv[1]); "
+                "from dualarm.study.kernel_cache import build; build()")
+        proc = subprocess.run([sys.executable, "-c", code, lib], env=env)
+        if proc.returncode != 0:
+            print("dualarm: the kernels were not compiled at build time; the first run "
+                  "compiles them (about 30 s)", file=sys.stderr)
+
+
+setup(cmdclass={"build_py": BuildPyWithKernels})

@@ -1,0 +1,35 @@
+"""The kernels a study needs, compiled at build time into the package (numba's cache).
+
+``pip install .`` builds dualarm's wheel on the user's machine; the build step
+(``setup.py``) calls `build` on the freshly built package, so numba writes its
+cache files beside the kernels' sources (``__pycache__/*.nbi``, ``*.nbc``) and
+they ship in the wheel. numba keys a cached kernel by the sha256 of its source
+file, its own version, the Python version and the CPU, so the installed package
+loads them instead of compiling (about 30 s) as long as those match; if one does
+not (another numba at run time, another CPU), numba compiles as before.
+"""
+
+from __future__ import annotations
+
+import time
+
+__all__ = ["build"]
+
+
+def build(log=print) -> float:
+    """Compile every kernel that `dualarm reproduce` and the built-in sweeps use,
+    with the argument types they use (the paper's scenario: its check, a short
+    closed-loop run with full outputs, and a tracking-only run); returns seconds."""
+    from .build import Case, check_scenario
+    from .runner import run_case, warm_up
+    from .scenario import paper_scenario
+
+    t0 = time.perf_counter()
+    scn = paper_scenario()
+    check_scenario(scn)
+    warm_up(scn)
+    short = dict(scn, cases={**scn["cases"], "t_final": 0.02})
+    run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
+    took = time.perf_counter() - t0
+    log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
+    return took
