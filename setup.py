@@ -19,9 +19,13 @@ from setuptools.command.build_py import build_py
 class BuildPyWithKernels(build_py):
     def run(self):
         super().run()
+        lib = os.path.abspath(self.build_lib)
+        for folder, _, files in os.walk(os.path.join(lib, "dualarm")):
+            for name in files:  # a kept build/ folder must not ship an older cache
+                if name.endswith((".nbi", ".nbc")):
+                    os.remove(os.path.join(folder, name))
         if getattr(self, "editable_mode", False) or os.environ.get("DUALARM_NO_KERNEL_CACHE"):
             return
-        lib = os.path.abspath(self.build_lib)
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
         code = ("import sys; sys.path.insert(0, sys.argv[1]); "
                 "from dualarm.study.kernel_cache import build; build()")
