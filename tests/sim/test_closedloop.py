@@ -286,3 +286,25 @@ def test_a_stop_flag_set_from_another_thread_ends_a_compiled_run(path):
     res = box["res"]
     assert res.status.code == da.RunStatus.INTERRUPTED and not res.status.code.measured
     assert "asked to stop" in res.status.message and res.t_end < 5.0
+
+
+@pytest.mark.parametrize("kind", ["reduced", "full", "computed_torque"])
+def test_compiled_signals_equal_the_public_api_reconstruction_bit_for_bit(kind):
+    """The per-sample signals computed in compiled code (`sim.signals`) are the ones
+    the public API gives at every sample (inverse kinematics, the law, eq. (9),
+    internal wrenches, rho), to the last bit."""
+    from dualarm.control.computed_torque import ComputedTorque
+    from dualarm.sim import closedloop
+
+    system = paper("distal")
+    ctrl = {"reduced": lambda: ReducedOrderAdaptive(system),
+            "full": lambda: FullOrderAdaptive(system, gamma=(0.1,) * 9),
+            "computed_torque": lambda: ComputedTorque(system)}[kind]()
+    out, ny, status, execution = closedloop._run(system, ctrl, TRAJ, None, 2.0,
+                                                 da.Adaptive(), 100.0, DEFAULT_GUARD)
+    fast = closedloop._assemble(system, ctrl, TRAJ, out, ny, status, execution)
+    slow = closedloop._assemble_python(system, ctrl, TRAJ, out, ny, status, execution)
+    a, b = fast.columns(), slow.columns()
+    assert list(a) == list(b)
+    for name in b:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)

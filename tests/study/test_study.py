@@ -405,13 +405,16 @@ def test_a_fresh_process_loads_a_studys_kernels_from_the_cache_without_compiling
     ``study.kernel_cache``) or a previous run left: a new process that runs a study's
     kernels compiles none of them."""
     code = (
+        "import sys\n"
+        "from numba.core.registry import CPUDispatcher\n"
         "from dualarm.study.kernel_cache import build; build(log=lambda m: None)\n"
-        "from dualarm.sim import dop853\n"
-        "from dualarm.control import kernels as ck\n"
-        "from dualarm.model import kernels as mk\n"
-        "for f in (dop853.dop853_closed_loop, ck.control_law, mk.reduced_dynamics,\n"
-        "          mk.joint_state, mk.system_mass_matrix):\n"
-        "    assert f.stats.cache_hits and not f.stats.cache_misses, (f, f.stats)\n")
+        "from dualarm.sim import dop853, signals\n"
+        "kernels = [f for name, mod in sys.modules.items() if name.startswith('dualarm')\n"
+        "           for f in vars(mod).values() if isinstance(f, CPUDispatcher)]\n"
+        "missed = [f.py_func.__qualname__ for f in kernels if f.stats.cache_misses]\n"
+        "assert not missed, missed\n"
+        "for f in (dop853.dop853_closed_loop, signals.closed_loop_signals):\n"
+        "    assert f.stats.cache_hits, f\n")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=600)  # fills the cache
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=600)

@@ -50,6 +50,7 @@ from .integrate import (
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult
+from .signals import closed_loop_signals
 
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
 
@@ -111,7 +112,9 @@ def simulate_closed_loop(
     out, ny, status, execution = _run(system, controller, trajectory, state0, t_final,
                                       integrator, output_rate, guard,
                                       Limits.start(time_limit, stop))
-    return _assemble(system, controller, trajectory, out, ny, status, execution)
+    if controller.compiled_law() is not None:
+        return _assemble(system, controller, trajectory, out, ny, status, execution)
+    return _assemble_python(system, controller, trajectory, out, ny, status, execution)
 
 
 def simulate_tracking(
@@ -265,6 +268,40 @@ def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, 
 
 def _assemble(system, controller, trajectory, out, ny, status, execution
               ) -> ClosedLoopResult:
+    """The result's per-sample signals from compiled code (`signals.closed_loop_signals`),
+    equal bit for bit to `_assemble_python`'s."""
+    est = out.y[:, ny:].copy()
+    has_payload = controller.payload_estimate(np.asarray(controller.initial_state())) is not None
+    xr, xdr, xddr = trajectory.sample(out.t)
+    q, qd, tau, xdd, f, s, wr, internal, m_diag, bad, st = closed_loop_signals(
+        system.arrays, controller.compiled_law(), np.ascontiguousarray(out.y), ny,
+        np.ascontiguousarray(xr), np.ascontiguousarray(xdr), np.ascontiguousarray(xddr),
+        has_payload)
+    if bad >= 0:  # say why as the public API does
+        return _assemble_python(system, controller, trajectory, out, ny, status, execution)
+    rho = None
+    if has_payload:
+        p = np.array([controller.payload_estimate(e) for e in est]).reshape(-1, 4)
+        rho = np.column_stack([p[:, 0] / m_diag[:, 0], p[:, 0] / m_diag[:, 1],
+                               p[:, 1] / m_diag[:, 2]])
+    nzt = system.n_self_motion
+    x = out.y[:, 0:3].copy()
+    xd = out.y[:, 3 + nzt:6 + nzt].copy()
+    if len(out.t) > 1:
+        q = np.unwrap(q, axis=0)
+    return SimulationResult(
+        t=out.t.copy(), x=x, xd=xd, xdd=xdd, x_ref=xr, xd_ref=xdr, xdd_ref=xddr,
+        error=x - xr, s=s, q=q, qd=qd, tau=tau, wrenches=wr, internal=internal, f_ec=f,
+        estimates=est, rho=rho, status=status, t_end=out.t_end, y_end=out.y_end,
+        arm_names=system.arm_names, n_joints=system.n_joints,
+        estimate_names=tuple(controller.state_names), nfev=out.nfev,
+        geometry=geometry(system), execution=execution,
+    )
+
+
+def _assemble_python(system, controller, trajectory, out, ny, status, execution
+                     ) -> ClosedLoopResult:
+    """The result's per-sample signals through the public API, for any controller."""
     S = len(out.t)
     K = system.n_arms
     N = sum(system.n_joints)
