@@ -123,3 +123,20 @@ def test_a_byte_order_mark_is_accepted(tmp_path):
     f = tmp_path / "bom.toml"
     f.write_bytes(b"\xef\xbb\xbf" + to_toml(paper_scenario()).encode())
     assert load_scenario(f) == paper_scenario()
+
+
+def test_the_sweep_preset_sets_the_tolerances_and_refuses_a_conflicting_one():
+    from dualarm.study.scenario import parse_scenario, to_toml
+
+    assert "preset" not in paper_scenario()["integrator"]  # absent unless set: ids unchanged
+    scn = apply_set(paper_scenario(), 'integrator.preset="sweep"')
+    assert (scn["integrator"]["rtol"], scn["integrator"]["atol"]) == (1e-6, 1e-8)
+    assert parse_scenario(to_toml(scn)) == scn
+    back = apply_set(scn, 'integrator.preset="paper"')
+    assert (back["integrator"]["rtol"], back["integrator"]["atol"]) == (1e-9, 1e-11)
+    with pytest.raises(ScenarioError, match="integrator.rtol: 1e-07 conflicts with "
+                       "integrator.preset = 'sweep'"):
+        apply_set(scn, "integrator.rtol=1e-7")
+    text = to_toml(paper_scenario()).replace("rtol = 1e-09\n", "").replace(
+        "atol = 1e-11\n", "").replace('method = "DOP853"', 'method = "DOP853"\npreset = "sweep"')
+    assert parse_scenario(text)["integrator"]["rtol"] == 1e-6  # a file giving the preset only
