@@ -127,6 +127,16 @@ if __name__ == "__main__":
             print(f"mass-ratio study, Dask LocalCluster of {jobs}: {res.n_run} runs in "
                   f"{t_dask:.2f} s (cluster start-up included) -> "
                   f"{res.n_run / t_dask * 60:.0f} runs/min")
+            # the same sweep on a cluster already running (its start-up left out): what
+            # a sweep of thousands of cases sees; cases are batched per task
+            from distributed import LocalCluster as _LC
+
+            with _LC(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc:
+                warm = [timed_sweep(sweep, os.path.join(tmp, f"dask-warm{i}"), jobs=jobs,
+                                    dask=lc.scheduler_address)[0] for i in range(3)]
+            print(f"the same on a running LocalCluster of {jobs} (best of 3): {min(warm):.2f} s "
+                  f"-> {n / min(warm) * 60:.0f} runs/min, {min(warm) / best:.2f}x the local "
+                  "pool's time (target <= 1.2x)")
             # the overhead per case: the same tiny cases mapped on both executors,
             # cluster and pool already started and warm
             from distributed import Client, LocalCluster

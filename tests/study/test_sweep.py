@@ -496,3 +496,32 @@ def test_every_builtin_sweep_is_offered_by_the_command_line(capsys, tmp_path):
         assert swp.parse_sweep(capsys.readouterr().out).name == f"my-{name}"
         assert cli.main(["sweep", "--builtin", name, "--check", "--out", str(tmp_path)]) == 0
         assert "ok," in capsys.readouterr().out
+
+
+def test_a_batched_backend_runs_every_case_once_and_records_each():
+    """Dask runs several cases a task (its per-task overhead is milliseconds); every
+    case is still recorded once, and a task that fails fails each of its cases."""
+    import concurrent.futures as cf
+
+    from dualarm.study import executors
+
+    assert executors.batch_size(123, 2) == 8 and executors.batch_size(5, 2) == 1
+    assert executors.batch_size(10**6, 2) == executors.MAX_BATCH
+    with cf.ThreadPoolExecutor(2) as pool:
+        backend = executors.Backend(pool, 2, lambda: None, batched=True)
+        seen = []
+
+        def square(i):
+            if i == 77:
+                raise OSError("the worker died")  # fails its whole batch
+            return i * i
+
+        stop = executors.drive(backend, range(200), lambda i: (square, (i,)),
+                               lambda i, r: seen.append((i, r)),
+                               lambda i, exc: f"failed: {exc}")
+    assert stop is None and sorted(i for i, _ in seen) == list(range(200))
+    size = executors.batch_size(200, 2)
+    first = 77 // size * size
+    failed = {i for i, r in seen if isinstance(r, str)}
+    assert failed == set(range(first, min(first + size, 200)))
+    assert all(r == i * i for i, r in seen if i not in failed)

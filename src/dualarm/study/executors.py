@@ -244,6 +244,9 @@ class Backend:
     abort: Callable[[], None] = lambda: None
     # cases running in this process (jobs = 1) take this flag: abort sets it
     stop: StopFlag | None = None
+    # cases per task (`batch_size`): a Dask task costs milliseconds of overhead, so
+    # Dask runs several cases a task; a local pool, one
+    batched: bool = False
 
 
 def _local_backend(jobs: int) -> Backend:
@@ -327,7 +330,7 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
 
     return Backend(client.get_executor(pure=False), slots, close,
                    warm_workers=lambda scn: client.run(warm_up, scn), drain_timeout=60.0,
-                   cancel_pending=False, abort=abort)
+                   cancel_pending=False, abort=abort, batched=True)
 
 
 def open_backend(jobs: int, dask: str | None, log: Callable[[str], None] | None,
@@ -359,13 +362,36 @@ INTERRUPT_NOTICE = ("dualarm: Ctrl-C: finishing the running cases and keeping ev
                     "one; press Ctrl-C again to stop at once")
 
 
+#: Tasks per worker slot that `batch_size` aims at (enough to balance the load).
+TASKS_PER_SLOT = 8
+#: The most cases one batched task runs.
+MAX_BATCH = 32
+
+
+def batch_size(n_items: int, slots: int) -> int:
+    """Cases per task on a batched backend: about `TASKS_PER_SLOT` tasks per slot,
+    at most `MAX_BATCH` cases a task."""
+    return max(1, min(MAX_BATCH, -(-n_items // (slots * TASKS_PER_SLOT))))
+
+
+def _one(fn, args) -> list:
+    return [fn(*args)]
+
+
+def run_batch(calls: list[tuple]) -> list:
+    """Run ``fn(*args)`` for each ``(fn, args)`` of a batch (in a worker); the results
+    in order."""
+    return [fn(*args) for fn, args in calls]
+
+
 def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
           record: Callable[[Any, Any], None],
           worker_failed: Callable[[Any, Exception], Any],
           log: Callable[[str], None] | None = None) -> str | None:
     """Run ``fn(*args)`` for each item on the backend (``call(item) -> (fn, args)``), at
-    most two per slot in flight, and ``record(item, result)`` each in this process as
-    it finishes (in completion order).
+    most two tasks per slot in flight (a task runs one item, or a batch of them on a
+    batched backend: `batch_size`), and ``record(item, result)`` each in this process
+    as its task finishes (in completion order).
 
     An exception raised by the worker rather than by the case (a Dask worker that
     died) becomes ``worker_failed(item, exc)``, recorded like a result. Returns
@@ -375,28 +401,34 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     the workers are killed and the running items are lost; ``"broken"`` when a
     worker process died. ``log`` gets `INTERRUPT_NOTICE` at the first Ctrl-C.
     """
-    queue = iter(items)
-    inflight: dict[cf.Future, Any] = {}
+    items = list(items)
+    size = batch_size(len(items), backend.slots) if backend.batched else 1
+    queue = iter([items[i:i + size] for i in range(0, len(items), size)])
+    inflight: dict[cf.Future, list] = {}
 
     def submit_more():
         while len(inflight) < 2 * backend.slots:
-            item = next(queue, None)
-            if item is None:
+            batch = next(queue, None)
+            if batch is None:
                 return
-            fn, args = call(item)
-            inflight[backend.executor.submit(fn, *args)] = item
+            if len(batch) == 1:
+                fn, args = call(batch[0])
+                inflight[backend.executor.submit(_one, fn, args)] = batch
+            else:
+                inflight[backend.executor.submit(run_batch, [call(b) for b in batch])] = batch
 
     def finish(fut, draining=False):
-        item = inflight.pop(fut)
+        batch = inflight.pop(fut)
         try:
-            res = fut.result()
+            results = fut.result()
         except cf.BrokenExecutor:
             raise _Broken() from None
         except Exception as exc:  # the worker, not the case, failed
             if draining:
                 return
-            res = worker_failed(item, exc)
-        record(item, res)
+            results = [worker_failed(item, exc) for item in batch]
+        for item, res in zip(batch, results, strict=True):
+            record(item, res)
 
     def drain():
         if backend.cancel_pending:
