@@ -9,6 +9,7 @@ against fixed parameters (and the full-order controller), per mass ratio.
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 import os
@@ -32,6 +33,7 @@ __all__ = [
     "plot_rho",
     "ratio_label",
     "write_study_figures",
+    "write_study_figure",
     "plot_sweep",
     "write_sweep_figure",
     "animate",
@@ -187,6 +189,8 @@ def _save(fig: Figure, stem: Path) -> list[Path]:
     for ext in ("png", "pdf"):
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, dpi=150)
+        # the layout the first format computed holds for the second (saves 0.05 s)
+        fig.set_layout_engine("none")
         paths.append(atomic_write(stem.parent / f"{stem.name}.{ext}", buf.getvalue()))
     return paths
 
@@ -222,55 +226,62 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
     return fig
 
 
-def write_study_figures(fig_dir: Path, outcomes, scn: dict) -> list[str]:
+#: The figures of a study, in order (each a PNG and a PDF in ``figures/``).
+STUDY_FIGURES = ("fig3_configurations", "fig4_rho", *(stem for _, _, stem in COORDS))
+
+
+def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[str]:
     """Figures 3-7 of a study as PNG and PDF; returns their paths relative to the
-    study folder."""
+    study folder. ``map`` draws them (one call per figure, any order: a process
+    pool's ``map`` draws them in parallel)."""
     fig_dir = Path(fig_dir)
     by: dict[float, dict[str, ClosedLoopResult]] = {}
     for o in outcomes:
         if o.result is not None:
             by.setdefault(o.case.ratio, {})[o.case.controller] = o.result
-    ratios = sorted(by)
-    if not ratios:
+    if not by:
         return []
-    written: list[Path] = []
+    has_rho = any(v.rho is not None for d in by.values() for v in d.values())
+    names = [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
+    written = [p for paths in map(functools.partial(write_study_figure, fig_dir, by=by), names)
+               for p in paths]
+    return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
+
+
+def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:
+    """One figure of `STUDY_FIGURES` (``by``: ratio -> controller -> result), saved."""
+    ratios = sorted(by)
     letters = "abcdefghijklmnopqrstuvwxyz"
-    ncol = len(ratios)
-    # Fig. 3: initial and final configurations (the middle ratio's first controller)
-    mid = ratios[len(ratios) // 2]
-    ctrl = next(iter(by[mid]))
-    res = by[mid][ctrl]
-    written += _save(_configurations_figure(res, f"{ratio_label(mid)}, {ctrl}"),
-                     fig_dir / "fig3_configurations")
-    # Fig. 4: normalised parameters of the adaptive runs
-    with_rho = [r for r in ratios if any(v.rho is not None for v in by[r].values())]
-    if with_rho:
+    if name == "fig3_configurations":  # the middle ratio's first controller
+        mid = ratios[len(ratios) // 2]
+        ctrl = next(iter(by[mid]))
+        return _save(_configurations_figure(by[mid][ctrl], f"{ratio_label(mid)}, {ctrl}"),
+                     fig_dir / name)
+    if name == "fig4_rho":  # normalised parameters of the adaptive runs
+        with_rho = [r for r in ratios if any(v.rho is not None for v in by[r].values())]
         fig = Figure(figsize=(4 * len(with_rho), 3.6), layout="constrained")
         axs = np.atleast_1d(fig.subplots(1, len(with_rho), sharey=True))
         for i, r in enumerate(with_rho):
             adapt_c = IMPROVEMENT_PAIR[1]  # the paper's Fig. 4 shows the adaptive runs
-            name = adapt_c if adapt_c in by[r] else next(
+            ctrl = adapt_c if adapt_c in by[r] else next(
                 k for k, v in by[r].items() if v.rho is not None)
-            plot_rho(by[r][name], ax=axs[i])
+            plot_rho(by[r][ctrl], ax=axs[i])
             _panel_title(axs[i], letters[i], r)
             if i:
                 axs[i].set_ylabel("")  # the panels share the y axis
         axs[0].legend(fontsize=8)
         fig.suptitle(r"Normalised parameters $\rho$ (adaptive, reduced order)", fontsize=11)
-        written += _save(fig, fig_dir / "fig4_rho")
-    # Figs. 5-7: tracking errors
-    for coord, _, stem in COORDS:
-        fig = Figure(figsize=(4 * ncol, 3.6), layout="constrained")
-        axs = np.atleast_1d(fig.subplots(1, ncol))
-        for i, r in enumerate(ratios):
-            plot_errors(by[r], coord, ax=axs[i])
-            _panel_title(axs[i], letters[i], r)
-        axs[0].legend(fontsize=8)
-        symbol = {"x": "$x_e$", "y": "$y_e$", "theta": r"$\theta_e$"}[coord]
-        fig.suptitle(f"{symbol} tracking error, adaptation on and off", fontsize=11)
-        written += _save(fig, fig_dir / stem)
-    base = fig_dir.parent
-    return [str(p.relative_to(base)) for p in written]
+        return _save(fig, fig_dir / name)
+    coord = next(c for c, _, stem in COORDS if stem == name)  # Figs. 5-7: tracking errors
+    fig = Figure(figsize=(4 * len(ratios), 3.6), layout="constrained")
+    axs = np.atleast_1d(fig.subplots(1, len(ratios)))
+    for i, r in enumerate(ratios):
+        plot_errors(by[r], coord, ax=axs[i])
+        _panel_title(axs[i], letters[i], r)
+    axs[0].legend(fontsize=8)
+    symbol = {"x": "$x_e$", "y": "$y_e$", "theta": r"$\theta_e$"}[coord]
+    fig.suptitle(f"{symbol} tracking error, adaptation on and off", fontsize=11)
+    return _save(fig, fig_dir / name)
 
 
 # ---------------------------------------------------------------------------

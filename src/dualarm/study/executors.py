@@ -9,6 +9,7 @@ lock of a writer.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import datetime as _dt
 import importlib.util
 import json
@@ -35,6 +36,7 @@ __all__ = [
     "open_backend",
     "require_dask",
     "drive",
+    "figure_pool",
     "write_manifest",
     "worker_context",
     "NO_DASK",
@@ -272,6 +274,23 @@ def _local_backend(jobs: int) -> Backend:
 
     # the workers fork (at the first submit) after this process loaded the kernels
     return Backend(pool, jobs, close, abort=abort)
+
+
+@contextlib.contextmanager
+def figure_pool(jobs: int):
+    """A pool of ``jobs`` worker processes for drawing figures (fork: they share this
+    process's matplotlib; they die with it and leave Ctrl-C to it, as case workers
+    do). The workers start at once, before any thread of a spinner could be
+    inside a lock at the fork."""
+    pool = worker_context().Pool(jobs, initializer=_worker_init)
+    try:
+        yield pool
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
 
 
 def _kill_children() -> None:

@@ -64,7 +64,15 @@ from .build import (
     check_scenario,
     initial_state,
 )
-from .executors import Backend, _lock, drive, open_backend, require_dask, write_manifest
+from .executors import (
+    Backend,
+    _lock,
+    drive,
+    figure_pool,
+    open_backend,
+    require_dask,
+    write_manifest,
+)
 from .folder import check_folder, discard, set_aside
 from .scenario import to_toml
 from .spec import as_scenario
@@ -387,13 +395,13 @@ def run_study(
         backend.close()
     try:
         return _write_study(scn, out, cases, outcomes, stop, previous, command, figures,
-                            started, compile_time, t_start, busy)
+                            started, compile_time, t_start, busy, n_workers if dask is None else 1)
     finally:
         lock.close()
 
 
 def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, started,
-                 compile_time, t_start, busy) -> StudyOutcome:
+                 compile_time, t_start, busy, jobs) -> StudyOutcome:
     """Write the summary, scenario, figures and (last) the manifest of a study."""
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
     rows = summary_rows(outcomes)
@@ -407,8 +415,11 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
     if figures and complete:
         from .. import plotting
 
-        with busy("drawing Figures 3-7"):
-            files += plotting.write_study_figures(out / "figures", outcomes, scn)
+        # one figure a process (the pool starts before the spinner's thread)
+        pool = figure_pool(jobs) if jobs > 1 else contextlib.nullcontext(None)
+        with pool as p, busy("drawing Figures 3-7"):
+            files += plotting.write_study_figures(out / "figures", outcomes, scn,
+                                                  map=map if p is None else p.map)
     files.append("manifest.json")
     write_manifest(out / "manifest.json", {
         "command": command,
