@@ -98,6 +98,14 @@ def test_the_package_loads_its_parts_when_first_used():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+    # a study or sweep process loads neither scipy.integrate nor matplotlib until it needs
+    # them (the compiled path never does; figures do)
+    code = ("import sys, dualarm.study.runner, dualarm.study.sweep; "
+            "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize', 'matplotlib', "
+            "'distributed') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
     import dualarm
 
     assert set(dualarm.__all__) <= set(dualarm._EXPORTS) | {

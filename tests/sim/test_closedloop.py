@@ -308,3 +308,13 @@ def test_compiled_signals_equal_the_public_api_reconstruction_bit_for_bit(kind):
     assert list(a) == list(b)
     for name in b:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_the_written_out_dop853_tableau_is_scipys_bit_for_bit():
+    from scipy.integrate import DOP853
+
+    from dualarm.sim import dop853_tableau as tableau
+
+    for name in ("A", "B", "C", "E3", "E5", "D", "A_EXTRA", "C_EXTRA"):
+        np.testing.assert_array_equal(getattr(tableau, name),
+                                      np.asarray(getattr(DOP853, name), dtype=float), name)

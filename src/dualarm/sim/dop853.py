@@ -20,23 +20,23 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from scipy.integrate import DOP853
 
 from ..control.kernels import control_law
 from ..control.trajectory import trajectory_eval
 from ..model.jit import monotonic
 from ..model.kernels import STATUS_OK, joint_state, kernel, minimal_derivative_q
+from . import dop853_tableau as tableau
 from .integrate import CHECK_EVERY
 
-# the method's tableau, from scipy's public DOP853 class
-_A = np.ascontiguousarray(DOP853.A, dtype=np.float64)  # (12, 12)
-_B = np.ascontiguousarray(DOP853.B, dtype=np.float64)  # (12,)
-_C = np.ascontiguousarray(DOP853.C, dtype=np.float64)  # (12,)
-_E3 = np.ascontiguousarray(DOP853.E3, dtype=np.float64)  # (13,)
-_E5 = np.ascontiguousarray(DOP853.E5, dtype=np.float64)  # (13,)
-_D = np.ascontiguousarray(DOP853.D, dtype=np.float64)  # (4, 16)
-_A_EXTRA = np.ascontiguousarray(DOP853.A_EXTRA, dtype=np.float64)  # (3, 16)
-_C_EXTRA = np.ascontiguousarray(DOP853.C_EXTRA, dtype=np.float64)  # (3,)
+# the method's tableau: scipy's DOP853 coefficients, written out (dop853_tableau.py)
+_A = tableau.A  # (12, 12)
+_B = tableau.B  # (12,)
+_C = tableau.C  # (12,)
+_E3 = tableau.E3  # (13,)
+_E5 = tableau.E5  # (13,)
+_D = tableau.D  # (4, 16)
+_A_EXTRA = tableau.A_EXTRA  # (3, 16)
+_C_EXTRA = tableau.C_EXTRA  # (3,)
 N_STAGES = 12
 ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = ["Adaptive", "FixedStep", "IntegrationOutcome", "RunStatus", "StopFlag", "Limits",
            "MAX_EVALUATIONS"]
@@ -313,6 +312,8 @@ def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard, limits
     nfev = 0
     y = np.array(y0, dtype=float)
     events = None if guard is None else [_TerminalEvent(guard)]
+    from scipy.integrate import solve_ivp  # only this path needs it (0.3 s to import)
+
     fun = _budgeted(fun, opt.max_evaluations, limits)
     for i in range(len(edges) - 1):
         a, b = edges[i], edges[i + 1]
