@@ -285,7 +285,7 @@ def test_a_stop_flag_set_from_another_thread_ends_a_compiled_run(path):
     assert not worker.is_alive() and time.perf_counter() - t_set < 2.0
     res = box["res"]
     assert res.status.code == da.RunStatus.INTERRUPTED and not res.status.code.measured
-    assert "asked to stop" in res.status.message and res.t_end < 5.0
+    assert "stop flag was set" in res.status.message and res.t_end < 5.0
 
 
 @pytest.mark.parametrize("kind", ["reduced", "full", "computed_torque"])

@@ -177,7 +177,8 @@ def stopped_short(why: str, opt, limits: Limits) -> tuple[RunStatus, str]:
     """The status and message of a run that stopped short: ``why`` is ``"budget"``
     (the integrator's ``max_evaluations``), ``"clock"`` or ``"stop"`` (`Limits`)."""
     if why == "stop":
-        return RunStatus.INTERRUPTED, "interrupted: asked to stop (a second Ctrl-C) before its end"
+        return RunStatus.INTERRUPTED, ("interrupted: its stop flag was set (a second Ctrl-C) "
+                                       "before its end")
     if why == "clock":
         return RunStatus.TIMED_OUT, (
             f"it ran past its wall-clock limit of {limits.time_limit:g} s (--case-timeout): a "

@@ -112,11 +112,19 @@ class CaseOutcome:
 
 
 #: What loading the kernels is called while it runs (`run_study`'s ``busy``).
-KERNELS = "loading the numerical kernels (the first run after an install compiles them: ~30 s)"
+KERNELS = "loading the numerical kernels (compiling them, where no cache of them exists: ~40 s)"
 
 
 def _quiet(text: str) -> AbstractContextManager:
     return contextlib.nullcontext()
+
+
+def check_timeout(case_timeout: float | None) -> None:
+    """Refuse a case time limit that is not a positive number of seconds."""
+    if case_timeout is not None and not (isinstance(case_timeout, int | float)
+                                         and case_timeout > 0):
+        raise DualarmError(f"case_timeout must be a positive number of seconds (or None: no "
+                           f"limit), got {case_timeout!r}")
 
 
 def nan_metrics() -> dict:
@@ -356,6 +364,7 @@ def run_study(
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     require_dask(dask)  # before the kernels compile
+    check_timeout(case_timeout)
     cases = check_scenario(scn)
     out = Path(out_dir)
     check_folder(out, "study", force=force)

@@ -54,7 +54,7 @@ from ..sim.integrate import StopFlag
 from .build import Case, check_scenario, expand_cases
 from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
-from .runner import KERNELS, _quiet, nan_metrics, run_case, warm_up
+from .runner import KERNELS, _quiet, check_timeout, nan_metrics, run_case, warm_up
 from .scenario import (
     ScenarioError,
     to_toml,
@@ -269,6 +269,7 @@ def run_sweep(
     t_start = time.perf_counter()
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     require_dask(dask)
+    check_timeout(case_timeout)
     cases = expand_sweep(sweep)
     out = Path(out_dir)
     check_folder(out, "sweep", force=force)
