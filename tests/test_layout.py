@@ -92,20 +92,18 @@ def test_the_package_loads_its_parts_when_first_used():
     import subprocess
     import sys
 
-    code = ("import sys, dualarm, dualarm.cli; "
-            "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'matplotlib') "
-            "if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "[]"
+    def loaded(imports: str, modules: tuple[str, ...]) -> list[str]:
+        """Which of ``modules`` a fresh process has loaded after ``import imports``."""
+        code = f"import sys, {imports}; print([m for m in {modules!r} if m in sys.modules])"
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True).stdout
+        return ast.literal_eval(out)
+
+    assert loaded("dualarm, dualarm.cli", ("numpy", "scipy", "numba", "matplotlib")) == []
     # a study or sweep process loads neither scipy.integrate nor matplotlib until it needs
     # them (the compiled path never does; figures do)
-    code = ("import sys, dualarm.study.runner, dualarm.study.sweep; "
-            "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize', 'matplotlib', "
-            "'distributed') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "[]"
+    assert loaded("dualarm.study.runner, dualarm.study.sweep",
+                  ("scipy.integrate", "scipy.optimize", "matplotlib", "distributed")) == []
     import dualarm
 
     assert set(dualarm.__all__) <= set(dualarm._EXPORTS) | {

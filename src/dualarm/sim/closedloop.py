@@ -285,17 +285,22 @@ def _assemble(system, controller, trajectory, out, ny, status, execution
         rho = np.column_stack([p[:, 0] / m_diag[:, 0], p[:, 0] / m_diag[:, 1],
                                p[:, 1] / m_diag[:, 2]])
     nzt = system.n_self_motion
-    x = out.y[:, 0:3].copy()
-    xd = out.y[:, 3 + nzt:6 + nzt].copy()
-    if len(out.t) > 1:
-        q = np.unwrap(q, axis=0)
+    return _result(system, controller, out, status, execution, x=out.y[:, 0:3].copy(),
+                   xd=out.y[:, 3 + nzt:6 + nzt].copy(), xdd=xdd, x_ref=xr, xd_ref=xdr,
+                   xdd_ref=xddr, s=s, q=q, qd=qd, tau=tau, wrenches=wr, internal=internal,
+                   f_ec=f, estimates=est, rho=rho)
+
+
+def _result(system, controller, out, status, execution, *, q, x, x_ref, **signals
+            ) -> ClosedLoopResult:
+    """The `SimulationResult` of a closed-loop run from its per-sample signals (joint
+    angles unwrapped in time, the tracking error ``x - x_ref``) and its run data."""
     return SimulationResult(
-        t=out.t.copy(), x=x, xd=xd, xdd=xdd, x_ref=xr, xd_ref=xdr, xdd_ref=xddr,
-        error=x - xr, s=s, q=q, qd=qd, tau=tau, wrenches=wr, internal=internal, f_ec=f,
-        estimates=est, rho=rho, status=status, t_end=out.t_end, y_end=out.y_end,
-        arm_names=system.arm_names, n_joints=system.n_joints,
-        estimate_names=tuple(controller.state_names), nfev=out.nfev,
-        geometry=geometry(system), execution=execution,
+        t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref,
+        q=np.unwrap(q, axis=0) if len(out.t) > 1 else q, **signals, status=status,
+        t_end=out.t_end, y_end=out.y_end, arm_names=system.arm_names,
+        n_joints=system.n_joints, estimate_names=tuple(controller.state_names),
+        nfev=out.nfev, geometry=geometry(system), execution=execution,
     )
 
 
@@ -337,14 +342,7 @@ def _assemble_python(system, controller, trajectory, out, ny, status, execution
             p = controller.payload_estimate(y[ny:])
             M = system.mass_matrix(state)
             rho[i] = (p[0] / M[0, 0], p[0] / M[1, 1], p[1] / M[2, 2])
-    if S > 1:
-        q = np.unwrap(q, axis=0)
-    return SimulationResult(
-        t=out.t.copy(), x=arr["x"], xd=arr["xd"], xdd=arr["xdd"], x_ref=arr["xr"],
-        xd_ref=arr["xdr"], xdd_ref=arr["xddr"], error=arr["x"] - arr["xr"], s=arr["s"],
-        q=q, qd=qd, tau=tau, wrenches=wr, internal=internal, f_ec=arr["f"], estimates=est,
-        rho=rho, status=status, t_end=out.t_end, y_end=out.y_end,
-        arm_names=system.arm_names, n_joints=system.n_joints,
-        estimate_names=tuple(controller.state_names), nfev=out.nfev,
-        geometry=geometry(system), execution=execution,
-    )
+    return _result(system, controller, out, status, execution, x=arr["x"], xd=arr["xd"],
+                   xdd=arr["xdd"], x_ref=arr["xr"], xd_ref=arr["xdr"], xdd_ref=arr["xddr"],
+                   s=arr["s"], q=q, qd=qd, tau=tau, wrenches=wr, internal=internal,
+                   f_ec=arr["f"], estimates=est, rho=rho)

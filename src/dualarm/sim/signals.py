@@ -63,23 +63,25 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
     m_out = np.full((T, 3), np.nan)
     Je_all = np.empty((K, 3, 3))
     w = np.empty((K, 3))
+    bad = -1
+    st = STATUS_OK
     for i in range(T):
         y = ys[i]
         x = y[0:3].copy()
         xd = y[3 + nzt:6 + nzt].copy()
         q, qd, st, _, _ = joint_state(S, x, y[3:3 + nzt].copy(), xd, y[6 + nzt:ny].copy())
+        if st == STATUS_OK:
+            tau, _, f, s, st = control_law(P, x, xd, q, qd, xr[i].copy(), xdr[i].copy(),
+                                           xddr[i].copy(), y[ny:].copy())
+        if st == STATUS_OK:
+            xdd, _, fw, st, _ = reduced_dynamics(S, x, xd, q, qd, tau)
+        if st == STATUS_OK and with_mass:
+            M, st, _ = system_mass_matrix(S, x, q)
+            for r in range(3):
+                m_out[i, r] = M[r, r]
         if st != STATUS_OK:
-            return (q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out,
-                    i, st)
-        tau, _, f, s, st = control_law(P, x, xd, q, qd, xr[i].copy(), xdr[i].copy(),
-                                       xddr[i].copy(), y[ny:].copy())
-        if st != STATUS_OK:
-            return (q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out,
-                    i, st)
-        xdd, _, fw, st, _ = reduced_dynamics(S, x, xd, q, qd, tau)
-        if st != STATUS_OK:
-            return (q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out,
-                    i, st)
+            bad = i
+            break
         for k in range(K):
             Je = grasp_jacobian(S.grasp[k], x[2])
             for r in range(3):
@@ -87,13 +89,6 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
                 for j in range(3):
                     Je_all[k, r, j] = Je[r, j]
         internal = internal_part(Je_all, grasp_metric_length2(S.grasp, x[2]), w)
-        if with_mass:
-            M, st, _ = system_mass_matrix(S, x, q)
-            if st != STATUS_OK:
-                return (q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out,
-                        m_out, i, st)
-            for r in range(3):
-                m_out[i, r] = M[r, r]
         for j in range(N):
             q_out[i, j] = q[j]
             qd_out[i, j] = qd[j]
@@ -105,4 +100,4 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
             for k in range(K):
                 wr_out[i, k, r] = fw[k, r]
                 int_out[i, k, r] = internal[k, r]
-    return q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out, -1, STATUS_OK
+    return q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out, bad, st

@@ -393,10 +393,6 @@ def batch_size(n_items: int, slots: int) -> int:
     return max(1, min(MAX_BATCH, -(-n_items // (slots * TASKS_PER_SLOT))))
 
 
-def _one(fn, args) -> list:
-    return [fn(*args)]
-
-
 def run_batch(calls: list[tuple]) -> list:
     """Run ``fn(*args)`` for each ``(fn, args)`` of a batch (in a worker); the results
     in order."""
@@ -430,11 +426,7 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
             batch = next(queue, None)
             if batch is None:
                 return
-            if len(batch) == 1:
-                fn, args = call(batch[0])
-                inflight[backend.executor.submit(_one, fn, args)] = batch
-            else:
-                inflight[backend.executor.submit(run_batch, [call(b) for b in batch])] = batch
+            inflight[backend.executor.submit(run_batch, [call(b) for b in batch])] = batch
 
     def finish(fut, draining=False):
         batch = inflight.pop(fut)

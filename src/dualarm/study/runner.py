@@ -187,6 +187,18 @@ def warm_up(scn: dict) -> float:
     return time.perf_counter() - t0
 
 
+def load_kernels(scn: dict, log: Callable[[str], None] | None,
+                 busy: Callable[[str], AbstractContextManager] | None) -> float:
+    """`warm_up` in this process before the workers start (forked workers share the
+    kernels; a Dask LocalCluster's load them from the cache written here), shown by
+    ``busy`` (or, without it, said by ``log`` when it compiled); returns seconds."""
+    with (busy or _quiet)(KERNELS):
+        took = warm_up(scn)
+    if log and took > 2.0 and busy in (None, _quiet):
+        log(f"numerical kernels compiled in {took:.0f} s (cached for later runs)")
+    return took
+
+
 def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | None,
               progress: Callable[[int, int, CaseOutcome], None] | None = None,
               case_timeout: float | None = None, log: Callable[[str], None] | None = None
@@ -372,10 +384,7 @@ def run_study(
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
             f"{out}/")
-    with busy(KERNELS):
-        compile_time = warm_up(scn)
-    if log and compile_time > 2.0 and busy is _quiet:
-        log(f"numerical kernels compiled in {compile_time:.0f} s (cached for later runs)")
+    compile_time = load_kernels(scn, log, busy)
     n_workers = min((os.cpu_count() or 1) if jobs is None else jobs, len(cases))
     # before any file is written: a cluster that cannot be reached changes nothing
     backend = open_backend(n_workers, dask, log, warm_up)

@@ -54,7 +54,7 @@ from ..sim.integrate import StopFlag
 from .build import Case, check_scenario, expand_cases
 from .executors import Progress, _lock, drive, open_backend, require_dask, write_manifest
 from .folder import check_folder
-from .runner import KERNELS, _quiet, check_timeout, nan_metrics, run_case, warm_up
+from .runner import check_timeout, load_kernels, nan_metrics, run_case, warm_up
 from .scenario import (
     ScenarioError,
     to_toml,
@@ -316,12 +316,7 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
     backend = None
     first = sweep.point_scenario(todo[0].values) if todo else None
     if first is not None:
-        # compile (or load) the kernels here first: forked workers share them, and
-        # the workers of a Dask LocalCluster load them from the cache written here
-        with (busy or _quiet)(KERNELS):
-            t = warm_up(first)
-        if log and t > 2.0 and busy is None:
-            log(f"numerical kernels compiled in {t:.0f} s (cached for later runs)")
+        load_kernels(first, log, busy)
         n_workers = (os.cpu_count() or 1) if jobs is None else jobs
         # before any file is written: a cluster that cannot be reached changes nothing
         backend = open_backend(n_workers, dask, log, warm_up)
