@@ -25,7 +25,7 @@ import numpy as np
 from _common import per_call_us
 
 import dualarm as da
-from dualarm.control import kernels as ck
+from dualarm.control import dispatch as ck
 from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
 from dualarm.control.trajectory import BangBang
 from dualarm.sim.closedloop import simulate_closed_loop

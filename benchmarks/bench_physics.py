@@ -49,7 +49,7 @@ def bench_forward_dynamics() -> None:
           f"{per_call_us(lambda: system.derivative(y, TAU), 20000):7.2f} us")
     import numba
 
-    from dualarm.model import kernels as kern
+    from dualarm.model import chain as kern
 
     @numba.njit
     def loop(S, y, tau, n):

@@ -9,6 +9,7 @@ import pytest
 from conftest import paper, random_reachable_state
 
 import dualarm as da
+from dualarm.control import dispatch
 from dualarm.control import kernels as ck
 from dualarm.control.adaptive import PAPER_GAMMA, FullOrderAdaptive, ReducedOrderAdaptive
 from dualarm.control.base import Controller, ControlOutput
@@ -252,7 +253,7 @@ def test_law_record_refuses_an_unknown_law_and_the_kernel_never_falls_through():
     law = da.ReducedOrderAdaptive(system).compiled_law()._replace(law=np.int64(99))
     st = system.state(da.PAPER_START)
     ref = TRAJ(0.0)
-    *_, status = ck.control_law(law, st.x, st.xd, st.q_all, st.qd_all, ref.x, ref.xd, ref.xdd,
+    *_, status = dispatch.control_law(law, st.x, st.xd, st.q_all, st.qd_all, ref.x, ref.xd, ref.xdd,
                                 np.array(system.payload.parameters))
     assert status == ck.STATUS_UNKNOWN_LAW
 

@@ -210,11 +210,13 @@ def test_compiled_guard_margin_matches_the_joint_angles(case):
     """The compiled guard margin (`dualarm.sim.dop853.margin`, which rebuilds the joint
     angles from the minimal state) equals min_k |sin q_elbow,k| - min_sin_elbow
     computed here from joint angles that forward kinematics confirms close the loop."""
+    from dualarm.model.chain import plant_work
     from dualarm.sim import dop853 as ode
     from dualarm.sim.guard import elbow_joints
 
     system, states = case
     elbows = elbow_joints(system)
+    work = plant_work(system.arrays)
     assert [q[-2] for q in states[0].q] == list(states[0].q_all[elbows])
     for st in states:
         for k, arm in enumerate(system.arms):  # the angles close the chain at the grasp
@@ -224,7 +226,7 @@ def test_compiled_guard_margin_matches_the_joint_angles(case):
             assert abs(np.angle(np.exp(1j * (tip[2] - grasp[2])))) < 1e-12
         expected = min(abs(math.sin(q[-2])) for q in st.q) - 0.05
         y = system.minimal(st)
-        assert ode.margin(system.arrays, y, system.state_size, elbows, 0.05) == pytest.approx(
-            expected, abs=1e-13)
+        g = ode.margin(system.arrays, work, y, system.state_size, elbows, 0.05)
+        assert g == pytest.approx(expected, abs=1e-13)
     bad = np.full(system.state_size, np.nan)
-    assert ode.margin(system.arrays, bad, system.state_size, elbows, 0.05) == -1.0
+    assert ode.margin(system.arrays, work, bad, system.state_size, elbows, 0.05) == -1.0

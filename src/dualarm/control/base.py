@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import SingularityError
 from ..model.system import CoopState
-from . import kernels as ck
+from . import dispatch
 from .law import LawRecord
 from .trajectory import Reference
 
@@ -79,7 +79,7 @@ class Controller(abc.ABC):
 
 class CompiledController(Controller):
     """A controller whose law is a compiled kernel: `compute` evaluates
-    `dualarm.control.kernels.control_law` on `compiled_law()`."""
+    `dualarm.control.dispatch.control_law` on `compiled_law()`."""
 
     @abc.abstractmethod
     def compiled_law(self) -> LawRecord:
@@ -94,7 +94,7 @@ class CompiledController(Controller):
             Where the law's model is singular at ``state`` (an arm Jacobian or a
             mobility tensor cannot be inverted).
         """
-        tau, c_dot, f, s, status = ck.control_law(
+        tau, c_dot, f, s, status = dispatch.control_law(
             self.compiled_law(), state.x, state.xd, state.q_all, state.qd_all, ref.x, ref.xd,
             ref.xdd, np.array(c, dtype=float))
         if status != 0:

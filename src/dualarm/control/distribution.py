@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..model.system import CooperativeSystem, CoopState
+from . import dispatch
 from . import kernels as ck
 
 __all__ = [
@@ -186,11 +187,11 @@ def distribute(
     S = model.arrays
     pe = model.payload.parameters if payload_parameters is None else np.asarray(
         payload_parameters, dtype=float)
-    terms = ck.model_terms_links(S, state.x, state.xd, state.q_all, state.qd_all)
-    Me = ck.payload_mass_matrix(pe, state.x[2])
-    ge = ck.payload_coriolis_force(pe, state.x[2], state.xd[2])
-    tau, status = ck.distribute(S.n, *terms, S.grasp, state.x[2], Me, ge,
-                                np.asarray(f_ec, dtype=float).copy(), kind, weights, target)
+    terms = dispatch.model_terms_links(S, state.x, state.xd, state.q_all, state.qd_all)
+    tau, status = dispatch.distribute(S, terms, np.ascontiguousarray(pe, dtype=float),
+                                      float(state.x[2]), float(state.xd[2]),
+                                      np.asarray(f_ec, dtype=float).copy(), kind, weights,
+                                      target)
     if status != 0:
         raise np.linalg.LinAlgError(
             "force distribution failed: an arm's Jacobian or mobility tensor is singular")

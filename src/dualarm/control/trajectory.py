@@ -25,10 +25,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..model.checks import vector
-from ..model.kernels import kernel
+from ..model.kernels import hot_kernel, kernel
 
 __all__ = ["Reference", "RefTables", "Trajectory", "BangBang", "Quintic", "Waypoints",
-           "trajectory_eval"]
+           "trajectory_eval", "trajectory_eval_into"]
 
 
 #: The compiled form of a trajectory (what `trajectory_eval` and the compiled
@@ -43,11 +43,18 @@ def trajectory_eval(breaks, coeffs, t):
     Before the first and after the last break the reference rests at its ends;
     at a break the piece that starts there applies (right-continuous).
     """
+    x = np.empty(3)
+    v = np.empty(3)
+    a = np.empty(3)
+    trajectory_eval_into(breaks, coeffs, t, x, v, a)
+    return x, v, a
+
+
+@hot_kernel
+def trajectory_eval_into(breaks, coeffs, t, x, v, a):
+    """`trajectory_eval` into ``x``, ``v``, ``a`` (3,)."""
     m = coeffs.shape[0]
     d = coeffs.shape[2]
-    x = np.zeros(3)
-    v = np.zeros(3)
-    a = np.zeros(3)
     rest = False
     if t < breaks[0]:
         i = 0
@@ -71,10 +78,8 @@ def trajectory_eval(breaks, coeffs, t):
             dp = dp * tau + p
             p = p * tau + coeffs[i, j, k]
         x[j] = p
-        if not rest:
-            v[j] = dp
-            a[j] = ddp
-    return x, v, a
+        v[j] = 0.0 if rest else dp
+        a[j] = 0.0 if rest else ddp
 
 
 @dataclass(frozen=True)

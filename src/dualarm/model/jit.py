@@ -7,13 +7,23 @@ import time
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["kernel", "monotonic"]
+__all__ = ["kernel", "hot_kernel", "monotonic"]
 
 #: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
 #: of raising; the kernels test determinants and pivots themselves), which also
 #: shortens compilation; the GIL released while it runs (so that another thread,
-#: e.g. the one that handles Ctrl-C, can ask a long integration to stop).
-kernel = njit(cache=True, error_model="numpy", nogil=True)
+#: e.g. the one that handles Ctrl-C, can ask a long integration to stop). The
+#: runtime (allocation and reference counting of arrays) is on, and set explicitly,
+#: so that a kernel called from a `hot_kernel` keeps it.
+kernel = njit(cache=True, error_model="numpy", nogil=True, _nrt=True)
+
+#: A kernel of the right-hand side's hot path: as `kernel`, but compiled without
+#: numba's runtime. It allocates nothing (it works in the caller's workspace), and
+#: so needs no reference counting: every array view passed to a function otherwise
+#: costs an atomic increment and decrement, which made up more than half of an
+#: evaluation's time. It may call a `kernel` that returns no array (that one frees
+#: what it allocates); it cannot allocate or return an array itself.
+hot_kernel = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 #: The clock `monotonic` reads: the one of Python's ``time.monotonic`` (POSIX).
 _CLOCK = getattr(time, "CLOCK_MONOTONIC", None)

@@ -1,5 +1,10 @@
 """Small dense linear algebra for the compiled kernels (n <= ~10): no LAPACK call
-overhead, IEEE arithmetic (callers test the returned determinants and flags)."""
+overhead, IEEE arithmetic (callers test the returned determinants and flags).
+
+Each allocating function has an ``*_into`` twin that writes into arrays the caller
+owns (the hot path's workspaces); the allocating one is a wrapper, so both give the
+same bits.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +12,11 @@ import math
 
 import numpy as np
 
-from .jit import kernel
+from .jit import hot_kernel, kernel
 
-__all__ = ["cholesky", "cho_solve", "cho_solve_jt", "matvec", "matmul_tn", "nan_fill1",
-           "nan_fill2", "matmul", "inv3"]
+__all__ = ["cholesky", "cholesky_into", "cho_solve", "cho_solve_into", "cho_solve_jt",
+           "cho_solve_jt_into", "matvec", "matvec_into", "matmul_tn", "matmul_tn_into",
+           "nan_fill1", "nan_fill2", "matmul", "matmul_into", "inv3", "inv3_into"]
 
 
 @kernel
@@ -18,12 +24,20 @@ def cholesky(A):
     """Lower Cholesky factor of SPD ``A`` (n, n); returns (L, ok)."""
     n = A.shape[0]
     L = np.zeros((n, n))
+    ok = cholesky_into(A, L)
+    return L, ok
+
+
+@hot_kernel
+def cholesky_into(A, L):
+    """`cholesky` into ``L`` (n, n); only its lower triangle is written. Returns ok."""
+    n = A.shape[0]
     for j in range(n):
         s = A[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
         if not s > 0.0:
-            return L, False
+            return False
         d = math.sqrt(s)
         L[j, j] = d
         for i in range(j + 1, n):
@@ -31,14 +45,23 @@ def cholesky(A):
             for k in range(j):
                 t -= L[i, k] * L[j, k]
             L[i, j] = t / d
-    return L, True
+    return True
 
 
 @kernel
 def cho_solve(L, b):
     """Solve ``L L^T x = b`` for a vector b (n,)."""
+    x = np.empty(b.shape[0])
+    cho_solve_into(L, b, x)
+    return x
+
+
+@hot_kernel
+def cho_solve_into(L, b, x):
+    """`cho_solve` into ``x`` (n,) (``x`` may be ``b``)."""
     n = L.shape[0]
-    x = b.copy()
+    for i in range(n):
+        x[i] = b[i]
     for i in range(n):
         s = x[i]
         for k in range(i):
@@ -49,7 +72,6 @@ def cho_solve(L, b):
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
-    return x
 
 
 @kernel
@@ -57,50 +79,71 @@ def cho_solve_jt(L, J):
     """``M^-1 J^T`` (n, 3) from the Cholesky factor of M and J (3, n)."""
     n = L.shape[0]
     X = np.empty((n, 3))
-    b = np.empty(n)
+    cho_solve_jt_into(L, J, X, np.empty(n))
+    return X
+
+
+@hot_kernel
+def cho_solve_jt_into(L, J, X, b):
+    """`cho_solve_jt` into ``X`` (n, 3), with ``b`` (n,) as scratch."""
+    n = L.shape[0]
     for col in range(3):
         for i in range(n):
             b[i] = J[col, i]
-        x = cho_solve(L, b)
+        cho_solve_into(L, b, b)
         for i in range(n):
-            X[i, col] = x[i]
-    return X
+            X[i, col] = b[i]
 
 
 @kernel
 def matvec(A, x):
     """``A @ x`` for small dense arrays (no BLAS call, any layout)."""
+    out = np.empty(A.shape[0])
+    matvec_into(A, x, out)
+    return out
+
+
+@hot_kernel
+def matvec_into(A, x, out):
+    """`matvec` into ``out`` (not ``x``)."""
     r, c = A.shape
-    out = np.zeros(r)
     for i in range(r):
         s = 0.0
         for j in range(c):
             s += A[i, j] * x[j]
         out[i] = s
-    return out
 
 
 @kernel
 def matmul_tn(A, B):
     """``A.T @ B`` for small dense arrays."""
+    out = np.empty((A.shape[1], B.shape[1]))
+    matmul_tn_into(A, B, out)
+    return out
+
+
+@hot_kernel
+def matmul_tn_into(A, B, out):
+    """`matmul_tn` into ``out`` (r, c) (neither ``A`` nor ``B``)."""
     m, r = A.shape
     c = B.shape[1]
-    out = np.zeros((r, c))
+    for i in range(r):
+        for j in range(c):
+            out[i, j] = 0.0
     for k in range(m):
         for i in range(r):
             a = A[k, i]
             for j in range(c):
                 out[i, j] += a * B[k, j]
-    return out
 
 
-@kernel
+@hot_kernel
 def nan_fill1(a):
     for i in range(a.shape[0]):
         a[i] = np.nan
 
 
-@kernel
+@hot_kernel
 def nan_fill2(a):
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
@@ -110,20 +153,36 @@ def nan_fill2(a):
 @kernel
 def matmul(A, B):
     """``A @ B`` for small dense arrays (no BLAS call, any layout)."""
+    out = np.empty((A.shape[0], B.shape[1]))
+    matmul_into(A, B, out)
+    return out
+
+
+@hot_kernel
+def matmul_into(A, B, out):
+    """`matmul` into ``out`` (r, c) (neither ``A`` nor ``B``)."""
     r, m = A.shape
     c = B.shape[1]
-    out = np.zeros((r, c))
     for i in range(r):
+        for j in range(c):
+            out[i, j] = 0.0
         for k in range(m):
             a = A[i, k]
             for j in range(c):
                 out[i, j] += a * B[k, j]
-    return out
 
 
 @kernel
 def inv3(A):
     """Inverse of a 3x3 matrix by cofactors; returns (Ainv, det)."""
+    R = np.empty((3, 3))
+    det = inv3_into(A, R)
+    return R, det
+
+
+@hot_kernel
+def inv3_into(A, R):
+    """`inv3` into ``R`` (3, 3) (not ``A``); returns det (``R`` NaN when it is 0)."""
     a, b, c = A[0, 0], A[0, 1], A[0, 2]
     d, e, f = A[1, 0], A[1, 1], A[1, 2]
     g, h, i = A[2, 0], A[2, 1], A[2, 2]
@@ -131,10 +190,9 @@ def inv3(A):
     co01 = f * g - d * i
     co02 = d * h - e * g
     det = a * co00 + b * co01 + c * co02
-    R = np.empty((3, 3))
     if det == 0.0:
         nan_fill2(R)
-        return R, det
+        return det
     r = 1.0 / det
     R[0, 0] = co00 * r
     R[0, 1] = (c * h - b * i) * r
@@ -145,4 +203,4 @@ def inv3(A):
     R[2, 0] = co02 * r
     R[2, 1] = (b * g - a * h) * r
     R[2, 2] = (a * e - b * d) * r
-    return R, det
+    return det

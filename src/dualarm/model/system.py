@@ -12,7 +12,7 @@ minimal vector is ``y = [x, z, xd, zd]``.
 
 Dynamics
 --------
-Eq. (9) generalised to K arms (see `dualarm.model.kernels.reduced_dynamics`):
+Eq. (9) generalised to K arms (see `dualarm.model.chain.reduced_dynamics`):
 ``(M_e + sum_k J_ek^T Q_k J_ek) xdd = sum_k J_ek^T Q_k J_k M_k^-1 (tau_k - g_k)
 - g_e - sum_k J_ek^T Q_k (Jdot_ek xd - Jdot_k qd_k)``, with the end-point
 mobility tensors ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5); the interaction
@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ParameterError, SingularityError, WorkspaceError
+from . import chain
 from . import kernels as kern
 from .arm import Arm
 from .checks import vector
@@ -302,7 +303,7 @@ class CooperativeSystem:
 
     def _joint_state(self, y: np.ndarray):
         nzt = self.n_self_motion
-        return kern.joint_state(
+        return chain.joint_state(
             self.arrays, y[0:3], y[3 : 3 + nzt], y[3 + nzt : 6 + nzt], y[6 + nzt :]
         )
 
@@ -389,7 +390,7 @@ class CooperativeSystem:
             Joint torques of every arm (N m).
         """
         t = self.tau_vector(tau)
-        xdd, qdd, f, status, bad = kern.reduced_dynamics(
+        xdd, qdd, f, status, bad = chain.reduced_dynamics(
             self.arrays, state.x, state.xd, state.q_all, state.qd_all, t
         )
         self._check_status(status, bad, state)
@@ -424,7 +425,7 @@ class CooperativeSystem:
 
         ``M_e + sum_k J_ek^T Q_k J_ek``; Fig. 4 normalises by its diagonal.
         """
-        M, status, bad = kern.system_mass_matrix(self.arrays, state.x, state.q_all)
+        M, status, bad = chain.system_mass_matrix(self.arrays, state.x, state.q_all)
         self._check_status(status, bad, state)
         return M
 
@@ -445,4 +446,4 @@ class CooperativeSystem:
         Returns ``(ydot, status, arm)``; ``ydot`` is all-NaN when the state is
         outside the workspace or singular.
         """
-        return kern.minimal_derivative(self.arrays, y, tau)
+        return chain.minimal_derivative(self.arrays, y, tau)

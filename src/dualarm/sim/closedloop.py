@@ -32,6 +32,7 @@ from ..control.distribution import internal_wrench
 from ..control.kernels import Law
 from ..control.trajectory import Trajectory
 from ..errors import SingularityError
+from ..model import chain
 from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from . import dop853 as ode
@@ -186,14 +187,16 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                              f"{law.n_state} state entries but the controller {m}")
 
     if law is not None:
+        work = ode.loop_work(S, law)  # one workspace for the run's evaluations
+
         def fun(t, y):
-            ydot, st, _ = ode.closed_loop_rhs(S, law, ref, y, t)
+            ydot, st, _ = ode.closed_loop_rhs(S, law, ref, work, y, t)
             if st == 0 and t > last_good[0]:
                 last_good[0] = t
             return ydot
     else:
         def fun(t, y):
-            q, qd, st, _, _ = kern.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+            q, qd, st, _, _ = chain.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                                y[6 + nzt:ny])
             if st != kern.STATUS_OK:
                 return np.full(y.size, np.nan)
@@ -203,7 +206,7 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
             c.setflags(write=False)
             out = controller.compute(t, state, c, trajectory(t))
             tau = system.tau_vector(out.tau)
-            ydot_p, st, _ = kern.minimal_derivative_q(S, y[:ny].copy(), q, qd, tau)
+            ydot_p, st, _ = chain.minimal_derivative_q(S, y[:ny].copy(), q, qd, tau)
             if st == kern.STATUS_OK and t > last_good[0]:
                 last_good[0] = t
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])

@@ -21,10 +21,17 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..control.kernels import control_law
-from ..control.trajectory import trajectory_eval
+from ..control.dispatch import control_law_into, law_work
+from ..control.trajectory import trajectory_eval_into
+from ..model.chain import (
+    joint_state_into,
+    minimal_derivative_into,
+    plant_terms_into,
+    plant_work,
+    reduced_dynamics_into,
+)
 from ..model.jit import monotonic
-from ..model.kernels import STATUS_OK, joint_state, kernel, minimal_derivative_q
+from ..model.kernels import STATUS_OK, hot_kernel, kernel
 from . import dop853_tableau as tableau
 from .integrate import CHECK_EVERY
 
@@ -62,36 +69,64 @@ DOP853Settings = namedtuple("DOP853Settings",
                              "max_evaluations", "deadline", "stop"])
 
 
-@kernel
-def closed_loop_rhs(S, P, ref, y, t):
-    """d/dt of ``y = [plant minimal state, controller state]`` under the compiled law
-    ``P`` (a `LawRecord`) tracking the trajectory ``ref`` (`RefTables`).
+#: The closed loop's workspace: the plant's (`model.chain.PlantWork`), the law's
+#: (`control.dispatch.LawWork`) and the reference at the evaluation's time ``ref``
+#: (3, 3) (rows x_d, xd_d, xdd_d). Made once per run (`loop_work`); every evaluation
+#: overwrites it, so a right-hand-side evaluation allocates nothing.
+LoopWork = namedtuple("LoopWork", ["plant", "law", "ref"])
 
-    Returns ``(ydot, status, arm)``; all-NaN ``ydot`` when the plant state is
-    invalid, the model singular or the law unknown (an adaptive integrator
-    then retries the step smaller, and fails if it cannot).
+
+@kernel
+def loop_work(S, P):
+    """A fresh `LoopWork` for plant ``S`` and law record ``P``."""
+    return LoopWork(plant_work(S), law_work(S, P), np.zeros((3, 3)))
+
+
+@hot_kernel
+def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
+    """d/dt of ``y = [plant minimal state, controller state]`` under the compiled law
+    ``P`` (a `LawRecord`) tracking the trajectory ``ref`` (`RefTables`), into ``ydot``,
+    with the workspace ``Wk`` (`LoopWork`).
+
+    The joint state (coordinate partitioning), the plant's arm terms (eq. 1; the
+    model's too when the law's model arms are the plant's), the law and its torque
+    distribution (`control_law_into`), then eq. (9) (`reduced_dynamics_into`).
+    Returns ``(status, arm)``; ``ydot`` is all NaN when the plant state is invalid,
+    the model singular or the law unknown (an adaptive integrator then retries the
+    step smaller, and fails if it cannot).
     """
+    W = Wk.plant
+    Lw = Wk.law
     m = P.n_state
-    ny = y.shape[0] - m
+    n = y.shape[0]
+    ny = n - m
     nzt = (ny - 6) // 2
-    ydot = np.empty(y.shape[0])
-    q, qd, st, arm, _ = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
-                                    y[6 + nzt:ny])
+    x = y[0:3]
+    xd = y[3 + nzt:6 + nzt]
+    st, arm = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
     if st == STATUS_OK:
-        xr, xdr, xddr = trajectory_eval(ref.breaks, ref.coeffs, t)
-        x = y[0:3]
-        xd = y[3 + nzt:6 + nzt]
-        tau, cdot, _, _, st = control_law(P, x, xd, q, qd, xr, xdr, xddr, y[ny:].copy())
+        plant_terms_into(S, W, xd)
+        r = Wk.ref
+        trajectory_eval_into(ref.breaks, ref.coeffs, t, r[0], r[1], r[2])
+        st = control_law_into(P, Lw, W, x, xd, r[0], r[1], r[2], y[ny:])
         arm = -1
     if st == STATUS_OK:
-        yp, st, arm = minimal_derivative_q(S, y[0:ny].copy(), q, qd, tau)
-        for i in range(ny):
-            ydot[i] = yp[i]
+        st, arm = reduced_dynamics_into(S, W, xd, Lw.tau)
+    if st == STATUS_OK:
+        minimal_derivative_into(S, W, y, ny, ydot)
         for i in range(m):
-            ydot[ny + i] = cdot[i]
-    if st != STATUS_OK:
-        for i in range(y.shape[0]):
+            ydot[ny + i] = Lw.cdot[i]
+    else:
+        for i in range(n):
             ydot[i] = np.nan
+    return st, arm
+
+
+@kernel
+def closed_loop_rhs(S, P, ref, Wk, y, t):
+    """`closed_loop_rhs_into` into a new array: returns ``(ydot, status, arm)``."""
+    ydot = np.empty(y.shape[0])
+    st, arm = closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot)
     return ydot, st, arm
 
 
@@ -105,15 +140,16 @@ def _pymin(a, b):
     return b if b < a else a
 
 
-@kernel
-def margin(S, y, ny, elbows, lo):
+@hot_kernel
+def margin(S, W, y, ny, elbows, lo):
     """The elbow guard's event value (`SingularityGuard.event`): the smallest
     ``|sin q_elbow| - lo`` over the arms of the plant state ``y[:ny]``; -1 where the
-    state is invalid."""
+    state is invalid. ``W``: a `model.chain.PlantWork` to work in."""
     nzt = (ny - 6) // 2
-    q, _, st, _, _ = joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
+    st, _ = joint_state_into(S, W, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
     if st != STATUS_OK:
         return -1.0
+    q = W.q
     for v in q:
         if not np.isfinite(v):
             return -1.0
@@ -163,8 +199,9 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
     elbows = opt.elbows
     lo = opt.min_sin_elbow
     ny = y0.size - P.n_state
-    nzt = (ny - 6) // 2
     n = y0.size
+    Wk = loop_work(S, P)
+    Wm = Wk.plant  # the guard's workspace between steps
     ks = np.empty(n)
     ts = np.empty(t_out.size)
     ys = np.empty((t_out.size, n))
@@ -221,23 +258,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
         min_step = 0.0
         while True:
             tc = tq if tq < b_left else b_left
-            # closed_loop_rhs(S, P, ref, ytmp, tc), written out: one call level less to
-            # compile (numba re-optimises every callee inside each caller)
-            q, qd, st, _, _ = joint_state(S, ytmp[0:3], ytmp[3:3 + nzt], ytmp[3 + nzt:6 + nzt],
-                                          ytmp[6 + nzt:ny])
-            if st == STATUS_OK:
-                xr, xdr, xddr = trajectory_eval(ref.breaks, ref.coeffs, tc)
-                tau, cdot, _, _, st = control_law(P, ytmp[0:3], ytmp[3 + nzt:6 + nzt], q, qd, xr,
-                                                  xdr, xddr, ytmp[ny:].copy())
-            if st == STATUS_OK:
-                yp, st, _ = minimal_derivative_q(S, ytmp[0:ny].copy(), q, qd, tau)
-                for i in range(ny):
-                    ks[i] = yp[i]
-                for i in range(n - ny):
-                    ks[ny + i] = cdot[i]
-            if st != STATUS_OK:
-                for i in range(n):
-                    ks[i] = np.nan
+            st, _ = closed_loop_rhs_into(S, P, ref, Wk, ytmp, tc, ks)
             nfev += 1
             if nfev >= opt.max_evaluations:
                 reason = BUDGET
@@ -281,7 +302,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                 else:
                     h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
                 h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
-                g = margin(S, y, ny, elbows, lo)
+                g = margin(S, Wm, y, ny, elbows, lo)
                 phase = 2
                 s = -1  # start a step
             elif phase == 2:
@@ -323,7 +344,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                             y[i] = y_new[i]
                             f[i] = K[N_STAGES, i]
                         t = t_new
-                        g_new = margin(S, y, ny, elbows, lo)
+                        g_new = margin(S, Wm, y, ny, elbows, lo)
                         stop = g >= 0 and g_new <= 0
                         g = g_new
                         if stop or (i_eval < n_eval and t_eval[i_eval] <= t):
@@ -354,7 +375,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
                     hd = t - t_old
                     t_stop = t
                     if reason == GUARD:
-                        t_stop = _brent_margin(S, ny, elbows, lo, F, y_old, t_old, hd, t_old, t)
+                        t_stop = _brent_margin(S, Wm, ny, elbows, lo, F, y_old, t_old, hd, t_old, t)
                     while i_eval < n_eval and t_eval[i_eval] <= t_stop:
                         y_eval[i_eval] = _dense(F, y_old, t_old, hd, t_eval[i_eval])
                         i_eval += 1
@@ -432,7 +453,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
 
 
 @kernel
-def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
+def _brent_margin(S, W, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
     """scipy's brentq (xtol = rtol = 4 eps, 100 iterations) on the margin along the
     dense output."""
     xtol = 4 * EPS
@@ -443,8 +464,8 @@ def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = margin(S, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
-    fcur = margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+    fpre = margin(S, W, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
+    fcur = margin(S, W, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
     if fpre == 0:
         return xpre
     if fcur == 0:
@@ -488,5 +509,5 @@ def _brent_margin(S, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
             xcur += scur
         else:
             xcur += delta if sbis > 0 else -delta
-        fcur = margin(S, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+        fcur = margin(S, W, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
     return xcur

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..model import chain
 from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from .guard import DEFAULT_GUARD, SingularityGuard, Status, run_status
@@ -93,13 +94,13 @@ def simulate(
     last_good = [t0]
 
     def fun(t, y):
-        q, qd, st, _, _ = kern.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+        q, qd, st, _, _ = chain.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                            y[6 + nzt:])
         if st != kern.STATUS_OK:
             return np.full(y.size, np.nan)
         state = CoopState(y[0:3], y[3 + nzt:6 + nzt], split_by_arm(q, sizes),
                           split_by_arm(qd, sizes))
-        ydot, st, _ = kern.minimal_derivative_q(S, y, q, qd, torque(t, state))
+        ydot, st, _ = chain.minimal_derivative_q(S, y, q, qd, torque(t, state))
         if st == kern.STATUS_OK and t > last_good[0]:
             last_good[0] = t
         return ydot

@@ -3,28 +3,24 @@
 After a run with a compiled law, `closed_loop_signals` evaluates, at every
 output sample of ``y = [plant minimal state, controller state]``, what the
 Python reconstruction (`closedloop._assemble_python`) evaluates through the public
-API: the joint state (inverse kinematics, `joint_state`), the law's torques,
-commanded wrench and sliding variable (`control_law`), the payload acceleration
-and arm-tip wrenches of eq. (9) (`reduced_dynamics`), the internal part of the
-wrenches (`internal_part`) and the diagonal of eq. (9)'s mass matrix
-(`system_mass_matrix`, for Fig. 4's rho). The same compiled functions in the
-same order: the signals are equal bit for bit (a test checks it), about 100
-times faster than the Python loop.
+API: the joint state (inverse kinematics, `joint_state_into`), the law's torques,
+commanded wrench and sliding variable (`control_law_into`), the payload
+acceleration and arm-tip wrenches of eq. (9) and its mass matrix's diagonal (for
+Fig. 4's rho; `reduced_dynamics_into`), and the internal part of the wrenches
+(`internal_part`). The same compiled kernels as the public API's, in the same
+order, on one workspace (`dop853.loop_work`): the signals are equal bit for bit (a
+test checks it), about 100 times faster than the Python loop.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..control.kernels import control_law, grasp_metric_length2, internal_part
-from ..model.kernels import (
-    STATUS_OK,
-    grasp_jacobian,
-    joint_state,
-    kernel,
-    reduced_dynamics,
-    system_mass_matrix,
-)
+from ..control.dispatch import control_law_into
+from ..control.kernels import grasp_metric_length2, internal_part
+from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
+from ..model.kernels import STATUS_OK, kernel
+from .dop853 import loop_work
 
 __all__ = ["closed_loop_signals"]
 
@@ -61,43 +57,41 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
     wr_out = np.empty((T, K, 3))
     int_out = np.empty((T, K, 3))
     m_out = np.full((T, 3), np.nan)
-    Je_all = np.empty((K, 3, 3))
+    Wk = loop_work(S, P)
+    W = Wk.plant
+    Lw = Wk.law
     w = np.empty((K, 3))
     bad = -1
     st = STATUS_OK
     for i in range(T):
         y = ys[i]
-        x = y[0:3].copy()
-        xd = y[3 + nzt:6 + nzt].copy()
-        q, qd, st, _, _ = joint_state(S, x, y[3:3 + nzt].copy(), xd, y[6 + nzt:ny].copy())
+        x = y[0:3]
+        xd = y[3 + nzt:6 + nzt]
+        st, _ = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
         if st == STATUS_OK:
-            tau, _, f, s, st = control_law(P, x, xd, q, qd, xr[i].copy(), xdr[i].copy(),
-                                           xddr[i].copy(), y[ny:].copy())
+            plant_terms_into(S, W, xd)
+            st = control_law_into(P, Lw, W, x, xd, xr[i], xdr[i], xddr[i], y[ny:])
         if st == STATUS_OK:
-            xdd, _, fw, st, _ = reduced_dynamics(S, x, xd, q, qd, tau)
-        if st == STATUS_OK and with_mass:
-            M, st, _ = system_mass_matrix(S, x, q)
-            for r in range(3):
-                m_out[i, r] = M[r, r]
+            st, _ = reduced_dynamics_into(S, W, xd, Lw.tau)
         if st != STATUS_OK:
             bad = i
             break
-        for k in range(K):
-            Je = grasp_jacobian(S.grasp[k], x[2])
+        if with_mass:  # eq. (9)'s mass matrix, left by reduced_dynamics_into
             for r in range(3):
-                w[k, r] = -fw[k, r]
-                for j in range(3):
-                    Je_all[k, r, j] = Je[r, j]
-        internal = internal_part(Je_all, grasp_metric_length2(S.grasp, x[2]), w)
+                m_out[i, r] = W.Ms[r, r]
+        for k in range(K):
+            for r in range(3):
+                w[k, r] = -W.f[k, r]
+        internal = internal_part(W.Je, grasp_metric_length2(S.grasp, x[2]), w)
         for j in range(N):
-            q_out[i, j] = q[j]
-            qd_out[i, j] = qd[j]
-            tau_out[i, j] = tau[j]
+            q_out[i, j] = W.q[j]
+            qd_out[i, j] = W.qd[j]
+            tau_out[i, j] = Lw.tau[j]
         for r in range(3):
-            xdd_out[i, r] = xdd[r]
-            f_out[i, r] = f[r]
-            s_out[i, r] = s[r]
+            xdd_out[i, r] = W.xdd[r]
+            f_out[i, r] = Lw.f[r]
+            s_out[i, r] = Lw.s[r]
             for k in range(K):
-                wr_out[i, k, r] = fw[k, r]
+                wr_out[i, k, r] = W.f[k, r]
                 int_out[i, k, r] = internal[k, r]
     return q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out, bad, st

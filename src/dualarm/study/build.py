@@ -21,6 +21,7 @@ from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSqu
 from ..control.registry import ControllerSettings, controller_entry
 from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
 from ..errors import DualarmError, NonPhysicalParameterWarning, WorkspaceError
+from ..model import chain
 from ..model import kernels as kern
 from ..model.arm import Arm, Link
 from ..model.payload import Grasp, Payload
@@ -268,7 +269,7 @@ def _check_reach(sc: Scenario, system: CooperativeSystem, traj: Trajectory,
     for t in times:
         ref = traj(float(t))
         if system.n_self_motion == 0:  # the compiled IK's status: fast enough for sweeps
-            _, _, status, _, _ = kern.joint_state(S, ref.x, empty, np.zeros(3), empty)
+            _, _, status, _, _ = chain.joint_state(S, ref.x, empty, np.zeros(3), empty)
             if status not in (kern.STATUS_OUT_OF_REACH, kern.STATUS_TOO_CLOSE):
                 continue
         try:

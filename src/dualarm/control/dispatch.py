@@ -1,0 +1,542 @@
+"""The compiled control laws, the force distribution, and the one dispatcher
+`control_law_into` that compiled simulation loops call.
+
+A law reads the model arms' quantities from a `dualarm.model.chain.PlantWork`
+(``T``: joint state, M, h, J, Jdot qd, J_e, Jdot_e xd_e) and writes its results
+into a `LawWork`, the law's workspace of preallocated arrays that a simulation
+makes once per run (`law_work`), so that an evaluation allocates nothing. When
+the controller's model arms are the plant's (the paper's case: the arms are
+known, the payload is not), ``T`` is the plant's own workspace and the arm
+terms are computed once per evaluation for both; otherwise the law's
+workspace holds the model's (``LawWork.model``). Quantities a rule does not use
+are not computed (least squares needs neither Q_k nor d_k of a square arm).
+
+The allocating forms (`control_law`, `distribute`, `model_terms_links`) make
+fresh workspaces and call the same kernels: both give the same bits.
+
+Distribution rule codes (``control.kernels``): ``DIST_LS`` least squares
+(eq. 15), ``DIST_WLS`` weighted least squares, ``DIST_INTERNAL`` internal-wrench
+regulation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from ..model.chain import kinematics_into, plant_terms_into, plant_work
+from ..model.kernels import (
+    STATUS_OK,
+    STATUS_SINGULAR,
+    hot_kernel,
+    kernel,
+    payload_coriolis_force_into,
+    payload_mass_matrix_into,
+)
+from ..model.linalg import (
+    cho_solve_jt_into,
+    cholesky_into,
+    inv3_into,
+    matmul_into,
+    matmul_tn_into,
+    matvec_into,
+)
+from .kernels import (
+    DIST_INTERNAL,
+    DIST_LS,
+    DIST_WLS,
+    LAW_COMPUTED_TORQUE,
+    LAW_FULL_ORDER,
+    LAW_REDUCED_ORDER,
+    STATUS_UNKNOWN_LAW,
+    full_regressor,
+    grasp_metric_length2,
+    internal_part,
+    model_terms_p_into,
+    motion_projection,
+    payload_regressor_into,
+    payload_wrench_into,
+    slotine_li_errors_into,
+)
+
+__all__ = ["LawWork", "law_work", "control_law_into", "control_law", "distribute",
+           "distribute_into", "model_terms_links"]
+
+#: A law's workspace (K arms, N joints, ``nmax`` links on the longest arm, m the
+#: size of the controller state).
+LawWork = namedtuple(
+    "LawWork",
+    [
+        "shared",  # (1,) int64: 1 when the model arms and grasps are the plant's
+        "model",  # PlantWork of the controller's model (its arm terms when not shared)
+        "Ap", "AT",  # (K, 3, nmax): A'_k = Q_k J_k M_k^-1 and A_k^T = J_ek^T A'_k (eq. 11)
+        "Q", "d",  # (K, 3, 3), (K, 3): eq. (5)'s Q_k and d_k of `wrench_maps_into`
+        "H", "Hinv", "lam",  # (3, 3), (3, 3), (3,): the distribution's normal equations
+        "s", "a", "v", "f",  # (3,): sliding variable, ddx_r - lam s, dx_r, commanded wrench
+        "Y",  # (3, 4): the payload regressor (eq. 13, Appendix B)
+        "cdot",  # (m,): rate of the controller state
+        "tau",  # (N,): joint torques
+        "pe",  # (4,): the payload parameters the distribution assumes
+        "Me", "ge",  # (3, 3), (3,): that payload's M_e and g_e
+        "Lc",  # (nmax, nmax): scratch Cholesky factor
+        "X",  # (nmax, 3): scratch M^-1 J^T
+        "r",  # (nmax,): scratch
+        "A3", "B3",  # (3, 3): scratch
+        "v3", "w3",  # (3,): scratch
+    ],
+)
+
+
+@kernel
+def _same_arms(S, Sm):
+    """Whether the plant ``S`` and the model ``Sm`` have the same arms and grasps
+    (then their arm terms at a joint state are the same numbers)."""
+    if S.n.shape[0] != Sm.n.shape[0] or S.L.shape[0] != Sm.L.shape[0]:
+        return False
+    for k in range(S.n.shape[0]):
+        if S.n[k] != Sm.n[k]:
+            return False
+        for j in range(3):
+            if S.base[k, j] != Sm.base[k, j] or S.grasp[k, j] != Sm.grasp[k, j]:
+                return False
+    for i in range(S.L.shape[0]):
+        if (S.L[i] != Sm.L[i] or S.m[i] != Sm.m[i] or S.c[i] != Sm.c[i]
+                or S.Ic[i] != Sm.Ic[i]):
+            return False
+    return True
+
+
+@kernel
+def law_work(S, P):
+    """A fresh `LawWork` for the law record ``P`` on the plant ``S`` (its only
+    allocation); ``shared`` is set when the model's arms are the plant's and the law
+    uses the arms as given (not the full-order law, which estimates them)."""
+    Sm = P.model
+    K = Sm.n.shape[0]
+    N = Sm.L.shape[0]
+    nmax = 0
+    for k in range(K):
+        nmax = max(nmax, Sm.n[k])
+    shared = np.zeros(1, dtype=np.int64)
+    if P.law != LAW_FULL_ORDER and _same_arms(S, Sm):
+        shared[0] = 1
+    return LawWork(
+        shared, plant_work(Sm), np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
+        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
+        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)),
+        np.zeros(P.n_state), np.zeros(N), np.zeros(4), np.zeros((3, 3)), np.zeros(3),
+        np.zeros((nmax, nmax)), np.zeros((nmax, 3)), np.zeros(nmax), np.zeros((3, 3)),
+        np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+
+
+# --------------------------------------------------------------------------
+# force distribution (eqs. 5, 7-8, 11, 14-15)
+# --------------------------------------------------------------------------
+
+
+@hot_kernel
+def wrench_maps_into(n, T, Lw, need_qd):
+    """For every model arm: A'_k (3, n_k) = Q_k J_k M_k^-1, the map from joint torques
+    to the wrench on the payload, into ``Lw.Ap``; with ``need_qd`` also Q_k (eq. 5)
+    and d_k = Q_k (b'_k + J_k M_k^-1 h_k), b'_k = Jdot_ek xd - Jdot_k qd_k, into
+    ``Lw.Q``, ``Lw.d``, so that the arm-on-payload wrench is
+    ``w_k = A'_k tau_k - Q_k J_ek xdd - d_k`` (eqs. 7-8 with f = -w). Square arms
+    use A' = J^-T and need no inverse of M. ``T`` holds the arm terms. Returns ok.
+    """
+    for k in range(n.shape[0]):
+        nk = n[k]
+        M = T.M[k, :nk, :nk]
+        J = T.J[k, :, :nk]
+        Ap = Lw.Ap[k, :, :nk]
+        Q = Lw.Q[k]
+        if nk == 3:
+            Jinv = Lw.A3
+            det = inv3_into(J, Jinv)
+            for i in range(3):
+                for j in range(3):
+                    Ap[i, j] = Jinv[j, i]
+            if det == 0.0:
+                return False
+            if need_qd:
+                matmul_into(Ap, M, Lw.B3)
+                matmul_into(Lw.B3, Jinv, Q)
+        else:
+            Lc = Lw.Lc[:nk, :nk]
+            if not cholesky_into(M, Lc):
+                return False
+            X = Lw.X[:nk]
+            cho_solve_jt_into(Lc, J, X, Lw.r[:nk])  # M^-1 J^T (n, 3)
+            matmul_into(J, X, Lw.A3)
+            det = inv3_into(Lw.A3, Q)
+            if not det > 0.0:
+                return False
+            matmul_into(Q, X.T, Ap)
+        if need_qd:
+            bprime = Lw.v3
+            for r in range(3):
+                bprime[r] = T.jed[k, r] - T.jdqd[k, r]
+            d = Lw.d[k]
+            matvec_into(Q, bprime, d)
+            Ah = Lw.w3
+            matvec_into(Ap, T.h[k, :nk], Ah)
+            for r in range(3):
+                d[r] += Ah[r]
+    return True
+
+
+@hot_kernel
+def distribute_into(n, T, Lw, grasp, th, kind, weights, target, f):
+    """Joint torques ``Lw.tau`` (N,) that make the modelled payload wrench equal ``f``,
+    from the maps `wrench_maps_into` left in ``Lw`` (with Q_k, d_k for the internal rule).
+
+    LS (eq. 15, K arms): tau_k = A_k (sum_j A_j^T A_j)^-1 f with
+    A_k^T = J_ek^T Q_k J_k M_k^-1 (eq. 11). WLS: tau_k = W_k^-1 A_k
+    (sum_j A_j^T W_j^-1 A_j)^-1 f. INTERNAL: the model's arm-on-payload wrenches get
+    the internal part ``target`` (K, 3) and the motion part that produces f; it needs
+    the payload model (``Lw.Me``, ``Lw.ge``) for the predicted payload acceleration.
+    Returns a status code.
+    """
+    K = n.shape[0]
+    tau = Lw.tau
+    for i in range(tau.shape[0]):
+        tau[i] = 0.0
+    if kind == DIST_LS or kind == DIST_WLS:
+        H = Lw.H
+        for i in range(3):
+            for j in range(3):
+                H[i, j] = 0.0
+        s0 = 0
+        for k in range(K):
+            nk = n[k]
+            AkT = Lw.AT[k, :, :nk]
+            matmul_tn_into(T.Je[k], Lw.Ap[k, :, :nk], AkT)
+            for i in range(3):
+                for j in range(3):
+                    acc = 0.0
+                    for c in range(nk):
+                        wi = 1.0 / weights[s0 + c] if kind == DIST_WLS else 1.0
+                        acc += AkT[i, c] * wi * AkT[j, c]
+                    H[i, j] += acc
+            s0 += nk
+        det = inv3_into(H, Lw.Hinv)
+        if not det > 0.0:
+            return STATUS_SINGULAR
+        lam = Lw.lam
+        matvec_into(Lw.Hinv, f, lam)
+        s0 = 0
+        for k in range(K):
+            nk = n[k]
+            AkT = Lw.AT[k, :, :nk]
+            for c in range(nk):
+                wi = 1.0 / weights[s0 + c] if kind == DIST_WLS else 1.0
+                acc = 0.0
+                for i in range(3):
+                    acc += AkT[i, c] * lam[i]
+                tau[s0 + c] = wi * acc
+            s0 += nk
+        return STATUS_OK
+    return _internal_rule(n, T, Lw, grasp, th, target, f)
+
+
+@kernel
+def _internal_rule(n, T, Lw, grasp, th, target, f):
+    """`distribute_into`'s internal-wrench rule (it allocates its intermediates)."""
+    K = n.shape[0]
+    tau = Lw.tau
+    # internal-wrench regulation: predicted payload acceleration from eq. (9)
+    Ms = Lw.Me.copy()
+    rhs = np.empty(3)
+    for i in range(3):
+        rhs[i] = f[i] - Lw.ge[i]
+    JeTQ = np.empty((3, 3))
+    A = np.empty((3, 3))
+    for k in range(K):
+        matmul_tn_into(T.Je[k], Lw.Q[k], JeTQ)
+        matmul_into(JeTQ, T.Je[k], A)
+        for i in range(3):
+            for j in range(3):
+                Ms[i, j] += A[i, j]
+        for i in range(3):
+            for j in range(3):
+                rhs[i] -= T.Je[k, j, i] * Lw.d[k, j]
+    Msinv = np.empty((3, 3))
+    det = inv3_into(Ms, Msinv)
+    if not det > 0.0:
+        return STATUS_SINGULAR
+    xdd = np.empty(3)
+    matvec_into(Msinv, rhs, xdd)
+    # c_k = -Q_k J_ek xdd - d_k; net G c; desired w = G_W^+ (f + G c) + target
+    c_all = np.empty((K, 3))
+    net = f.copy()
+    a = np.empty(3)
+    qa = np.empty(3)
+    for k in range(K):
+        matvec_into(T.Je[k], xdd, a)
+        matvec_into(Lw.Q[k], a, qa)
+        for r in range(3):
+            c_all[k, r] = -qa[r] - Lw.d[k, r]
+        for i in range(3):
+            for r in range(3):
+                net[i] += T.Je[k, r, i] * c_all[k, r]
+    l2 = grasp_metric_length2(grasp, th)
+    w_des = motion_projection(T.Je, l2, net)
+    tgt = internal_part(T.Je, l2, target)  # only the internal part of target counts
+    s0 = 0
+    rk = np.empty(3)
+    AAT = np.empty((3, 3))
+    Ainv = np.empty((3, 3))
+    y = np.empty(3)
+    for k in range(K):
+        nk = n[k]
+        for r in range(3):
+            rk[r] = w_des[k, r] + tgt[k, r] - c_all[k, r]
+        Ap = Lw.Ap[k, :, :nk]
+        # minimum-norm tau_k with A'_k tau_k = rk
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for c in range(nk):
+                    acc += Ap[i, c] * Ap[j, c]
+                AAT[i, j] = acc
+        det = inv3_into(AAT, Ainv)
+        if not det > 0.0:
+            return STATUS_SINGULAR
+        matvec_into(Ainv, rk, y)
+        for c in range(nk):
+            acc = 0.0
+            for i in range(3):
+                acc += Ap[i, c] * y[i]
+            tau[s0 + c] = acc
+        s0 += nk
+    return STATUS_OK
+
+
+# --------------------------------------------------------------------------
+# the laws: law(P, Lw, T, x, xd, xr, xdr, xddr, c) -> status, writing Lw.f (the
+# payload wrench to produce), Lw.cdot, Lw.s and Lw.pe (the payload its distribution
+# assumes)
+# --------------------------------------------------------------------------
+
+
+@hot_kernel
+def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
+    """Reduced-order adaptive control law (`Law.REDUCED_ORDER`).
+
+    f_ec = M^_e (ddx_r - lam s) + C^_e dx_r (eq. 12, erratum 5), with the
+    4-parameter payload model p^ (eq. 10); dp^/dt = -Gamma^-1 Y_e^T s
+    (eq. 13, Appendix B; ``P.printed`` selects the regressor form, erratum 6).
+    `control_law_into` turns f_ec into torques with the model arms (eqs. 11, 15).
+    """
+    sth = T.trig[0]
+    cth = T.trig[1]
+    slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
+    payload_wrench_into(phat, sth, cth, xd[2], Lw.a, Lw.v, Lw.A3, Lw.f)
+    for j in range(4):
+        Lw.pe[j] = phat[j]
+        Lw.cdot[j] = 0.0
+    if P.adapt:
+        Y = Lw.Y
+        payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Y)
+        for j in range(4):
+            acc = 0.0
+            for i in range(3):
+                acc += Y[i, j] * Lw.s[i]
+            Lw.cdot[j] = -P.ginv[j] * acc
+    return STATUS_OK
+
+
+@kernel
+def full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
+    """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
+    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor`); `control_law_into`
+    distributes f with the current arm estimates (``model_terms_p_into``)."""
+    Sm = P.model
+    slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
+    m = phat.shape[0]
+    for j in range(4):
+        Lw.pe[j] = phat[m - 4 + j]
+    for j in range(m):
+        Lw.cdot[j] = 0.0
+    Y, ok = full_regressor(Sm, x, xd, T.q, T.qd, Lw.v, Lw.a, P.shared)
+    if not ok:
+        for i in range(3):
+            Lw.f[i] = 0.0
+        return STATUS_SINGULAR
+    matvec_into(Y, phat, Lw.f)
+    if P.adapt:
+        for j in range(m):
+            acc = 0.0
+            for i in range(3):
+                acc += Y[i, j] * Lw.s[i]
+            Lw.cdot[j] = -P.ginv[j] * acc
+    return STATUS_OK
+
+
+@hot_kernel
+def computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c):
+    """Computed torque on the model's eq. (9) (`Law.COMPUTED_TORQUE`).
+
+    The commanded payload acceleration is
+    ``a = xdd_d - K_d (xd - xd_d) - K_p (x - x_d)``. With the model arms'
+    ``A'_k = Q_k J_k M_k^-1``, ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5) and
+    ``d_k`` (`wrench_maps_into`, called with Q_k and d_k before the law), the
+    arm-on-payload wrenches are ``w_k = A'_k tau_k - Q_k J_ek xdd - d_k`` (eqs. 7-8),
+    and the payload's eq. (2) becomes eq. (9):
+    ``M xdd = sum_k A_k^T tau_k - g_e - sum_k J_ek^T d_k`` with
+    ``M = M_e + sum_k J_ek^T Q_k J_ek`` and ``A_k^T = J_ek^T A'_k`` (eq. 11).
+    The wrench ``f = M a + g_e + sum_k J_ek^T d_k``, distributed so that
+    ``sum_k A_k^T tau_k = f`` (eq. 15 or another rule), gives ``xdd = a`` when
+    the model is the plant: the error obeys ``e'' + K_d e' + K_p e = 0``.
+    ``Lw.s = (xd - xd_d) + lam (x - x_d)`` for logging; the payload is the model's.
+    """
+    Sm = P.model
+    K = Sm.n.shape[0]
+    acc = Lw.a
+    for i in range(3):
+        e = x[i] - xr[i]
+        ed = xd[i] - xdr[i]
+        Lw.s[i] = ed + P.lam * e
+        acc[i] = xddr[i] - P.kd[i] * ed - P.kp[i] * e
+    for j in range(4):
+        Lw.pe[j] = Sm.pe[j]
+    sth = T.trig[0]
+    cth = T.trig[1]
+    Ms = Lw.H
+    f = Lw.f
+    payload_mass_matrix_into(Sm.pe, sth, cth, Ms)
+    payload_coriolis_force_into(Sm.pe, sth, cth, xd[2], f)
+    JeTQ = Lw.A3
+    A = Lw.B3
+    for k in range(K):
+        matmul_tn_into(T.Je[k], Lw.Q[k], JeTQ)
+        matmul_into(JeTQ, T.Je[k], A)
+        for i in range(3):
+            for j in range(3):
+                Ms[i, j] += A[i, j]
+                f[i] += T.Je[k, j, i] * Lw.d[k, j]
+    Ma = Lw.v3
+    matvec_into(Ms, acc, Ma)
+    for i in range(3):
+        f[i] += Ma[i]
+    return STATUS_OK
+
+
+# --------------------------------------------------------------------------
+# the dispatcher: one entry point for every compiled law
+# --------------------------------------------------------------------------
+
+
+@hot_kernel
+def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
+    """Evaluate the compiled law ``P.law`` (a `LawRecord`) into ``Lw``: joint torques
+    ``Lw.tau (N,)``, the controller state's rate ``Lw.cdot (m,)``, the commanded payload
+    wrench ``Lw.f (3,)`` and the sliding variable ``Lw.s (3,)``; returns a status code.
+
+    ``W`` is the plant's workspace after `model.chain.joint_state_into` and
+    `model.chain.plant_terms_into` (its joint state, and its arm terms, which are the
+    model's when ``Lw.shared``). The model arms' terms ``T``: the plant's, the
+    model's own (`model.chain.plant_terms_into` on ``Lw.model``), or the full-order
+    law's current estimates (`kernels.model_terms_p_into`). The law gives the wrench
+    ``f`` the payload is to feel; the rule ``P.dist_rule`` turns it into torques (eqs.
+    11, 15) with the payload model ``Lw.pe``. An identifier that is not a `Law` gives
+    ``STATUS_UNKNOWN_LAW`` (and zero torques).
+    """
+    Sm = P.model
+    if Lw.shared[0] == 1:
+        T = W
+    else:
+        T = Lw.model
+        kinematics_into(Sm, T, x, W.q, W.qd)
+        if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
+            model_terms_p_into(Sm, T, x, xd, c, P.shared)
+        else:
+            plant_terms_into(Sm, T, xd)
+    rule = P.dist_rule
+    need_qd = P.law == LAW_COMPUTED_TORQUE or rule == DIST_INTERNAL
+    ok = wrench_maps_into(Sm.n, T, Lw, need_qd)
+    if P.law == LAW_REDUCED_ORDER:
+        st = reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
+    elif P.law == LAW_FULL_ORDER:
+        st = full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
+    elif P.law == LAW_COMPUTED_TORQUE:
+        st = computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c) if ok else STATUS_SINGULAR
+    else:
+        st = STATUS_UNKNOWN_LAW
+    if st == STATUS_OK and not ok:
+        st = STATUS_SINGULAR
+    if st != STATUS_OK:
+        for i in range(Lw.tau.shape[0]):
+            Lw.tau[i] = 0.0
+        if st == STATUS_UNKNOWN_LAW:
+            for i in range(Lw.cdot.shape[0]):
+                Lw.cdot[i] = 0.0
+            for i in range(3):
+                Lw.f[i] = 0.0
+                Lw.s[i] = 0.0
+        return st
+    if rule == DIST_INTERNAL:
+        sth = math.sin(x[2])
+        cth = math.cos(x[2])
+        payload_mass_matrix_into(Lw.pe, sth, cth, Lw.Me)
+        payload_coriolis_force_into(Lw.pe, sth, cth, xd[2], Lw.ge)
+    return distribute_into(Sm.n, T, Lw, Sm.grasp, x[2], rule, P.dist_weights,
+                           P.dist_target, Lw.f)
+
+
+# --------------------------------------------------------------------------
+# allocating forms
+# --------------------------------------------------------------------------
+
+
+@kernel
+def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
+    """`control_law_into` at the joint state ``q``, ``qd`` (N,) with fresh workspaces.
+
+    Returns ``(tau (N,), c_dot (m,), f (3,), s (3,), status)``.
+    """
+    Sm = P.model
+    W = plant_work(Sm)
+    kinematics_into(Sm, W, x, q, qd)
+    Lw = law_work(Sm, P)
+    if Lw.shared[0] == 1:
+        plant_terms_into(Sm, W, xd)
+    st = control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c)
+    return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
+
+
+@kernel
+def model_terms_links(S, x, xd, q, qd):
+    """The model arms' terms at a joint state: a `model.chain.PlantWork` of ``S``
+    after `model.chain.plant_terms_into` (``M``, ``h``, ``J``, ``jdqd``, ``Je``, ``jed``)."""
+    W = plant_work(S)
+    kinematics_into(S, W, x, q, qd)
+    plant_terms_into(S, W, xd)
+    return W
+
+
+@kernel
+def distribute(S, T, pe, th, xd_th, f, kind, weights, target):
+    """Joint torques (N,) that make the modelled payload wrench equal ``f`` (eq. 15
+    and the other rules, `distribute_into`), with the model arms' terms ``T``
+    (`model_terms_links`) and the payload parameters ``pe`` (4,) (used by the
+    internal rule). Returns ``(tau, status)``."""
+    K = S.n.shape[0]
+    nmax = T.M.shape[1]
+    Lw = LawWork(
+        np.zeros(1, dtype=np.int64), T, np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
+        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
+        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)),
+        np.zeros(0), np.zeros(S.L.shape[0]), pe.copy(), np.zeros((3, 3)), np.zeros(3),
+        np.zeros((nmax, nmax)), np.zeros((nmax, 3)), np.zeros(nmax), np.zeros((3, 3)),
+        np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+    if not wrench_maps_into(S.n, T, Lw, kind == DIST_INTERNAL):
+        return Lw.tau, STATUS_SINGULAR
+    if kind == DIST_INTERNAL:
+        s = math.sin(th)
+        c = math.cos(th)
+        payload_mass_matrix_into(pe, s, c, Lw.Me)
+        payload_coriolis_force_into(pe, s, c, xd_th, Lw.ge)
+    st = distribute_into(S.n, T, Lw, S.grasp, th, kind, weights, target, f)
+    return Lw.tau, st

@@ -1,0 +1,417 @@
+"""Compiled kernels of the cooperative system in payload (minimal) coordinates.
+
+The closed chain of K arms holding one payload (``kernels.SystemArrays``): the
+joint state from the minimal state (coordinate partitioning), the reduced
+dynamics of eq. (9) for K arms, its mass matrix, and the minimal state's time
+derivative.
+
+Each quantity has two forms. The ``*_into`` kernels are the hot path: they read
+and write a `PlantWork`, a workspace of preallocated arrays that a simulation
+makes once per run (`plant_work`), and allocate nothing, so a right-hand-side
+evaluation makes no runtime allocation. Each link's trigonometry is evaluated
+once per evaluation (`joint_state_into` keeps it in the workspace for
+`plant_terms_into`), and the payload angle's once. The allocating forms
+(`joint_state`, `reduced_dynamics`, ...) make a fresh workspace and call the same
+kernels, so both give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from .kernels import (
+    STATUS_NOT_PD,
+    STATUS_OK,
+    STATUS_SINGULAR,
+    arm_dynamics_into,
+    arm_kinematics_into,
+    grasp_jacobian_into,
+    grasp_jdot_xd_into,
+    grasp_pose_into,
+    hot_kernel,
+    ik3_into,
+    kernel,
+    payload_coriolis_force_into,
+    payload_mass_matrix_into,
+    tip_jacobian_into,
+)
+from .linalg import (
+    cho_solve_into,
+    cho_solve_jt_into,
+    cholesky_into,
+    inv3_into,
+    matmul_into,
+    matmul_tn_into,
+    matvec_into,
+    nan_fill1,
+    nan_fill2,
+)
+
+__all__ = ["PlantWork", "plant_work", "joint_state", "joint_state_into", "kinematics_into",
+           "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
+           "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
+           "minimal_derivative_into"]
+
+#: The plant's workspace: per-evaluation quantities, overwritten by every evaluation
+#: (K arms, N joints in all, ``nmax`` links on the longest arm; arm k's entries are
+#: the first ``n_k`` of its row).
+PlantWork = namedtuple(
+    "PlantWork",
+    [
+        "q", "qd",  # (N,): joint angles and rates (`joint_state_into`)
+        "phi", "cs", "sn",  # (N,): absolute link angles, their cosines and sines
+        "Px", "Py",  # (K, nmax + 1): joint positions ([0] the base, [n_k] the tip)
+        "J",  # (K, 3, nmax): tip Jacobians
+        "margin",  # (K,): |sin| of each arm's terminal elbow angle
+        "M", "h", "jdqd",  # (K, nmax, nmax), (K, nmax), (K, 3): eq. (1)'s terms
+        "Je", "jed",  # (K, 3, 3), (K, 3): grasp Jacobians, Jdot_e xd_e
+        "Lc", "X", "u", "Q", "b",  # Cholesky of M, M^-1 J^T, M^-1 (tau - h), eq. (5), b_k
+        "Ms", "rhs", "Minv",  # (3, 3), (3,), (3, 3): eq. (9)'s mass matrix, right side
+        "xdd", "qdd", "f",  # (3,), (N,), (K, 3): the accelerations and tip wrenches
+        "G",  # (4, nmax): scratch of `arm_dynamics_into`
+        "r",  # (nmax,): scratch
+        "v3", "w3", "t3", "sub",  # (3,): scratch
+        "A3", "B3",  # (3, 3): scratch
+        "trig",  # (2,): sin and cos of the payload angle of this evaluation
+    ],
+)
+
+
+@kernel
+def plant_work(S):
+    """A fresh `PlantWork` for the system ``S`` (its only allocation)."""
+    K = S.n.shape[0]
+    N = S.L.shape[0]
+    nmax = 0
+    for k in range(K):
+        nmax = max(nmax, S.n[k])
+    return PlantWork(
+        np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N),
+        np.zeros((K, nmax + 1)), np.zeros((K, nmax + 1)), np.zeros((K, 3, nmax)),
+        np.zeros(K), np.zeros((K, nmax, nmax)), np.zeros((K, nmax)), np.zeros((K, 3)),
+        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((K, nmax, nmax)),
+        np.zeros((K, nmax, 3)), np.zeros((K, nmax)), np.zeros((K, 3, 3)), np.zeros((K, 3)),
+        np.zeros((3, 3)), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(N),
+        np.zeros((K, 3)), np.zeros((4, nmax)), np.zeros(nmax), np.zeros(3), np.zeros(3),
+        np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(2))
+
+
+@hot_kernel
+def _arm(S, W, k):
+    """Arm k's slices of the link arrays and of the workspace's per-joint rows."""
+    s0 = S.start[k]
+    e = s0 + S.n[k]
+    return (S.L[s0:e], S.m[s0:e], S.c[s0:e], S.Ic[s0:e], S.base[k], W.q[s0:e], W.qd[s0:e],
+            W.phi[s0:e], W.cs[s0:e], W.sn[s0:e])
+
+
+@hot_kernel
+def joint_state_into(S, W, x, z, xd, zd):
+    """Joint angles and rates of every arm from the minimal state, into ``W``.
+
+    ``x``, ``xd`` (3,): payload pose and velocity; ``z``, ``zd``: the
+    self-motion coordinates of redundant arms (the first n-3 joint angles of
+    each arm with n > 3, concatenated; empty for 3-link arms).
+
+    The last three joints of each arm follow from the analytic IK of its
+    terminal 3-link chain (coordinate partitioning), so the loop closes
+    exactly; their rates from J3^-1 (J_e xd - Jz zd). Writes ``W.q``, ``W.qd``,
+    the arms' kinematics (``phi``, ``cs``, ``sn``, ``Px``, ``Py``, ``J``), the
+    elbow margins and the payload angle's ``trig``; an arm out of reach or
+    singular gets NaN angles or rates.
+
+    Returns ``(status, arm)``: the first failure's status code and arm (-1: none).
+    """
+    K = S.n.shape[0]
+    status = STATUS_OK
+    bad = -1
+    sth = math.sin(x[2])
+    cth = math.cos(x[2])
+    W.trig[0] = sth
+    W.trig[1] = cth
+    sub = W.sub
+    tip = W.t3
+    v = W.v3
+    J3 = W.A3
+    J3inv = W.B3
+    for k in range(K):
+        n = S.n[k]
+        L, _, _, _, base, q, qd, phi, cs, sn = _arm(S, W, k)
+        Px = W.Px[k]
+        Py = W.Py[k]
+        J = W.J[k, :, :n]
+        nz = n - 3
+        zs = S.zstart[k]
+        for i in range(nz):
+            q[i] = z[zs + i]
+        # base pose of the terminal 3-link chain
+        if nz > 0:
+            arm_kinematics_into(L[:nz], base, q, 0, phi, cs, sn, Px, Py)
+            sub[0] = Px[nz]
+            sub[1] = Py[nz]
+            sub[2] = phi[nz - 1]
+        else:
+            sub[0] = base[0]
+            sub[1] = base[1]
+            sub[2] = base[2]
+        grasp_pose_into(S.grasp[k], x, sth, cth, tip)
+        st, _, s2 = ik3_into(L[nz:], sub, tip, S.elbow[k], q[nz:])
+        W.margin[k] = abs(s2)
+        if st != STATUS_OK:
+            if status == STATUS_OK:
+                status = st
+                bad = k
+            for i in range(n):
+                q[i] = np.nan
+                qd[i] = np.nan
+            continue
+        arm_kinematics_into(L, base, q, nz, phi, cs, sn, Px, Py)
+        tip_jacobian_into(Px, Py, J)
+        grasp_jacobian_into(S.grasp[k], sth, cth, J3)
+        matvec_into(J3, xd, v)
+        for i in range(nz):
+            qd[i] = zd[zs + i]
+            for r in range(3):
+                v[r] -= J[r, i] * zd[zs + i]
+        for r in range(3):
+            for i in range(3):
+                J3[r, i] = J[r, nz + i]
+        det = inv3_into(J3, J3inv)
+        if det == 0.0:
+            if status == STATUS_OK:
+                status = STATUS_SINGULAR
+                bad = k
+            for i in range(n):
+                qd[i] = np.nan
+            continue
+        matvec_into(J3inv, v, qd[nz:])
+    return status, bad
+
+
+@hot_kernel
+def kinematics_into(S, W, x, q, qd):
+    """``W.q``, ``W.qd`` from given joint angles and rates (N,), and the arms'
+    kinematics and the payload angle's ``trig`` from them (what `joint_state_into`
+    leaves in ``W``, for callers that know the joint state)."""
+    W.trig[0] = math.sin(x[2])
+    W.trig[1] = math.cos(x[2])
+    for i in range(q.shape[0]):
+        W.q[i] = q[i]
+        W.qd[i] = qd[i]
+    for k in range(S.n.shape[0]):
+        n = S.n[k]
+        L, _, _, _, base, qk, _, phi, cs, sn = _arm(S, W, k)
+        arm_kinematics_into(L, base, qk, 0, phi, cs, sn, W.Px[k], W.Py[k])
+        tip_jacobian_into(W.Px[k], W.Py[k], W.J[k, :, :n])
+
+
+@hot_kernel
+def plant_terms_into(S, W, xd):
+    """Every arm's M, h = C qd and Jdot qd (eq. 1) and grasp terms J_e, Jdot_e xd_e,
+    into ``W``, from the kinematics `joint_state_into` (or `kinematics_into`) left
+    there. ``xd`` (3,): the payload velocity."""
+    sth = W.trig[0]
+    cth = W.trig[1]
+    for k in range(S.n.shape[0]):
+        n = S.n[k]
+        L, m, c, Ic, _, _, qd, _, cs, sn = _arm(S, W, k)
+        arm_dynamics_into(L, m, c, Ic, cs, sn, W.Px[k], W.Py[k], qd, W.M[k, :n, :n],
+                          W.h[k, :n], W.jdqd[k], W.G[:, :n])
+        grasp_jacobian_into(S.grasp[k], sth, cth, W.Je[k])
+        grasp_jdot_xd_into(S.grasp[k], sth, cth, xd[2], W.jed[k])
+
+
+@hot_kernel
+def reduced_dynamics_into(S, W, xd, tau):
+    """Payload-coordinate dynamics of the closed chain, eq. (9) for K arms, into ``W``
+    (``W.xdd`` (3,), ``W.qdd`` (N,), ``W.f`` (K, 3)), from the terms
+    `plant_terms_into` left there; ``tau`` (N,) the joint torques.
+
+    For every arm k (eq. 5): Q_k = (J_k M_k^-1 J_k^T)^-1. With
+    u_k = M_k^-1 (tau_k - h_k) and b_k = Jdot_ek xd - Jdot_k qd_k - J_k u_k,
+    the interaction wrench (eqs. 7-8, erratum 4) is
+    f_k = Q_k (J_ek xdd + b_k), and the payload equation (2) becomes eq. (9):
+    (M_e + sum_k J_ek^T Q_k J_ek) xdd = -g_e - sum_k J_ek^T Q_k b_k.
+    Joint accelerations follow from eq. (1): qdd_k = u_k + M_k^-1 J_k^T f_k.
+    ``f[k]`` is the wrench (fx, fy, moment) the payload exerts on arm k's tip;
+    ``W.Ms`` is left holding eq. (9)'s mass matrix (`system_mass_matrix`).
+
+    Returns ``(status, arm)`` (arm -1: none, or the payload equation itself).
+    """
+    K = S.n.shape[0]
+    sth = W.trig[0]
+    cth = W.trig[1]
+    Ms = W.Ms
+    rhs = W.rhs
+    payload_mass_matrix_into(S.pe, sth, cth, Ms)
+    payload_coriolis_force_into(S.pe, sth, cth, xd[2], rhs)
+    for r in range(3):
+        rhs[r] = -rhs[r]
+    JeTQ = W.A3
+    A = W.B3
+    Ju = W.v3
+    for k in range(K):
+        s0 = S.start[k]
+        n = S.n[k]
+        M = W.M[k, :n, :n]
+        Lc = W.Lc[k, :n, :n]
+        if not cholesky_into(M, Lc):
+            return STATUS_NOT_PD, k
+        J = W.J[k, :, :n]
+        r_ = W.r[:n]
+        for i in range(n):
+            r_[i] = tau[s0 + i] - W.h[k, i]
+        u = W.u[k, :n]
+        cho_solve_into(Lc, r_, u)
+        Xk = W.X[k, :n]
+        cho_solve_jt_into(Lc, J, Xk, r_)  # M^-1 J^T, (n, 3)
+        matmul_into(J, Xk, A)
+        Q = W.Q[k]
+        det = inv3_into(A, Q)
+        if not det > 0.0:
+            return STATUS_SINGULAR, k
+        Je = W.Je[k]
+        matvec_into(J, u, Ju)
+        b = W.b[k]
+        for r in range(3):
+            b[r] = W.jed[k, r] - W.jdqd[k, r] - Ju[r]
+        matmul_tn_into(Je, Q, JeTQ)
+        matmul_into(JeTQ, Je, A)
+        matvec_into(JeTQ, b, Ju)
+        for i in range(3):
+            rhs[i] -= Ju[i]
+            for j in range(3):
+                Ms[i, j] += A[i, j]
+    det = inv3_into(Ms, W.Minv)
+    if not det > 0.0:
+        return STATUS_SINGULAR, -1
+    xdd = W.xdd
+    matvec_into(W.Minv, rhs, xdd)
+    a = W.v3
+    for k in range(K):
+        s0 = S.start[k]
+        n = S.n[k]
+        for i in range(3):
+            s_ = W.b[k, i]
+            for j in range(3):
+                s_ += W.Je[k, i, j] * xdd[j]
+            a[i] = s_
+        for i in range(3):
+            s_ = 0.0
+            for j in range(3):
+                s_ += W.Q[k, i, j] * a[j]
+            W.f[k, i] = s_
+        for i in range(n):
+            s_ = W.u[k, i]
+            for j in range(3):
+                s_ += W.X[k, i, j] * W.f[k, j]
+            W.qdd[s0 + i] = s_
+    return STATUS_OK, -1
+
+
+@hot_kernel
+def minimal_derivative_into(S, W, y, ny, ydot):
+    """Time derivative of the plant's minimal state ``y[:ny]`` = [x, z, xd, zd] into
+    ``ydot[:ny]``, from the accelerations `reduced_dynamics_into` left in ``W``."""
+    nzt = (ny - 6) // 2
+    for i in range(3 + nzt):
+        ydot[i] = y[3 + nzt + i]
+    for i in range(3):
+        ydot[3 + nzt + i] = W.xdd[i]
+    for k in range(S.n.shape[0]):
+        nz = S.n[k] - 3
+        for i in range(nz):
+            ydot[6 + nzt + S.zstart[k] + i] = W.qdd[S.start[k] + i]
+
+
+# --------------------------------------------------------------------------
+# allocating forms (the public API's engine): a fresh workspace, the same kernels
+# --------------------------------------------------------------------------
+
+
+@kernel
+def joint_state(S, x, z, xd, zd):
+    """`joint_state_into` on a fresh workspace.
+
+    Returns ``(q, qd, status, arm, margin)``: concatenated joint angles and
+    rates (N,), a status code, the arm index it refers to (-1 if none), and
+    per-arm |sin| of the terminal elbow angle (K,) (0 where out of reach).
+    """
+    W = plant_work(S)
+    status, bad = joint_state_into(S, W, x, z, xd, zd)
+    return W.q, W.qd, status, bad, W.margin
+
+
+@kernel
+def _given_state(S, x, xd, q, qd):
+    W = plant_work(S)
+    kinematics_into(S, W, x, q, qd)
+    plant_terms_into(S, W, xd)
+    return W
+
+
+@kernel
+def reduced_dynamics(S, x, xd, q, qd, tau):
+    """Eq. (9) for K arms (`reduced_dynamics_into`) at the joint state ``q``, ``qd``.
+
+    Returns ``(xdd (3,), qdd (N,), f (K, 3), status, arm)`` (NaN where it failed).
+    """
+    W = _given_state(S, x, xd, q, qd)
+    st, arm = reduced_dynamics_into(S, W, xd, tau)
+    if st != STATUS_OK:
+        nan_fill1(W.xdd)
+        nan_fill1(W.qdd)
+        nan_fill2(W.f)
+    return W.xdd, W.qdd, W.f, st, arm
+
+
+@kernel
+def system_mass_matrix(S, x, q):
+    """Coefficient of xdd_e in eq. (9): M_e + sum_k J_ek^T Q_k J_ek, (3, 3).
+
+    Returns ``(M, status, arm)``.
+    """
+    zero = np.zeros(q.shape[0])
+    W = _given_state(S, x, np.zeros(3), q, zero)
+    st, arm = reduced_dynamics_into(S, W, np.zeros(3), zero)
+    return W.Ms, st, arm
+
+
+@kernel
+def minimal_derivative(S, y, tau):
+    """Time derivative of the minimal state y = [x, z, xd, zd] (open loop).
+
+    Returns ``(ydot, status, arm)``; ``ydot`` is NaN when the state is outside
+    the workspace or singular (an adaptive integrator then retries smaller).
+    """
+    ny = y.shape[0]
+    nzt = (ny - 6) // 2
+    W = plant_work(S)
+    ydot = np.empty(ny)
+    st, arm = joint_state_into(S, W, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:])
+    if st == STATUS_OK:
+        plant_terms_into(S, W, y[3 + nzt:6 + nzt])
+        st, arm = reduced_dynamics_into(S, W, y[3 + nzt:6 + nzt], tau)
+    if st != STATUS_OK:
+        nan_fill1(ydot)
+        return ydot, st, arm
+    minimal_derivative_into(S, W, y, ny, ydot)
+    return ydot, st, arm
+
+
+@kernel
+def minimal_derivative_q(S, y, q, qd, tau):
+    """`minimal_derivative` with the joint state (from `joint_state`) given."""
+    ny = y.shape[0]
+    nzt = (ny - 6) // 2
+    ydot = np.empty(ny)
+    W = _given_state(S, y[0:3], y[3 + nzt:6 + nzt], q, qd)
+    st, arm = reduced_dynamics_into(S, W, y[3 + nzt:6 + nzt], tau)
+    if st != STATUS_OK:
+        nan_fill1(ydot)
+        return ydot, st, arm
+    minimal_derivative_into(S, W, y, ny, ydot)
+    return ydot, st, arm
