@@ -28,6 +28,8 @@ import dualarm as da
 from dualarm.control import dispatch as ck
 from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
 from dualarm.control.trajectory import BangBang
+from dualarm.model.chain import joint_state_into, plant_terms_into
+from dualarm.sim import dop853
 from dualarm.sim.closedloop import simulate_closed_loop
 
 warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
@@ -36,11 +38,30 @@ TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
 
 @numba.njit
-def _loop(P, x, xd, q, qd, xr, xdr, xddr, c, n):
+def _loop(P, work, x, xd, xr, xdr, xddr, c, n):
+    """The law as the right-hand side evaluates it: on the run's workspace, after the
+    joint state and the plant's arm terms (which the law shares when its model arms
+    are the plant's)."""
     acc = 0.0
     for _ in range(n):
-        tau, cdot, f, s, st = ck.control_law(P, x, xd, q, qd, xr, xdr, xddr, c)
-        acc += tau[0]
+        ck.control_law_into(P, work.law, work.plant, x, xd, xr, xdr, xddr, c)
+        acc += work.law.tau[0]
+    return acc
+
+
+@numba.njit
+def _plant_state(S, work, x, xd):
+    z = np.zeros(0)
+    joint_state_into(S, work.plant, x, z, xd, z)
+    plant_terms_into(S, work.plant, xd)
+
+
+@numba.njit
+def _rhs_loop(S, P, ref, work, y, ydot, n):
+    acc = 0.0
+    for _ in range(n):
+        dop853.closed_loop_rhs_into(S, P, ref, work, y, 2.5, ydot)
+        acc += ydot[3]
     return acc
 
 
@@ -52,20 +73,29 @@ def bench_steps() -> None:
     full = FullOrderAdaptive(system, gamma=(0.01,) * 9)
     ct = da.ComputedTorque(system)
     print("controller step: control law + adaptation + least-squares distribution "
-          "(control_law dispatcher on the LawRecord)")
+          "(control_law_into on the run's workspace), and the whole closed-loop right-hand "
+          "side (closed_loop_rhs_into: joint state, arm terms, law, eq. 9)")
     results = {}
     for name, ctrl in (("reduced-order (4 parameters)", red), ("full-order (9 parameters)", full),
                        ("computed torque (exact model)", ct)):
         c = ctrl.initial_state()
         py = per_call_us(lambda ctrl=ctrl, c=c: ctrl.compute(2.5, state, c, ref), 20000)
-        args = (ctrl.compiled_law(), state.x, state.xd, state.q_all, state.qd_all, ref.x, ref.xd,
-                ref.xdd, c)
+        law = ctrl.compiled_law()
+        work = dop853.loop_work(system.arrays, law)
+        _plant_state(system.arrays, work, state.x, state.xd)
+        args = (law, work, state.x, state.xd, ref.x, ref.xd, ref.xdd, c)
         _loop(*args, 10)
         n = 20000
         inner = min(timeit.repeat(lambda args=args, n=n: _loop(*args, n), number=1,
                                   repeat=5)) / n * 1e6
+        y = np.concatenate([system.minimal(state), c])
+        rargs = (system.arrays, law, TRAJ.tables, work, y, np.empty(y.size))
+        _rhs_loop(*rargs, 10)
+        rhs = min(timeit.repeat(lambda rargs=rargs, n=n: _rhs_loop(*rargs, n), number=1,
+                                repeat=5)) / n * 1e6
         results[name] = inner
-        print(f"  {name:30s}: {inner:6.2f} us compiled, {py:6.2f} us via Controller.compute")
+        print(f"  {name:30s}: {inner:6.2f} us compiled, {py:6.2f} us via Controller.compute; "
+              f"whole right-hand side {rhs:5.2f} us")
     r, f, _ = results.values()
     print(f"  full-order / reduced-order step cost: {f / r:.2f}")
 

@@ -49,20 +49,28 @@ def bench_forward_dynamics() -> None:
           f"{per_call_us(lambda: system.derivative(y, TAU), 20000):7.2f} us")
     import numba
 
-    from dualarm.model import chain as kern
+    from dualarm.model import chain
 
     @numba.njit
-    def loop(S, y, tau, n):
+    def loop(S, W, y, tau, ydot, n):
+        """IK + eq. (9) as a compiled simulation evaluates them: on a workspace."""
         acc = 0.0
         for _ in range(n):
-            ydot, _, _ = kern.minimal_derivative(S, y, tau)
+            chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6])
+            chain.plant_terms_into(S, W, y[3:6])
+            chain.reduced_dynamics_into(S, W, y[3:6], tau)
+            chain.minimal_derivative_into(S, W, y, 6, ydot)
             acc += ydot[3]
         return acc
 
     n = 20000
-    loop(system.arrays, y, TAU, 10)
-    t = min(timeit.repeat(lambda: loop(system.arrays, y, TAU, n), number=1, repeat=5))
-    print(f"  compiled    inside a numba loop (no call overhead):   {t / n * 1e6:7.2f} us")
+    W = chain.plant_work(system.arrays)
+    ydot = np.empty(6)
+    loop(system.arrays, W, y, TAU, ydot, 10)
+    t = min(timeit.repeat(lambda: loop(system.arrays, W, y, TAU, ydot, n), number=1,
+                          repeat=5))
+    print(f"  compiled    inside a numba loop (IK + eq. 9, no call overhead): "
+          f"{t / n * 1e6:7.2f} us")
 
 
 def bench_open_loop() -> None:

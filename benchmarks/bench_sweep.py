@@ -86,8 +86,9 @@ def where_time_goes(sweep: swp.Sweep) -> None:
         y = np.concatenate([system.minimal(state0), np.asarray(ctrl.initial_state())])
         law = ctrl.compiled_law()
 
-        def call(S=system.arrays, P=law, ref=traj.tables, y=y,
-                 work=dop853.loop_work(system.arrays, law)):
+        work = dop853.loop_work(system.arrays, law)
+
+        def call(S=system.arrays, P=law, ref=traj.tables, y=y, work=work):
             return dop853.closed_loop_rhs(S, P, ref, work, y, 1.0)
 
         call()

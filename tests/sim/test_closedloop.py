@@ -318,3 +318,62 @@ def test_the_written_out_dop853_tableau_is_scipys_bit_for_bit():
     for name in ("A", "B", "C", "E3", "E5", "D", "A_EXTRA", "C_EXTRA"):
         np.testing.assert_array_equal(getattr(tableau, name),
                                       np.asarray(getattr(DOP853, name), dtype=float), name)
+
+
+NRT_PROBE = """
+import os, warnings
+os.environ["NUMBA_NRT_STATS"] = "1"
+import numba
+import numpy as np
+from numba.core.runtime import rtsys
+import dualarm as da
+from dualarm.control.trajectory import BangBang
+from dualarm.sim import dop853 as ode
+warnings.simplefilter("ignore")
+
+@numba.njit
+def loop(S, P, ref, work, y, ydot, n):
+    for i in range(n):
+        ode.closed_loop_rhs_into(S, P, ref, work, y, 2.5 + 1e-3 * i, ydot)
+
+system = da.paper_system(1.0)
+traj = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
+ref = traj(2.5)
+state = system.state(ref.x + np.array([1e-3, -2e-3, 3e-3]), ref.xd)
+for ctrl in (da.ReducedOrderAdaptive(system), da.ComputedTorque(system),
+             da.ReducedOrderAdaptive(system, distribution=da.WeightedLeastSquares(
+                 (1.0, 2.0, 3.0, 1.0, 2.0, 3.0))),
+             da.ReducedOrderAdaptive(system, distribution=da.InternalForce()),
+             da.FullOrderAdaptive(system, gamma=(0.01,) * 9)):
+    P = ctrl.compiled_law()
+    y = np.concatenate([system.minimal(state), ctrl.initial_state()])
+    work = ode.loop_work(system.arrays, P)
+    ydot = np.full(y.size, np.nan)
+    counts = []
+    for n in (10, 1010):  # the difference removes the call's own boxing of arguments
+        a0 = rtsys.get_allocation_stats().alloc
+        loop(system.arrays, P, traj.tables, work, y, ydot, n)
+        counts.append(rtsys.get_allocation_stats().alloc - a0)
+    expected, _, _ = ode.closed_loop_rhs(system.arrays, P, traj.tables,
+                                         ode.loop_work(system.arrays, P), y, 2.5 + 1e-3 * 1009)
+    print(type(ctrl).__name__, counts[1] - counts[0], bool(np.array_equal(ydot, expected)),
+          bool(np.all(np.isfinite(ydot))))
+"""
+
+
+def test_the_closed_loop_right_hand_side_allocates_nothing():
+    """Under NUMBA_NRT_STATS, 1000 more evaluations of the compiled right-hand side make
+    no more runtime allocations, for every law (the paper case's reduced-order law with
+    least squares, computed torque, the full-order law) and every distribution rule, and
+    give what the allocating form gives."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", NRT_PROBE], capture_output=True, text=True,
+                         check=True).stdout.split("\n")
+    rows = [line.split() for line in out if line.strip()]
+    assert [r[0] for r in rows] == ["ReducedOrderAdaptive", "ComputedTorque",
+                                    "ReducedOrderAdaptive", "ReducedOrderAdaptive",
+                                    "FullOrderAdaptive"]
+    for name, extra, equal, finite in rows:
+        assert (int(extra), equal, finite) == (0, "True", "True"), name

@@ -6,7 +6,7 @@ Slotine-Li errors in payload coordinates (erratum 5)::
     s = dx_e - dx_r
 
 Both are `CompiledController` s: their laws are compiled kernels
-(`dualarm.control.kernels.reduced_order_law`, ``full_order_law``) described by a
+(`dualarm.control.dispatch.reduced_order_law`, ``full_order_law``) described by a
 `LawRecord`.
 """
 
@@ -121,7 +121,7 @@ class ReducedOrderAdaptive(CompiledController):
         return np.asarray(c)[:4]
 
     def compiled_law(self) -> LawRecord:
-        """The `LawRecord` of `Law.REDUCED_ORDER` (``control.kernels.reduced_order_law``)."""
+        """The `LawRecord` of `Law.REDUCED_ORDER` (``control.dispatch.reduced_order_law``)."""
         return self._law
 
 
@@ -211,7 +211,7 @@ class FullOrderAdaptive(CompiledController):
         return np.asarray(c)[-4:]
 
     def compiled_law(self) -> LawRecord:
-        """The `LawRecord` of `Law.FULL_ORDER` (``control.kernels.full_order_law``)."""
+        """The `LawRecord` of `Law.FULL_ORDER` (``control.dispatch.full_order_law``)."""
         return self._law
 
     def regressor(self, state: CoopState, v: ArrayLike, a: ArrayLike) -> np.ndarray:

@@ -75,5 +75,5 @@ class ComputedTorque(CompiledController):
         return cls(model, kp=(lam * lam,) * 3, kd=(2.0 * lam,) * 3, **kw)
 
     def compiled_law(self) -> LawRecord:
-        """The `LawRecord` of `Law.COMPUTED_TORQUE` (``control.kernels.computed_torque_law``)."""
+        """The `LawRecord` of `Law.COMPUTED_TORQUE` (``control.dispatch.computed_torque_law``)."""
         return self._law

@@ -51,11 +51,12 @@ from .kernels import (
     LAW_FULL_ORDER,
     LAW_REDUCED_ORDER,
     STATUS_UNKNOWN_LAW,
-    full_regressor,
+    full_regressor_into,
+    full_work,
     grasp_metric_length2,
-    internal_part,
+    internal_part_into,
     model_terms_p_into,
-    motion_projection,
+    motion_projection_into,
     payload_regressor_into,
     payload_wrench_into,
     slotine_li_errors_into,
@@ -85,8 +86,34 @@ LawWork = namedtuple(
         "r",  # (nmax,): scratch
         "A3", "B3",  # (3, 3): scratch
         "v3", "w3",  # (3,): scratch
+        "full",  # `kernels.FullWork`: the full-order law's scratch
+        "internal",  # `InternalWork`: the internal-wrench rule's scratch
     ],
 )
+
+#: The internal-wrench rule's scratch (``LawWork.internal``; K arms).
+InternalWork = namedtuple(
+    "InternalWork",
+    ["Ms", "Msinv", "JeTQ", "A", "AAT", "Ainv", "H", "Hinv",  # (3, 3)
+     "rhs", "xdd", "net", "net2", "a", "qa", "rk", "y", "lam",  # (3,)
+     "c_all", "w_des", "tgt", "m"])  # (K, 3)
+
+
+@kernel
+def _new_law_work(K, N, nmax, m, model, pe):
+    z33 = np.zeros((3, 3))
+    iw = InternalWork(z33.copy(), z33.copy(), z33.copy(), z33.copy(), z33.copy(), z33.copy(),
+                      z33.copy(), z33.copy(), np.zeros(3), np.zeros(3), np.zeros(3),
+                      np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
+                      np.zeros(3), np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 3)),
+                      np.zeros((K, 3)))
+    return LawWork(
+        np.zeros(1, dtype=np.int64), model, np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
+        np.zeros((K, 3, 3)), np.zeros((K, 3)), z33.copy(), z33.copy(), np.zeros(3),
+        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)), np.zeros(m),
+        np.zeros(N), pe, z33.copy(), np.zeros(3), np.zeros((nmax, nmax)),
+        np.zeros((nmax, 3)), np.zeros(nmax), z33.copy(), z33.copy(), np.zeros(3),
+        np.zeros(3), full_work(max(m, 4)), iw)
 
 
 @kernel
@@ -119,16 +146,10 @@ def law_work(S, P):
     nmax = 0
     for k in range(K):
         nmax = max(nmax, Sm.n[k])
-    shared = np.zeros(1, dtype=np.int64)
+    Lw = _new_law_work(K, N, nmax, P.n_state, plant_work(Sm), np.zeros(4))
     if P.law != LAW_FULL_ORDER and _same_arms(S, Sm):
-        shared[0] = 1
-    return LawWork(
-        shared, plant_work(Sm), np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
-        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
-        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)),
-        np.zeros(P.n_state), np.zeros(N), np.zeros(4), np.zeros((3, 3)), np.zeros(3),
-        np.zeros((nmax, nmax)), np.zeros((nmax, 3)), np.zeros(nmax), np.zeros((3, 3)),
-        np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+        Lw.shared[0] = 1
+    return Lw
 
 
 # --------------------------------------------------------------------------
@@ -240,38 +261,40 @@ def distribute_into(n, T, Lw, grasp, th, kind, weights, target, f):
     return _internal_rule(n, T, Lw, grasp, th, target, f)
 
 
-@kernel
+@hot_kernel
 def _internal_rule(n, T, Lw, grasp, th, target, f):
-    """`distribute_into`'s internal-wrench rule (it allocates its intermediates)."""
+    """`distribute_into`'s internal-wrench rule."""
     K = n.shape[0]
     tau = Lw.tau
+    iw = Lw.internal
     # internal-wrench regulation: predicted payload acceleration from eq. (9)
-    Ms = Lw.Me.copy()
-    rhs = np.empty(3)
+    Ms = iw.Ms
+    rhs = iw.rhs
     for i in range(3):
         rhs[i] = f[i] - Lw.ge[i]
-    JeTQ = np.empty((3, 3))
-    A = np.empty((3, 3))
+        for j in range(3):
+            Ms[i, j] = Lw.Me[i, j]
     for k in range(K):
-        matmul_tn_into(T.Je[k], Lw.Q[k], JeTQ)
-        matmul_into(JeTQ, T.Je[k], A)
+        matmul_tn_into(T.Je[k], Lw.Q[k], iw.JeTQ)
+        matmul_into(iw.JeTQ, T.Je[k], iw.A)
         for i in range(3):
             for j in range(3):
-                Ms[i, j] += A[i, j]
+                Ms[i, j] += iw.A[i, j]
         for i in range(3):
             for j in range(3):
                 rhs[i] -= T.Je[k, j, i] * Lw.d[k, j]
-    Msinv = np.empty((3, 3))
-    det = inv3_into(Ms, Msinv)
+    det = inv3_into(Ms, iw.Msinv)
     if not det > 0.0:
         return STATUS_SINGULAR
-    xdd = np.empty(3)
-    matvec_into(Msinv, rhs, xdd)
+    xdd = iw.xdd
+    matvec_into(iw.Msinv, rhs, xdd)
     # c_k = -Q_k J_ek xdd - d_k; net G c; desired w = G_W^+ (f + G c) + target
-    c_all = np.empty((K, 3))
-    net = f.copy()
-    a = np.empty(3)
-    qa = np.empty(3)
+    c_all = iw.c_all
+    net = iw.net
+    for i in range(3):
+        net[i] = f[i]
+    a = iw.a
+    qa = iw.qa
     for k in range(K):
         matvec_into(T.Je[k], xdd, a)
         matvec_into(Lw.Q[k], a, qa)
@@ -281,13 +304,13 @@ def _internal_rule(n, T, Lw, grasp, th, target, f):
             for r in range(3):
                 net[i] += T.Je[k, r, i] * c_all[k, r]
     l2 = grasp_metric_length2(grasp, th)
-    w_des = motion_projection(T.Je, l2, net)
-    tgt = internal_part(T.Je, l2, target)  # only the internal part of target counts
+    w_des = iw.w_des
+    motion_projection_into(T.Je, l2, net, w_des, iw.H, iw.Hinv, iw.lam)
+    tgt = iw.tgt  # only the internal part of target counts
+    internal_part_into(T.Je, l2, target, tgt, iw.m, iw.net2, iw.H, iw.Hinv, iw.lam)
     s0 = 0
-    rk = np.empty(3)
-    AAT = np.empty((3, 3))
-    Ainv = np.empty((3, 3))
-    y = np.empty(3)
+    rk = iw.rk
+    AAT = iw.AAT
     for k in range(K):
         nk = n[k]
         for r in range(3):
@@ -300,14 +323,14 @@ def _internal_rule(n, T, Lw, grasp, th, target, f):
                 for c in range(nk):
                     acc += Ap[i, c] * Ap[j, c]
                 AAT[i, j] = acc
-        det = inv3_into(AAT, Ainv)
+        det = inv3_into(AAT, iw.Ainv)
         if not det > 0.0:
             return STATUS_SINGULAR
-        matvec_into(Ainv, rk, y)
+        matvec_into(iw.Ainv, rk, iw.y)
         for c in range(nk):
             acc = 0.0
             for i in range(3):
-                acc += Ap[i, c] * y[i]
+                acc += Ap[i, c] * iw.y[i]
             tau[s0 + c] = acc
         s0 += nk
     return STATUS_OK
@@ -347,10 +370,10 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     return STATUS_OK
 
 
-@kernel
+@hot_kernel
 def full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
-    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor`); `control_law_into`
+    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor_into`); `control_law_into`
     distributes f with the current arm estimates (``model_terms_p_into``)."""
     Sm = P.model
     slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
@@ -359,11 +382,13 @@ def full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         Lw.pe[j] = phat[m - 4 + j]
     for j in range(m):
         Lw.cdot[j] = 0.0
-    Y, ok = full_regressor(Sm, x, xd, T.q, T.qd, Lw.v, Lw.a, P.shared)
-    if not ok:
+    F = Lw.full
+    if not full_regressor_into(Sm, F, x, xd, T.q, T.qd, Lw.v, Lw.a, P.shared, T.trig[0],
+                               T.trig[1]):
         for i in range(3):
             Lw.f[i] = 0.0
         return STATUS_SINGULAR
+    Y = F.Y[:, :m]
     matvec_into(Y, phat, Lw.f)
     if P.adapt:
         for j in range(m):
@@ -450,7 +475,7 @@ def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
         T = Lw.model
         kinematics_into(Sm, T, x, W.q, W.qd)
         if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
-            model_terms_p_into(Sm, T, x, xd, c, P.shared)
+            model_terms_p_into(Sm, T, Lw.full, x, xd, c, P.shared)
         else:
             plant_terms_into(Sm, T, xd)
     rule = P.dist_rule
@@ -522,15 +547,8 @@ def distribute(S, T, pe, th, xd_th, f, kind, weights, target):
     and the other rules, `distribute_into`), with the model arms' terms ``T``
     (`model_terms_links`) and the payload parameters ``pe`` (4,) (used by the
     internal rule). Returns ``(tau, status)``."""
-    K = S.n.shape[0]
     nmax = T.M.shape[1]
-    Lw = LawWork(
-        np.zeros(1, dtype=np.int64), T, np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
-        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
-        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)),
-        np.zeros(0), np.zeros(S.L.shape[0]), pe.copy(), np.zeros((3, 3)), np.zeros(3),
-        np.zeros((nmax, nmax)), np.zeros((nmax, 3)), np.zeros(nmax), np.zeros((3, 3)),
-        np.zeros((3, 3)), np.zeros(3), np.zeros(3))
+    Lw = _new_law_work(S.n.shape[0], S.L.shape[0], nmax, 0, T, pe.copy())
     if not wrench_maps_into(S.n, T, Lw, kind == DIST_INTERNAL):
         return Lw.tau, STATUS_SINGULAR
     if kind == DIST_INTERNAL:

@@ -14,19 +14,20 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import namedtuple
 
 import numpy as np
 
 from ..model.kernels import (
-    arm_jdot_qd,
-    christoffel_matrix,
-    grasp_jacobian,
-    grasp_jdot_xd,
+    arm_jdot_qd_into,
+    christoffel_matrix_into,
+    grasp_jacobian_into,
+    grasp_jdot_xd_into,
     hot_kernel,
     kernel,
     payload_mass_matrix_into,
 )
-from ..model.linalg import inv3, matmul, matmul_tn, matvec, matvec_into
+from ..model.linalg import inv3_into, matmul_into, matmul_tn_into, matvec_into
 
 DIST_LS = 0
 DIST_WLS = 1
@@ -115,6 +116,17 @@ def arm3_mass_parts(L, q):
     and their derivatives: M = p1 E1 + p2 E2 + p3 E3 + p4 M4 + p5 M5.
     Returns ``(M4, M5, D4, D5)`` with ``D[l] = dM/dq_l``.
     """
+    M4 = np.empty((3, 3))
+    M5 = np.empty((3, 3))
+    D4 = np.empty((3, 3, 3))
+    D5 = np.empty((3, 3, 3))
+    arm3_mass_parts_into(L, q, M4, M5, D4, D5)
+    return M4, M5, D4, D5
+
+
+@hot_kernel
+def arm3_mass_parts_into(L, q, M4, M5, D4, D5):
+    """`arm3_mass_parts` into ``M4``, ``M5`` (3, 3) and ``D4``, ``D5`` (3, 3, 3)."""
     l1 = L[0]
     l2 = L[1]
     s2 = math.sin(q[1])
@@ -123,21 +135,24 @@ def arm3_mass_parts(L, q):
     c3 = math.cos(q[2])
     s23 = math.sin(q[1] + q[2])
     c23 = math.cos(q[1] + q[2])
-    M4 = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M4[i, j] = 0.0
+            M5[i, j] = 0.0
+            for l in range(3):
+                D4[i, j, l] = 0.0
+                D5[i, j, l] = 0.0
     M4[0, 0] = 2 * l1 * c2
     M4[0, 1] = l1 * c2
     M4[1, 0] = l1 * c2
-    M5 = np.zeros((3, 3))
     M5[0, 0] = 2 * l2 * c3 + 2 * l1 * c23
     M5[0, 1] = 2 * l2 * c3 + l1 * c23
     M5[0, 2] = l2 * c3 + l1 * c23
     M5[1, 1] = 2 * l2 * c3
     M5[1, 2] = l2 * c3
-    D4 = np.zeros((3, 3, 3))
     D4[1, 0, 0] = -2 * l1 * s2
     D4[1, 0, 1] = -l1 * s2
     D4[1, 1, 0] = -l1 * s2
-    D5 = np.zeros((3, 3, 3))
     D5[1, 0, 0] = -2 * l1 * s23
     D5[1, 0, 1] = -l1 * s23
     D5[1, 0, 2] = -l1 * s23
@@ -151,7 +166,6 @@ def arm3_mass_parts(L, q):
             M5[i, j] = M5[j, i]
             for l in range(3):
                 D5[l, i, j] = D5[l, j, i]
-    return M4, M5, D4, D5
 
 
 @kernel
@@ -159,6 +173,14 @@ def arm3_mass_from_p(p, L, q):
     """Appendix A M(q) (3, 3) for parameters p (5,)."""
     M4, M5, D4, D5 = arm3_mass_parts(L, q)
     M = np.empty((3, 3))
+    arm3_mass_from_parts_into(p, M4, M5, M)
+    return M
+
+
+@hot_kernel
+def arm3_mass_from_parts_into(p, M4, M5, M):
+    """Appendix A M(q) (3, 3) into ``M`` for parameters p (5,), from the parts of
+    `arm3_mass_parts` at q."""
     for i in range(3):
         for j in range(3):
             M[i, j] = p[3] * M4[i, j] + p[4] * M5[i, j]
@@ -170,17 +192,30 @@ def arm3_mass_from_p(p, L, q):
         M[i, 2] += p[2]
         if i < 2:
             M[2, i] += p[2]
-    return M
 
 
 @kernel
 def arm3_regressor(L, q, qd, v, a):
     """Y (3, 5) with Y p_arm = M(q) a + C(q, qd) v for a 3-link arm
     (Appendix A; C from Christoffel symbols)."""
-    M4, M5, D4, D5 = arm3_mass_parts(L, q)
-    C4 = christoffel_matrix(D4, qd)
-    C5 = christoffel_matrix(D5, qd)
-    Y = np.zeros((3, 5))
+    F = full_work(0)
+    arm3_regressor_into(L, q, qd, v, a, F, F.Ya)
+    return F.Ya
+
+
+@hot_kernel
+def arm3_regressor_into(L, q, qd, v, a, F, Y):
+    """`arm3_regressor` into ``Y`` (3, 5), with the `FullWork` ``F`` as scratch."""
+    M4 = F.M4
+    M5 = F.M5
+    arm3_mass_parts_into(L, q, M4, M5, F.D4, F.D5)
+    C4 = F.C4
+    C5 = F.C5
+    christoffel_matrix_into(F.D4, qd, C4)
+    christoffel_matrix_into(F.D5, qd, C5)
+    for i in range(3):
+        for j in range(5):
+            Y[i, j] = 0.0
     Y[0, 0] = a[0]
     Y[0, 1] = a[1]
     Y[1, 1] = a[0] + a[1]
@@ -195,15 +230,24 @@ def arm3_regressor(L, q, qd, v, a):
             s5 += M5[i, j] * a[j] + C5[i, j] * v[j]
         Y[i, 3] = s4
         Y[i, 4] = s5
-    return Y
 
 
 @kernel
 def arm_jacobian_dot(L, base, q, qd):
     """dJ/dt (3, n) of the tip Jacobian along (q, qd)."""
     n = L.shape[0]
-    vx = np.zeros(n + 1)  # velocity of joint i (vx[n] is the tip)
-    vy = np.zeros(n + 1)
+    Jd = np.empty((3, n))
+    arm_jacobian_dot_into(L, base, q, qd, np.empty(n + 1), np.empty(n + 1), Jd)
+    return Jd
+
+
+@hot_kernel
+def arm_jacobian_dot_into(L, base, q, qd, vx, vy, Jd):
+    """`arm_jacobian_dot` into ``Jd`` (3, n), with ``vx``, ``vy`` (n + 1,) as scratch:
+    the velocities of the joints (``[n]``: the tip)."""
+    n = L.shape[0]
+    vx[0] = 0.0
+    vy[0] = 0.0
     a = base[2]
     w = 0.0
     for i in range(n):
@@ -211,22 +255,28 @@ def arm_jacobian_dot(L, base, q, qd):
         w += qd[i]
         vx[i + 1] = vx[i] - L[i] * w * math.sin(a)
         vy[i + 1] = vy[i] + L[i] * w * math.cos(a)
-    Jd = np.zeros((3, n))
     for j in range(n):
         Jd[0, j] = -(vy[n] - vy[j])
         Jd[1, j] = vx[n] - vx[j]
-    return Jd
+        Jd[2, j] = 0.0
 
 
 @kernel
 def grasp_jacobian_dot(g, th, thd):
     """dJ_e/dt (3, 3) of a grasp map."""
-    s = math.sin(th)
-    c = math.cos(th)
-    Jd = np.zeros((3, 3))
+    Jd = np.empty((3, 3))
+    grasp_jacobian_dot_into(g, math.sin(th), math.cos(th), thd, Jd)
+    return Jd
+
+
+@hot_kernel
+def grasp_jacobian_dot_into(g, s, c, thd, Jd):
+    """`grasp_jacobian_dot` into ``Jd`` (3, 3), from the sine and cosine of theta."""
+    for i in range(3):
+        for j in range(3):
+            Jd[i, j] = 0.0
     Jd[0, 2] = (-c * g[0] + s * g[1]) * thd
     Jd[1, 2] = (-s * g[0] - c * g[1]) * thd
-    return Jd
 
 
 # --------------------------------------------------------------------------
@@ -261,8 +311,20 @@ def motion_projection(Je_all, l2, wsum):
     wrench ``wsum`` (3,), ``G = [J_e1^T ... J_eK^T]``, metric
     ``W = blockdiag(diag(1, 1, 1/l2))``. Its grasp forces form a rigid field
     ``a + b R90 r_k`` (no squeeze along any line joining two grasps)."""
+    out = np.empty((Je_all.shape[0], 3))
+    motion_projection_into(Je_all, l2, wsum, out, np.empty((3, 3)), np.empty((3, 3)),
+                           np.empty(3))
+    return out
+
+
+@hot_kernel
+def motion_projection_into(Je_all, l2, wsum, out, H, Hinv, lam):
+    """`motion_projection` into ``out`` (K, 3), with ``H``, ``Hinv`` (3, 3) and ``lam``
+    (3,) as scratch."""
     K = Je_all.shape[0]
-    H = np.zeros((3, 3))  # G W^-1 G^T
+    for i in range(3):
+        for j in range(3):
+            H[i, j] = 0.0  # G W^-1 G^T
     for k in range(K):
         for i in range(3):
             for j in range(3):
@@ -271,9 +333,8 @@ def motion_projection(Je_all, l2, wsum):
                     wr = l2 if r == 2 else 1.0
                     s += Je_all[k, r, i] * wr * Je_all[k, r, j]
                 H[i, j] += s
-    Hinv, det = inv3(H)
-    lam = matvec(Hinv, wsum)
-    out = np.empty((K, 3))
+    inv3_into(H, Hinv)
+    matvec_into(Hinv, wsum, lam)
     for k in range(K):
         for r in range(3):
             wr = l2 if r == 2 else 1.0
@@ -281,24 +342,33 @@ def motion_projection(Je_all, l2, wsum):
             for i in range(3):
                 s += Je_all[k, r, i] * lam[i]
             out[k, r] = wr * s
-    return out
 
 
 @kernel
 def internal_part(Je_all, l2, w):
     """Internal (null-space) part (K, 3) of arm-on-payload wrenches w (K, 3)."""
     K = Je_all.shape[0]
-    net = np.zeros(3)
+    out = np.empty((K, 3))
+    internal_part_into(Je_all, l2, w, out, np.empty((K, 3)), np.empty(3), np.empty((3, 3)),
+                       np.empty((3, 3)), np.empty(3))
+    return out
+
+
+@hot_kernel
+def internal_part_into(Je_all, l2, w, out, m, net, H, Hinv, lam):
+    """`internal_part` into ``out`` (K, 3) (not ``w``), with ``m`` (K, 3), ``net``,
+    ``lam`` (3,), ``H``, ``Hinv`` (3, 3) as scratch."""
+    K = Je_all.shape[0]
+    for i in range(3):
+        net[i] = 0.0
     for k in range(K):
         for i in range(3):
             for r in range(3):
                 net[i] += Je_all[k, r, i] * w[k, r]
-    m = motion_projection(Je_all, l2, net)
-    out = np.empty((K, 3))
+    motion_projection_into(Je_all, l2, net, m, H, Hinv, lam)
     for k in range(K):
         for r in range(3):
             out[k, r] = w[k, r] - m[k, r]
-    return out
 
 
 # --------------------------------------------------------------------------
@@ -333,6 +403,26 @@ def slotine_li_errors_into(x, xd, xr, xdr, xddr, lam, s, a, v):
 # --------------------------------------------------------------------------
 
 
+#: The full-order law's scratch (``LawWork.full``): Appendix A's parts and their
+#: Christoffel matrices, the 3x3 maps of `full_regressor_into` and its regressor
+#: ``Y`` (3, m).
+FullWork = namedtuple(
+    "FullWork",
+    ["M4", "M5", "D4", "D5", "C4", "C5", "J", "Jinv", "Je", "T", "Jd", "Jed", "Ya", "TY",
+     "Y", "Ye", "px", "py", "v1", "v2", "v3", "v4", "v5"])
+
+
+@kernel
+def full_work(m):
+    """A fresh `FullWork` for a regressor of m columns."""
+    return FullWork(
+        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3, 3)),
+        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
+        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
+        np.zeros((3, 5)), np.zeros((3, 5)), np.zeros((3, m)), np.zeros((3, 4)), np.zeros(4),
+        np.zeros(4), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+
+
 @kernel
 def full_regressor(Sm, x, xd, q, qd, v, a, shared):
     """Payload-space regressor of the whole system (square 3-link arms).
@@ -346,102 +436,109 @@ def full_regressor(Sm, x, xd, q, qd, v, a, shared):
     Returns ``(Y, ok)``.
     """
     K = Sm.n.shape[0]
+    F = full_work((5 if shared else 5 * K) + 4)
+    ok = full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, math.sin(x[2]),
+                             math.cos(x[2]))
+    return F.Y, ok
+
+
+@hot_kernel
+def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
+    """`full_regressor` into ``F.Y`` (the `FullWork` ``F``), from the sine ``sth`` and
+    cosine ``cth`` of the payload angle; returns ok (False: an arm Jacobian is
+    singular)."""
+    K = Sm.n.shape[0]
     na = 5 if shared else 5 * K
-    Y = np.zeros((3, na + 4))
+    Y = F.Y
+    for i in range(3):
+        for j in range(na + 4):
+            Y[i, j] = 0.0
     for k in range(K):
         s0 = Sm.start[k]
         L = Sm.L[s0:s0 + 3]
         base = Sm.base[k]
         qk = q[s0:s0 + 3]
         qdk = qd[s0:s0 + 3]
-        Jinv, det = inv3(_jac3(L, base, qk))
+        _jac3_into(L, base, qk, F.px, F.py, F.J)
+        Jinv = F.Jinv
+        det = inv3_into(F.J, Jinv)
         if det == 0.0:
-            return Y, False
-        Je = grasp_jacobian(Sm.grasp[k], x[2])
-        T = matmul(Jinv, Je)
-        Jd = arm_jacobian_dot(L, base, qk, qdk)
-        Jed = grasp_jacobian_dot(Sm.grasp[k], x[2], xd[2])
-        Tv = matvec(T, v)
+            return False
+        grasp_jacobian_into(Sm.grasp[k], sth, cth, F.Je)
+        T = F.T
+        matmul_into(Jinv, F.Je, T)
+        arm_jacobian_dot_into(L, base, qk, qdk, F.px, F.py, F.Jd)
+        grasp_jacobian_dot_into(Sm.grasp[k], sth, cth, xd[2], F.Jed)
+        Tv = F.v1
+        matvec_into(T, v, Tv)
         # dT/dt v = J^-1 (dJe/dt v - dJ/dt T v)
-        r1 = matvec(Jed, v)
-        r2 = matvec(Jd, Tv)
+        r1 = F.v2
+        r2 = F.v3
+        matvec_into(F.Jed, v, r1)
+        matvec_into(F.Jd, Tv, r2)
         for i in range(3):
             r1[i] -= r2[i]
-        Tdv = matvec(Jinv, r1)
-        aq = matvec(T, a)
+        Tdv = F.v4
+        matvec_into(Jinv, r1, Tdv)
+        aq = F.v5
+        matvec_into(T, a, aq)
         for i in range(3):
             aq[i] += Tdv[i]
-        Ya = arm3_regressor(L, qk, qdk, Tv, aq)
-        TY = matmul_tn(T, Ya)
+        arm3_regressor_into(L, qk, qdk, Tv, aq, F, F.Ya)
+        matmul_tn_into(T, F.Ya, F.TY)
         off = 0 if shared else 5 * k
         for i in range(3):
             for j in range(5):
-                Y[i, off + j] += TY[i, j]
-    Ye = payload_regressor(x[2], xd[2], a, v, False)
+                Y[i, off + j] += F.TY[i, j]
+    payload_regressor_into(sth, cth, xd[2], a, v, False, F.Ye)
     for i in range(3):
         for j in range(4):
-            Y[i, na + j] = Ye[i, j]
-    return Y, True
+            Y[i, na + j] = F.Ye[i, j]
+    return True
 
 
-@kernel
-def _jac3(L, base, q):
+@hot_kernel
+def _jac3_into(L, base, q, px, py, J):
     a = base[2]
-    px = np.empty(4)
-    py = np.empty(4)
     px[0] = base[0]
     py[0] = base[1]
     for i in range(3):
         a += q[i]
         px[i + 1] = px[i] + L[i] * math.cos(a)
         py[i + 1] = py[i] + L[i] * math.sin(a)
-    J = np.empty((3, 3))
     for j in range(3):
         J[0, j] = -(py[3] - py[j])
         J[1, j] = px[3] - px[j]
         J[2, j] = 1.0
-    return J
 
 
-@kernel
-def model_terms_p_into(Sm, T, x, xd, phat, shared):
+@hot_kernel
+def model_terms_p_into(Sm, T, F, x, xd, phat, shared):
     """Per-arm model quantities of square 3-link arms from Appendix A parameters
     ``phat`` (the full-order law's estimates), into the `model.chain.PlantWork` ``T``
-    (``M``, ``h``, ``J``, ``jdqd``, ``Je``, ``jed``) at its joint state ``T.q``, ``T.qd``."""
+    (``M``, ``h``, ``J``, ``jdqd``, ``Je``, ``jed``) at its joint state ``T.q``, ``T.qd``
+    and payload angle ``T.trig``, with the `FullWork` ``F`` as scratch."""
     K = Sm.n.shape[0]
-    q = T.q
-    qd = T.qd
-    M_all = T.M
-    h_all = T.h
-    J_all = T.J
-    jdqd_all = T.jdqd
-    Je_all = T.Je
-    jedxd_all = T.jed
+    sth = T.trig[0]
+    cth = T.trig[1]
     for k in range(K):
         s0 = Sm.start[k]
         L = Sm.L[s0:s0 + 3]
         base = Sm.base[k]
-        qk = q[s0:s0 + 3]
-        qdk = qd[s0:s0 + 3]
+        qk = T.q[s0:s0 + 3]
+        qdk = T.qd[s0:s0 + 3]
         off = 0 if shared else 5 * k
-        p = phat[off:off + 5].copy()
-        M = arm3_mass_from_p(p, L, qk)
-        M4, M5, D4, D5 = arm3_mass_parts(L, qk)
-        C4 = christoffel_matrix(D4, qdk)
-        C5 = christoffel_matrix(D5, qdk)
-        h = np.zeros(3)
+        p = phat[off:off + 5]
+        arm3_mass_parts_into(L, qk, F.M4, F.M5, F.D4, F.D5)
+        arm3_mass_from_parts_into(p, F.M4, F.M5, T.M[k])
+        christoffel_matrix_into(F.D4, qdk, F.C4)
+        christoffel_matrix_into(F.D5, qdk, F.C5)
+        h = T.h[k]
         for i in range(3):
+            h[i] = 0.0
             for j in range(3):
-                h[i] += (p[3] * C4[i, j] + p[4] * C5[i, j]) * qdk[j]
-        J = _jac3(L, base, qk)
-        jd = arm_jdot_qd(L, base, qk, qdk)
-        Je = grasp_jacobian(Sm.grasp[k], x[2])
-        jed = grasp_jdot_xd(Sm.grasp[k], x[2], xd[2])
-        for i in range(3):
-            h_all[k, i] = h[i]
-            jdqd_all[k, i] = jd[i]
-            jedxd_all[k, i] = jed[i]
-            for j in range(3):
-                M_all[k, i, j] = M[i, j]
-                J_all[k, i, j] = J[i, j]
-                Je_all[k, i, j] = Je[i, j]
+                h[i] += (p[3] * F.C4[i, j] + p[4] * F.C5[i, j]) * qdk[j]
+        _jac3_into(L, base, qk, F.px, F.py, T.J[k])
+        arm_jdot_qd_into(L, base, qk, qdk, T.jdqd[k])
+        grasp_jacobian_into(Sm.grasp[k], sth, cth, T.Je[k])
+        grasp_jdot_xd_into(Sm.grasp[k], sth, cth, xd[2], T.jed[k])

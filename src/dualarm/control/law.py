@@ -4,15 +4,16 @@ A controller whose law has a compiled kernel says so by returning a
 `LawRecord` from `Controller.compiled_law`. The record is to a controller what
 `dualarm.model.kernels.SystemArrays` is to the plant: every parameter of the
 law, by name, as float64/int64 arrays and scalars that compiled code can take.
-The compiled dispatcher `dualarm.control.kernels.control_law` selects the law
+The compiled dispatcher `dualarm.control.dispatch.control_law_into` selects the law
 kernel by ``record.law`` (one of `Law`); an identifier it does not know gives
 ``STATUS_UNKNOWN_LAW``, never another law, and `law_record` refuses one at
 construction. The compiled closed loop (`dualarm.sim`) integrates any record
 with the plant's, with no knowledge of the individual laws.
 
 Adding a built-in compiled controller (``docs/extending.md``): its kernel, its
-`Law` value and its line in `control_law` (all in ``control/kernels.py``), its
-class, and its registry entry (``control/registry.py``). A law that needs a
+`Law` value (``control/kernels.py``) and its line in `control_law_into`
+(``control/dispatch.py``), its class, and its registry entry
+(``control/registry.py``). A law that needs a
 parameter no law had before adds a field to `LawRecord` and its default to
 `law_record`.
 """

@@ -150,16 +150,24 @@ def arm_jacobian(L, base, q):
 @kernel
 def arm_jdot_qd(L, base, q, qd):
     """Tip bias acceleration Jdot(q, qd) qd, shape (3,)."""
+    out = np.empty(3)
+    arm_jdot_qd_into(L, base, q, qd, out)
+    return out
+
+
+@hot_kernel
+def arm_jdot_qd_into(L, base, q, qd, out):
+    """`arm_jdot_qd` into ``out`` (3,)."""
     n = L.shape[0]
     a = base[2]
     w = 0.0
-    out = np.zeros(3)
+    for r in range(3):
+        out[r] = 0.0
     for i in range(n):
         a += q[i]
         w += qd[i]
         out[0] -= L[i] * w * w * math.cos(a)
         out[1] -= L[i] * w * w * math.sin(a)
-    return out
 
 
 @kernel
@@ -245,14 +253,21 @@ def christoffel_matrix(D, qd):
     dM/dt - 2C skew-symmetric. ``D`` is (n, n, n) with ``D[l] = dM/dq_l``.
     """
     n = qd.shape[0]
-    C = np.zeros((n, n))
+    C = np.empty((n, n))
+    christoffel_matrix_into(D, qd, C)
+    return C
+
+
+@hot_kernel
+def christoffel_matrix_into(D, qd, C):
+    """`christoffel_matrix` into ``C`` (n, n)."""
+    n = qd.shape[0]
     for i in range(n):
         for j in range(n):
             s = 0.0
             for l in range(n):
                 s += (D[l, i, j] + D[j, i, l] - D[i, j, l]) * qd[l]
             C[i, j] = 0.5 * s
-    return C
 
 
 @kernel

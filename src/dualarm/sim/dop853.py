@@ -3,7 +3,7 @@
 `integrate` (``integrate.py``) drives scipy's ``solve_ivp`` from Python, which
 costs about as much per step as the compiled right-hand side itself. For any
 controller with a compiled law (a `dualarm.control.law.LawRecord`, evaluated
-through `dualarm.control.kernels.control_law`) and the elbow singularity guard,
+through `dualarm.control.dispatch.control_law_into`) and the elbow singularity guard,
 `dop853_closed_loop` runs the same algorithm in compiled code: Hairer's DOP853 as scipy
 implements it (`scipy.integrate.DOP853`: the same coefficients, initial step
 selection, error norm, step-size control, 7th-order dense output, and the
