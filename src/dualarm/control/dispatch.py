@@ -524,8 +524,11 @@ def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
     Sm = P.model
     W = plant_work(Sm)
     kinematics_into(Sm, W, x, q, qd)
-    Lw = law_work(Sm, P)
-    if Lw.shared[0] == 1:
+    nmax = W.M.shape[1]
+    # the model is its own plant here: one PlantWork serves as both
+    Lw = _new_law_work(Sm.n.shape[0], Sm.L.shape[0], nmax, P.n_state, W, np.zeros(4))
+    if P.law != LAW_FULL_ORDER:
+        Lw.shared[0] = 1
         plant_terms_into(Sm, W, xd)
     st = control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c)
     return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
