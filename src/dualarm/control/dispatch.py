@@ -141,12 +141,9 @@ def law_work(S, P):
     allocation); ``shared`` is set when the model's arms are the plant's and the law
     uses the arms as given (not the full-order law, which estimates them)."""
     Sm = P.model
-    K = Sm.n.shape[0]
-    N = Sm.L.shape[0]
-    nmax = 0
-    for k in range(K):
-        nmax = max(nmax, Sm.n[k])
-    Lw = _new_law_work(K, N, nmax, P.n_state, plant_work(Sm), np.zeros(4))
+    model = plant_work(Sm)
+    Lw = _new_law_work(Sm.n.shape[0], Sm.L.shape[0], model.M.shape[1], P.n_state, model,
+                       np.zeros(4))
     if P.law != LAW_FULL_ORDER and _same_arms(S, Sm):
         Lw.shared[0] = 1
     return Lw

@@ -20,12 +20,14 @@ import numpy as np
 
 from ..model.kernels import (
     arm_jdot_qd_into,
+    arm_kinematics_into,
     christoffel_matrix_into,
     grasp_jacobian_into,
     grasp_jdot_xd_into,
     hot_kernel,
     kernel,
     payload_mass_matrix_into,
+    tip_jacobian_into,
 )
 from ..model.linalg import inv3_into, matmul_into, matmul_tn_into, matvec_into
 
@@ -409,7 +411,7 @@ def slotine_li_errors_into(x, xd, xr, xdr, xddr, lam, s, a, v):
 FullWork = namedtuple(
     "FullWork",
     ["M4", "M5", "D4", "D5", "C4", "C5", "J", "Jinv", "Je", "T", "Jd", "Jed", "Ya", "TY",
-     "Y", "Ye", "px", "py", "v1", "v2", "v3", "v4", "v5"])
+     "Y", "Ye", "phi", "cs", "sn", "px", "py", "v1", "v2", "v3", "v4", "v5"])
 
 
 @kernel
@@ -419,8 +421,16 @@ def full_work(m):
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3, 3)),
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
-        np.zeros((3, 5)), np.zeros((3, 5)), np.zeros((3, m)), np.zeros((3, 4)), np.zeros(4),
-        np.zeros(4), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        np.zeros((3, 5)), np.zeros((3, 5)), np.zeros((3, m)), np.zeros((3, 4)), np.zeros(3),
+        np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3),
+        np.zeros(3), np.zeros(3), np.zeros(3))
+
+
+@hot_kernel
+def _jacobian3(L, base, q, F, J):
+    """Tip Jacobian J (3, 3) of a 3-link arm, with the `FullWork` ``F`` as scratch."""
+    arm_kinematics_into(L, base, q, 0, F.phi, F.cs, F.sn, F.px, F.py)
+    tip_jacobian_into(F.px, F.py, J)
 
 
 @kernel
@@ -459,7 +469,7 @@ def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
         base = Sm.base[k]
         qk = q[s0:s0 + 3]
         qdk = qd[s0:s0 + 3]
-        _jac3_into(L, base, qk, F.px, F.py, F.J)
+        _jacobian3(L, base, qk, F, F.J)
         Jinv = F.Jinv
         det = inv3_into(F.J, Jinv)
         if det == 0.0:
@@ -498,21 +508,6 @@ def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
 
 
 @hot_kernel
-def _jac3_into(L, base, q, px, py, J):
-    a = base[2]
-    px[0] = base[0]
-    py[0] = base[1]
-    for i in range(3):
-        a += q[i]
-        px[i + 1] = px[i] + L[i] * math.cos(a)
-        py[i + 1] = py[i] + L[i] * math.sin(a)
-    for j in range(3):
-        J[0, j] = -(py[3] - py[j])
-        J[1, j] = px[3] - px[j]
-        J[2, j] = 1.0
-
-
-@hot_kernel
 def model_terms_p_into(Sm, T, F, x, xd, phat, shared):
     """Per-arm model quantities of square 3-link arms from Appendix A parameters
     ``phat`` (the full-order law's estimates), into the `model.chain.PlantWork` ``T``
@@ -538,7 +533,7 @@ def model_terms_p_into(Sm, T, F, x, xd, phat, shared):
             h[i] = 0.0
             for j in range(3):
                 h[i] += (p[3] * F.C4[i, j] + p[4] * F.C5[i, j]) * qdk[j]
-        _jac3_into(L, base, qk, F.px, F.py, T.J[k])
+        _jacobian3(L, base, qk, F, T.J[k])
         arm_jdot_qd_into(L, base, qk, qdk, T.jdqd[k])
         grasp_jacobian_into(Sm.grasp[k], sth, cth, T.Je[k])
         grasp_jdot_xd_into(Sm.grasp[k], sth, cth, xd[2], T.jed[k])

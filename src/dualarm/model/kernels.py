@@ -67,16 +67,24 @@ def arm_points(L, base, q):
     """
     n = L.shape[0]
     P = np.empty((n + 1, 2))
+    phi, _, _, Px, Py = _kinematics(L, base, q)
+    for i in range(n + 1):
+        P[i, 0] = Px[i]
+        P[i, 1] = Py[i]
+    return P, phi
+
+
+@kernel
+def _kinematics(L, base, q):
+    """`arm_kinematics_into` into fresh arrays: ``(phi, cs, sn, Px, Py)``."""
+    n = L.shape[0]
     phi = np.empty(n)
     cs = np.empty(n)
     sn = np.empty(n)
     Px = np.empty(n + 1)
     Py = np.empty(n + 1)
     arm_kinematics_into(L, base, q, 0, phi, cs, sn, Px, Py)
-    for i in range(n + 1):
-        P[i, 0] = Px[i]
-        P[i, 1] = Py[i]
-    return P, phi
+    return phi, cs, sn, Px, Py
 
 
 @hot_kernel
@@ -135,14 +143,8 @@ def arm_tip(L, base, q):
 @kernel
 def arm_jacobian(L, base, q):
     """Tip Jacobian J = d(x, y, phi)/dq, shape (3, n) (Appendix A, J)."""
-    n = L.shape[0]
-    phi = np.empty(n)
-    cs = np.empty(n)
-    sn = np.empty(n)
-    Px = np.empty(n + 1)
-    Py = np.empty(n + 1)
-    arm_kinematics_into(L, base, q, 0, phi, cs, sn, Px, Py)
-    J = np.empty((3, n))
+    _, _, _, Px, Py = _kinematics(L, base, q)
+    J = np.empty((3, L.shape[0]))
     tip_jacobian_into(Px, Py, J)
     return J
 
@@ -320,12 +322,7 @@ def arm_terms(L, m, c, Ic, base, q, qd):
     and `arm_jdot_qd`, sharing the trigonometry. Returns ``(M, h, J, jdqd)``.
     """
     n = L.shape[0]
-    phi = np.empty(n)
-    cs = np.empty(n)
-    sn = np.empty(n)
-    Px = np.empty(n + 1)
-    Py = np.empty(n + 1)
-    arm_kinematics_into(L, base, q, 0, phi, cs, sn, Px, Py)
+    _, cs, sn, Px, Py = _kinematics(L, base, q)
     M = np.empty((n, n))
     h = np.empty(n)
     J = np.empty((3, n))
