@@ -66,9 +66,8 @@ def where_time_goes(sweep: swp.Sweep) -> None:
     ctrl0 = ex.build_controller(scn0, ex.Case(c0.ratio, c0.controller), sys0)
     y00 = np.concatenate([sys0.minimal(ex.initial_state(scn0, sys0, ex.build_trajectory(scn0))),
                           ctrl0.initial_state()])
-    law0 = ctrl0.compiled_law()
-    dop853.closed_loop_rhs(sys0.arrays, law0, ex.build_trajectory(scn0).tables,
-                           dop853.loop_work(sys0.arrays, law0), y00, 0.0)
+    dop853.closed_loop_rhs(sys0.arrays, ctrl0.compiled_law(), ex.build_trajectory(scn0).tables,
+                           y00, 0.0)
     stats: dict[str, list] = {}
     for c in cases:
         scn = swp.case_scenario(sweep.point_scenario(c.values), c.ratio, c.controller)
@@ -86,10 +85,8 @@ def where_time_goes(sweep: swp.Sweep) -> None:
         y = np.concatenate([system.minimal(state0), np.asarray(ctrl.initial_state())])
         law = ctrl.compiled_law()
 
-        work = dop853.loop_work(system.arrays, law)
-
-        def call(S=system.arrays, P=law, ref=traj.tables, y=y, work=work):
-            return dop853.closed_loop_rhs(S, P, ref, work, y, 1.0)
+        def call(S=system.arrays, P=law, ref=traj.tables, y=y):
+            return dop853.closed_loop_rhs(S, P, ref, y, 1.0)
 
         call()
         t_call = min(timeit.repeat(call, number=2000, repeat=3)) / 2000

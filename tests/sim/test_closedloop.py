@@ -354,8 +354,7 @@ for ctrl in (da.ReducedOrderAdaptive(system), da.ComputedTorque(system),
         a0 = rtsys.get_allocation_stats().alloc
         loop(system.arrays, P, traj.tables, work, y, ydot, n)
         counts.append(rtsys.get_allocation_stats().alloc - a0)
-    expected, _, _ = ode.closed_loop_rhs(system.arrays, P, traj.tables,
-                                         ode.loop_work(system.arrays, P), y, 2.5 + 1e-3 * 1009)
+    expected, _, _ = ode.closed_loop_rhs(system.arrays, P, traj.tables, y, 2.5 + 1e-3 * 1009)
     print(type(ctrl).__name__, counts[1] - counts[0], bool(np.array_equal(ydot, expected)),
           bool(np.all(np.isfinite(ydot))))
 """

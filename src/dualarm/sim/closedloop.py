@@ -187,10 +187,8 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
                              f"{law.n_state} state entries but the controller {m}")
 
     if law is not None:
-        work = ode.loop_work(S, law)  # one workspace for the run's evaluations
-
         def fun(t, y):
-            ydot, st, _ = ode.closed_loop_rhs(S, law, ref, work, y, t)
+            ydot, st, _ = ode.closed_loop_rhs(S, law, ref, y, t)
             if st == 0 and t > last_good[0]:
                 last_good[0] = t
             return ydot

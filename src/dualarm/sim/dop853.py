@@ -123,10 +123,12 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
 
 
 @kernel
-def closed_loop_rhs(S, P, ref, Wk, y, t):
-    """`closed_loop_rhs_into` into a new array: returns ``(ydot, status, arm)``."""
+def closed_loop_rhs(S, P, ref, y, t):
+    """`closed_loop_rhs_into` on a fresh workspace, for integrators driven from Python:
+    returns ``(ydot, status, arm)``. (Making the workspace here costs less than
+    passing one in: numba unboxes every array of an argument at each call.)"""
     ydot = np.empty(y.shape[0])
-    st, arm = closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot)
+    st, arm = closed_loop_rhs_into(S, P, ref, loop_work(S, P), y, t, ydot)
     return ydot, st, arm
 
 
@@ -159,6 +161,12 @@ def margin(S, W, y, ny, elbows, lo):
         if v < m:
             m = v
     return m
+
+
+@kernel
+def elbow_margin(S, y, ny, elbows, lo):
+    """`margin` on a fresh workspace (for Python callers: cheaper than passing one in)."""
+    return margin(S, plant_work(S), y, ny, elbows, lo)
 
 
 @kernel

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SingularityError
-from ..model.chain import plant_work
 from ..model.system import CooperativeSystem, CoopState
 from . import dop853 as ode
 from .integrate import IntegrationOutcome, RunStatus
@@ -79,10 +78,9 @@ class SingularityGuard:
         integration event; -1 outside the workspace)."""
         if self.max_condition is None:  # the elbow test alone: the compiled integrator's
             S, elbows, lo = system.arrays, elbow_joints(system), self.min_sin_elbow
-            work = plant_work(S)
 
             def g_elbow(t, y):
-                return float(ode.margin(S, work, y, ny, elbows, lo))
+                return float(ode.elbow_margin(S, y, ny, elbows, lo))
 
             return g_elbow
 
