@@ -44,7 +44,7 @@ def _loop(P, work, x, xd, xr, xdr, xddr, c, n):
     are the plant's)."""
     acc = 0.0
     for _ in range(n):
-        ck.control_law_into(P, work.law, work.plant, x, xd, xr, xdr, xddr, c)
+        ck.control_law_into(P, work.law, work.extra, work.plant, x, xd, xr, xdr, xddr, c)
         acc += work.law.tau[0]
     return acc
 

@@ -120,6 +120,11 @@ class ReducedOrderAdaptive(CompiledController):
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[:4]
 
+    def payload_estimates(self, cs: np.ndarray) -> np.ndarray:
+        if type(self).payload_estimate is not ReducedOrderAdaptive.payload_estimate:
+            return super().payload_estimates(cs)  # a subclass redefined the estimate
+        return np.array(np.asarray(cs)[:, :4])
+
     def compiled_law(self) -> LawRecord:
         """The `LawRecord` of `Law.REDUCED_ORDER` (``control.dispatch.reduced_order_law``)."""
         return self._law
@@ -209,6 +214,11 @@ class FullOrderAdaptive(CompiledController):
 
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[-4:]
+
+    def payload_estimates(self, cs: np.ndarray) -> np.ndarray:
+        if type(self).payload_estimate is not FullOrderAdaptive.payload_estimate:
+            return super().payload_estimates(cs)  # a subclass redefined the estimate
+        return np.array(np.asarray(cs)[:, -4:])
 
     def compiled_law(self) -> LawRecord:
         """The `LawRecord` of `Law.FULL_ORDER` (``control.dispatch.full_order_law``)."""

@@ -71,6 +71,17 @@ class Controller(abc.ABC):
         """The payload-model estimate ``p^_e`` (4,) within ``c``, if the controller has one."""
         return None
 
+    def payload_estimates(self, cs: np.ndarray) -> np.ndarray | None:
+        """`payload_estimate` of every row of ``cs`` (S, m): shape (S, 4), or None.
+
+        The default calls `payload_estimate` row by row; a controller whose estimate
+        is a slice of its state may override it with the slice.
+        """
+        cs = np.asarray(cs)
+        if cs.shape[0] == 0 or self.payload_estimate(cs[0]) is None:
+            return None
+        return np.array([self.payload_estimate(c) for c in cs]).reshape(-1, 4)
+
     def compiled_law(self) -> LawRecord | None:
         """The compiled form of this controller's law, or None (the default: the
         simulator then calls `compute` from Python)."""

@@ -62,16 +62,18 @@ from .kernels import (
     slotine_li_errors_into,
 )
 
-__all__ = ["LawWork", "law_work", "control_law_into", "control_law", "distribute",
-           "distribute_into", "model_terms_links"]
+__all__ = ["LawWork", "LawExtra", "InternalWork", "law_work", "least_squares_into",
+           "control_law_into", "control_law", "distribute", "distribute_into",
+           "model_terms_links"]
 
 #: A law's workspace (K arms, N joints, ``nmax`` links on the longest arm, m the
-#: size of the controller state).
+#: size of the controller state). It holds only what every law and rule may use:
+#: a compiled call passes every array of a workspace argument one by one, so the
+#: scratch of a few laws lives apart, in `LawExtra`.
 LawWork = namedtuple(
     "LawWork",
     [
         "shared",  # (1,) int64: 1 when the model arms and grasps are the plant's
-        "model",  # PlantWork of the controller's model (its arm terms when not shared)
         "Ap", "AT",  # (K, 3, nmax): A'_k = Q_k J_k M_k^-1 and A_k^T = J_ek^T A'_k (eq. 11)
         "Q", "d",  # (K, 3, 3), (K, 3): eq. (5)'s Q_k and d_k of `wrench_maps_into`
         "H", "Hinv", "lam",  # (3, 3), (3, 3), (3,): the distribution's normal equations
@@ -86,12 +88,16 @@ LawWork = namedtuple(
         "r",  # (nmax,): scratch
         "A3", "B3",  # (3, 3): scratch
         "v3", "w3",  # (3,): scratch
-        "full",  # `kernels.FullWork`: the full-order law's scratch
-        "internal",  # `InternalWork`: the internal-wrench rule's scratch
     ],
 )
 
-#: The internal-wrench rule's scratch (``LawWork.internal``; K arms).
+#: The scratch only some laws and rules use, passed only to them: the controller
+#: model's own arm terms (a `PlantWork`, used when the model arms are not the
+#: plant's), the full-order law's (`kernels.FullWork`) and the internal-wrench
+#: rule's (`InternalWork`).
+LawExtra = namedtuple("LawExtra", ["model", "full", "internal"])
+
+#: The internal-wrench rule's scratch (``LawExtra.internal``; K arms).
 InternalWork = namedtuple(
     "InternalWork",
     ["Ms", "Msinv", "JeTQ", "A", "AAT", "Ainv", "H", "Hinv",  # (3, 3)
@@ -100,20 +106,26 @@ InternalWork = namedtuple(
 
 
 @kernel
-def _new_law_work(K, N, nmax, m, model, pe):
+def _new_law_work(K, N, nmax, m, pe):
+    z33 = np.zeros((3, 3))
+    return LawWork(
+        np.zeros(1, dtype=np.int64), np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
+        np.zeros((K, 3, 3)), np.zeros((K, 3)), z33.copy(), z33.copy(), np.zeros(3),
+        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)), np.zeros(m),
+        np.zeros(N), pe, z33.copy(), np.zeros(3), np.zeros((nmax, nmax)),
+        np.zeros((nmax, 3)), np.zeros(nmax), z33.copy(), z33.copy(), np.zeros(3),
+        np.zeros(3))
+
+
+@kernel
+def _new_law_extra(K, m, model):
     z33 = np.zeros((3, 3))
     iw = InternalWork(z33.copy(), z33.copy(), z33.copy(), z33.copy(), z33.copy(), z33.copy(),
                       z33.copy(), z33.copy(), np.zeros(3), np.zeros(3), np.zeros(3),
                       np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3),
                       np.zeros(3), np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 3)),
                       np.zeros((K, 3)))
-    return LawWork(
-        np.zeros(1, dtype=np.int64), model, np.zeros((K, 3, nmax)), np.zeros((K, 3, nmax)),
-        np.zeros((K, 3, 3)), np.zeros((K, 3)), z33.copy(), z33.copy(), np.zeros(3),
-        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)), np.zeros(m),
-        np.zeros(N), pe, z33.copy(), np.zeros(3), np.zeros((nmax, nmax)),
-        np.zeros((nmax, 3)), np.zeros(nmax), z33.copy(), z33.copy(), np.zeros(3),
-        np.zeros(3), full_work(max(m, 4)), iw)
+    return LawExtra(model, full_work(max(m, 4)), iw)
 
 
 @kernel
@@ -137,16 +149,17 @@ def _same_arms(S, Sm):
 
 @kernel
 def law_work(S, P):
-    """A fresh `LawWork` for the law record ``P`` on the plant ``S`` (its only
-    allocation); ``shared`` is set when the model's arms are the plant's and the law
-    uses the arms as given (not the full-order law, which estimates them)."""
+    """A fresh `LawWork` and `LawExtra` for the law record ``P`` on the plant ``S``
+    (their only allocation); ``shared`` is set when the model's arms are the plant's
+    and the law uses the arms as given (not the full-order law, which estimates
+    them)."""
     Sm = P.model
     model = plant_work(Sm)
-    Lw = _new_law_work(Sm.n.shape[0], Sm.L.shape[0], model.M.shape[1], P.n_state, model,
-                       np.zeros(4))
+    K = Sm.n.shape[0]
+    Lw = _new_law_work(K, Sm.L.shape[0], model.M.shape[1], P.n_state, np.zeros(4))
     if P.law != LAW_FULL_ORDER and _same_arms(S, Sm):
         Lw.shared[0] = 1
-    return Lw
+    return Lw, _new_law_extra(K, P.n_state, model)
 
 
 # --------------------------------------------------------------------------
@@ -205,65 +218,81 @@ def wrench_maps_into(n, T, Lw, need_qd):
 
 
 @hot_kernel
-def distribute_into(n, T, Lw, grasp, th, kind, weights, target, f):
+def distribute_into(n, T, Lw, Iw, grasp, th, kind, weights, target, f):
     """Joint torques ``Lw.tau`` (N,) that make the modelled payload wrench equal ``f``,
     from the maps `wrench_maps_into` left in ``Lw`` (with Q_k, d_k for the internal rule).
 
-    LS (eq. 15, K arms): tau_k = A_k (sum_j A_j^T A_j)^-1 f with
-    A_k^T = J_ek^T Q_k J_k M_k^-1 (eq. 11). WLS: tau_k = W_k^-1 A_k
-    (sum_j A_j^T W_j^-1 A_j)^-1 f. INTERNAL: the model's arm-on-payload wrenches get
-    the internal part ``target`` (K, 3) and the motion part that produces f; it needs
-    the payload model (``Lw.Me``, ``Lw.ge``) for the predicted payload acceleration.
-    Returns a status code.
+    LS and WLS: `least_squares_into`. INTERNAL: the model's arm-on-payload wrenches
+    get the internal part ``target`` (K, 3) and the motion part that produces f; it
+    needs the payload model (``Lw.Me``, ``Lw.ge``) for the predicted payload
+    acceleration, and ``Iw`` (`InternalWork`) as scratch. Returns a status code.
     """
+    if kind == DIST_LS or kind == DIST_WLS:
+        return least_squares_into(n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, kind,
+                                  weights, f, Lw.tau)
+    return _internal_rule(n, T, Lw, Iw, grasp, th, target, f)
+
+
+@hot_kernel
+def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau):
+    """The (weighted) least-squares distribution into ``tau`` (N,); returns a status.
+
+    LS (eq. 15, K arms): tau_k = A_k (sum_j A_j^T A_j)^-1 f with
+    A_k^T = J_ek^T Q_k J_k M_k^-1 (eq. 11), from ``Je`` (K, 3, 3) and
+    ``Ap`` (K, 3, nmax) = A'_k = Q_k J_k M_k^-1. WLS: tau_k = W_k^-1 A_k
+    (sum_j A_j^T W_j^-1 A_j)^-1 f, ``weights`` (N,) the diagonal of W. ``AT``, ``H``,
+    ``Hinv``, ``lam``: scratch (A_k^T, the normal matrix, its inverse, its solution).
+    The arrays are passed one by one (not in a workspace): a compiled call copies
+    every array of its arguments.
+    """
+    K = n.shape[0]
+    wls = kind == DIST_WLS
+    for i in range(3):
+        for j in range(3):
+            H[i, j] = 0.0
+    s0 = 0
+    for k in range(K):
+        nk = n[k]
+        AkT = AT[k, :, :nk]
+        matmul_tn_into(Je[k], Ap[k, :, :nk], AkT)
+        for i in range(3):
+            for j in range(i, 3):  # H is symmetric: the (j, i) sum is the same products
+                acc = 0.0
+                if wls:
+                    for c in range(nk):
+                        acc += AkT[i, c] * (1.0 / weights[s0 + c]) * AkT[j, c]
+                else:
+                    for c in range(nk):
+                        acc += AkT[i, c] * AkT[j, c]
+                H[i, j] += acc
+        s0 += nk
+    for i in range(3):
+        for j in range(i):
+            H[i, j] = H[j, i]
+    det = inv3_into(H, Hinv)
+    if not det > 0.0:
+        for i in range(tau.shape[0]):
+            tau[i] = 0.0
+        return STATUS_SINGULAR
+    matvec_into(Hinv, f, lam)
+    l0, l1, l2 = lam[0], lam[1], lam[2]
+    s0 = 0
+    for k in range(K):
+        nk = n[k]
+        for c in range(nk):
+            acc = AT[k, 0, c] * l0 + AT[k, 1, c] * l1 + AT[k, 2, c] * l2
+            tau[s0 + c] = (1.0 / weights[s0 + c]) * acc if wls else acc
+        s0 += nk
+    return STATUS_OK
+
+
+@hot_kernel
+def _internal_rule(n, T, Lw, iw, grasp, th, target, f):
+    """`distribute_into`'s internal-wrench rule, with ``iw`` (`InternalWork`) as scratch."""
     K = n.shape[0]
     tau = Lw.tau
     for i in range(tau.shape[0]):
         tau[i] = 0.0
-    if kind == DIST_LS or kind == DIST_WLS:
-        H = Lw.H
-        for i in range(3):
-            for j in range(3):
-                H[i, j] = 0.0
-        s0 = 0
-        for k in range(K):
-            nk = n[k]
-            AkT = Lw.AT[k, :, :nk]
-            matmul_tn_into(T.Je[k], Lw.Ap[k, :, :nk], AkT)
-            for i in range(3):
-                for j in range(3):
-                    acc = 0.0
-                    for c in range(nk):
-                        wi = 1.0 / weights[s0 + c] if kind == DIST_WLS else 1.0
-                        acc += AkT[i, c] * wi * AkT[j, c]
-                    H[i, j] += acc
-            s0 += nk
-        det = inv3_into(H, Lw.Hinv)
-        if not det > 0.0:
-            return STATUS_SINGULAR
-        lam = Lw.lam
-        matvec_into(Lw.Hinv, f, lam)
-        s0 = 0
-        for k in range(K):
-            nk = n[k]
-            AkT = Lw.AT[k, :, :nk]
-            for c in range(nk):
-                wi = 1.0 / weights[s0 + c] if kind == DIST_WLS else 1.0
-                acc = 0.0
-                for i in range(3):
-                    acc += AkT[i, c] * lam[i]
-                tau[s0 + c] = wi * acc
-            s0 += nk
-        return STATUS_OK
-    return _internal_rule(n, T, Lw, grasp, th, target, f)
-
-
-@hot_kernel
-def _internal_rule(n, T, Lw, grasp, th, target, f):
-    """`distribute_into`'s internal-wrench rule."""
-    K = n.shape[0]
-    tau = Lw.tau
-    iw = Lw.internal
     # internal-wrench regulation: predicted payload acceleration from eq. (9)
     Ms = iw.Ms
     rhs = iw.rhs
@@ -368,10 +397,11 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
 
 
 @hot_kernel
-def full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
+def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
-    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor_into`); `control_law_into`
-    distributes f with the current arm estimates (``model_terms_p_into``)."""
+    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor_into`, with the `FullWork` ``F``
+    as scratch); `control_law_into` distributes f with the current arm estimates
+    (``model_terms_p_into``)."""
     Sm = P.model
     slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
     m = phat.shape[0]
@@ -379,7 +409,6 @@ def full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         Lw.pe[j] = phat[m - 4 + j]
     for j in range(m):
         Lw.cdot[j] = 0.0
-    F = Lw.full
     if not full_regressor_into(Sm, F, x, xd, T.q, T.qd, Lw.v, Lw.a, P.shared, T.trig[0],
                                T.trig[1]):
         for i in range(3):
@@ -451,7 +480,7 @@ def computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c):
 
 
 @hot_kernel
-def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
+def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
     """Evaluate the compiled law ``P.law`` (a `LawRecord`) into ``Lw``: joint torques
     ``Lw.tau (N,)``, the controller state's rate ``Lw.cdot (m,)``, the commanded payload
     wrench ``Lw.f (3,)`` and the sliding variable ``Lw.s (3,)``; returns a status code.
@@ -459,20 +488,21 @@ def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
     ``W`` is the plant's workspace after `model.chain.joint_state_into` and
     `model.chain.plant_terms_into` (its joint state, and its arm terms, which are the
     model's when ``Lw.shared``). The model arms' terms ``T``: the plant's, the
-    model's own (`model.chain.plant_terms_into` on ``Lw.model``), or the full-order
+    model's own (`model.chain.plant_terms_into` on ``Xw.model``), or the full-order
     law's current estimates (`kernels.model_terms_p_into`). The law gives the wrench
     ``f`` the payload is to feel; the rule ``P.dist_rule`` turns it into torques (eqs.
-    11, 15) with the payload model ``Lw.pe``. An identifier that is not a `Law` gives
+    11, 15) with the payload model ``Lw.pe``. ``Xw`` (`LawExtra`) is passed on only
+    to the laws and rules that use it. An identifier that is not a `Law` gives
     ``STATUS_UNKNOWN_LAW`` (and zero torques).
     """
     Sm = P.model
     if Lw.shared[0] == 1:
         T = W
     else:
-        T = Lw.model
+        T = Xw.model
         kinematics_into(Sm, T, x, W.q, W.qd)
         if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
-            model_terms_p_into(Sm, T, Lw.full, x, xd, c, P.shared)
+            model_terms_p_into(Sm, T, Xw.full, x, xd, c, P.shared)
         else:
             plant_terms_into(Sm, T, xd)
     rule = P.dist_rule
@@ -481,7 +511,7 @@ def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
     if P.law == LAW_REDUCED_ORDER:
         st = reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
     elif P.law == LAW_FULL_ORDER:
-        st = full_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
+        st = full_order_law(P, Lw, T, Xw.full, x, xd, xr, xdr, xddr, c)
     elif P.law == LAW_COMPUTED_TORQUE:
         st = computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c) if ok else STATUS_SINGULAR
     else:
@@ -503,8 +533,9 @@ def control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c):
         cth = math.cos(x[2])
         payload_mass_matrix_into(Lw.pe, sth, cth, Lw.Me)
         payload_coriolis_force_into(Lw.pe, sth, cth, xd[2], Lw.ge)
-    return distribute_into(Sm.n, T, Lw, Sm.grasp, x[2], rule, P.dist_weights,
-                           P.dist_target, Lw.f)
+        return _internal_rule(Sm.n, T, Lw, Xw.internal, Sm.grasp, x[2], P.dist_target, Lw.f)
+    return least_squares_into(Sm.n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, rule,
+                              P.dist_weights, Lw.f, Lw.tau)
 
 
 # --------------------------------------------------------------------------
@@ -522,12 +553,14 @@ def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
     W = plant_work(Sm)
     kinematics_into(Sm, W, x, q, qd)
     nmax = W.M.shape[1]
+    K = Sm.n.shape[0]
     # the model is its own plant here: one PlantWork serves as both
-    Lw = _new_law_work(Sm.n.shape[0], Sm.L.shape[0], nmax, P.n_state, W, np.zeros(4))
+    Lw = _new_law_work(K, Sm.L.shape[0], nmax, P.n_state, np.zeros(4))
+    Xw = _new_law_extra(K, P.n_state, W)
     if P.law != LAW_FULL_ORDER:
         Lw.shared[0] = 1
         plant_terms_into(Sm, W, xd)
-    st = control_law_into(P, Lw, W, x, xd, xr, xdr, xddr, c)
+    st = control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c)
     return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
 
 
@@ -548,7 +581,9 @@ def distribute(S, T, pe, th, xd_th, f, kind, weights, target):
     (`model_terms_links`) and the payload parameters ``pe`` (4,) (used by the
     internal rule). Returns ``(tau, status)``."""
     nmax = T.M.shape[1]
-    Lw = _new_law_work(S.n.shape[0], S.L.shape[0], nmax, 0, T, pe.copy())
+    K = S.n.shape[0]
+    Lw = _new_law_work(K, S.L.shape[0], nmax, 0, pe.copy())
+    Xw = _new_law_extra(K, 0, T)
     if not wrench_maps_into(S.n, T, Lw, kind == DIST_INTERNAL):
         return Lw.tau, STATUS_SINGULAR
     if kind == DIST_INTERNAL:
@@ -556,5 +591,5 @@ def distribute(S, T, pe, th, xd_th, f, kind, weights, target):
         c = math.cos(th)
         payload_mass_matrix_into(pe, s, c, Lw.Me)
         payload_coriolis_force_into(pe, s, c, xd_th, Lw.ge)
-    st = distribute_into(S.n, T, Lw, S.grasp, th, kind, weights, target, f)
+    st = distribute_into(S.n, T, Lw, Xw.internal, S.grasp, th, kind, weights, target, f)
     return Lw.tau, st

@@ -82,6 +82,19 @@ def trajectory_eval_into(breaks, coeffs, t, x, v, a):
         a[j] = 0.0 if rest else ddp
 
 
+@kernel
+def trajectory_sample(breaks, coeffs, t):
+    """`trajectory_eval` at many times ``t`` (S,): ``(x, xd, xdd)``, each (S, 3),
+    in one compiled call."""
+    n = t.shape[0]
+    x = np.empty((n, 3))
+    v = np.empty((n, 3))
+    a = np.empty((n, 3))
+    for i in range(n):
+        trajectory_eval_into(breaks, coeffs, t[i], x[i], v[i], a[i])
+    return x, v, a
+
+
 @dataclass(frozen=True)
 class Reference:
     """The desired payload motion at one instant.
@@ -181,11 +194,8 @@ class Trajectory:
 
     def sample(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference at many times: ``(x, xd, xdd)``, each shape (S, 3)."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        out = np.empty((3, t.size, 3))
-        for i, ti in enumerate(t):
-            out[0, i], out[1, i], out[2, i] = trajectory_eval(*self.tables, float(ti))
-        return out[0], out[1], out[2]
+        t = np.ascontiguousarray(np.asarray(t, dtype=float).reshape(-1))
+        return trajectory_sample(self.tables[0], self.tables[1], t)
 
 
 def _assemble(pieces, t0: float) -> tuple[np.ndarray, np.ndarray]:

@@ -107,6 +107,11 @@ def matvec(A, x):
 def matvec_into(A, x, out):
     """`matvec` into ``out`` (not ``x``)."""
     r, c = A.shape
+    if r == 3 and c == 3:  # the common size, unrolled (the same sums in the same order)
+        x0, x1, x2 = x[0], x[1], x[2]
+        for i in range(3):
+            out[i] = A[i, 0] * x0 + A[i, 1] * x1 + A[i, 2] * x2
+        return
     for i in range(r):
         s = 0.0
         for j in range(c):
@@ -127,14 +132,18 @@ def matmul_tn_into(A, B, out):
     """`matmul_tn` into ``out`` (r, c) (neither ``A`` nor ``B``)."""
     m, r = A.shape
     c = B.shape[1]
+    if m == 3 and r == 3:  # the common size, unrolled (the same sums in the same order)
+        for i in range(3):
+            a0, a1, a2 = A[0, i], A[1, i], A[2, i]
+            for j in range(c):
+                out[i, j] = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
+        return
     for i in range(r):
         for j in range(c):
-            out[i, j] = 0.0
-    for k in range(m):
-        for i in range(r):
-            a = A[k, i]
-            for j in range(c):
-                out[i, j] += a * B[k, j]
+            s = 0.0
+            for k in range(m):
+                s += A[k, i] * B[k, j]
+            out[i, j] = s
 
 
 @hot_kernel
@@ -163,13 +172,18 @@ def matmul_into(A, B, out):
     """`matmul` into ``out`` (r, c) (neither ``A`` nor ``B``)."""
     r, m = A.shape
     c = B.shape[1]
+    if m == 3:  # the common inner size, unrolled (the same sums in the same order)
+        for i in range(r):
+            a0, a1, a2 = A[i, 0], A[i, 1], A[i, 2]
+            for j in range(c):
+                out[i, j] = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
+        return
     for i in range(r):
         for j in range(c):
-            out[i, j] = 0.0
-        for k in range(m):
-            a = A[i, k]
-            for j in range(c):
-                out[i, j] += a * B[k, j]
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * B[k, j]
+            out[i, j] = s
 
 
 @kernel

@@ -282,7 +282,7 @@ def _assemble(system, controller, trajectory, out, ny, status, execution
         return _assemble_python(system, controller, trajectory, out, ny, status, execution)
     rho = None
     if has_payload:
-        p = np.array([controller.payload_estimate(e) for e in est]).reshape(-1, 4)
+        p = controller.payload_estimates(est)
         rho = np.column_stack([p[:, 0] / m_diag[:, 0], p[:, 0] / m_diag[:, 1],
                                p[:, 1] / m_diag[:, 2]])
     nzt = system.n_self_motion

@@ -70,16 +70,17 @@ DOP853Settings = namedtuple("DOP853Settings",
 
 
 #: The closed loop's workspace: the plant's (`model.chain.PlantWork`), the law's
-#: (`control.dispatch.LawWork`) and the reference at the evaluation's time ``ref``
-#: (3, 3) (rows x_d, xd_d, xdd_d). Made once per run (`loop_work`); every evaluation
-#: overwrites it, so a right-hand-side evaluation allocates nothing.
-LoopWork = namedtuple("LoopWork", ["plant", "law", "ref"])
+#: (`control.dispatch.LawWork` and `LawExtra`) and the reference at the evaluation's
+#: time ``ref`` (3, 3) (rows x_d, xd_d, xdd_d). Made once per run (`loop_work`);
+#: every evaluation overwrites it, so a right-hand-side evaluation allocates nothing.
+LoopWork = namedtuple("LoopWork", ["plant", "law", "extra", "ref"])
 
 
 @kernel
 def loop_work(S, P):
     """A fresh `LoopWork` for plant ``S`` and law record ``P``."""
-    return LoopWork(plant_work(S), law_work(S, P), np.zeros((3, 3)))
+    Lw, Xw = law_work(S, P)
+    return LoopWork(plant_work(S), Lw, Xw, np.zeros((3, 3)))
 
 
 @hot_kernel
@@ -108,7 +109,7 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
         plant_terms_into(S, W, xd)
         r = Wk.ref
         trajectory_eval_into(ref.breaks, ref.coeffs, t, r[0], r[1], r[2])
-        st = control_law_into(P, Lw, W, x, xd, r[0], r[1], r[2], y[ny:])
+        st = control_law_into(P, Lw, Wk.extra, W, x, xd, r[0], r[1], r[2], y[ny:])
         arm = -1
     if st == STATUS_OK:
         st, arm = reduced_dynamics_into(S, W, xd, Lw.tau)

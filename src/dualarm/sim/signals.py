@@ -70,7 +70,7 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
         st, _ = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
         if st == STATUS_OK:
             plant_terms_into(S, W, xd)
-            st = control_law_into(P, Lw, W, x, xd, xr[i], xdr[i], xddr[i], y[ny:])
+            st = control_law_into(P, Lw, Wk.extra, W, x, xd, xr[i], xdr[i], xddr[i], y[ny:])
         if st == STATUS_OK:
             st, _ = reduced_dynamics_into(S, W, xd, Lw.tau)
         if st != STATUS_OK:
