@@ -525,3 +525,51 @@ def test_a_batched_backend_runs_every_case_once_and_records_each():
     failed = {i for i, r in seen if isinstance(r, str)}
     assert failed == set(range(first, min(first + size, 200)))
     assert all(r == i * i for i, r in seen if i not in failed)
+
+
+def test_the_local_pool_batches_only_short_cases():
+    """With ``batch_seconds`` a task holds about that many seconds of cases: one case
+    until one has finished, then as many as fit (at most ``max_batch``); cases longer
+    than that run one a task, so Ctrl-C never waits for a long batch."""
+    import concurrent.futures as cf
+    import time as _time
+
+    from dualarm.study import executors
+
+    class Counting(cf.ThreadPoolExecutor):
+        sizes: list = []
+
+        def submit(self, fn, calls):
+            self.sizes.append(len(calls))
+            return super().submit(fn, calls)
+
+    for seconds, expect_batches in ((0.0005, True), (0.02, False)):
+        with Counting(2) as pool:
+            pool.sizes = []
+            backend = executors.Backend(pool, 2, lambda: None, batched=True, max_batch=8,
+                                        batch_seconds=0.01)
+            seen: list = []
+
+            def nap(j, seconds=seconds):
+                _time.sleep(seconds)
+                return j
+
+            stop = executors.drive(backend, range(60), lambda i: (nap, (i,)),
+                                   lambda i, r, seen=seen: seen.append(r), lambda i, exc: None)
+        assert stop is None and sorted(seen) == list(range(60))
+        assert pool.sizes[0] == 1 and max(pool.sizes) <= 8
+        assert (max(pool.sizes) > 1) == expect_batches, (seconds, pool.sizes)
+
+
+def test_table_lines_reach_the_file_at_once_and_are_synced_on_close(tmp_path):
+    from dualarm.study import table
+
+    path = tmp_path / "t.csv"
+    path.write_text("a,b\n")
+    app = table.TableAppender(path, sync_every=3600.0)
+    app.append("1,2\n")
+    assert path.read_text() == "a,b\n1,2\n"  # written through before any sync
+    app.append("3,4\n")
+    app.close()
+    app.close()  # idempotent
+    assert path.read_text() == "a,b\n1,2\n3,4\n"

@@ -50,8 +50,8 @@ from .linalg import (
     nan_fill2,
 )
 
-__all__ = ["PlantWork", "plant_work", "joint_state", "joint_state_into", "kinematics_into",
-           "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
+__all__ = ["PlantWork", "plant_work", "joint_state", "reach_status", "joint_state_into",
+           "kinematics_into", "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
            "minimal_derivative_into"]
 
@@ -343,6 +343,22 @@ def joint_state(S, x, z, xd, zd):
     W = plant_work(S)
     status, bad = joint_state_into(S, W, x, z, xd, zd)
     return W.q, W.qd, status, bad, W.margin
+
+
+@kernel
+def reach_status(S, xs):
+    """The payload poses ``xs`` (T, 3) that a plant of 3-link arms cannot take:
+    ``(index, status, arm)`` of the first pose whose joint state (`joint_state_into`,
+    at rest) fails, or ``(-1, STATUS_OK, -1)``. One compiled call for a whole
+    trajectory's samples (a scenario check)."""
+    W = plant_work(S)
+    z = np.zeros(0)
+    xd = np.zeros(3)
+    for i in range(xs.shape[0]):
+        st, arm = joint_state_into(S, W, xs[i], z, xd, z)
+        if st != STATUS_OK:
+            return i, st, arm
+    return -1, STATUS_OK, -1
 
 
 @kernel

@@ -12,6 +12,7 @@ import concurrent.futures as cf
 import contextlib
 import datetime as _dt
 import importlib.util
+import itertools
 import json
 import multiprocessing
 import os
@@ -246,9 +247,16 @@ class Backend:
     abort: Callable[[], None] = lambda: None
     # cases running in this process (jobs = 1) take this flag: abort sets it
     stop: StopFlag | None = None
-    # cases per task (`batch_size`): a Dask task costs milliseconds of overhead, so
-    # Dask runs several cases a task; a local pool, one
+    # cases per task (`batch_size`, at most ``max_batch``): a Dask task costs
+    # milliseconds of overhead and a process pool's task about a millisecond of this
+    # process's time, as much as a case at the sweep preset, so both run several
+    # cases a task (a thread, one)
     batched: bool = False
+    max_batch: int = 32
+    # when set, a batch holds about this many seconds of cases (from the mean time of
+    # the cases run so far; one case until one has finished), so that Ctrl-C, which
+    # waits for the running tasks, waits about that long however long a case takes
+    batch_seconds: float | None = None
 
 
 def _local_backend(jobs: int) -> Backend:
@@ -272,8 +280,10 @@ def _local_backend(jobs: int) -> Backend:
     def close():
         pool.shutdown(wait=not aborted, cancel_futures=True)
 
-    # the workers fork (at the first submit) after this process loaded the kernels
-    return Backend(pool, jobs, close, abort=abort)
+    # the workers fork (at the first submit) after this process loaded the kernels;
+    # small batches: Ctrl-C waits for at most LOCAL_MAX_BATCH cases per worker
+    return Backend(pool, jobs, close, abort=abort, batched=True, max_batch=LOCAL_MAX_BATCH,
+                   batch_seconds=LOCAL_BATCH_SECONDS)
 
 
 @contextlib.contextmanager
@@ -383,20 +393,26 @@ INTERRUPT_NOTICE = ("dualarm: Ctrl-C: finishing the running cases and keeping ev
 
 #: Tasks per worker slot that `batch_size` aims at (enough to balance the load).
 TASKS_PER_SLOT = 8
-#: The most cases one batched task runs.
+#: The most cases one batched task runs (Dask).
 MAX_BATCH = 32
+#: The most cases one task of the local process pool runs, and about how many
+#: seconds of cases a task holds (so a batch only forms of cases shorter than that).
+LOCAL_MAX_BATCH = 8
+LOCAL_BATCH_SECONDS = 0.05
 
 
-def batch_size(n_items: int, slots: int) -> int:
+def batch_size(n_items: int, slots: int, max_batch: int = MAX_BATCH) -> int:
     """Cases per task on a batched backend: about `TASKS_PER_SLOT` tasks per slot,
-    at most `MAX_BATCH` cases a task."""
-    return max(1, min(MAX_BATCH, -(-n_items // (slots * TASKS_PER_SLOT))))
+    at most ``max_batch`` cases a task."""
+    return max(1, min(max_batch, -(-n_items // (slots * TASKS_PER_SLOT))))
 
 
-def run_batch(calls: list[tuple]) -> list:
-    """Run ``fn(*args)`` for each ``(fn, args)`` of a batch (in a worker); the results
-    in order."""
-    return [fn(*args) for fn, args in calls]
+def run_batch(calls: list[tuple]) -> tuple[list, float]:
+    """Run ``fn(*args)`` for each ``(fn, args)`` of a batch (in a worker): the results
+    in order, and the seconds they took."""
+    t0 = time.perf_counter()
+    results = [fn(*args) for fn, args in calls]
+    return results, time.perf_counter() - t0
 
 
 def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
@@ -417,21 +433,33 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     worker process died. ``log`` gets `INTERRUPT_NOTICE` at the first Ctrl-C.
     """
     items = list(items)
-    size = batch_size(len(items), backend.slots) if backend.batched else 1
-    queue = iter([items[i:i + size] for i in range(0, len(items), size)])
+    size = batch_size(len(items), backend.slots, backend.max_batch) if backend.batched \
+        else 1
+    queue = iter(items)
     inflight: dict[cf.Future, list] = {}
+    timed = [0.0, 0]  # seconds and number of the cases finished
+
+    def next_size() -> int:
+        if backend.batch_seconds is None:
+            return size
+        if timed[1] == 0:
+            return 1
+        per_case = max(timed[0] / timed[1], 1e-6)
+        return max(1, min(size, int(backend.batch_seconds / per_case)))
 
     def submit_more():
         while len(inflight) < 2 * backend.slots:
-            batch = next(queue, None)
-            if batch is None:
+            batch = list(itertools.islice(queue, next_size()))
+            if not batch:
                 return
             inflight[backend.executor.submit(run_batch, [call(b) for b in batch])] = batch
 
     def finish(fut, draining=False):
         batch = inflight.pop(fut)
         try:
-            results = fut.result()
+            results, seconds = fut.result()
+            timed[0] += seconds
+            timed[1] += len(batch)
         except cf.BrokenExecutor:
             raise _Broken() from None
         except Exception as exc:  # the worker, not the case, failed

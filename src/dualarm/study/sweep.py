@@ -33,7 +33,6 @@ apart from the wall-time column.
 
 from __future__ import annotations
 
-import copy
 import datetime as _dt
 import hashlib
 import json
@@ -75,7 +74,7 @@ from .table import (
     RESULT_COLUMNS,
     SUPERSEDED,
     TABLE,
-    _append,
+    TableAppender,
     _line,
     _read_rows,
     _row_line,
@@ -120,10 +119,10 @@ RETRIED = (RunStatus.ERROR, RunStatus.TIMED_OUT)
 
 def case_scenario(point_scn: dict, ratio: float, controller: str) -> dict:
     """The full scenario of one case: its point's scenario with one ratio and controller."""
-    scn = copy.deepcopy(point_scn)
-    scn["cases"]["ratios"] = [float(ratio)]
-    scn["cases"]["controllers"] = [controller]
-    return scn
+    # only the cases section differs: the rest is shared with the point's scenario,
+    # which nothing modifies (a deep copy of each case cost 0.5 ms)
+    return {**point_scn, "cases": {**point_scn["cases"], "ratios": [float(ratio)],
+                                    "controllers": [controller]}}
 
 
 def case_id(case_scn: dict) -> str:
@@ -385,12 +384,14 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar, cas
         return run_sweep_case, (case_scenario(scn, c.ratio, c.controller), keep_runs,
                                 case_timeout, backend.stop)
 
+    appender = TableAppender(table)
+
     def record(c: SweepCase, res: dict) -> None:
         text = res.pop("csv", None)
         if text is not None:
             atomic_write(out / "runs" / f"{c.id}.csv", text)
         lines[c.id] = _row_line(c, res)
-        _append(table, [lines[c.id]])
+        appender.append(lines[c.id])
         results[c.id] = res
         if bar:
             bar.update(res["status"])
@@ -399,7 +400,10 @@ def _drive(sweep, todo, backend, table, lines, results, out, keep_runs, bar, cas
         return {"status": RunStatus.ERROR, "t_end": math.nan, **nan_metrics(),
                 "wall_time": math.nan, "message": f"worker failed: {type(exc).__name__}: {exc}"}
 
-    return drive(backend, todo, call, record, worker_failed, log)
+    try:
+        return drive(backend, todo, call, record, worker_failed, log)
+    finally:
+        appender.close()
 
 
 def _write_manifest(out, sweep, cases, results, command, started, complete):

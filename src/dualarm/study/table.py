@@ -1,6 +1,6 @@
-"""The results table of a sweep (``sweep.csv``): one complete, fsynced CSV line per
-finished case, read back tolerantly (a torn last line or a damaged row is dropped),
-and the folder's manifest reader."""
+"""The results table of a sweep (``sweep.csv``): one complete CSV line per
+finished case (fsynced at least once a second), read back tolerantly (a torn last
+line or a damaged row is dropped), and the folder's manifest reader."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import csv
 import io
 import json
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -138,9 +139,46 @@ def _supersede(path: Path, stale: list[dict]) -> None:
                                              for r in allrows))
 
 
-def _append(path: Path, lines: list[str]) -> None:
-    """Append complete lines and make them durable."""
-    with open(path, "a", encoding="utf-8") as fh:
-        fh.write("".join(lines))
-        fh.flush()
-        os.fsync(fh.fileno())
+#: How often (s) `TableAppender` makes the appended lines durable (fsync).
+SYNC_EVERY = 1.0
+
+
+class TableAppender:
+    """Appends complete lines to the table file as cases finish.
+
+    Each line goes to the operating system at once (one write of the whole line):
+    a process that is killed loses nothing, and a torn last line (a write cut by a
+    crash) is dropped when the table is read back. The lines are fsynced at most
+    every `SYNC_EVERY` seconds and when the appender closes, not after every line:
+    one fsync per row cost a 10 000-case sweep 6 s of its 34. A power cut can lose
+    the last second's rows; a rerun runs those cases again.
+    """
+
+    def __init__(self, path: Path, sync_every: float = SYNC_EVERY):
+        self._fh = open(path, "a", encoding="utf-8")
+        self._sync_every = sync_every
+        self._synced = time.monotonic()
+        self._dirty = False
+
+    def append(self, line: str) -> None:
+        """Write one complete line (ending in a newline)."""
+        self._fh.write(line)
+        self._fh.flush()
+        self._dirty = True
+        if time.monotonic() - self._synced >= self._sync_every:
+            self.sync()
+
+    def sync(self) -> None:
+        """Make every appended line durable now."""
+        if self._dirty:
+            os.fsync(self._fh.fileno())
+            self._dirty = False
+        self._synced = time.monotonic()
+
+    def close(self) -> None:
+        """Sync and close the file."""
+        if not self._fh.closed:
+            try:
+                self.sync()
+            finally:
+                self._fh.close()
