@@ -37,26 +37,27 @@ warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
 TRAJ = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 
 
-@numba.njit
+@numba.njit(_nrt=False, error_model="numpy")  # as the hot path runs: no numba runtime
 def _loop(P, work, x, xd, xr, xdr, xddr, c, n):
     """The law as the right-hand side evaluates it: on the run's workspace, after the
     joint state and the plant's arm terms (which the law shares when its model arms
     are the plant's)."""
     acc = 0.0
-    for _ in range(n):
+    for i in range(n):
+        # a new input each time: the inlined law cannot be hoisted out of the loop
+        xr[0] += 1e-12 if i % 2 == 0 else -1e-12
         ck.control_law_into(P, work.law, work.extra, work.plant, x, xd, xr, xdr, xddr, c)
         acc += work.law.tau[0]
     return acc
 
 
-@numba.njit
-def _plant_state(S, work, x, xd):
-    z = np.zeros(0)
+@numba.njit(_nrt=False, error_model="numpy")
+def _plant_state(S, work, x, xd, z):
     joint_state_into(S, work.plant, x, z, xd, z)
     plant_terms_into(S, work.plant, xd)
 
 
-@numba.njit
+@numba.njit(_nrt=False, error_model="numpy")
 def _rhs_loop(S, P, ref, work, y, ydot, n):
     acc = 0.0
     for _ in range(n):
@@ -82,7 +83,7 @@ def bench_steps() -> None:
         py = per_call_us(lambda ctrl=ctrl, c=c: ctrl.compute(2.5, state, c, ref), 20000)
         law = ctrl.compiled_law()
         work = dop853.loop_work(system.arrays, law)
-        _plant_state(system.arrays, work, state.x, state.xd)
+        _plant_state(system.arrays, work, state.x, state.xd, np.zeros(0))
         args = (law, work, state.x, state.xd, ref.x, ref.xd, ref.xdd, c)
         _loop(*args, 10)
         n = 20000

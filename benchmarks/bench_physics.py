@@ -51,9 +51,10 @@ def bench_forward_dynamics() -> None:
 
     from dualarm.model import chain
 
-    @numba.njit
+    @numba.njit(_nrt=False, error_model="numpy")
     def loop(S, W, y, tau, ydot, n):
-        """IK + eq. (9) as a compiled simulation evaluates them: on a workspace."""
+        """IK + eq. (9) as a compiled simulation evaluates them: on a workspace, without
+        numba's runtime (as the hot path's kernels run)."""
         acc = 0.0
         for _ in range(n):
             chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6])

@@ -26,7 +26,8 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..model.chain import kinematics_into, plant_terms_into, plant_work
+from ..model.chain import kinematics_into, plant_terms_into, plant_work, terms_on
+from ..model.jit import inline_kernel
 from ..model.kernels import (
     STATUS_OK,
     STATUS_SINGULAR,
@@ -167,7 +168,7 @@ def law_work(S, P):
 # --------------------------------------------------------------------------
 
 
-@hot_kernel
+@inline_kernel
 def wrench_maps_into(n, T, Lw, need_qd):
     """For every model arm: A'_k (3, n_k) = Q_k J_k M_k^-1, the map from joint torques
     to the wrench on the payload, into ``Lw.Ap``; with ``need_qd`` also Q_k (eq. 5)
@@ -233,7 +234,7 @@ def distribute_into(n, T, Lw, Iw, grasp, th, kind, weights, target, f):
     return _internal_rule(n, T, Lw, Iw, grasp, th, target, f)
 
 
-@hot_kernel
+@inline_kernel
 def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau):
     """The (weighted) least-squares distribution into ``tau`` (N,); returns a status.
 
@@ -369,7 +370,7 @@ def _internal_rule(n, T, Lw, iw, grasp, th, target, f):
 # --------------------------------------------------------------------------
 
 
-@hot_kernel
+@inline_kernel
 def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     """Reduced-order adaptive control law (`Law.REDUCED_ORDER`).
 
@@ -396,7 +397,7 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     return STATUS_OK
 
 
-@hot_kernel
+@inline_kernel
 def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
     dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor_into`, with the `FullWork` ``F``
@@ -425,7 +426,7 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     return STATUS_OK
 
 
-@hot_kernel
+@inline_kernel
 def computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c):
     """Computed torque on the model's eq. (9) (`Law.COMPUTED_TORQUE`).
 
@@ -479,7 +480,7 @@ def computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c):
 # --------------------------------------------------------------------------
 
 
-@hot_kernel
+@inline_kernel
 def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
     """Evaluate the compiled law ``P.law`` (a `LawRecord`) into ``Lw``: joint torques
     ``Lw.tau (N,)``, the controller state's rate ``Lw.cdot (m,)``, the commanded payload
@@ -551,17 +552,24 @@ def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
     """
     Sm = P.model
     W = plant_work(Sm)
-    kinematics_into(Sm, W, x, q, qd)
     nmax = W.M.shape[1]
     K = Sm.n.shape[0]
     # the model is its own plant here: one PlantWork serves as both
     Lw = _new_law_work(K, Sm.L.shape[0], nmax, P.n_state, np.zeros(4))
     Xw = _new_law_extra(K, P.n_state, W)
+    st = _control_law_on(P, Lw, Xw, W, x, xd, q, qd, xr, xdr, xddr, c)
+    return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
+
+
+@hot_kernel
+def _control_law_on(P, Lw, Xw, W, x, xd, q, qd, xr, xdr, xddr, c):
+    """`control_law`'s work, without numba's runtime (`control_law_into` is inlined)."""
+    Sm = P.model
+    kinematics_into(Sm, W, x, q, qd)
     if P.law != LAW_FULL_ORDER:
         Lw.shared[0] = 1
         plant_terms_into(Sm, W, xd)
-    st = control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c)
-    return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
+    return control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c)
 
 
 @kernel
@@ -569,8 +577,7 @@ def model_terms_links(S, x, xd, q, qd):
     """The model arms' terms at a joint state: a `model.chain.PlantWork` of ``S``
     after `model.chain.plant_terms_into` (``M``, ``h``, ``J``, ``jdqd``, ``Je``, ``jed``)."""
     W = plant_work(S)
-    kinematics_into(S, W, x, q, qd)
-    plant_terms_into(S, W, xd)
+    terms_on(S, W, x, xd, q, qd)
     return W
 
 
@@ -584,12 +591,18 @@ def distribute(S, T, pe, th, xd_th, f, kind, weights, target):
     K = S.n.shape[0]
     Lw = _new_law_work(K, S.L.shape[0], nmax, 0, pe.copy())
     Xw = _new_law_extra(K, 0, T)
+    st = _distribute_on(S, T, Lw, Xw, pe, th, xd_th, f, kind, weights, target)
+    return Lw.tau, st
+
+
+@hot_kernel
+def _distribute_on(S, T, Lw, Xw, pe, th, xd_th, f, kind, weights, target):
+    """`distribute`'s work, without numba's runtime (`wrench_maps_into` is inlined)."""
     if not wrench_maps_into(S.n, T, Lw, kind == DIST_INTERNAL):
-        return Lw.tau, STATUS_SINGULAR
+        return STATUS_SINGULAR
     if kind == DIST_INTERNAL:
         s = math.sin(th)
         c = math.cos(th)
         payload_mass_matrix_into(pe, s, c, Lw.Me)
         payload_coriolis_force_into(pe, s, c, xd_th, Lw.ge)
-    st = distribute_into(S.n, T, Lw, Xw.internal, S.grasp, th, kind, weights, target, f)
-    return Lw.tau, st
+    return distribute_into(S.n, T, Lw, Xw.internal, S.grasp, th, kind, weights, target, f)

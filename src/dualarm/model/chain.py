@@ -22,6 +22,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from .jit import hot_kernel, inline_kernel
 from .kernels import (
     STATUS_NOT_PD,
     STATUS_OK,
@@ -31,7 +32,6 @@ from .kernels import (
     grasp_jacobian_into,
     grasp_jdot_xd_into,
     grasp_pose_into,
-    hot_kernel,
     ik3_into,
     kernel,
     payload_coriolis_force_into,
@@ -51,7 +51,8 @@ from .linalg import (
 )
 
 __all__ = ["PlantWork", "plant_work", "joint_state", "reach_status", "joint_state_into",
-           "kinematics_into", "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
+           "joint_state_on", "terms_on", "kinematics_into", "plant_terms_into",
+           "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
            "minimal_derivative_into"]
 
@@ -99,7 +100,7 @@ def plant_work(S):
         np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(2))
 
 
-@hot_kernel
+@inline_kernel
 def _arm(S, W, k):
     """Arm k's slices of the link arrays and of the workspace's per-joint rows."""
     s0 = S.start[k]
@@ -108,7 +109,7 @@ def _arm(S, W, k):
             W.phi[s0:e], W.cs[s0:e], W.sn[s0:e])
 
 
-@hot_kernel
+@inline_kernel
 def joint_state_into(S, W, x, z, xd, zd):
     """Joint angles and rates of every arm from the minimal state, into ``W``.
 
@@ -191,7 +192,7 @@ def joint_state_into(S, W, x, z, xd, zd):
     return status, bad
 
 
-@hot_kernel
+@inline_kernel
 def kinematics_into(S, W, x, q, qd):
     """``W.q``, ``W.qd`` from given joint angles and rates (N,), and the arms'
     kinematics and the payload angle's ``trig`` from them (what `joint_state_into`
@@ -208,7 +209,7 @@ def kinematics_into(S, W, x, q, qd):
         tip_jacobian_into(W.Px[k], W.Py[k], W.J[k, :, :n])
 
 
-@hot_kernel
+@inline_kernel
 def plant_terms_into(S, W, xd):
     """Every arm's M, h = C qd and Jdot qd (eq. 1) and grasp terms J_e, Jdot_e xd_e,
     into ``W``, from the kinematics `joint_state_into` (or `kinematics_into`) left
@@ -224,7 +225,7 @@ def plant_terms_into(S, W, xd):
         grasp_jdot_xd_into(S.grasp[k], sth, cth, xd[2], W.jed[k])
 
 
-@hot_kernel
+@inline_kernel
 def reduced_dynamics_into(S, W, xd, tau):
     """Payload-coordinate dynamics of the closed chain, eq. (9) for K arms, into ``W``
     (``W.xdd`` (3,), ``W.qdd`` (N,), ``W.f`` (K, 3)), from the terms
@@ -312,7 +313,7 @@ def reduced_dynamics_into(S, W, xd, tau):
     return STATUS_OK, -1
 
 
-@hot_kernel
+@inline_kernel
 def minimal_derivative_into(S, W, y, ny, ydot):
     """Time derivative of the plant's minimal state ``y[:ny]`` = [x, z, xd, zd] into
     ``ydot[:ny]``, from the accelerations `reduced_dynamics_into` left in ``W``."""
@@ -332,6 +333,60 @@ def minimal_derivative_into(S, W, y, ny, ydot):
 # --------------------------------------------------------------------------
 
 
+# The hot path's kernels above are inlined into their callers (`inline_kernel`),
+# which must be `hot_kernel`s to run them without numba's runtime: the allocating
+# forms below make their workspace in a `kernel` and do the work in one of these.
+
+
+@hot_kernel
+def joint_state_on(S, W, x, z, xd, zd):
+    """`joint_state_into` as a function call (for callers with numba's runtime)."""
+    return joint_state_into(S, W, x, z, xd, zd)
+
+
+@hot_kernel
+def terms_on(S, W, x, xd, q, qd):
+    """`kinematics_into` then `plant_terms_into` at a given joint state (N,)."""
+    kinematics_into(S, W, x, q, qd)
+    plant_terms_into(S, W, xd)
+
+
+@hot_kernel
+def _dynamics_on(S, W, xd, tau):
+    return reduced_dynamics_into(S, W, xd, tau)
+
+
+@hot_kernel
+def _derivative_on(S, W, y, tau, ydot, given):
+    """`minimal_derivative`'s work: from the minimal state (``given`` False: the joint
+    state by IK) or from the joint state already in ``W`` (``given`` True)."""
+    ny = y.shape[0]
+    nzt = (ny - 6) // 2
+    xd = y[3 + nzt:6 + nzt]
+    st = STATUS_OK
+    arm = -1
+    if not given:
+        st, arm = joint_state_into(S, W, y[0:3], y[3:3 + nzt], xd, y[6 + nzt:])
+        if st == STATUS_OK:
+            plant_terms_into(S, W, xd)
+    if st == STATUS_OK:
+        st, arm = reduced_dynamics_into(S, W, xd, tau)
+    if st != STATUS_OK:
+        nan_fill1(ydot)
+        return st, arm
+    minimal_derivative_into(S, W, y, ny, ydot)
+    return st, arm
+
+
+@hot_kernel
+def _reach_on(S, W, xs, z, xd):
+    for i in range(xs.shape[0]):
+        st, arm = joint_state_into(S, W, xs[i], z, xd, z)
+        if st != STATUS_OK:
+            return i, st, arm
+    return -1, STATUS_OK, -1
+
+
 @kernel
 def joint_state(S, x, z, xd, zd):
     """`joint_state_into` on a fresh workspace.
@@ -341,7 +396,7 @@ def joint_state(S, x, z, xd, zd):
     per-arm |sin| of the terminal elbow angle (K,) (0 where out of reach).
     """
     W = plant_work(S)
-    status, bad = joint_state_into(S, W, x, z, xd, zd)
+    status, bad = joint_state_on(S, W, x, z, xd, zd)
     return W.q, W.qd, status, bad, W.margin
 
 
@@ -351,21 +406,13 @@ def reach_status(S, xs):
     ``(index, status, arm)`` of the first pose whose joint state (`joint_state_into`,
     at rest) fails, or ``(-1, STATUS_OK, -1)``. One compiled call for a whole
     trajectory's samples (a scenario check)."""
-    W = plant_work(S)
-    z = np.zeros(0)
-    xd = np.zeros(3)
-    for i in range(xs.shape[0]):
-        st, arm = joint_state_into(S, W, xs[i], z, xd, z)
-        if st != STATUS_OK:
-            return i, st, arm
-    return -1, STATUS_OK, -1
+    return _reach_on(S, plant_work(S), xs, np.zeros(0), np.zeros(3))
 
 
 @kernel
 def _given_state(S, x, xd, q, qd):
     W = plant_work(S)
-    kinematics_into(S, W, x, q, qd)
-    plant_terms_into(S, W, xd)
+    terms_on(S, W, x, xd, q, qd)
     return W
 
 
@@ -376,7 +423,7 @@ def reduced_dynamics(S, x, xd, q, qd, tau):
     Returns ``(xdd (3,), qdd (N,), f (K, 3), status, arm)`` (NaN where it failed).
     """
     W = _given_state(S, x, xd, q, qd)
-    st, arm = reduced_dynamics_into(S, W, xd, tau)
+    st, arm = _dynamics_on(S, W, xd, tau)
     if st != STATUS_OK:
         nan_fill1(W.xdd)
         nan_fill1(W.qdd)
@@ -392,7 +439,7 @@ def system_mass_matrix(S, x, q):
     """
     zero = np.zeros(q.shape[0])
     W = _given_state(S, x, np.zeros(3), q, zero)
-    st, arm = reduced_dynamics_into(S, W, np.zeros(3), zero)
+    st, arm = _dynamics_on(S, W, np.zeros(3), zero)
     return W.Ms, st, arm
 
 
@@ -403,18 +450,8 @@ def minimal_derivative(S, y, tau):
     Returns ``(ydot, status, arm)``; ``ydot`` is NaN when the state is outside
     the workspace or singular (an adaptive integrator then retries smaller).
     """
-    ny = y.shape[0]
-    nzt = (ny - 6) // 2
-    W = plant_work(S)
-    ydot = np.empty(ny)
-    st, arm = joint_state_into(S, W, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:])
-    if st == STATUS_OK:
-        plant_terms_into(S, W, y[3 + nzt:6 + nzt])
-        st, arm = reduced_dynamics_into(S, W, y[3 + nzt:6 + nzt], tau)
-    if st != STATUS_OK:
-        nan_fill1(ydot)
-        return ydot, st, arm
-    minimal_derivative_into(S, W, y, ny, ydot)
+    ydot = np.empty(y.shape[0])
+    st, arm = _derivative_on(S, plant_work(S), y, tau, ydot, False)
     return ydot, st, arm
 
 
@@ -425,9 +462,5 @@ def minimal_derivative_q(S, y, q, qd, tau):
     nzt = (ny - 6) // 2
     ydot = np.empty(ny)
     W = _given_state(S, y[0:3], y[3 + nzt:6 + nzt], q, qd)
-    st, arm = reduced_dynamics_into(S, W, y[3 + nzt:6 + nzt], tau)
-    if st != STATUS_OK:
-        nan_fill1(ydot)
-        return ydot, st, arm
-    minimal_derivative_into(S, W, y, ny, ydot)
+    st, arm = _derivative_on(S, W, y, tau, ydot, True)
     return ydot, st, arm

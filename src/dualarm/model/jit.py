@@ -7,7 +7,7 @@ import time
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["kernel", "hot_kernel", "monotonic"]
+__all__ = ["kernel", "hot_kernel", "inline_kernel", "monotonic"]
 
 #: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
 #: of raising; the kernels test determinants and pivots themselves), which also
@@ -24,6 +24,13 @@ kernel = njit(cache=True, error_model="numpy", nogil=True, _nrt=True)
 #: evaluation's time. It may call a `kernel` that returns no array (that one frees
 #: what it allocates); it cannot allocate or return an array itself.
 hot_kernel = njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
+#: A `hot_kernel` that numba inlines into its callers (``inline="always"``, at the
+#: level of numba's IR): for the hot path's functions that take workspaces. A
+#: compiled call passes every array of a tuple argument one by one (a `PlantWork`
+#: is 35 arrays, about 60 ns a call); inlined, the arrays are not passed at all.
+#: Inlined into a `hot_kernel` it runs without numba's runtime; into a `kernel`
+#: (the allocating forms), with it.
+inline_kernel = njit(cache=True, error_model="numpy", nogil=True, _nrt=False, inline="always")
 
 #: The clock `monotonic` reads: the one of Python's ``time.monotonic`` (POSIX).
 _CLOCK = getattr(time, "CLOCK_MONOTONIC", None)

@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.dispatch import control_law_into
-from ..control.kernels import grasp_metric_length2, internal_part
+from ..control.kernels import grasp_metric_length2, internal_part_into
 from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
-from ..model.kernels import STATUS_OK, kernel
+from ..model.kernels import STATUS_OK, hot_kernel, kernel
 from .dop853 import loop_work
 
 __all__ = ["closed_loop_signals"]
@@ -47,7 +47,6 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
     T = ys.shape[0]
     K = S.n.shape[0]
     N = S.L.shape[0]
-    nzt = (ny - 6) // 2
     q_out = np.empty((T, N))
     qd_out = np.empty((T, N))
     tau_out = np.empty((T, N))
@@ -57,10 +56,26 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
     wr_out = np.empty((T, K, 3))
     int_out = np.empty((T, K, 3))
     m_out = np.full((T, 3), np.nan)
-    Wk = loop_work(S, P)
+    scratch = (np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3)), np.empty(3),
+               np.empty((3, 3)), np.empty((3, 3)), np.empty(3))
+    bad, st = _signals_into(S, P, loop_work(S, P), ys, ny, xr, xdr, xddr, with_mass, q_out,
+                            qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out,
+                            scratch)
+    return q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out, bad, st
+
+
+@hot_kernel
+def _signals_into(S, P, Wk, ys, ny, xr, xdr, xddr, with_mass, q_out, qd_out, tau_out, xdd_out,
+                  f_out, s_out, wr_out, int_out, m_out, scratch):
+    """`closed_loop_signals`' loop over the samples, into its output arrays, without
+    numba's runtime (the hot path's kernels are inlined here)."""
+    T = ys.shape[0]
+    K = S.n.shape[0]
+    N = S.L.shape[0]
+    nzt = (ny - 6) // 2
     W = Wk.plant
     Lw = Wk.law
-    w = np.empty((K, 3))
+    w, internal, m, net, H, Hinv, lam = scratch
     bad = -1
     st = STATUS_OK
     for i in range(T):
@@ -82,7 +97,8 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
         for k in range(K):
             for r in range(3):
                 w[k, r] = -W.f[k, r]
-        internal = internal_part(W.Je, grasp_metric_length2(S.grasp, x[2]), w)
+        internal_part_into(W.Je, grasp_metric_length2(S.grasp, x[2]), w, internal, m, net, H,
+                           Hinv, lam)
         for j in range(N):
             q_out[i, j] = W.q[j]
             qd_out[i, j] = W.qd[j]
@@ -94,4 +110,4 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
             for k in range(K):
                 wr_out[i, k, r] = W.f[k, r]
                 int_out[i, k, r] = internal[k, r]
-    return q_out, qd_out, tau_out, xdd_out, f_out, s_out, wr_out, int_out, m_out, bad, st
+    return bad, st
