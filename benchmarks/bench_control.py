@@ -60,7 +60,8 @@ def _plant_state(S, work, x, xd, z):
 @numba.njit(_nrt=False, error_model="numpy")
 def _rhs_loop(S, P, ref, work, y, ydot, n):
     acc = 0.0
-    for _ in range(n):
+    for i in range(n):
+        y[0] += 1e-12 if i % 2 == 0 else -1e-12  # a new input each time (no hoisting)
         dop853.closed_loop_rhs_into(S, P, ref, work, y, 2.5, ydot)
         acc += ydot[3]
     return acc

@@ -30,7 +30,7 @@ from ..model.chain import (
     plant_work,
     reduced_dynamics_into,
 )
-from ..model.jit import monotonic
+from ..model.jit import inline_kernel, monotonic
 from ..model.kernels import STATUS_OK, hot_kernel, kernel
 from . import dop853_tableau as tableau
 from .integrate import CHECK_EVERY
@@ -83,7 +83,7 @@ def loop_work(S, P):
     return LoopWork(plant_work(S), Lw, Xw, np.zeros((3, 3)))
 
 
-@hot_kernel
+@inline_kernel
 def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     """d/dt of ``y = [plant minimal state, controller state]`` under the compiled law
     ``P`` (a `LawRecord`) tracking the trajectory ``ref`` (`RefTables`), into ``ydot``,
@@ -129,8 +129,15 @@ def closed_loop_rhs(S, P, ref, y, t):
     returns ``(ydot, status, arm)``. (Making the workspace here costs less than
     passing one in: numba unboxes every array of an argument at each call.)"""
     ydot = np.empty(y.shape[0])
-    st, arm = closed_loop_rhs_into(S, P, ref, loop_work(S, P), y, t, ydot)
+    st, arm = closed_loop_rhs_on(S, P, ref, loop_work(S, P), y, t, ydot)
     return ydot, st, arm
+
+
+@hot_kernel
+def closed_loop_rhs_on(S, P, ref, Wk, y, t, ydot):
+    """`closed_loop_rhs_into` as a function call (it is inlined into its callers, which
+    must run without numba's runtime: a `kernel` calls this instead)."""
+    return closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot)
 
 
 @kernel
@@ -173,15 +180,25 @@ def elbow_margin(S, y, ny, elbows, lo):
 @kernel
 def _dense(F, y_old, t_old, h, t):
     """scipy's Dop853DenseOutput at t."""
+    y = np.empty(y_old.size)
+    _dense_into(F, y_old, t_old, h, t, y)
+    return y
+
+
+@hot_kernel
+def _dense_into(F, y_old, t_old, h, t, y):
+    """`_dense` into ``y`` (the same operations on each element, in the same order)."""
     x = (t - t_old) / h
-    y = np.zeros(y_old.size)
+    n = y_old.size
+    for j in range(n):
+        y[j] = 0.0
     for i in range(F.shape[0]):
-        y += F[F.shape[0] - 1 - i]
-        if i % 2 == 0:
-            y *= x
-        else:
-            y *= 1.0 - x
-    return y + y_old
+        r = F.shape[0] - 1 - i
+        w = x if i % 2 == 0 else 1.0 - x
+        for j in range(n):
+            y[j] = (y[j] + F[r, j]) * w
+    for j in range(n):
+        y[j] = y[j] + y_old[j]
 
 
 @kernel
@@ -202,21 +219,15 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
     (Scalar loops rather than array expressions: the same arithmetic, in the same
     order, compiles faster.)
     """
-    rtol = opt.rtol
-    atol = opt.atol
-    max_step = opt.max_step
-    elbows = opt.elbows
-    lo = opt.min_sin_elbow
     ny = y0.size - P.n_state
     n = y0.size
     Wk = loop_work(S, P)
-    Wm = Wk.plant  # the guard's workspace between steps
     ks = np.empty(n)
     ts = np.empty(t_out.size)
     ys = np.empty((t_out.size, n))
     m = 0
-    nfev = 0
-    last_good = edges[0]
+    nfev_a = np.zeros(1, dtype=np.int64)  # evaluations so far
+    last_a = np.full(1, edges[0])  # the last time the plant state was valid
     y = y0.copy()
     y_new = np.empty(n)
     y_old = np.empty(n)
@@ -225,6 +236,7 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
     scale = np.empty(n)
     K = np.empty((16, n))
     F = np.empty((7, n))
+    ybuf = np.empty(n)
     n_seg = edges.size - 1
     for iseg in range(n_seg):
         a = edges[iseg]
@@ -246,202 +258,9 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
             t_eval[n_eval - 1] = b
         y_eval = np.empty((n_eval, n))
         y_start = y.copy()
-        reason = DONE
-        t_end = b
-        i_eval = 0
-        t = a
-        # one right-hand-side evaluation per pass: init f(t0), the initial-step
-        # probe, the 12 stages of a step, the 3 dense-output stages
-        for i in range(n):
-            ytmp[i] = y[i]
-        tq = a
-        phase = 0  # 0: f(t0), 1: probe, 2: step stages, 3: dense stages
-        s = 0
-        h = 0.0
-        h0 = 0.0
-        h_abs = 0.0
-        d1 = 0.0
-        g = 0.0
-        t_new = a
-        rejected = False
-        min_step = 0.0
-        while True:
-            tc = tq if tq < b_left else b_left
-            st, _ = closed_loop_rhs_into(S, P, ref, Wk, ytmp, tc, ks)
-            nfev += 1
-            if nfev >= opt.max_evaluations:
-                reason = BUDGET
-                break
-            if nfev % CHECK_EVERY == 0:
-                # the flag is read after an external call, so it is read afresh each time
-                now = monotonic()
-                if opt.stop[0] != 0:
-                    reason = STOPPED
-                    break
-                if now > opt.deadline:
-                    reason = CLOCK
-                    break
-            if st == STATUS_OK and tc > last_good:
-                last_good = tc
-            if phase == 0:  # RungeKutta.__init__ then select_initial_step
-                for i in range(n):
-                    f[i] = ks[i]
-                    scale[i] = atol + abs(y[i]) * rtol
-                d0 = 0.0
-                d1 = 0.0
-                for i in range(n):
-                    d0 += (y[i] / scale[i]) ** 2
-                    d1 += (f[i] / scale[i]) ** 2
-                d0 = np.sqrt(d0) / np.sqrt(n)
-                d1 = np.sqrt(d1) / np.sqrt(n)
-                h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-                h0 = _pymin(h0, abs(b - a))
-                for i in range(n):
-                    ytmp[i] = y[i] + h0 * f[i]
-                tq = a + h0
-                phase = 1
-                continue
-            if phase == 1:
-                d2 = 0.0
-                for i in range(n):
-                    d2 += ((ks[i] - f[i]) / scale[i]) ** 2
-                d2 = np.sqrt(d2) / np.sqrt(n) / h0
-                if d1 <= 1e-15 and d2 <= 1e-15:
-                    h1 = _pymax(1e-6, h0 * 1e-3)
-                else:
-                    h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
-                h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
-                g = margin(S, Wm, y, ny, elbows, lo)
-                phase = 2
-                s = -1  # start a step
-            elif phase == 2:
-                K[s] = ks
-                if s == N_STAGES:  # the step is complete: error control
-                    for i in range(n):
-                        ya = abs(y[i])
-                        yb = abs(y_new[i])
-                        # np.maximum: a NaN stage value propagates (the step is rejected)
-                        scale[i] = atol + (yb if (yb > ya or yb != yb) else ya) * rtol
-                    n5 = 0.0
-                    n3 = 0.0
-                    for i in range(n):
-                        e5 = 0.0
-                        e3 = 0.0
-                        for j in range(N_STAGES + 1):
-                            e5 += K[j, i] * _E5[j]
-                            e3 += K[j, i] * _E3[j]
-                        n5 += (e5 / scale[i]) ** 2
-                        n3 += (e3 / scale[i]) ** 2
-                    n5 = np.sqrt(n5) ** 2
-                    n3 = np.sqrt(n3) ** 2
-                    if n5 == 0 and n3 == 0:
-                        err = 0.0
-                    else:
-                        err = abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
-                    if err < 1:
-                        if err == 0:
-                            factor = MAX_FACTOR
-                        else:
-                            factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-                        if rejected:
-                            factor = _pymin(1.0, factor)
-                        h_abs *= factor
-                        # accepted: advance, then events and samples (solve_ivp)
-                        t_old = t
-                        for i in range(n):
-                            y_old[i] = y[i]
-                            y[i] = y_new[i]
-                            f[i] = K[N_STAGES, i]
-                        t = t_new
-                        g_new = margin(S, Wm, y, ny, elbows, lo)
-                        stop = g >= 0 and g_new <= 0
-                        g = g_new
-                        if stop or (i_eval < n_eval and t_eval[i_eval] <= t):
-                            phase = 3
-                            s = N_STAGES
-                            reason = GUARD if stop else DONE
-                        else:
-                            if t - b >= 0:
-                                break
-                            s = -1
-                    else:  # includes a NaN error: a stage left the workspace
-                        h_abs *= _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-                        rejected = True
-                        s = -2  # retry the step, smaller
-            else:  # phase 3: dense output stages
-                K[s] = ks
-                if s == 15:
-                    for i in range(n):
-                        delta = y[i] - y_old[i]
-                        F[0, i] = delta
-                        F[1, i] = h * K[0, i] - delta
-                        F[2, i] = 2 * delta - h * (f[i] + K[0, i])
-                        for r in range(4):
-                            acc = 0.0
-                            for j in range(16):
-                                acc += K[j, i] * _D[r, j]
-                            F[3 + r, i] = h * acc
-                    hd = t - t_old
-                    t_stop = t
-                    if reason == GUARD:
-                        t_stop = _brent_margin(S, Wm, ny, elbows, lo, F, y_old, t_old, hd, t_old, t)
-                    while i_eval < n_eval and t_eval[i_eval] <= t_stop:
-                        y_eval[i_eval] = _dense(F, y_old, t_old, hd, t_eval[i_eval])
-                        i_eval += 1
-                    if reason == GUARD:
-                        t_end = t_stop
-                        y = _dense(F, y_old, t_old, hd, t_stop)
-                        break
-                    if t - b >= 0:
-                        break
-                    phase = 2
-                    s = -1
-            # the next evaluation
-            if phase == 2:
-                if s < 0:  # a new step (s = -1) or a retry (s = -2): RungeKutta._step_impl
-                    if s == -1:
-                        rejected = False
-                        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-                        if h_abs > max_step:
-                            h_abs = max_step
-                        elif h_abs < min_step:
-                            h_abs = min_step
-                    if not h_abs >= min_step:  # (a NaN step too: scipy would loop forever)
-                        reason = FAILED
-                        break
-                    t_new = t + h_abs
-                    if t_new - b > 0:
-                        t_new = b
-                    h = t_new - t
-                    h_abs = abs(h)
-                    for i in range(n):
-                        K[0, i] = f[i]
-                    s = 0
-                s += 1
-                if s < N_STAGES:
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(s):
-                            acc += K[j, i] * _A[s, j]
-                        ytmp[i] = y[i] + acc * h
-                    tq = t + _C[s] * h
-                else:  # s == N_STAGES: the solution and f at t + h
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(N_STAGES):
-                            acc += K[j, i] * _B[j]
-                        y_new[i] = y[i] + h * acc
-                        ytmp[i] = y_new[i]
-                    tq = t + h
-            else:  # phase 3
-                s += 1
-                row = s - N_STAGES - 1
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += K[j, i] * _A_EXTRA[row, j]
-                    ytmp[i] = y_old[i] + acc * h
-                tq = t_old + _C_EXTRA[row] * h
+        reason, t_end, i_eval = _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval,
+                                         y, y_new, y_old, f, ytmp, scale, K, F, ks, ybuf,
+                                         nfev_a, last_a)
         if reason != DONE and reason != GUARD:
             # solve_ivp keeps the samples reached; the last is the latest state
             if i_eval > 0:
@@ -456,15 +275,242 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
             ys[m] = y_eval[i]
             m += 1
         if reason != DONE:
-            return ts[:m], ys[:m], t_end, y, reason, nfev, last_good
+            return ts[:m], ys[:m], t_end, y, reason, nfev_a[0], last_a[0]
         y = y_eval[n_eval - 1].copy()
-    return ts[:m], ys[:m], edges[-1], y, DONE, nfev, last_good
+    return ts[:m], ys[:m], edges[-1], y, DONE, nfev_a[0], last_a[0]
 
 
-@kernel
-def _brent_margin(S, W, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
+@hot_kernel
+def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_old, f, ytmp,
+             scale, K, F, ks, ybuf, nfev_a, last_a):
+    """One segment ``[a, b]`` of `dop853_closed_loop`: the steps, the guard's event and
+    the samples at ``t_eval`` (into ``y_eval``), on preallocated arrays and without
+    numba's runtime, so that the right-hand side (`closed_loop_rhs_into`) is inlined
+    here. Advances ``y`` in place and the counters ``nfev_a``, ``last_a``; returns
+    ``(reason, t_end, i_eval)``: why the segment ended, where, and how many samples
+    it wrote."""
+    rtol = opt.rtol
+    atol = opt.atol
+    max_step = opt.max_step
+    elbows = opt.elbows
+    lo = opt.min_sin_elbow
+    n = y.size
+    n_eval = t_eval.size
+    Wm = Wk.plant  # the guard's workspace between steps
+    nfev = nfev_a[0]
+    last_good = last_a[0]
+    reason = DONE
+    t_end = b
+    i_eval = 0
+    t = a
+    t_old = a
+    hd = 0.0
+    # one right-hand-side evaluation per pass: init f(t0), the initial-step
+    # probe, the 12 stages of a step, the 3 dense-output stages
+    for i in range(n):
+        ytmp[i] = y[i]
+    tq = a
+    phase = 0  # 0: f(t0), 1: probe, 2: step stages, 3: dense stages
+    s = 0
+    h = 0.0
+    h0 = 0.0
+    h_abs = 0.0
+    d1 = 0.0
+    g = 0.0
+    t_new = a
+    rejected = False
+    min_step = 0.0
+    while True:
+        tc = tq if tq < b_left else b_left
+        st, _ = closed_loop_rhs_into(S, P, ref, Wk, ytmp, tc, ks)
+        nfev += 1
+        if nfev >= opt.max_evaluations:
+            reason = BUDGET
+            break
+        if nfev % CHECK_EVERY == 0:
+            # the flag is read after an external call, so it is read afresh each time
+            now = monotonic()
+            if opt.stop[0] != 0:
+                reason = STOPPED
+                break
+            if now > opt.deadline:
+                reason = CLOCK
+                break
+        if st == STATUS_OK and tc > last_good:
+            last_good = tc
+        if phase == 0:  # RungeKutta.__init__ then select_initial_step
+            for i in range(n):
+                f[i] = ks[i]
+                scale[i] = atol + abs(y[i]) * rtol
+            d0 = 0.0
+            d1 = 0.0
+            for i in range(n):
+                d0 += (y[i] / scale[i]) ** 2
+                d1 += (f[i] / scale[i]) ** 2
+            d0 = np.sqrt(d0) / np.sqrt(n)
+            d1 = np.sqrt(d1) / np.sqrt(n)
+            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            h0 = _pymin(h0, abs(b - a))
+            for i in range(n):
+                ytmp[i] = y[i] + h0 * f[i]
+            tq = a + h0
+            phase = 1
+            continue
+        if phase == 1:
+            d2 = 0.0
+            for i in range(n):
+                d2 += ((ks[i] - f[i]) / scale[i]) ** 2
+            d2 = np.sqrt(d2) / np.sqrt(n) / h0
+            if d1 <= 1e-15 and d2 <= 1e-15:
+                h1 = _pymax(1e-6, h0 * 1e-3)
+            else:
+                h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
+            h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
+            g = margin(S, Wm, y, ny, elbows, lo)
+            phase = 2
+            s = -1  # start a step
+        elif phase == 2:
+            for i in range(n):
+                K[s, i] = ks[i]
+            if s == N_STAGES:  # the step is complete: error control
+                for i in range(n):
+                    ya = abs(y[i])
+                    yb = abs(y_new[i])
+                    # np.maximum: a NaN stage value propagates (the step is rejected)
+                    scale[i] = atol + (yb if (yb > ya or yb != yb) else ya) * rtol
+                n5 = 0.0
+                n3 = 0.0
+                for i in range(n):
+                    e5 = 0.0
+                    e3 = 0.0
+                    for j in range(N_STAGES + 1):
+                        e5 += K[j, i] * _E5[j]
+                        e3 += K[j, i] * _E3[j]
+                    n5 += (e5 / scale[i]) ** 2
+                    n3 += (e3 / scale[i]) ** 2
+                n5 = np.sqrt(n5) ** 2
+                n3 = np.sqrt(n3) ** 2
+                if n5 == 0 and n3 == 0:
+                    err = 0.0
+                else:
+                    err = abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
+                if err < 1:
+                    if err == 0:
+                        factor = MAX_FACTOR
+                    else:
+                        factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                    if rejected:
+                        factor = _pymin(1.0, factor)
+                    h_abs *= factor
+                    # accepted: advance, then events and samples (solve_ivp)
+                    t_old = t
+                    for i in range(n):
+                        y_old[i] = y[i]
+                        y[i] = y_new[i]
+                        f[i] = K[N_STAGES, i]
+                    t = t_new
+                    g_new = margin(S, Wm, y, ny, elbows, lo)
+                    stop = g >= 0 and g_new <= 0
+                    g = g_new
+                    if stop or (i_eval < n_eval and t_eval[i_eval] <= t):
+                        phase = 3
+                        s = N_STAGES
+                        reason = GUARD if stop else DONE
+                    else:
+                        if t - b >= 0:
+                            break
+                        s = -1
+                else:  # includes a NaN error: a stage left the workspace
+                    h_abs *= _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                    rejected = True
+                    s = -2  # retry the step, smaller
+        else:  # phase 3: dense output stages
+            for i in range(n):
+                K[s, i] = ks[i]
+            if s == 15:
+                for i in range(n):
+                    delta = y[i] - y_old[i]
+                    F[0, i] = delta
+                    F[1, i] = h * K[0, i] - delta
+                    F[2, i] = 2 * delta - h * (f[i] + K[0, i])
+                    for r in range(4):
+                        acc = 0.0
+                        for j in range(16):
+                            acc += K[j, i] * _D[r, j]
+                        F[3 + r, i] = h * acc
+                hd = t - t_old
+                t_stop = t
+                if reason == GUARD:
+                    t_stop = _brent_margin(S, Wm, ny, elbows, lo, F, y_old, t_old, hd, t_old, t,
+                                        ybuf)
+                while i_eval < n_eval and t_eval[i_eval] <= t_stop:
+                    _dense_into(F, y_old, t_old, hd, t_eval[i_eval], y_eval[i_eval])
+                    i_eval += 1
+                if reason == GUARD:
+                    t_end = t_stop
+                    _dense_into(F, y_old, t_old, hd, t_stop, ybuf)
+                    for i in range(n):
+                        y[i] = ybuf[i]
+                    break
+                if t - b >= 0:
+                    break
+                phase = 2
+                s = -1
+        # the next evaluation
+        if phase == 2:
+            if s < 0:  # a new step (s = -1) or a retry (s = -2): RungeKutta._step_impl
+                if s == -1:
+                    rejected = False
+                    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+                    if h_abs > max_step:
+                        h_abs = max_step
+                    elif h_abs < min_step:
+                        h_abs = min_step
+                if not h_abs >= min_step:  # (a NaN step too: scipy would loop forever)
+                    reason = FAILED
+                    break
+                t_new = t + h_abs
+                if t_new - b > 0:
+                    t_new = b
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    K[0, i] = f[i]
+                s = 0
+            s += 1
+            if s < N_STAGES:
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += K[j, i] * _A[s, j]
+                    ytmp[i] = y[i] + acc * h
+                tq = t + _C[s] * h
+            else:  # s == N_STAGES: the solution and f at t + h
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(N_STAGES):
+                        acc += K[j, i] * _B[j]
+                    y_new[i] = y[i] + h * acc
+                    ytmp[i] = y_new[i]
+                tq = t + h
+        else:  # phase 3
+            s += 1
+            row = s - N_STAGES - 1
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += K[j, i] * _A_EXTRA[row, j]
+                ytmp[i] = y_old[i] + acc * h
+            tq = t_old + _C_EXTRA[row] * h
+    nfev_a[0] = nfev
+    last_a[0] = last_good
+    return reason, t_end, i_eval
+
+
+@hot_kernel
+def _brent_margin(S, W, ny, elbows, lo, F, y_old, t_old, h, xa, xb, ybuf):
     """scipy's brentq (xtol = rtol = 4 eps, 100 iterations) on the margin along the
-    dense output."""
+    dense output (evaluated into the scratch ``ybuf``)."""
     xtol = 4 * EPS
     rtol = 4 * EPS
     xpre = xa
@@ -473,8 +519,10 @@ def _brent_margin(S, W, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = margin(S, W, _dense(F, y_old, t_old, h, xpre), ny, elbows, lo)
-    fcur = margin(S, W, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+    _dense_into(F, y_old, t_old, h, xpre, ybuf)
+    fpre = margin(S, W, ybuf, ny, elbows, lo)
+    _dense_into(F, y_old, t_old, h, xcur, ybuf)
+    fcur = margin(S, W, ybuf, ny, elbows, lo)
     if fpre == 0:
         return xpre
     if fcur == 0:
@@ -518,5 +566,6 @@ def _brent_margin(S, W, ny, elbows, lo, F, y_old, t_old, h, xa, xb):
             xcur += scur
         else:
             xcur += delta if sbis > 0 else -delta
-        fcur = margin(S, W, _dense(F, y_old, t_old, h, xcur), ny, elbows, lo)
+        _dense_into(F, y_old, t_old, h, xcur, ybuf)
+        fcur = margin(S, W, ybuf, ny, elbows, lo)
     return xcur
