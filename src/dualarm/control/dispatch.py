@@ -26,7 +26,13 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..model.chain import kinematics_into, plant_terms_into, plant_work, terms_on
+from ..model.chain import (
+    kinematics_into,
+    plant_terms_into,
+    plant_terms_on,
+    plant_work,
+    terms_on,
+)
 from ..model.jit import inline_kernel
 from ..model.kernels import (
     STATUS_OK,
@@ -64,7 +70,7 @@ from .kernels import (
 )
 
 __all__ = ["LawWork", "LawExtra", "InternalWork", "law_work", "least_squares_into",
-           "control_law_into", "control_law", "distribute", "distribute_into",
+           "control_law_into", "control_law_on", "control_law", "distribute", "distribute_into",
            "model_terms_links"]
 
 #: A law's workspace (K arms, N joints, ``nmax`` links on the longest arm, m the
@@ -563,12 +569,19 @@ def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
 
 @hot_kernel
 def _control_law_on(P, Lw, Xw, W, x, xd, q, qd, xr, xdr, xddr, c):
-    """`control_law`'s work, without numba's runtime (`control_law_into` is inlined)."""
+    """`control_law`'s work, without numba's runtime."""
     Sm = P.model
     kinematics_into(Sm, W, x, q, qd)
     if P.law != LAW_FULL_ORDER:
         Lw.shared[0] = 1
-        plant_terms_into(Sm, W, xd)
+        plant_terms_on(Sm, W, xd)
+    return control_law_on(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c)
+
+
+@hot_kernel
+def control_law_on(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
+    """`control_law_into`, called (not inlined: one compiled copy for the callers that
+    are not the hot path)."""
     return control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c)
 
 

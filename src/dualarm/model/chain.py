@@ -51,7 +51,8 @@ from .linalg import (
 )
 
 __all__ = ["PlantWork", "plant_work", "joint_state", "reach_status", "joint_state_into",
-           "joint_state_on", "terms_on", "kinematics_into", "plant_terms_into",
+           "joint_state_on", "plant_terms_on", "terms_on", "dynamics_on", "kinematics_into",
+           "plant_terms_into",
            "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
            "minimal_derivative_into"]
@@ -333,26 +334,34 @@ def minimal_derivative_into(S, W, y, ny, ydot):
 # --------------------------------------------------------------------------
 
 
-# The hot path's kernels above are inlined into their callers (`inline_kernel`),
-# which must be `hot_kernel`s to run them without numba's runtime: the allocating
-# forms below make their workspace in a `kernel` and do the work in one of these.
+# The hot path's kernels above are inlined into their callers (`inline_kernel`).
+# Each caller then compiles its own copy, so the callers that are not the hot path
+# (the allocating forms below, the guard, the open loop, the Python-driven closed
+# loop) call these instead: one compiled copy each, called like a function.
 
 
 @hot_kernel
 def joint_state_on(S, W, x, z, xd, zd):
-    """`joint_state_into` as a function call (for callers with numba's runtime)."""
+    """`joint_state_into`, called (not inlined)."""
     return joint_state_into(S, W, x, z, xd, zd)
 
 
 @hot_kernel
+def plant_terms_on(S, W, xd):
+    """`plant_terms_into`, called (not inlined)."""
+    plant_terms_into(S, W, xd)
+
+
+@hot_kernel
 def terms_on(S, W, x, xd, q, qd):
-    """`kinematics_into` then `plant_terms_into` at a given joint state (N,)."""
+    """`kinematics_into` then `plant_terms_into` at a given joint state (N,), called."""
     kinematics_into(S, W, x, q, qd)
     plant_terms_into(S, W, xd)
 
 
 @hot_kernel
-def _dynamics_on(S, W, xd, tau):
+def dynamics_on(S, W, xd, tau):
+    """`reduced_dynamics_into`, called (not inlined)."""
     return reduced_dynamics_into(S, W, xd, tau)
 
 
@@ -366,11 +375,11 @@ def _derivative_on(S, W, y, tau, ydot, given):
     st = STATUS_OK
     arm = -1
     if not given:
-        st, arm = joint_state_into(S, W, y[0:3], y[3:3 + nzt], xd, y[6 + nzt:])
+        st, arm = joint_state_on(S, W, y[0:3], y[3:3 + nzt], xd, y[6 + nzt:])
         if st == STATUS_OK:
-            plant_terms_into(S, W, xd)
+            plant_terms_on(S, W, xd)
     if st == STATUS_OK:
-        st, arm = reduced_dynamics_into(S, W, xd, tau)
+        st, arm = dynamics_on(S, W, xd, tau)
     if st != STATUS_OK:
         nan_fill1(ydot)
         return st, arm
@@ -381,7 +390,7 @@ def _derivative_on(S, W, y, tau, ydot, given):
 @hot_kernel
 def _reach_on(S, W, xs, z, xd):
     for i in range(xs.shape[0]):
-        st, arm = joint_state_into(S, W, xs[i], z, xd, z)
+        st, arm = joint_state_on(S, W, xs[i], z, xd, z)
         if st != STATUS_OK:
             return i, st, arm
     return -1, STATUS_OK, -1
@@ -423,7 +432,7 @@ def reduced_dynamics(S, x, xd, q, qd, tau):
     Returns ``(xdd (3,), qdd (N,), f (K, 3), status, arm)`` (NaN where it failed).
     """
     W = _given_state(S, x, xd, q, qd)
-    st, arm = _dynamics_on(S, W, xd, tau)
+    st, arm = dynamics_on(S, W, xd, tau)
     if st != STATUS_OK:
         nan_fill1(W.xdd)
         nan_fill1(W.qdd)
@@ -439,7 +448,7 @@ def system_mass_matrix(S, x, q):
     """
     zero = np.zeros(q.shape[0])
     W = _given_state(S, x, np.zeros(3), q, zero)
-    st, arm = _dynamics_on(S, W, np.zeros(3), zero)
+    st, arm = dynamics_on(S, W, np.zeros(3), zero)
     return W.Ms, st, arm
 
 

@@ -21,12 +21,15 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..control.dispatch import control_law_into, law_work
+from ..control.dispatch import control_law_into, control_law_on, law_work
 from ..control.trajectory import trajectory_eval_into
 from ..model.chain import (
+    dynamics_on,
     joint_state_into,
+    joint_state_on,
     minimal_derivative_into,
     plant_terms_into,
+    plant_terms_on,
     plant_work,
     reduced_dynamics_into,
 )
@@ -135,9 +138,35 @@ def closed_loop_rhs(S, P, ref, y, t):
 
 @hot_kernel
 def closed_loop_rhs_on(S, P, ref, Wk, y, t, ydot):
-    """`closed_loop_rhs_into` as a function call (it is inlined into its callers, which
-    must run without numba's runtime: a `kernel` calls this instead)."""
-    return closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot)
+    """`closed_loop_rhs_into` made of calls to the `*_on` kernels instead of inlined
+    ones, the same steps in the same order (the same bits): for integrators driven
+    from Python, whose call costs far more than the inlining saves, so that the
+    right-hand side is not compiled a second time whole."""
+    W = Wk.plant
+    Lw = Wk.law
+    m = P.n_state
+    n = y.shape[0]
+    ny = n - m
+    nzt = (ny - 6) // 2
+    x = y[0:3]
+    xd = y[3 + nzt:6 + nzt]
+    st, arm = joint_state_on(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
+    if st == STATUS_OK:
+        plant_terms_on(S, W, xd)
+        r = Wk.ref
+        trajectory_eval_into(ref.breaks, ref.coeffs, t, r[0], r[1], r[2])
+        st = control_law_on(P, Lw, Wk.extra, W, x, xd, r[0], r[1], r[2], y[ny:])
+        arm = -1
+    if st == STATUS_OK:
+        st, arm = dynamics_on(S, W, xd, Lw.tau)
+    if st == STATUS_OK:
+        minimal_derivative_into(S, W, y, ny, ydot)
+        for i in range(m):
+            ydot[ny + i] = Lw.cdot[i]
+    else:
+        for i in range(n):
+            ydot[i] = np.nan
+    return st, arm
 
 
 @kernel
@@ -156,7 +185,7 @@ def margin(S, W, y, ny, elbows, lo):
     ``|sin q_elbow| - lo`` over the arms of the plant state ``y[:ny]``; -1 where the
     state is invalid. ``W``: a `model.chain.PlantWork` to work in."""
     nzt = (ny - 6) // 2
-    st, _ = joint_state_into(S, W, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
+    st, _ = joint_state_on(S, W, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt], y[6 + nzt:ny])
     if st != STATUS_OK:
         return -1.0
     q = W.q

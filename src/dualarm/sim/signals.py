@@ -68,7 +68,9 @@ def closed_loop_signals(S, P, ys, ny, xr, xdr, xddr, with_mass):
 def _signals_into(S, P, Wk, ys, ny, xr, xdr, xddr, with_mass, q_out, qd_out, tau_out, xdd_out,
                   f_out, s_out, wr_out, int_out, m_out, scratch):
     """`closed_loop_signals`' loop over the samples, into its output arrays, without
-    numba's runtime (the hot path's kernels are inlined here)."""
+    numba's runtime. The hot path's kernels are inlined here (their own compiled copy:
+    about 14 s more of the first compile, done when the package is built; called
+    instead of inlined, a 5-s paper run took 3.2 ms instead of 2.9)."""
     T = ys.shape[0]
     K = S.n.shape[0]
     N = S.L.shape[0]
