@@ -84,21 +84,73 @@ PlantWork = namedtuple(
 
 @kernel
 def plant_work(S):
-    """A fresh `PlantWork` for the system ``S`` (its only allocation)."""
+    """A fresh `PlantWork` for the system ``S``: zeroed views into one buffer, its only
+    allocation (35 arrays allocated one by one took 2.5 us, more than an evaluation)."""
     K = S.n.shape[0]
     N = S.L.shape[0]
     nmax = 0
     for k in range(K):
         nmax = max(nmax, S.n[k])
-    return PlantWork(
-        np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N),
-        np.zeros((K, nmax + 1)), np.zeros((K, nmax + 1)), np.zeros((K, 3, nmax)),
-        np.zeros(K), np.zeros((K, nmax, nmax)), np.zeros((K, nmax)), np.zeros((K, 3)),
-        np.zeros((K, 3, 3)), np.zeros((K, 3)), np.zeros((K, nmax, nmax)),
-        np.zeros((K, nmax, 3)), np.zeros((K, nmax)), np.zeros((K, 3, 3)), np.zeros((K, 3)),
-        np.zeros((3, 3)), np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros(N),
-        np.zeros((K, 3)), np.zeros((4, nmax)), np.zeros(nmax), np.zeros(3), np.zeros(3),
-        np.zeros(3), np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(2))
+    m1 = nmax + 1
+    size = (5 * N + 2 * K * m1 + 3 * K * nmax + K + K * nmax * nmax + K * nmax + 3 * K
+            + 9 * K + 3 * K + K * nmax * nmax + 3 * K * nmax + K * nmax + 9 * K + 3 * K
+            + 9 + 3 + 9 + 3 + N + 3 * K + 4 * nmax + nmax + 4 * 3 + 2 * 9 + 2)
+    buf = np.zeros(size)
+    o = 0
+    q, o = _take1(buf, o, N)
+    qd, o = _take1(buf, o, N)
+    phi, o = _take1(buf, o, N)
+    cs, o = _take1(buf, o, N)
+    sn, o = _take1(buf, o, N)
+    Px, o = _take2(buf, o, K, m1)
+    Py, o = _take2(buf, o, K, m1)
+    J, o = _take3(buf, o, K, 3, nmax)
+    margin, o = _take1(buf, o, K)
+    M, o = _take3(buf, o, K, nmax, nmax)
+    h, o = _take2(buf, o, K, nmax)
+    jdqd, o = _take2(buf, o, K, 3)
+    Je, o = _take3(buf, o, K, 3, 3)
+    jed, o = _take2(buf, o, K, 3)
+    Lc, o = _take3(buf, o, K, nmax, nmax)
+    X, o = _take3(buf, o, K, nmax, 3)
+    u, o = _take2(buf, o, K, nmax)
+    Q, o = _take3(buf, o, K, 3, 3)
+    b, o = _take2(buf, o, K, 3)
+    Ms, o = _take2(buf, o, 3, 3)
+    rhs, o = _take1(buf, o, 3)
+    Minv, o = _take2(buf, o, 3, 3)
+    xdd, o = _take1(buf, o, 3)
+    qdd, o = _take1(buf, o, N)
+    f, o = _take2(buf, o, K, 3)
+    G, o = _take2(buf, o, 4, nmax)
+    r, o = _take1(buf, o, nmax)
+    v3, o = _take1(buf, o, 3)
+    w3, o = _take1(buf, o, 3)
+    t3, o = _take1(buf, o, 3)
+    sub, o = _take1(buf, o, 3)
+    A3, o = _take2(buf, o, 3, 3)
+    B3, o = _take2(buf, o, 3, 3)
+    trig, o = _take1(buf, o, 2)
+    return PlantWork(q, qd, phi, cs, sn, Px, Py, J, margin, M, h, jdqd, Je, jed, Lc, X, u,
+                     Q, b, Ms, rhs, Minv, xdd, qdd, f, G, r, v3, w3, t3, sub, A3, B3, trig)
+
+
+@kernel
+def _take1(buf, o, n):
+    """The view ``buf[o:o + n]`` and the next offset."""
+    return buf[o:o + n], o + n
+
+
+@kernel
+def _take2(buf, o, a, b):
+    """``buf[o:...]`` viewed as (a, b), and the next offset."""
+    return buf[o:o + a * b].reshape((a, b)), o + a * b
+
+
+@kernel
+def _take3(buf, o, a, b, c):
+    """``buf[o:...]`` viewed as (a, b, c), and the next offset."""
+    return buf[o:o + a * b * c].reshape((a, b, c)), o + a * b * c
 
 
 @inline_kernel
