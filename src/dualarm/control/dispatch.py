@@ -7,12 +7,16 @@ into a `LawWork`, the law's workspace of preallocated arrays that a simulation
 makes once per run (`law_work`), so that an evaluation allocates nothing. When
 the controller's model arms are the plant's (the paper's case: the arms are
 known, the payload is not), ``T`` is the plant's own workspace and the arm
-terms are computed once per evaluation for both; otherwise the law's
-workspace holds the model's (``LawWork.model``). Quantities a rule does not use
+terms are computed once per evaluation for both; otherwise
+`LawExtra` holds the model's (``LawExtra.model``). Quantities a rule does not use
 are not computed (least squares needs neither Q_k nor d_k of a square arm).
 
-The allocating forms (`control_law`, `distribute`, `model_terms_links`) make
-fresh workspaces and call the same kernels: both give the same bits.
+The hot path's kernels are `inline_kernel`s: inlined into the right-hand side, so
+that their workspaces are not passed call by call (numba passes every array of a
+tuple argument one by one). Callers off the hot path call one compiled copy
+(`control_law_on`). The allocating forms (`control_law`, `distribute`,
+`model_terms_links`) make fresh workspaces and call the same kernels: both give
+the same bits.
 
 Distribution rule codes (``control.kernels``): ``DIST_LS`` least squares
 (eq. 15), ``DIST_WLS`` weighted least squares, ``DIST_INTERNAL`` internal-wrench

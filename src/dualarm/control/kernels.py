@@ -405,7 +405,7 @@ def slotine_li_errors_into(x, xd, xr, xdr, xddr, lam, s, a, v):
 # --------------------------------------------------------------------------
 
 
-#: The full-order law's scratch (``LawWork.full``): Appendix A's parts and their
+#: The full-order law's scratch (``LawExtra.full``): Appendix A's parts and their
 #: Christoffel matrices, the 3x3 maps of `full_regressor_into` and its regressor
 #: ``Y`` (3, m).
 FullWork = namedtuple(

@@ -206,17 +206,10 @@ def elbow_margin(S, y, ny, elbows, lo):
     return margin(S, plant_work(S), y, ny, elbows, lo)
 
 
-@kernel
-def _dense(F, y_old, t_old, h, t):
-    """scipy's Dop853DenseOutput at t."""
-    y = np.empty(y_old.size)
-    _dense_into(F, y_old, t_old, h, t, y)
-    return y
-
-
 @hot_kernel
 def _dense_into(F, y_old, t_old, h, t, y):
-    """`_dense` into ``y`` (the same operations on each element, in the same order)."""
+    """scipy's Dop853DenseOutput at t, into ``y`` (scipy's array operations, element by
+    element, in the same order)."""
     x = (t - t_old) / h
     n = y_old.size
     for j in range(n):
