@@ -228,6 +228,8 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
 
 #: The figures of a study, in order (each a PNG and a PDF in ``figures/``).
 STUDY_FIGURES = ("fig3_configurations", "fig4_rho", *(stem for _, _, stem in COORDS))
+#: The study figure that takes longest to draw (`write_study_figures` starts it first).
+SLOWEST_FIGURE = "fig7_error_theta"
 
 
 def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[str]:
@@ -243,8 +245,12 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[
         return []
     has_rho = any(v.rho is not None for d in by.values() for v in d.values())
     names = [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
-    written = [p for paths in map(functools.partial(write_study_figure, fig_dir, by=by), names)
-               for p in paths]
+    # the slowest figure first, so that a pool's workers finish together (Fig. 7 takes
+    # about twice as long as each of the others: 0.83 s against 0.27-0.40 s here)
+    order = sorted(names, key=lambda n: n != SLOWEST_FIGURE)
+    drawn = dict(zip(order, map(functools.partial(write_study_figure, fig_dir, by=by), order),
+                     strict=True))
+    written = [p for n in names for p in drawn[n]]
     return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
 
 
