@@ -19,27 +19,26 @@ import time
 
 from dualarm.study import sweep as swp
 from dualarm.study.runner import warm_up
+from dualarm.study.sweepfile import BUILTIN_SWEEPS
 
-SWEEP = """\
-[sweep]
-name = "mass-ratio-10k"
-description = "payload/arm mass ratio 0.05-20 (3334 log points) x adaptive, fixed, full"
-base = "paper"
-combine = "grid"
 
-[sweep.set]
-"cases.controllers" = ["adaptive", "fixed", "full"]
-{preset}
-[[axis]]
-key = "cases.ratios"
-range = {{ start = 0.05, stop = 20.0, num = 3334, scale = "log" }}
-"""
+def sweep_10k(paper: bool) -> swp.Sweep:
+    """The built-in mass-ratio sweep with 3334 ratios (and the sweep preset unless
+    ``paper``): its text, with the grid and the preset changed."""
+    text = BUILTIN_SWEEPS["mass-ratio"]
+    for old, new in (('name = "mass-ratio"', 'name = "mass-ratio-10k"'),
+                     ("num = 41,", "num = 3334,"),
+                     ("[sweep.set]\n", "[sweep.set]\n" if paper else
+                      '[sweep.set]\n"integrator.preset" = "sweep"\n')):
+        assert old in text, f"the built-in mass-ratio sweep no longer has {old!r}"
+        text = text.replace(old, new, 1)
+    return swp.parse_sweep(text, "mass-ratio-10k")
+
 
 if __name__ == "__main__":
     paper = "--paper" in sys.argv[1:]
     jobs = os.cpu_count() or 1
-    sweep = swp.parse_sweep(SWEEP.format(preset="" if paper else
-                                         '"integrator.preset" = "sweep"\n'), "mass-ratio-10k")
+    sweep = sweep_10k(paper)
     warm_up(sweep.point_scenario(next(iter(sweep.points()))))  # the numba cache, loaded
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

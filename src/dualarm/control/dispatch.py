@@ -380,6 +380,18 @@ def _internal_rule(n, T, Lw, iw, grasp, th, target, f):
 # --------------------------------------------------------------------------
 
 
+@hot_kernel
+def adaptation_rate_into(Y, s, ginv, cdot):
+    """The adaptation law dp^/dt = -Gamma^-1 Y^T s (eq. 13) into ``cdot`` (m,), for the
+    regressor ``Y`` (3, m), the sliding variable ``s`` (3,) and the diagonal of
+    Gamma^-1 ``ginv`` (m,)."""
+    for j in range(Y.shape[1]):
+        acc = 0.0
+        for i in range(3):
+            acc += Y[i, j] * s[i]
+        cdot[j] = -ginv[j] * acc
+
+
 @inline_kernel
 def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     """Reduced-order adaptive control law (`Law.REDUCED_ORDER`).
@@ -397,13 +409,8 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         Lw.pe[j] = phat[j]
         Lw.cdot[j] = 0.0
     if P.adapt:
-        Y = Lw.Y
-        payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Y)
-        for j in range(4):
-            acc = 0.0
-            for i in range(3):
-                acc += Y[i, j] * Lw.s[i]
-            Lw.cdot[j] = -P.ginv[j] * acc
+        payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Lw.Y)
+        adaptation_rate_into(Lw.Y, Lw.s, P.ginv, Lw.cdot)
     return STATUS_OK
 
 
@@ -428,11 +435,7 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     Y = F.Y[:, :m]
     matvec_into(Y, phat, Lw.f)
     if P.adapt:
-        for j in range(m):
-            acc = 0.0
-            for i in range(3):
-                acc += Y[i, j] * Lw.s[i]
-            Lw.cdot[j] = -P.ginv[j] * acc
+        adaptation_rate_into(Y, Lw.s, P.ginv, Lw.cdot)
     return STATUS_OK
 
 

@@ -52,8 +52,7 @@ from .linalg import (
 
 __all__ = ["PlantWork", "plant_work", "joint_state", "reach_status", "joint_state_into",
            "joint_state_on", "plant_terms_on", "terms_on", "dynamics_on", "kinematics_into",
-           "plant_terms_into",
-           "reduced_dynamics", "reduced_dynamics_into",
+           "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
            "minimal_derivative_into"]
 

@@ -129,21 +129,9 @@ def matmul_tn(A, B):
 
 @hot_kernel
 def matmul_tn_into(A, B, out):
-    """`matmul_tn` into ``out`` (r, c) (neither ``A`` nor ``B``)."""
-    m, r = A.shape
-    c = B.shape[1]
-    if m == 3 and r == 3:  # the common size, unrolled (the same sums in the same order)
-        for i in range(3):
-            a0, a1, a2 = A[0, i], A[1, i], A[2, i]
-            for j in range(c):
-                out[i, j] = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
-        return
-    for i in range(r):
-        for j in range(c):
-            s = 0.0
-            for k in range(m):
-                s += A[k, i] * B[k, j]
-            out[i, j] = s
+    """`matmul_tn` into ``out`` (r, c) (neither ``A`` nor ``B``): `matmul_into` of the
+    transposed view (the same sums in the same order)."""
+    matmul_into(A.T, B, out)
 
 
 @hot_kernel

@@ -101,9 +101,7 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     """
     W = Wk.plant
     Lw = Wk.law
-    m = P.n_state
-    n = y.shape[0]
-    ny = n - m
+    ny = y.shape[0] - P.n_state
     nzt = (ny - 6) // 2
     x = y[0:3]
     xd = y[3 + nzt:6 + nzt]
@@ -116,14 +114,21 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
         arm = -1
     if st == STATUS_OK:
         st, arm = reduced_dynamics_into(S, W, xd, Lw.tau)
+    _rhs_output(S, W, Lw, y, ny, st, ydot)
+    return st, arm
+
+
+@inline_kernel
+def _rhs_output(S, W, Lw, y, ny, st, ydot):
+    """The right-hand side's result into ``ydot``: the plant's minimal-state derivative
+    and the controller state's rate when ``st`` is OK, else all NaN."""
     if st == STATUS_OK:
         minimal_derivative_into(S, W, y, ny, ydot)
-        for i in range(m):
+        for i in range(Lw.cdot.shape[0]):
             ydot[ny + i] = Lw.cdot[i]
     else:
-        for i in range(n):
+        for i in range(y.shape[0]):
             ydot[i] = np.nan
-    return st, arm
 
 
 @kernel
@@ -139,14 +144,13 @@ def closed_loop_rhs(S, P, ref, y, t):
 @hot_kernel
 def closed_loop_rhs_on(S, P, ref, Wk, y, t, ydot):
     """`closed_loop_rhs_into` made of calls to the `*_on` kernels instead of inlined
-    ones, the same steps in the same order (the same bits): for integrators driven
-    from Python, whose call costs far more than the inlining saves, so that the
-    right-hand side is not compiled a second time whole."""
+    ones, the same steps in the same order (the same bits), for the Python-driven
+    integrators' `closed_loop_rhs`: their call costs far more than inlining saves,
+    and a second inlined copy of the right-hand side costs about 11 s of the first
+    compile (measured)."""
     W = Wk.plant
     Lw = Wk.law
-    m = P.n_state
-    n = y.shape[0]
-    ny = n - m
+    ny = y.shape[0] - P.n_state
     nzt = (ny - 6) // 2
     x = y[0:3]
     xd = y[3 + nzt:6 + nzt]
@@ -159,13 +163,7 @@ def closed_loop_rhs_on(S, P, ref, Wk, y, t, ydot):
         arm = -1
     if st == STATUS_OK:
         st, arm = dynamics_on(S, W, xd, Lw.tau)
-    if st == STATUS_OK:
-        minimal_derivative_into(S, W, y, ny, ydot)
-        for i in range(m):
-            ydot[ny + i] = Lw.cdot[i]
-    else:
-        for i in range(n):
-            ydot[i] = np.nan
+    _rhs_output(S, W, Lw, y, ny, st, ydot)
     return st, arm
 
 
