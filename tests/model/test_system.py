@@ -183,6 +183,24 @@ def test_tau_size_is_checked():
     assert d.xdd.shape == (3,)
 
 
+def test_packed_record_views_the_same_arrays(case):
+    """`kernels.unpack_system` (compiled) gives back every array of the record from
+    the two flat buffers that the kernels called from Python take."""
+    import numba
+
+    from dualarm.model.kernels import unpack_system
+
+    @numba.njit
+    def unpack(Si, Sf):
+        return unpack_system(Si, Sf)
+
+    system, _ = case
+    for name, got in zip(system.arrays._fields, unpack(*system.packed), strict=True):
+        want = getattr(system.arrays, name)
+        assert got.shape == want.shape and got.dtype == want.dtype, name
+        np.testing.assert_array_equal(got, want, err_msg=name)
+
+
 def test_derivative_is_nan_outside_the_workspace():
     system = paper("com")
     y = np.zeros(6)

@@ -11,7 +11,8 @@ makes once per run (`plant_work`), and allocate nothing, so a right-hand-side
 evaluation makes no runtime allocation. Each link's trigonometry is evaluated
 once per evaluation (`joint_state_into` keeps it in the workspace for
 `plant_terms_into`), and the payload angle's once. The allocating forms
-(`joint_state`, `reduced_dynamics`, ...) make a fresh workspace and call the same
+(`joint_state`, `reduced_dynamics`, ...), called from Python with the system packed
+in two arrays (`kernels.pack_system`), make a fresh workspace and call the same
 kernels, so both give the same bits.
 """
 
@@ -37,11 +38,14 @@ from .kernels import (
     payload_coriolis_force_into,
     payload_mass_matrix_into,
     tip_jacobian_into,
+    unpack_system,
 )
 from .linalg import (
     cho_solve_into,
     cho_solve_jt_into,
     cholesky_into,
+    copy1,
+    copy2,
     inv3_into,
     matmul_into,
     matmul_tn_into,
@@ -50,7 +54,8 @@ from .linalg import (
     nan_fill2,
 )
 
-__all__ = ["PlantWork", "plant_work", "joint_state", "reach_status", "joint_state_into",
+__all__ = ["PlantWork", "plant_work", "plant_views", "plant_work_size", "joint_state",
+           "reach_status", "joint_state_into",
            "joint_state_on", "plant_terms_on", "terms_on", "dynamics_on", "kinematics_into",
            "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
@@ -81,20 +86,33 @@ PlantWork = namedtuple(
 )
 
 
-@kernel
-def plant_work(S):
-    """A fresh `PlantWork` for the system ``S``: zeroed views into one buffer, its only
-    allocation (35 arrays allocated one by one took 2.5 us, more than an evaluation)."""
-    K = S.n.shape[0]
-    N = S.L.shape[0]
-    nmax = 0
-    for k in range(K):
-        nmax = max(nmax, S.n[k])
+@inline_kernel
+def plant_work_size(K, N, nmax):
+    """Length of the buffer of a `PlantWork` (K arms, N joints, ``nmax`` links on the
+    longest arm)."""
     m1 = nmax + 1
-    size = (5 * N + 2 * K * m1 + 3 * K * nmax + K + K * nmax * nmax + K * nmax + 3 * K
+    return (5 * N + 2 * K * m1 + 3 * K * nmax + K + K * nmax * nmax + K * nmax + 3 * K
             + 9 * K + 3 * K + K * nmax * nmax + 3 * K * nmax + K * nmax + 9 * K + 3 * K
             + 9 + 3 + 9 + 3 + N + 3 * K + 4 * nmax + nmax + 4 * 3 + 2 * 9 + 2)
-    buf = np.zeros(size)
+
+
+@inline_kernel
+def _sizes(n):
+    """``(K, N, nmax)`` of a system with ``n[k]`` links on arm k."""
+    N = 0
+    nmax = 0
+    for k in range(n.shape[0]):
+        N += n[k]
+        nmax = max(nmax, n[k])
+    return n.shape[0], N, nmax
+
+
+@inline_kernel
+def plant_views(S, buf):
+    """A `PlantWork` for the system ``S`` as views into ``buf`` (at least
+    `plant_work_size` long): no allocation."""
+    K, N, nmax = _sizes(S.n)
+    m1 = nmax + 1
     o = 0
     q, o = _take1(buf, o, N)
     qd, o = _take1(buf, o, N)
@@ -135,18 +153,33 @@ def plant_work(S):
 
 
 @kernel
+def plant_work(S):
+    """A fresh `PlantWork` for the system ``S``, zeroed: views into one buffer, its only
+    allocation (35 arrays allocated one by one took 2.5 us, more than an evaluation)."""
+    K, N, nmax = _sizes(S.n)
+    return plant_views(S, np.zeros(plant_work_size(K, N, nmax)))
+
+
+@kernel
+def _plant_buffer(Si):
+    """A zeroed buffer for the `PlantWork` of the packed system ``Si``."""
+    K, N, nmax = _sizes(Si[0:Si.shape[0] // 3])
+    return np.zeros(plant_work_size(K, N, nmax))
+
+
+@inline_kernel
 def _take1(buf, o, n):
     """The view ``buf[o:o + n]`` and the next offset."""
     return buf[o:o + n], o + n
 
 
-@kernel
+@inline_kernel
 def _take2(buf, o, a, b):
     """``buf[o:...]`` viewed as (a, b), and the next offset."""
     return buf[o:o + a * b].reshape((a, b)), o + a * b
 
 
-@kernel
+@inline_kernel
 def _take3(buf, o, a, b, c):
     """``buf[o:...]`` viewed as (a, b, c), and the next offset."""
     return buf[o:o + a * b * c].reshape((a, b, c)), o + a * b * c
@@ -447,80 +480,146 @@ def _reach_on(S, W, xs, z, xd):
     return -1, STATUS_OK, -1
 
 
+# The allocating forms take the system packed (``Si``, ``Sf``: `kernels.pack_system`):
+# they are called from Python, where passing the 11 arrays of a record costs more
+# than an evaluation. Each is a shell that allocates its outputs and a zeroed buffer
+# (`_plant_buffer`), and a body without numba's runtime (``_*_body``) that views the
+# record and the workspace in them (`kernels.unpack_system`, `plant_views`: views
+# made with the runtime cost an atomic reference count each) and calls the kernels
+# above.
+
+
+@inline_kernel
+def _plant_buffer(Si):
+    """A zeroed buffer for the `PlantWork` of the packed system ``Si`` (inlined into
+    the allocating shells)."""
+    K, N, nmax = _sizes(Si[0:Si.shape[0] // 3])
+    return np.zeros(plant_work_size(K, N, nmax))
+
+
+@hot_kernel
+def _joint_state_body(Si, Sf, buf, x, z, xd, zd, q, qd, margin):
+    S = unpack_system(Si, Sf)
+    W = plant_views(S, buf)
+    st, arm = joint_state_on(S, W, x, z, xd, zd)
+    copy1(W.q, q)
+    copy1(W.qd, qd)
+    copy1(W.margin, margin)
+    return st, arm
+
+
 @kernel
-def joint_state(S, x, z, xd, zd):
-    """`joint_state_into` on a fresh workspace.
+def joint_state(Si, Sf, x, z, xd, zd):
+    """`joint_state_into` on a fresh workspace, for the packed system ``Si``, ``Sf``.
 
     Returns ``(q, qd, status, arm, margin)``: concatenated joint angles and
     rates (N,), a status code, the arm index it refers to (-1 if none), and
     per-arm |sin| of the terminal elbow angle (K,) (0 where out of reach).
     """
-    W = plant_work(S)
-    status, bad = joint_state_on(S, W, x, z, xd, zd)
-    return W.q, W.qd, status, bad, W.margin
+    K, N, _ = _sizes(Si[0:Si.shape[0] // 3])
+    q = np.empty(N)
+    qd = np.empty(N)
+    margin = np.empty(K)
+    st, arm = _joint_state_body(Si, Sf, _plant_buffer(Si), x, z, xd, zd, q, qd, margin)
+    return q, qd, st, arm, margin
+
+
+@hot_kernel
+def _reach_body(Si, Sf, buf, xs, z, xd):
+    S = unpack_system(Si, Sf)
+    return _reach_on(S, plant_views(S, buf), xs, z, xd)
 
 
 @kernel
-def reach_status(S, xs):
+def reach_status(Si, Sf, xs):
     """The payload poses ``xs`` (T, 3) that a plant of 3-link arms cannot take:
     ``(index, status, arm)`` of the first pose whose joint state (`joint_state_into`,
     at rest) fails, or ``(-1, STATUS_OK, -1)``. One compiled call for a whole
     trajectory's samples (a scenario check)."""
-    return _reach_on(S, plant_work(S), xs, np.zeros(0), np.zeros(3))
+    return _reach_body(Si, Sf, _plant_buffer(Si), xs, np.zeros(0), np.zeros(3))
 
 
-@kernel
-def _given_state(S, x, xd, q, qd):
-    W = plant_work(S)
+@hot_kernel
+def _dynamics_body(Si, Sf, buf, x, xd, q, qd, tau, xdd, qdd, f):
+    S = unpack_system(Si, Sf)
+    W = plant_views(S, buf)
     terms_on(S, W, x, xd, q, qd)
-    return W
+    st, arm = dynamics_on(S, W, xd, tau)
+    if st != STATUS_OK:
+        nan_fill1(xdd)
+        nan_fill1(qdd)
+        nan_fill2(f)
+        return st, arm
+    copy1(W.xdd, xdd)
+    copy1(W.qdd, qdd)
+    copy2(W.f, f)
+    return st, arm
 
 
 @kernel
-def reduced_dynamics(S, x, xd, q, qd, tau):
-    """Eq. (9) for K arms (`reduced_dynamics_into`) at the joint state ``q``, ``qd``.
+def reduced_dynamics(Si, Sf, x, xd, q, qd, tau):
+    """Eq. (9) for K arms (`reduced_dynamics_into`) at the joint state ``q``, ``qd``,
+    for the packed system ``Si``, ``Sf``.
 
     Returns ``(xdd (3,), qdd (N,), f (K, 3), status, arm)`` (NaN where it failed).
     """
-    W = _given_state(S, x, xd, q, qd)
-    st, arm = dynamics_on(S, W, xd, tau)
-    if st != STATUS_OK:
-        nan_fill1(W.xdd)
-        nan_fill1(W.qdd)
-        nan_fill2(W.f)
-    return W.xdd, W.qdd, W.f, st, arm
+    K, N, _ = _sizes(Si[0:Si.shape[0] // 3])
+    xdd = np.empty(3)
+    qdd = np.empty(N)
+    f = np.empty((K, 3))
+    st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), x, xd, q, qd, tau, xdd, qdd, f)
+    return xdd, qdd, f, st, arm
+
+
+@hot_kernel
+def _mass_body(Si, Sf, buf, x, q, zero, zero3, Ms):
+    S = unpack_system(Si, Sf)
+    W = plant_views(S, buf)
+    terms_on(S, W, x, zero3, q, zero)
+    st, arm = dynamics_on(S, W, zero3, zero)
+    copy2(W.Ms, Ms)
+    return st, arm
 
 
 @kernel
-def system_mass_matrix(S, x, q):
-    """Coefficient of xdd_e in eq. (9): M_e + sum_k J_ek^T Q_k J_ek, (3, 3).
+def system_mass_matrix(Si, Sf, x, q):
+    """Coefficient of xdd_e in eq. (9): M_e + sum_k J_ek^T Q_k J_ek, (3, 3), for the
+    packed system ``Si``, ``Sf``.
 
     Returns ``(M, status, arm)``.
     """
-    zero = np.zeros(q.shape[0])
-    W = _given_state(S, x, np.zeros(3), q, zero)
-    st, arm = dynamics_on(S, W, np.zeros(3), zero)
-    return W.Ms, st, arm
+    Ms = np.empty((3, 3))
+    st, arm = _mass_body(Si, Sf, _plant_buffer(Si), x, q, np.zeros(q.shape[0]), np.zeros(3),
+                         Ms)
+    return Ms, st, arm
+
+
+@hot_kernel
+def _derivative_body(Si, Sf, buf, y, q, qd, tau, ydot, given):
+    S = unpack_system(Si, Sf)
+    W = plant_views(S, buf)
+    if given:
+        nzt = (y.shape[0] - 6) // 2
+        terms_on(S, W, y[0:3], y[3 + nzt:6 + nzt], q, qd)
+    return _derivative_on(S, W, y, tau, ydot, given)
 
 
 @kernel
-def minimal_derivative(S, y, tau):
-    """Time derivative of the minimal state y = [x, z, xd, zd] (open loop).
+def minimal_derivative(Si, Sf, y, tau):
+    """Time derivative of the minimal state y = [x, z, xd, zd] (open loop), for the
+    packed system ``Si``, ``Sf``.
 
     Returns ``(ydot, status, arm)``; ``ydot`` is NaN when the state is outside
     the workspace or singular (an adaptive integrator then retries smaller).
     """
     ydot = np.empty(y.shape[0])
-    st, arm = _derivative_on(S, plant_work(S), y, tau, ydot, False)
+    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, y[0:0], y[0:0], tau, ydot, False)
     return ydot, st, arm
 
 
 @kernel
-def minimal_derivative_q(S, y, q, qd, tau):
+def minimal_derivative_q(Si, Sf, y, q, qd, tau):
     """`minimal_derivative` with the joint state (from `joint_state`) given."""
-    ny = y.shape[0]
-    nzt = (ny - 6) // 2
-    ydot = np.empty(ny)
-    W = _given_state(S, y[0:3], y[3 + nzt:6 + nzt], q, qd)
-    st, arm = _derivative_on(S, W, y, tau, ydot, True)
+    ydot = np.empty(y.shape[0])
+    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, q, qd, tau, ydot, True)
     return ydot, st, arm

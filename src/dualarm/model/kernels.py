@@ -24,7 +24,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from .jit import hot_kernel, kernel  # re-exported: every kernel module uses them
+from .jit import hot_kernel, inline_kernel, kernel  # re-exported: every kernel module uses them
 from .linalg import nan_fill1
 
 # Status codes shared by the kernels and the Python layer.
@@ -50,6 +50,36 @@ SystemArrays = namedtuple(
         "pe",  # float64 (4,): payload parameters (m_e, I_e, m_e x_cme, m_e y_cme)
     ],
 )
+
+
+def pack_system(S) -> tuple[np.ndarray, np.ndarray]:
+    """The record ``S`` in two flat buffers ``(Si, Sf)``, what `unpack_system` reads.
+
+    ``Si`` (3K,) int64: ``n``, ``start``, ``zstart``. ``Sf`` (4N + 7K + 4,) float64:
+    ``L``, ``m``, ``c``, ``Ic``, ``base`` and ``grasp`` (row by row), ``elbow``,
+    ``pe``. A kernel called from Python takes these two arrays instead of the
+    record: numba checks the type of every array of a tuple argument in Python
+    on every call (11 arrays: 1.7 us), of a plain array in C (about 0.06 us).
+    """
+    Si = np.concatenate([S.n, S.start, S.zstart]).astype(np.int64)
+    Sf = np.concatenate([S.L, S.m, S.c, S.Ic, S.base.ravel(), S.grasp.ravel(), S.elbow,
+                         S.pe]).astype(np.float64)
+    return Si, Sf
+
+
+@inline_kernel
+def unpack_system(Si, Sf):
+    """The `SystemArrays` record as views of its buffers (`pack_system`), in compiled
+    code: no copy."""
+    K = Si.shape[0] // 3
+    N = (Sf.shape[0] - 7 * K - 4) // 4
+    o = 4 * N
+    return SystemArrays(
+        Si[0:K], Si[K:2 * K], Si[2 * K:3 * K],
+        Sf[0:N], Sf[N:2 * N], Sf[2 * N:3 * N], Sf[3 * N:o],
+        Sf[o:o + 3 * K].reshape((K, 3)), Sf[o + 3 * K:o + 6 * K].reshape((K, 3)),
+        Sf[o + 6 * K:o + 7 * K], Sf[o + 7 * K:o + 7 * K + 4],
+    )
 
 
 # --------------------------------------------------------------------------

@@ -115,6 +115,10 @@ class CooperativeSystem:
     arrays : SystemArrays
         The compiled plant record (`dualarm.model.kernels.SystemArrays`): every
         parameter as flat float64/int64 arrays, what the compiled kernels take.
+    packed : tuple of ndarray
+        ``(Si, Sf)``: the same record in two flat arrays
+        (`dualarm.model.kernels.pack_system`), what the kernels called from
+        Python take.
 
     Raises
     ------
@@ -127,6 +131,7 @@ class CooperativeSystem:
     payload: Payload
     elbows: tuple[int, ...]
     arrays: kern.SystemArrays = field(init=False, repr=False, compare=False)
+    packed: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         arms = tuple(self.arms)
@@ -170,6 +175,8 @@ class CooperativeSystem:
             np.array(self.elbows, dtype=float), self.payload._pe.copy(),
         )
         object.__setattr__(self, "arrays", S)
+        object.__setattr__(self, "packed", kern.pack_system(S))
+        object.__setattr__(self, "_n_joints", tuple(a.n for a in arms))
 
     def _check_grasp_reach(self) -> None:
         """Necessary condition: two grasp points at distance d can both be
@@ -201,7 +208,7 @@ class CooperativeSystem:
     @property
     def n_joints(self) -> tuple[int, ...]:
         """Links per arm."""
-        return tuple(a.n for a in self.arms)
+        return self._n_joints
 
     @property
     def n_self_motion(self) -> int:
@@ -304,7 +311,7 @@ class CooperativeSystem:
     def _joint_state(self, y: np.ndarray):
         nzt = self.n_self_motion
         return chain.joint_state(
-            self.arrays, y[0:3], y[3 : 3 + nzt], y[3 + nzt : 6 + nzt], y[6 + nzt :]
+            *self.packed, y[0:3], y[3 : 3 + nzt], y[3 + nzt : 6 + nzt], y[6 + nzt :]
         )
 
     def _raise_state_error(self, status: int, k: int, x: np.ndarray) -> None:
@@ -364,7 +371,9 @@ class CooperativeSystem:
 
         Raises ValueError naming the expected count when the sizes do not match.
         """
-        N = sum(self.n_joints)
+        N = self.arrays.L.shape[0]
+        if type(tau) is np.ndarray and tau.dtype == np.float64 and tau.shape == (N,):
+            return tau.copy()  # the common case, checked first
         if isinstance(tau, np.ndarray) and tau.ndim == 1:
             t = tau.astype(float, copy=True)
         else:
@@ -389,12 +398,12 @@ class CooperativeSystem:
         tau : array_like, shape (N,), or sequence of (n_k,) arrays
             Joint torques of every arm (N m).
         """
-        t = self.tau_vector(tau)
         xdd, qdd, f, status, bad = chain.reduced_dynamics(
-            self.arrays, state.x, state.xd, state.q_all, state.qd_all, t
+            *self.packed, state.x, state.xd, state.q_all, state.qd_all, self.tau_vector(tau)
         )
-        self._check_status(status, bad, state)
-        return CoopDynamics(xdd, split_by_arm(qdd, self.n_joints), f)
+        if status != kern.STATUS_OK:
+            self._check_status(status, bad, state)
+        return CoopDynamics(xdd, split_by_arm(qdd, self._n_joints), f)
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:
@@ -425,7 +434,7 @@ class CooperativeSystem:
 
         ``M_e + sum_k J_ek^T Q_k J_ek``; Fig. 4 normalises by its diagonal.
         """
-        M, status, bad = chain.system_mass_matrix(self.arrays, state.x, state.q_all)
+        M, status, bad = chain.system_mass_matrix(*self.packed, state.x, state.q_all)
         self._check_status(status, bad, state)
         return M
 
@@ -446,4 +455,4 @@ class CooperativeSystem:
         Returns ``(ydot, status, arm)``; ``ydot`` is all-NaN when the state is
         outside the workspace or singular.
         """
-        return chain.minimal_derivative(self.arrays, y, tau)
+        return chain.minimal_derivative(*self.packed, y, tau)

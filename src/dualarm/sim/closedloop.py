@@ -172,6 +172,7 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
     ny = yp0.size
     y0 = np.concatenate([yp0, c0])
     S = system.arrays
+    Si, Sf = system.packed
     sizes = system.n_joints
     nzt = system.n_self_motion
     ref = trajectory.tables
@@ -194,7 +195,7 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
             return ydot
     else:
         def fun(t, y):
-            q, qd, st, _, _ = chain.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+            q, qd, st, _, _ = chain.joint_state(Si, Sf, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                                y[6 + nzt:ny])
             if st != kern.STATUS_OK:
                 return np.full(y.size, np.nan)
@@ -204,7 +205,7 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
             c.setflags(write=False)
             out = controller.compute(t, state, c, trajectory(t))
             tau = system.tau_vector(out.tau)
-            ydot_p, st, _ = chain.minimal_derivative_q(S, y[:ny].copy(), q, qd, tau)
+            ydot_p, st, _ = chain.minimal_derivative_q(Si, Sf, y[:ny].copy(), q, qd, tau)
             if st == kern.STATUS_OK and t > last_good[0]:
                 last_good[0] = t
             return np.concatenate([ydot_p, np.asarray(out.c_dot, dtype=float).reshape(m)])

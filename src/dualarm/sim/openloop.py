@@ -90,17 +90,17 @@ def simulate(
     guard.check_start(system, state0)
     sizes = system.n_joints
     nzt = system.n_self_motion
-    S = system.arrays
+    Si, Sf = system.packed
     last_good = [t0]
 
     def fun(t, y):
-        q, qd, st, _, _ = chain.joint_state(S, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+        q, qd, st, _, _ = chain.joint_state(Si, Sf, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                            y[6 + nzt:])
         if st != kern.STATUS_OK:
             return np.full(y.size, np.nan)
         state = CoopState(y[0:3], y[3 + nzt:6 + nzt], split_by_arm(q, sizes),
                           split_by_arm(qd, sizes))
-        ydot, st, _ = chain.minimal_derivative_q(S, y, q, qd, torque(t, state))
+        ydot, st, _ = chain.minimal_derivative_q(Si, Sf, y, q, qd, torque(t, state))
         if st == kern.STATUS_OK and t > last_good[0]:
             last_good[0] = t
         return ydot

@@ -268,14 +268,14 @@ def _check_reach(sc: Scenario, system: CooperativeSystem, traj: Trajectory,
     if system.n_self_motion == 0:
         # the compiled IK's statuses, all samples in one call (fast enough for sweeps);
         # only the samples from the first failure on need the detailed check below
-        i, status, _ = chain.reach_status(system.arrays, np.ascontiguousarray(xs))
+        i, status, _ = chain.reach_status(*system.packed, np.ascontiguousarray(xs))
         if i < 0:
             return
         times, xs = times[i:], xs[i:]
     for t, x in zip(times, xs, strict=True):
         ref = traj(float(t))
         if system.n_self_motion == 0:
-            _, _, status, _, _ = chain.joint_state(system.arrays, x, np.zeros(0), np.zeros(3),
+            _, _, status, _, _ = chain.joint_state(*system.packed, x, np.zeros(0), np.zeros(3),
                                                    np.zeros(0))
             if status not in (kern.STATUS_OUT_OF_REACH, kern.STATUS_TOO_CLOSE):
                 continue
