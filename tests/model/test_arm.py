@@ -151,6 +151,39 @@ def test_ik3_round_trip_both_branches(rng, elbow):
         assert np.sign(math.sin(q_ik[1])) == elbow
 
 
+@pytest.mark.parametrize("elbow", [1, -1])
+def test_trig_free_ik3_equals_the_angle_ik_and_the_links_trigonometry(rng, elbow):
+    """`ik3_trig_into` (the hot path's IK: the base and tip angles by their cosines and
+    sines, the links' cosines and sines by algebra) gives `ik3_into`'s angles, and the
+    cosines and sines of the absolute link angles those angles make; and the same
+    statuses out of reach."""
+    from dualarm.model.kernels import STATUS_OUT_OF_REACH, ik3_into, ik3_trig_into
+
+    for _ in range(50):
+        L = rng.uniform(0.2, 1.0, 3)
+        base = np.array([*rng.normal(0, 0.5, 2), rng.uniform(-np.pi, np.pi)])
+        q = rng.uniform(-np.pi, np.pi, 3)
+        q[1] = elbow * max(abs(q[1]), 0.1)
+        phi = base[2] + np.cumsum(q)
+        tip = np.array([base[0] + L @ np.cos(phi), base[1] + L @ np.sin(phi), phi[2]])
+        q_ref = np.empty(3)
+        st_ref, _, s2_ref = ik3_into(L, base, tip, elbow, q_ref)
+        q_new, cs, sn = np.empty(3), np.empty(3), np.empty(3)
+        st, s2 = ik3_trig_into(L, base[0], base[1], math.cos(base[2]), math.sin(base[2]),
+                               tip[0], tip[1], math.cos(tip[2]), math.sin(tip[2]), elbow,
+                               q_new, cs, sn)
+        assert st == st_ref == 0 and s2 == pytest.approx(s2_ref, abs=1e-14)
+        np.testing.assert_allclose(q_new, q_ref, atol=1e-12)
+        np.testing.assert_allclose(q_new, [math.remainder(v, 2 * np.pi) for v in q], atol=1e-9)
+        phi_new = base[2] + np.cumsum(q_new)
+        np.testing.assert_allclose(cs, np.cos(phi_new), atol=1e-13)
+        np.testing.assert_allclose(sn, np.sin(phi_new), atol=1e-13)
+    far = np.array([base[0] + 3.0, base[1], 0.0])
+    st, _ = ik3_trig_into(L, base[0], base[1], 1.0, 0.0, far[0], far[1], 1.0, 0.0, elbow,
+                          q_new, cs, sn)
+    assert st == STATUS_OUT_OF_REACH and np.isnan(q_new).all()
+
+
 def test_ik_redundant_arm_near_seed(rng):
     arm = random_arm(rng, 5)
     q_true = rng.uniform(-np.pi, np.pi, 5)

@@ -289,10 +289,11 @@ def test_a_stop_flag_set_from_another_thread_ends_a_compiled_run(path):
 
 
 @pytest.mark.parametrize("kind", ["reduced", "full", "computed_torque"])
-def test_compiled_signals_equal_the_public_api_reconstruction_bit_for_bit(kind):
+def test_compiled_signals_equal_the_public_api_reconstruction(kind):
     """The per-sample signals computed in compiled code (`sim.signals`) are the ones
     the public API gives at every sample (inverse kinematics, the law, eq. (9),
-    internal wrenches, rho), to the last bit."""
+    internal wrenches, rho), to rounding: the compiled ones take the links' sines and
+    cosines from the inverse kinematics' algebra, the public API from the angles."""
     from dualarm.control.computed_torque import ComputedTorque
     from dualarm.sim import closedloop
 
@@ -307,7 +308,9 @@ def test_compiled_signals_equal_the_public_api_reconstruction_bit_for_bit(kind):
     a, b = fast.columns(), slow.columns()
     assert list(a) == list(b)
     for name in b:
-        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        scale = float(np.nanmax(np.abs(b[name]), initial=0.0))
+        np.testing.assert_allclose(a[name], b[name], rtol=1e-12, atol=1e-13 * scale,
+                                   err_msg=name)
 
 
 def test_the_written_out_dop853_tableau_is_scipys_bit_for_bit():

@@ -33,7 +33,7 @@ from .kernels import (
     grasp_jacobian_into,
     grasp_jdot_xd_into,
     grasp_pose_into,
-    ik3_into,
+    ik3_trig_into,
     kernel,
     payload_coriolis_force_into,
     payload_mass_matrix_into,
@@ -79,7 +79,7 @@ PlantWork = namedtuple(
         "xdd", "qdd", "f",  # (3,), (N,), (K, 3): the accelerations and tip wrenches
         "G",  # (4, nmax): scratch of `arm_dynamics_into`
         "r",  # (nmax,): scratch
-        "v3", "w3", "t3", "sub",  # (3,): scratch
+        "v3", "w3", "t3",  # (3,): scratch
         "A3", "B3",  # (3, 3): scratch
         "trig",  # (2,): sin and cos of the payload angle of this evaluation
     ],
@@ -93,7 +93,7 @@ def plant_work_size(K, N, nmax):
     m1 = nmax + 1
     return (5 * N + 2 * K * m1 + 3 * K * nmax + K + K * nmax * nmax + K * nmax + 3 * K
             + 9 * K + 3 * K + K * nmax * nmax + 3 * K * nmax + K * nmax + 9 * K + 3 * K
-            + 9 + 3 + 9 + 3 + N + 3 * K + 4 * nmax + nmax + 4 * 3 + 2 * 9 + 2)
+            + 9 + 3 + 9 + 3 + N + 3 * K + 4 * nmax + nmax + 3 * 3 + 2 * 9 + 2)
 
 
 @inline_kernel
@@ -144,12 +144,11 @@ def plant_views(S, buf):
     v3, o = _take1(buf, o, 3)
     w3, o = _take1(buf, o, 3)
     t3, o = _take1(buf, o, 3)
-    sub, o = _take1(buf, o, 3)
     A3, o = _take2(buf, o, 3, 3)
     B3, o = _take2(buf, o, 3, 3)
     trig, o = _take1(buf, o, 2)
     return PlantWork(q, qd, phi, cs, sn, Px, Py, J, margin, M, h, jdqd, Je, jed, Lc, X, u,
-                     Q, b, Ms, rhs, Minv, xdd, qdd, f, G, r, v3, w3, t3, sub, A3, B3, trig)
+                     Q, b, Ms, rhs, Minv, xdd, qdd, f, G, r, v3, w3, t3, A3, B3, trig)
 
 
 @kernel
@@ -218,7 +217,6 @@ def joint_state_into(S, W, x, z, xd, zd):
     cth = math.cos(x[2])
     W.trig[0] = sth
     W.trig[1] = cth
-    sub = W.sub
     tip = W.t3
     v = W.v3
     J3 = W.A3
@@ -233,18 +231,28 @@ def joint_state_into(S, W, x, z, xd, zd):
         zs = S.zstart[k]
         for i in range(nz):
             q[i] = z[zs + i]
-        # base pose of the terminal 3-link chain
+        # base of the terminal 3-link chain: its position, angle, and the angle's
+        # cosine and sine
         if nz > 0:
             arm_kinematics_into(L[:nz], base, q, 0, phi, cs, sn, Px, Py)
-            sub[0] = Px[nz]
-            sub[1] = Py[nz]
-            sub[2] = phi[nz - 1]
+            bx = Px[nz]
+            by = Py[nz]
+            a = phi[nz - 1]
+            cb = cs[nz - 1]
+            sb = sn[nz - 1]
         else:
-            sub[0] = base[0]
-            sub[1] = base[1]
-            sub[2] = base[2]
+            bx = base[0]
+            by = base[1]
+            a = base[2]
+            cb = S.trig[k, 0]
+            sb = S.trig[k, 1]
+            Px[0] = bx
+            Py[0] = by
         grasp_pose_into(S.grasp[k], x, sth, cth, tip)
-        st, _, s2 = ik3_into(L[nz:], sub, tip, S.elbow[k], q[nz:])
+        ca = S.trig[k, 2]  # the tip's angle theta + alpha_k
+        sa = S.trig[k, 3]
+        st, s2 = ik3_trig_into(L[nz:], bx, by, cb, sb, tip[0], tip[1], cth * ca - sth * sa,
+                               sth * ca + cth * sa, S.elbow[k], q[nz:], cs[nz:], sn[nz:])
         W.margin[k] = abs(s2)
         if st != STATUS_OK:
             if status == STATUS_OK:
@@ -254,7 +262,13 @@ def joint_state_into(S, W, x, z, xd, zd):
                 q[i] = np.nan
                 qd[i] = np.nan
             continue
-        arm_kinematics_into(L, base, q, nz, phi, cs, sn, Px, Py)
+        for i in range(nz, n):  # the terminal chain's link angles and joint positions
+            a += q[i]
+            phi[i] = a
+            bx += L[i] * cs[i]
+            by += L[i] * sn[i]
+            Px[i + 1] = bx
+            Py[i + 1] = by
         tip_jacobian_into(Px, Py, J)
         grasp_jacobian_into(S.grasp[k], sth, cth, J3)
         matvec_into(J3, xd, v)

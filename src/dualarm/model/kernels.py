@@ -48,6 +48,7 @@ SystemArrays = namedtuple(
         "grasp",  # float64 (K, 3): grasp frame in payload frame (gx, gy, alpha)
         "elbow",  # float64 (K,): +1 / -1, sign of sin(q[n-2]) (elbow branch)
         "pe",  # float64 (4,): payload parameters (m_e, I_e, m_e x_cme, m_e y_cme)
+        "trig",  # float64 (K, 4): cos, sin of the base angle phi0, cos, sin of alpha
     ],
 )
 
@@ -55,15 +56,15 @@ SystemArrays = namedtuple(
 def pack_system(S) -> tuple[np.ndarray, np.ndarray]:
     """The record ``S`` in two flat buffers ``(Si, Sf)``, what `unpack_system` reads.
 
-    ``Si`` (3K,) int64: ``n``, ``start``, ``zstart``. ``Sf`` (4N + 7K + 4,) float64:
+    ``Si`` (3K,) int64: ``n``, ``start``, ``zstart``. ``Sf`` (4N + 11K + 4,) float64:
     ``L``, ``m``, ``c``, ``Ic``, ``base`` and ``grasp`` (row by row), ``elbow``,
-    ``pe``. A kernel called from Python takes these two arrays instead of the
+    ``pe``, ``trig`` (row by row). A kernel called from Python takes these two arrays instead of the
     record: numba checks the type of every array of a tuple argument in Python
     on every call (11 arrays: 1.7 us), of a plain array in C (about 0.06 us).
     """
     Si = np.concatenate([S.n, S.start, S.zstart]).astype(np.int64)
     Sf = np.concatenate([S.L, S.m, S.c, S.Ic, S.base.ravel(), S.grasp.ravel(), S.elbow,
-                         S.pe]).astype(np.float64)
+                         S.pe, S.trig.ravel()]).astype(np.float64)
     return Si, Sf
 
 
@@ -72,13 +73,14 @@ def unpack_system(Si, Sf):
     """The `SystemArrays` record as views of its buffers (`pack_system`), in compiled
     code: no copy."""
     K = Si.shape[0] // 3
-    N = (Sf.shape[0] - 7 * K - 4) // 4
+    N = (Sf.shape[0] - 11 * K - 4) // 4
     o = 4 * N
+    e = o + 7 * K + 4
     return SystemArrays(
         Si[0:K], Si[K:2 * K], Si[2 * K:3 * K],
         Sf[0:N], Sf[N:2 * N], Sf[2 * N:3 * N], Sf[3 * N:o],
         Sf[o:o + 3 * K].reshape((K, 3)), Sf[o + 3 * K:o + 6 * K].reshape((K, 3)),
-        Sf[o + 6 * K:o + 7 * K], Sf[o + 7 * K:o + 7 * K + 4],
+        Sf[o + 6 * K:o + 7 * K], Sf[o + 7 * K:e], Sf[e:e + 4 * K].reshape((K, 4)),
     )
 
 
@@ -462,6 +464,53 @@ def ik3_into(L, base, tip, elbow, q):
     q[1] = q2
     q[2] = q3
     return STATUS_OK, max(outer, inner), s2
+
+
+@hot_kernel
+def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn):
+    """`ik3_into` for a chain whose base angle and tip angle are given by their cosines
+    and sines (``cb``, ``sb``; ``ct``, ``st``), with the absolute link angles' cosines
+    and sines written into ``cs``, ``sn`` (3,) by algebra instead of trigonometry.
+
+    ``L`` (3,): link lengths; ``(bx, by)``: the chain's base; ``(tx, ty)``: its tip;
+    ``elbow``: the sign of sin q2. In the base frame the wrist is
+    ``r = (l1 + l2 e^{i q2}) e^{i q1}``, so with ``k = l1 + l2 c2 + i l2 s2``
+    (``|k| = |r|``) ``e^{i q1} = r conj(k) / |r|^2``; link angles add as unit complex
+    numbers. The angles ``q`` (3,), in (-pi, pi], take one ``atan2`` each (`ik3_into`
+    takes five, and eight sines and cosines, and `arm_kinematics_into` six more).
+    Returns ``(status, s2)`` (``s2``: sin q2; NaN angles when out of reach).
+    """
+    l1 = L[0]
+    l2 = L[1]
+    l3 = L[2]
+    wx = tx - l3 * ct - bx
+    wy = ty - l3 * st - by
+    rx = cb * wx + sb * wy
+    ry = -sb * wx + cb * wy
+    d2 = rx * rx + ry * ry
+    c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    if c2 > 1.0 or c2 < -1.0:
+        nan_fill1(q)
+        return STATUS_OUT_OF_REACH if c2 > 1.0 else STATUS_TOO_CLOSE, 0.0
+    s2 = elbow * math.sqrt(max(0.0, 1.0 - c2 * c2))
+    k1 = l1 + l2 * c2
+    k2 = l2 * s2
+    if d2 > 0.0:
+        c1 = (rx * k1 + ry * k2) / d2
+        s1 = (ry * k1 - rx * k2) / d2
+    else:  # wrist on the base (l1 = l2, folded): atan2(0, 0) - atan2(0, 0) = 0
+        c1 = 1.0
+        s1 = 0.0
+    cs[0] = cb * c1 - sb * s1  # link 1: phi0 + q1
+    sn[0] = sb * c1 + cb * s1
+    cs[1] = cs[0] * c2 - sn[0] * s2  # link 2: + q2
+    sn[1] = sn[0] * c2 + cs[0] * s2
+    cs[2] = ct  # link 3: the tip's angle
+    sn[2] = st
+    q[0] = math.atan2(s1, c1)
+    q[1] = math.atan2(s2, c2)
+    q[2] = math.atan2(st * cs[1] - ct * sn[1], ct * cs[1] + st * sn[1])
+    return STATUS_OK, s2
 
 
 # --------------------------------------------------------------------------

@@ -173,6 +173,8 @@ class CooperativeSystem:
         S = kern.SystemArrays(
             n, start, zstart, L, m, c, Ic, base, grasp,
             np.array(self.elbows, dtype=float), self.payload._pe.copy(),
+            np.column_stack([np.cos(base[:, 2]), np.sin(base[:, 2]),
+                             np.cos(grasp[:, 2]), np.sin(grasp[:, 2])]),
         )
         object.__setattr__(self, "arrays", S)
         object.__setattr__(self, "packed", kern.pack_system(S))

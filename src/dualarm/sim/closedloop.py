@@ -271,7 +271,7 @@ def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, 
 def _assemble(system, controller, trajectory, out, ny, status, execution
               ) -> ClosedLoopResult:
     """The result's per-sample signals from compiled code (`signals.closed_loop_signals`),
-    equal bit for bit to `_assemble_python`'s."""
+    equal to `_assemble_python`'s to rounding."""
     est = out.y[:, ny:].copy()
     has_payload = controller.payload_estimate(np.asarray(controller.initial_state())) is not None
     xr, xdr, xddr = trajectory.sample(out.t)

@@ -8,8 +8,10 @@ commanded wrench and sliding variable (`control_law_into`), the payload
 acceleration and arm-tip wrenches of eq. (9) and its mass matrix's diagonal (for
 Fig. 4's rho; `reduced_dynamics_into`), and the internal part of the wrenches
 (`internal_part`). The same compiled kernels as the public API's, in the same
-order, on one workspace (`dop853.loop_work`): the signals are equal bit for bit (a
-test checks it), about 100 times faster than the Python loop.
+order, on one workspace (`dop853.loop_work`), about 100 times faster than the Python
+loop. The signals agree to rounding (a test checks it): here the links' cosines and
+sines come from the inverse kinematics' algebra, as in the right-hand side, in the
+public API from the joint angles of a `CoopState`.
 """
 
 from __future__ import annotations
