@@ -201,6 +201,28 @@ def test_packed_record_views_the_same_arrays(case):
         np.testing.assert_array_equal(got, want, err_msg=name)
 
 
+@pytest.mark.parametrize("sizes", [(3, 3), (3, 4)])
+def test_eq9_reports_a_mass_matrix_that_is_not_positive_definite(rng, sizes):
+    """Eq. (9)'s kernel checks every arm's M: by its leading minors for a square arm
+    (which needs no Cholesky factor), by its Cholesky factor otherwise. Arms are
+    checked when they are made, so the record is edited here: arm 1's first link gets
+    a large negative inertia."""
+    from dualarm.model import chain
+    from dualarm.model.kernels import STATUS_NOT_PD, STATUS_OK
+
+    system, _ = random_system(rng, sizes)
+    st = initial_redundant_state(system, rng) if system.n_self_motion else \
+        random_reachable_state(system, rng, np.zeros(3))
+    Si, Sf = system.packed
+    args = (st.x, st.xd, st.q_all, st.qd_all, np.zeros(sum(sizes)))
+    assert chain.reduced_dynamics(Si, Sf, *args)[3] == STATUS_OK
+    N = sum(sizes)
+    bad = Sf.copy()
+    bad[3 * N + sizes[0]] = -100.0  # Ic of arm 1's first link
+    *_, status, arm = chain.reduced_dynamics(Si, bad, *args)
+    assert (status, arm) == (STATUS_NOT_PD, 1)
+
+
 def test_derivative_is_nan_outside_the_workspace():
     system = paper("com")
     y = np.zeros(6)

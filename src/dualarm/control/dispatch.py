@@ -185,7 +185,8 @@ def wrench_maps_into(n, T, Lw, need_qd):
     and d_k = Q_k (b'_k + J_k M_k^-1 h_k), b'_k = Jdot_ek xd - Jdot_k qd_k, into
     ``Lw.Q``, ``Lw.d``, so that the arm-on-payload wrench is
     ``w_k = A'_k tau_k - Q_k J_ek xdd - d_k`` (eqs. 7-8 with f = -w). Square arms
-    use A' = J^-T and need no inverse of M. ``T`` holds the arm terms. Returns ok.
+    use A' = J^-T (``T.Jinv``) and need no inverse of M. ``T`` holds the arm terms.
+    Returns ok.
     """
     for k in range(n.shape[0]):
         nk = n[k]
@@ -194,12 +195,11 @@ def wrench_maps_into(n, T, Lw, need_qd):
         Ap = Lw.Ap[k, :, :nk]
         Q = Lw.Q[k]
         if nk == 3:
-            Jinv = Lw.A3
-            det = inv3_into(J, Jinv)
+            Jinv = T.Jinv[k]  # J^-1, from the joint state (`model.chain.joint_state_into`)
             for i in range(3):
                 for j in range(3):
                     Ap[i, j] = Jinv[j, i]
-            if det == 0.0:
+            if T.jdet[k] == 0.0:
                 return False
             if need_qd:
                 matmul_into(Ap, M, Lw.B3)

@@ -534,6 +534,7 @@ def model_terms_p_into(Sm, T, F, x, xd, phat, shared):
             for j in range(3):
                 h[i] += (p[3] * F.C4[i, j] + p[4] * F.C5[i, j]) * qdk[j]
         _jacobian3(L, base, qk, F, T.J[k])
+        T.jdet[k] = inv3_into(T.J[k], T.Jinv[k])
         arm_jdot_qd_into(L, base, qk, qdk, T.jdqd[k])
         grasp_jacobian_into(Sm.grasp[k], sth, cth, T.Je[k])
         grasp_jdot_xd_into(Sm.grasp[k], sth, cth, xd[2], T.jed[k])

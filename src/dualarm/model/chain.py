@@ -71,10 +71,11 @@ PlantWork = namedtuple(
         "phi", "cs", "sn",  # (N,): absolute link angles, their cosines and sines
         "Px", "Py",  # (K, nmax + 1): joint positions ([0] the base, [n_k] the tip)
         "J",  # (K, 3, nmax): tip Jacobians
+        "Jinv", "jdet",  # (K, 3, 3), (K,): inverse and determinant of J's last 3 columns
         "margin",  # (K,): |sin| of each arm's terminal elbow angle
         "M", "h", "jdqd",  # (K, nmax, nmax), (K, nmax), (K, 3): eq. (1)'s terms
-        "Je", "jed",  # (K, 3, 3), (K, 3): grasp Jacobians, Jdot_e xd_e
-        "Lc", "X", "u", "Q", "b",  # Cholesky of M, M^-1 J^T, M^-1 (tau - h), eq. (5), b_k
+        "Je", "jed",  # (K, 3, 3), (K, 3): grasp Jacobians (with J), Jdot_e xd_e
+        "Lc", "X", "u", "Q", "b",  # Cholesky of M, M^-1 J^T, M^-1 (tau - h), eq. (5), Q_k b_k
         "Ms", "rhs", "Minv",  # (3, 3), (3,), (3, 3): eq. (9)'s mass matrix, right side
         "xdd", "qdd", "f",  # (3,), (N,), (K, 3): the accelerations and tip wrenches
         "G",  # (4, nmax): scratch of `arm_dynamics_into`
@@ -91,7 +92,7 @@ def plant_work_size(K, N, nmax):
     """Length of the buffer of a `PlantWork` (K arms, N joints, ``nmax`` links on the
     longest arm)."""
     m1 = nmax + 1
-    return (5 * N + 2 * K * m1 + 3 * K * nmax + K + K * nmax * nmax + K * nmax + 3 * K
+    return (5 * N + 2 * K * m1 + 3 * K * nmax + 9 * K + K + K + K * nmax * nmax + K * nmax + 3 * K
             + 9 * K + 3 * K + K * nmax * nmax + 3 * K * nmax + K * nmax + 9 * K + 3 * K
             + 9 + 3 + 9 + 3 + N + 3 * K + 4 * nmax + nmax + 3 * 3 + 2 * 9 + 2)
 
@@ -122,6 +123,8 @@ def plant_views(S, buf):
     Px, o = _take2(buf, o, K, m1)
     Py, o = _take2(buf, o, K, m1)
     J, o = _take3(buf, o, K, 3, nmax)
+    Jinv, o = _take3(buf, o, K, 3, 3)
+    jdet, o = _take1(buf, o, K)
     margin, o = _take1(buf, o, K)
     M, o = _take3(buf, o, K, nmax, nmax)
     h, o = _take2(buf, o, K, nmax)
@@ -147,8 +150,8 @@ def plant_views(S, buf):
     A3, o = _take2(buf, o, 3, 3)
     B3, o = _take2(buf, o, 3, 3)
     trig, o = _take1(buf, o, 2)
-    return PlantWork(q, qd, phi, cs, sn, Px, Py, J, margin, M, h, jdqd, Je, jed, Lc, X, u,
-                     Q, b, Ms, rhs, Minv, xdd, qdd, f, G, r, v3, w3, t3, A3, B3, trig)
+    return PlantWork(q, qd, phi, cs, sn, Px, Py, J, Jinv, jdet, margin, M, h, jdqd, Je, jed,
+                     Lc, X, u, Q, b, Ms, rhs, Minv, xdd, qdd, f, G, r, v3, w3, t3, A3, B3, trig)
 
 
 @kernel
@@ -204,8 +207,9 @@ def joint_state_into(S, W, x, z, xd, zd):
     The last three joints of each arm follow from the analytic IK of its
     terminal 3-link chain (coordinate partitioning), so the loop closes
     exactly; their rates from J3^-1 (J_e xd - Jz zd). Writes ``W.q``, ``W.qd``,
-    the arms' kinematics (``phi``, ``cs``, ``sn``, ``Px``, ``Py``, ``J``), the
-    elbow margins and the payload angle's ``trig``; an arm out of reach or
+    the arms' kinematics (``phi``, ``cs``, ``sn``, ``Px``, ``Py``, ``J``, J3^-1 and
+    its determinant in ``Jinv``, ``jdet``, the grasp Jacobians ``Je``), the elbow
+    margins and the payload angle's ``trig``; an arm out of reach or
     singular gets NaN angles or rates.
 
     Returns ``(status, arm)``: the first failure's status code and arm (-1: none).
@@ -220,7 +224,6 @@ def joint_state_into(S, W, x, z, xd, zd):
     tip = W.t3
     v = W.v3
     J3 = W.A3
-    J3inv = W.B3
     for k in range(K):
         n = S.n[k]
         L, _, _, _, base, q, qd, phi, cs, sn = _arm(S, W, k)
@@ -254,6 +257,7 @@ def joint_state_into(S, W, x, z, xd, zd):
         st, s2 = ik3_trig_into(L[nz:], bx, by, cb, sb, tip[0], tip[1], cth * ca - sth * sa,
                                sth * ca + cth * sa, S.elbow[k], q[nz:], cs[nz:], sn[nz:])
         W.margin[k] = abs(s2)
+        W.jdet[k] = 0.0
         if st != STATUS_OK:
             if status == STATUS_OK:
                 status = st
@@ -270,16 +274,14 @@ def joint_state_into(S, W, x, z, xd, zd):
             Px[i + 1] = bx
             Py[i + 1] = by
         tip_jacobian_into(Px, Py, J)
-        grasp_jacobian_into(S.grasp[k], sth, cth, J3)
-        matvec_into(J3, xd, v)
+        grasp_jacobian_into(S.grasp[k], sth, cth, W.Je[k])
+        matvec_into(W.Je[k], xd, v)
         for i in range(nz):
             qd[i] = zd[zs + i]
             for r in range(3):
                 v[r] -= J[r, i] * zd[zs + i]
-        for r in range(3):
-            for i in range(3):
-                J3[r, i] = J[r, nz + i]
-        det = inv3_into(J3, J3inv)
+        det = _terminal_inverse(J, nz, J3, W.Jinv[k])
+        W.jdet[k] = det
         if det == 0.0:
             if status == STATUS_OK:
                 status = STATUS_SINGULAR
@@ -287,8 +289,18 @@ def joint_state_into(S, W, x, z, xd, zd):
             for i in range(n):
                 qd[i] = np.nan
             continue
-        matvec_into(J3inv, v, qd[nz:])
+        matvec_into(W.Jinv[k], v, qd[nz:])
     return status, bad
+
+
+@inline_kernel
+def _terminal_inverse(J, nz, J3, Jinv):
+    """The inverse of the last three columns of ``J`` (3, nz + 3) into ``Jinv``, through
+    the scratch ``J3``; returns their determinant (0: singular)."""
+    for r in range(3):
+        for i in range(3):
+            J3[r, i] = J[r, nz + i]
+    return inv3_into(J3, Jinv)
 
 
 @inline_kernel
@@ -296,8 +308,10 @@ def kinematics_into(S, W, x, q, qd):
     """``W.q``, ``W.qd`` from given joint angles and rates (N,), and the arms'
     kinematics and the payload angle's ``trig`` from them (what `joint_state_into`
     leaves in ``W``, for callers that know the joint state)."""
-    W.trig[0] = math.sin(x[2])
-    W.trig[1] = math.cos(x[2])
+    sth = math.sin(x[2])
+    cth = math.cos(x[2])
+    W.trig[0] = sth
+    W.trig[1] = cth
     for i in range(q.shape[0]):
         W.q[i] = q[i]
         W.qd[i] = qd[i]
@@ -306,13 +320,15 @@ def kinematics_into(S, W, x, q, qd):
         L, _, _, _, base, qk, _, phi, cs, sn = _arm(S, W, k)
         arm_kinematics_into(L, base, qk, 0, phi, cs, sn, W.Px[k], W.Py[k])
         tip_jacobian_into(W.Px[k], W.Py[k], W.J[k, :, :n])
+        W.jdet[k] = _terminal_inverse(W.J[k, :, :n], n - 3, W.A3, W.Jinv[k])
+        grasp_jacobian_into(S.grasp[k], sth, cth, W.Je[k])
 
 
 @inline_kernel
 def plant_terms_into(S, W, xd):
-    """Every arm's M, h = C qd and Jdot qd (eq. 1) and grasp terms J_e, Jdot_e xd_e,
-    into ``W``, from the kinematics `joint_state_into` (or `kinematics_into`) left
-    there. ``xd`` (3,): the payload velocity."""
+    """Every arm's M, h = C qd and Jdot qd (eq. 1) and grasp term Jdot_e xd_e, into
+    ``W``, from the kinematics `joint_state_into` (or `kinematics_into`) left there
+    (with the grasp Jacobians J_e). ``xd`` (3,): the payload velocity."""
     sth = W.trig[0]
     cth = W.trig[1]
     for k in range(S.n.shape[0]):
@@ -320,7 +336,6 @@ def plant_terms_into(S, W, xd):
         L, m, c, Ic, _, _, qd, _, cs, sn = _arm(S, W, k)
         arm_dynamics_into(L, m, c, Ic, cs, sn, W.Px[k], W.Py[k], qd, W.M[k, :n, :n],
                           W.h[k, :n], W.jdqd[k], W.G[:, :n])
-        grasp_jacobian_into(S.grasp[k], sth, cth, W.Je[k])
         grasp_jdot_xd_into(S.grasp[k], sth, cth, xd[2], W.jed[k])
 
 
@@ -333,9 +348,14 @@ def reduced_dynamics_into(S, W, xd, tau):
     For every arm k (eq. 5): Q_k = (J_k M_k^-1 J_k^T)^-1. With
     u_k = M_k^-1 (tau_k - h_k) and b_k = Jdot_ek xd - Jdot_k qd_k - J_k u_k,
     the interaction wrench (eqs. 7-8, erratum 4) is
-    f_k = Q_k (J_ek xdd + b_k), and the payload equation (2) becomes eq. (9):
-    (M_e + sum_k J_ek^T Q_k J_ek) xdd = -g_e - sum_k J_ek^T Q_k b_k.
+    f_k = Q_k J_ek xdd + c_k, c_k = Q_k b_k, and the payload equation (2) becomes
+    eq. (9): (M_e + sum_k J_ek^T Q_k J_ek) xdd = -g_e - sum_k J_ek^T c_k.
     Joint accelerations follow from eq. (1): qdd_k = u_k + M_k^-1 J_k^T f_k.
+    A square (3-link) arm needs no inverse of M: Q_k = J_k^-T M_k J_k^-1,
+    c_k = Q_k (Jdot_ek xd - Jdot_k qd_k) - J_k^-T (tau_k - h_k), and its joint
+    accelerations follow from the grasp's (the derivative of eq. 3):
+    qdd_k = J_k^-1 (J_ek xdd + Jdot_ek xd - Jdot_k qd_k); its M_k is checked positive
+    definite by its leading minors.
     ``f[k]`` is the wrench (fx, fy, moment) the payload exerts on arm k's tip;
     ``W.Ms`` is left holding eq. (9)'s mass matrix (`system_mass_matrix`).
 
@@ -352,39 +372,58 @@ def reduced_dynamics_into(S, W, xd, tau):
         rhs[r] = -rhs[r]
     JeTQ = W.A3
     A = W.B3
-    Ju = W.v3
+    v = W.v3
     for k in range(K):
         s0 = S.start[k]
         n = S.n[k]
         M = W.M[k, :n, :n]
-        Lc = W.Lc[k, :n, :n]
-        if not cholesky_into(M, Lc):
-            return STATUS_NOT_PD, k
         J = W.J[k, :, :n]
+        Q = W.Q[k]
+        c = W.b[k]
         r_ = W.r[:n]
         for i in range(n):
             r_[i] = tau[s0 + i] - W.h[k, i]
-        u = W.u[k, :n]
-        cho_solve_into(Lc, r_, u)
-        Xk = W.X[k, :n]
-        cho_solve_jt_into(Lc, J, Xk, r_)  # M^-1 J^T, (n, 3)
-        matmul_into(J, Xk, A)
-        Q = W.Q[k]
-        det = inv3_into(A, Q)
-        if not det > 0.0:
-            return STATUS_SINGULAR, k
+        if n == 3:
+            if W.jdet[k] == 0.0:
+                return STATUS_SINGULAR, k
+            if not _positive_definite3(M):
+                return STATUS_NOT_PD, k
+            Jinv = W.Jinv[k]
+            matmul_tn_into(Jinv, M, A)
+            matmul_into(A, Jinv, Q)  # J^-T M J^-1
+            for i in range(3):
+                v[i] = W.jed[k, i] - W.jdqd[k, i]
+            matvec_into(Q, v, c)
+            for i in range(3):
+                s_ = c[i]
+                for j in range(3):
+                    s_ -= Jinv[j, i] * r_[j]
+                c[i] = s_
+        else:
+            Lc = W.Lc[k, :n, :n]
+            if not cholesky_into(M, Lc):
+                return STATUS_NOT_PD, k
+            u = W.u[k, :n]
+            cho_solve_into(Lc, r_, u)
+            Xk = W.X[k, :n]
+            cho_solve_jt_into(Lc, J, Xk, r_)  # M^-1 J^T, (n, 3)
+            matmul_into(J, Xk, A)
+            det = inv3_into(A, Q)
+            if not det > 0.0:
+                return STATUS_SINGULAR, k
+            matvec_into(J, u, c)
+            for i in range(3):
+                v[i] = W.jed[k, i] - W.jdqd[k, i] - c[i]  # b_k
+            matvec_into(Q, v, c)
         Je = W.Je[k]
-        matvec_into(J, u, Ju)
-        b = W.b[k]
-        for r in range(3):
-            b[r] = W.jed[k, r] - W.jdqd[k, r] - Ju[r]
         matmul_tn_into(Je, Q, JeTQ)
         matmul_into(JeTQ, Je, A)
-        matvec_into(JeTQ, b, Ju)
         for i in range(3):
-            rhs[i] -= Ju[i]
+            s_ = rhs[i]
             for j in range(3):
+                s_ -= Je[j, i] * c[j]
                 Ms[i, j] += A[i, j]
+            rhs[i] = s_
     det = inv3_into(Ms, W.Minv)
     if not det > 0.0:
         return STATUS_SINGULAR, -1
@@ -394,22 +433,33 @@ def reduced_dynamics_into(S, W, xd, tau):
     for k in range(K):
         s0 = S.start[k]
         n = S.n[k]
+        matvec_into(W.Je[k], xdd, a)  # the grasp's acceleration J_e xdd
         for i in range(3):
             s_ = W.b[k, i]
             for j in range(3):
-                s_ += W.Je[k, i, j] * xdd[j]
-            a[i] = s_
-        for i in range(3):
-            s_ = 0.0
-            for j in range(3):
                 s_ += W.Q[k, i, j] * a[j]
             W.f[k, i] = s_
-        for i in range(n):
-            s_ = W.u[k, i]
-            for j in range(3):
-                s_ += W.X[k, i, j] * W.f[k, j]
-            W.qdd[s0 + i] = s_
+        if n == 3:
+            for i in range(3):
+                a[i] += W.jed[k, i] - W.jdqd[k, i]
+            matvec_into(W.Jinv[k], a, W.qdd[s0:s0 + 3])
+        else:
+            for i in range(n):
+                s_ = W.u[k, i]
+                for j in range(3):
+                    s_ += W.X[k, i, j] * W.f[k, j]
+                W.qdd[s0 + i] = s_
     return STATUS_OK, -1
+
+
+@inline_kernel
+def _positive_definite3(M):
+    """Whether the symmetric 3x3 ``M`` is positive definite (its leading minors)."""
+    m2 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+           - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+           + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+    return M[0, 0] > 0.0 and m2 > 0.0 and det > 0.0
 
 
 @inline_kernel
