@@ -53,7 +53,7 @@ def _loop(P, work, x, xd, xr, xdr, xddr, c, n):
 
 @numba.njit(_nrt=False, error_model="numpy")
 def _plant_state(S, work, x, xd, z):
-    joint_state_into(S, work.plant, x, z, xd, z)
+    joint_state_into(S, work.plant, x, z, xd, z, True)
     plant_terms_into(S, work.plant, xd)
 
 

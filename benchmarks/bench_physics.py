@@ -57,7 +57,7 @@ def bench_forward_dynamics() -> None:
         numba's runtime (as the hot path's kernels run)."""
         acc = 0.0
         for _ in range(n):
-            chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6])
+            chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6], True)
             chain.plant_terms_into(S, W, y[3:6])
             chain.reduced_dynamics_into(S, W, y[3:6], tau)
             chain.minimal_derivative_into(S, W, y, 6, ydot)

@@ -171,16 +171,23 @@ def test_trig_free_ik3_equals_the_angle_ik_and_the_links_trigonometry(rng, elbow
         q_new, cs, sn = np.empty(3), np.empty(3), np.empty(3)
         st, s2 = ik3_trig_into(L, base[0], base[1], math.cos(base[2]), math.sin(base[2]),
                                tip[0], tip[1], math.cos(tip[2]), math.sin(tip[2]), elbow,
-                               q_new, cs, sn)
+                               q_new, cs, sn, True)
         assert st == st_ref == 0 and s2 == pytest.approx(s2_ref, abs=1e-14)
         np.testing.assert_allclose(q_new, q_ref, atol=1e-12)
         np.testing.assert_allclose(q_new, [math.remainder(v, 2 * np.pi) for v in q], atol=1e-9)
         phi_new = base[2] + np.cumsum(q_new)
         np.testing.assert_allclose(cs, np.cos(phi_new), atol=1e-13)
         np.testing.assert_allclose(sn, np.sin(phi_new), atol=1e-13)
+        q_none, cs2, sn2 = np.zeros(3), np.empty(3), np.empty(3)  # without the angles
+        assert ik3_trig_into(L, base[0], base[1], math.cos(base[2]), math.sin(base[2]),
+                             tip[0], tip[1], math.cos(tip[2]), math.sin(tip[2]), elbow,
+                             q_none, cs2, sn2, False) == (st, s2)
+        assert np.isnan(q_none).all()
+        np.testing.assert_array_equal(cs2, cs)
+        np.testing.assert_array_equal(sn2, sn)
     far = np.array([base[0] + 3.0, base[1], 0.0])
     st, _ = ik3_trig_into(L, base[0], base[1], 1.0, 0.0, far[0], far[1], 1.0, 0.0, elbow,
-                          q_new, cs, sn)
+                          q_new, cs, sn, True)
     assert st == STATUS_OUT_OF_REACH and np.isnan(q_new).all()
 
 

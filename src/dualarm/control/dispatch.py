@@ -74,8 +74,8 @@ from .kernels import (
 )
 
 __all__ = ["LawWork", "LawExtra", "InternalWork", "law_work", "least_squares_into",
-           "control_law_into", "control_law_on", "control_law", "distribute", "distribute_into",
-           "model_terms_links"]
+           "control_law_into", "control_law_on", "law_reads_joint_angles", "control_law",
+           "distribute", "distribute_into", "model_terms_links"]
 
 #: A law's workspace (K arms, N joints, ``nmax`` links on the longest arm, m the
 #: size of the controller state). It holds only what every law and rule may use:
@@ -491,6 +491,14 @@ def computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c):
 # --------------------------------------------------------------------------
 # the dispatcher: one entry point for every compiled law
 # --------------------------------------------------------------------------
+
+
+@inline_kernel
+def law_reads_joint_angles(P, Lw):
+    """Whether `control_law_into` reads the plant's joint angles ``W.q`` (and not only
+    the arm terms computed from their cosines and sines): the full-order law (its
+    regressor), and any law whose model arms are not the plant's (their kinematics)."""
+    return P.law == LAW_FULL_ORDER or Lw.shared[0] != 1
 
 
 @inline_kernel

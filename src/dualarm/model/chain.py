@@ -197,7 +197,7 @@ def _arm(S, W, k):
 
 
 @inline_kernel
-def joint_state_into(S, W, x, z, xd, zd):
+def joint_state_into(S, W, x, z, xd, zd, angles):
     """Joint angles and rates of every arm from the minimal state, into ``W``.
 
     ``x``, ``xd`` (3,): payload pose and velocity; ``z``, ``zd``: the
@@ -210,7 +210,10 @@ def joint_state_into(S, W, x, z, xd, zd):
     the arms' kinematics (``phi``, ``cs``, ``sn``, ``Px``, ``Py``, ``J``, J3^-1 and
     its determinant in ``Jinv``, ``jdet``, the grasp Jacobians ``Je``), the elbow
     margins and the payload angle's ``trig``; an arm out of reach or
-    singular gets NaN angles or rates.
+    singular gets NaN angles or rates. With ``angles`` False the angles of each
+    arm's terminal 3-link chain and their ``phi`` are not computed (NaN): what
+    follows needs only the links' cosines and sines (the closed loop's right-hand
+    side, when its law does not read the joint angles).
 
     Returns ``(status, arm)``: the first failure's status code and arm (-1: none).
     """
@@ -255,7 +258,8 @@ def joint_state_into(S, W, x, z, xd, zd):
         ca = S.trig[k, 2]  # the tip's angle theta + alpha_k
         sa = S.trig[k, 3]
         st, s2 = ik3_trig_into(L[nz:], bx, by, cb, sb, tip[0], tip[1], cth * ca - sth * sa,
-                               sth * ca + cth * sa, S.elbow[k], q[nz:], cs[nz:], sn[nz:])
+                               sth * ca + cth * sa, S.elbow[k], q[nz:], cs[nz:], sn[nz:],
+                               angles)
         W.margin[k] = abs(s2)
         W.jdet[k] = 0.0
         if st != STATUS_OK:
@@ -491,7 +495,7 @@ def minimal_derivative_into(S, W, y, ny, ydot):
 @hot_kernel
 def joint_state_on(S, W, x, z, xd, zd):
     """`joint_state_into`, called (not inlined)."""
-    return joint_state_into(S, W, x, z, xd, zd)
+    return joint_state_into(S, W, x, z, xd, zd, True)
 
 
 @hot_kernel

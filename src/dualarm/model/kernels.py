@@ -467,7 +467,7 @@ def ik3_into(L, base, tip, elbow, q):
 
 
 @hot_kernel
-def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn):
+def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn, angles):
     """`ik3_into` for a chain whose base angle and tip angle are given by their cosines
     and sines (``cb``, ``sb``; ``ct``, ``st``), with the absolute link angles' cosines
     and sines written into ``cs``, ``sn`` (3,) by algebra instead of trigonometry.
@@ -477,8 +477,10 @@ def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn):
     ``r = (l1 + l2 e^{i q2}) e^{i q1}``, so with ``k = l1 + l2 c2 + i l2 s2``
     (``|k| = |r|``) ``e^{i q1} = r conj(k) / |r|^2``; link angles add as unit complex
     numbers. The angles ``q`` (3,), in (-pi, pi], take one ``atan2`` each (`ik3_into`
-    takes five, and eight sines and cosines, and `arm_kinematics_into` six more).
-    Returns ``(status, s2)`` (``s2``: sin q2; NaN angles when out of reach).
+    takes five, and eight sines and cosines, and `arm_kinematics_into` six more);
+    with ``angles`` False they are not computed (``q`` is NaN): a caller that needs
+    only the links' cosines and sines. Returns ``(status, s2)`` (``s2``: sin q2; NaN
+    angles when out of reach).
     """
     l1 = L[0]
     l2 = L[1]
@@ -507,9 +509,12 @@ def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn):
     sn[1] = sn[0] * c2 + cs[0] * s2
     cs[2] = ct  # link 3: the tip's angle
     sn[2] = st
-    q[0] = math.atan2(s1, c1)
-    q[1] = math.atan2(s2, c2)
-    q[2] = math.atan2(st * cs[1] - ct * sn[1], ct * cs[1] + st * sn[1])
+    if angles:
+        q[0] = math.atan2(s1, c1)
+        q[1] = math.atan2(s2, c2)
+        q[2] = math.atan2(st * cs[1] - ct * sn[1], ct * cs[1] + st * sn[1])
+    else:
+        nan_fill1(q)
     return STATUS_OK, s2
 
 

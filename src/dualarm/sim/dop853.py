@@ -21,7 +21,12 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..control.dispatch import control_law_into, control_law_on, law_work
+from ..control.dispatch import (
+    control_law_into,
+    control_law_on,
+    law_reads_joint_angles,
+    law_work,
+)
 from ..control.trajectory import trajectory_eval_into
 from ..model.chain import (
     dynamics_on,
@@ -92,7 +97,8 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     ``P`` (a `LawRecord`) tracking the trajectory ``ref`` (`RefTables`), into ``ydot``,
     with the workspace ``Wk`` (`LoopWork`).
 
-    The joint state (coordinate partitioning), the plant's arm terms (eq. 1; the
+    The joint state (coordinate partitioning; the joint angles themselves only if
+    the law reads them, `law_reads_joint_angles`), the plant's arm terms (eq. 1; the
     model's too when the law's model arms are the plant's), the law and its torque
     distribution (`control_law_into`), then eq. (9) (`reduced_dynamics_into`).
     Returns ``(status, arm)``; ``ydot`` is all NaN when the plant state is invalid,
@@ -105,7 +111,8 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     nzt = (ny - 6) // 2
     x = y[0:3]
     xd = y[3 + nzt:6 + nzt]
-    st, arm = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
+    st, arm = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny],
+                               law_reads_joint_angles(P, Lw))
     if st == STATUS_OK:
         plant_terms_into(S, W, xd)
         r = Wk.ref

@@ -86,7 +86,7 @@ def _signals_into(S, P, Wk, ys, ny, xr, xdr, xddr, with_mass, q_out, qd_out, tau
         y = ys[i]
         x = y[0:3]
         xd = y[3 + nzt:6 + nzt]
-        st, _ = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny])
+        st, _ = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny], True)
         if st == STATUS_OK:
             plant_terms_into(S, W, xd)
             st = control_law_into(P, Lw, Wk.extra, W, x, xd, xr[i], xdr[i], xddr[i], y[ny:])
