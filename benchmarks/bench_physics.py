@@ -56,7 +56,8 @@ def bench_forward_dynamics() -> None:
         """IK + eq. (9) as a compiled simulation evaluates them: on a workspace, without
         numba's runtime (as the hot path's kernels run)."""
         acc = 0.0
-        for _ in range(n):
+        for i in range(n):
+            y[0] += 1e-12 if i % 2 == 0 else -1e-12  # a new input each time (no hoisting)
             chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6], True)
             chain.plant_terms_into(S, W, y[3:6])
             chain.reduced_dynamics_into(S, W, y[3:6], tau)

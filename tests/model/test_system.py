@@ -214,12 +214,12 @@ def test_eq9_reports_a_mass_matrix_that_is_not_positive_definite(rng, sizes):
     st = initial_redundant_state(system, rng) if system.n_self_motion else \
         random_reachable_state(system, rng, np.zeros(3))
     Si, Sf = system.packed
-    args = (st.x, st.xd, st.q_all, st.qd_all, np.zeros(sum(sizes)))
-    assert chain.reduced_dynamics(Si, Sf, *args)[3] == STATUS_OK
+    args = (np.concatenate([st.x, st.xd, st.q_all, st.qd_all]), np.zeros(sum(sizes)))
+    assert chain.reduced_dynamics(Si, Sf, *args)[1] == STATUS_OK
     N = sum(sizes)
     bad = Sf.copy()
     bad[3 * N + sizes[0]] = -100.0  # Ic of arm 1's first link
-    *_, status, arm = chain.reduced_dynamics(Si, bad, *args)
+    _, status, arm = chain.reduced_dynamics(Si, bad, *args)
     assert (status, arm) == (STATUS_NOT_PD, 1)
 
 

@@ -51,7 +51,6 @@ from .linalg import (
     matmul_tn_into,
     matvec_into,
     nan_fill1,
-    nan_fill2,
 )
 
 __all__ = ["PlantWork", "plant_work", "plant_views", "plant_work_size", "joint_state",
@@ -608,35 +607,38 @@ def reach_status(Si, Sf, xs):
 
 
 @hot_kernel
-def _dynamics_body(Si, Sf, buf, x, xd, q, qd, tau, xdd, qdd, f):
+def _dynamics_body(Si, Sf, buf, s, tau, out):
     S = unpack_system(Si, Sf)
     W = plant_views(S, buf)
-    terms_on(S, W, x, xd, q, qd)
+    K = S.n.shape[0]
+    N = S.L.shape[0]
+    xd = s[3:6]
+    terms_on(S, W, s[0:3], xd, s[6:6 + N], s[6 + N:6 + 2 * N])
     st, arm = dynamics_on(S, W, xd, tau)
     if st != STATUS_OK:
-        nan_fill1(xdd)
-        nan_fill1(qdd)
-        nan_fill2(f)
+        nan_fill1(out)
         return st, arm
-    copy1(W.xdd, xdd)
-    copy1(W.qdd, qdd)
-    copy2(W.f, f)
+    copy1(W.xdd, out[0:3])
+    copy1(W.qdd, out[3:3 + N])
+    for k in range(K):
+        copy1(W.f[k], out[3 + N + 3 * k:6 + N + 3 * k])
     return st, arm
 
 
 @kernel
-def reduced_dynamics(Si, Sf, x, xd, q, qd, tau):
-    """Eq. (9) for K arms (`reduced_dynamics_into`) at the joint state ``q``, ``qd``,
-    for the packed system ``Si``, ``Sf``.
+def reduced_dynamics(Si, Sf, s, tau):
+    """Eq. (9) for K arms (`reduced_dynamics_into`) at the state
+    ``s = [x (3), xd (3), q (N), qd (N)]`` (a given joint state), for the packed
+    system ``Si``, ``Sf``.
 
-    Returns ``(xdd (3,), qdd (N,), f (K, 3), status, arm)`` (NaN where it failed).
+    Returns ``(out, status, arm)``: ``out = [xdd (3), qdd (N), f (3K)]`` (``f`` arm by
+    arm; NaN where it failed). One array in and one out: from Python, each array
+    passed or returned costs about 0.1 us.
     """
-    K, N, _ = _sizes(Si[0:Si.shape[0] // 3])
-    xdd = np.empty(3)
-    qdd = np.empty(N)
-    f = np.empty((K, 3))
-    st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), x, xd, q, qd, tau, xdd, qdd, f)
-    return xdd, qdd, f, st, arm
+    N = (s.shape[0] - 6) // 2
+    out = np.empty(3 + N + Si.shape[0])
+    st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
+    return out, st, arm
 
 
 @hot_kernel

@@ -400,12 +400,15 @@ class CooperativeSystem:
         tau : array_like, shape (N,), or sequence of (n_k,) arrays
             Joint torques of every arm (N m).
         """
-        xdd, qdd, f, status, bad = chain.reduced_dynamics(
-            *self.packed, state.x, state.xd, state.q_all, state.qd_all, self.tau_vector(tau)
+        out, status, bad = chain.reduced_dynamics(
+            *self.packed, np.concatenate((state.x, state.xd, *state.q, *state.qd)),
+            self.tau_vector(tau),
         )
         if status != kern.STATUS_OK:
             self._check_status(status, bad, state)
-        return CoopDynamics(xdd, split_by_arm(qdd, self._n_joints), f)
+        N = out.shape[0] - 3 - 3 * len(self.arms)
+        return CoopDynamics(out[:3], split_by_arm(out[3:3 + N], self._n_joints),
+                            out[3 + N:].reshape(-1, 3))
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:
