@@ -45,7 +45,6 @@ from .linalg import (
     cho_solve_jt_into,
     cholesky_into,
     copy1,
-    copy2,
     inv3_into,
     matmul_into,
     matmul_tn_into,
@@ -622,6 +621,9 @@ def _dynamics_body(Si, Sf, buf, s, tau, out):
     copy1(W.qdd, out[3:3 + N])
     for k in range(K):
         copy1(W.f[k], out[3 + N + 3 * k:6 + N + 3 * k])
+    for i in range(3):
+        for j in range(3):
+            out[3 + N + 3 * K + 3 * i + j] = W.Ms[i, j]
     return st, arm
 
 
@@ -631,43 +633,39 @@ def reduced_dynamics(Si, Sf, s, tau):
     ``s = [x (3), xd (3), q (N), qd (N)]`` (a given joint state), for the packed
     system ``Si``, ``Sf``.
 
-    Returns ``(out, status, arm)``: ``out = [xdd (3), qdd (N), f (3K)]`` (``f`` arm by
-    arm; NaN where it failed). One array in and one out: from Python, each array
-    passed or returned costs about 0.1 us.
+    Returns ``(out, status, arm)``: ``out = [xdd (3), qdd (N), f (3K), Ms (9)]``
+    (``f`` arm by arm, ``Ms`` eq. (9)'s mass matrix row by row; NaN where it failed).
+    One array in and one out: from Python, each array passed or returned costs about
+    0.1 us.
     """
     N = (s.shape[0] - 6) // 2
-    out = np.empty(3 + N + Si.shape[0])
+    out = np.empty(3 + N + Si.shape[0] + 9)
     st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
     return out, st, arm
-
-
-@hot_kernel
-def _mass_body(Si, Sf, buf, x, q, zero, zero3, Ms):
-    S = unpack_system(Si, Sf)
-    W = plant_views(S, buf)
-    terms_on(S, W, x, zero3, q, zero)
-    st, arm = dynamics_on(S, W, zero3, zero)
-    copy2(W.Ms, Ms)
-    return st, arm
 
 
 @kernel
 def system_mass_matrix(Si, Sf, x, q):
     """Coefficient of xdd_e in eq. (9): M_e + sum_k J_ek^T Q_k J_ek, (3, 3), for the
-    packed system ``Si``, ``Sf``.
+    packed system ``Si``, ``Sf`` (`reduced_dynamics` at rest).
 
     Returns ``(M, status, arm)``.
     """
-    Ms = np.empty((3, 3))
-    st, arm = _mass_body(Si, Sf, _plant_buffer(Si), x, q, np.zeros(q.shape[0]), np.zeros(3),
-                         Ms)
-    return Ms, st, arm
+    N = q.shape[0]
+    s = np.zeros(6 + 2 * N)
+    s[0:3] = x
+    s[6:6 + N] = q
+    out, st, arm = reduced_dynamics(Si, Sf, s, np.zeros(N))
+    return out[out.shape[0] - 9:].reshape((3, 3)), st, arm
 
 
 @hot_kernel
-def _derivative_body(Si, Sf, buf, y, q, qd, tau, ydot, given):
+def _derivative_body(Si, Sf, buf, y, q, qd, tau, ydot):
+    """The joint state ``q``, ``qd`` is given, or (empty) found by IK. (A flag argument
+    would be a literal, and numba would compile a copy for each value.)"""
     S = unpack_system(Si, Sf)
     W = plant_views(S, buf)
+    given = q.shape[0] > 0
     if given:
         nzt = (y.shape[0] - 6) // 2
         terms_on(S, W, y[0:3], y[3 + nzt:6 + nzt], q, qd)
@@ -683,7 +681,7 @@ def minimal_derivative(Si, Sf, y, tau):
     the workspace or singular (an adaptive integrator then retries smaller).
     """
     ydot = np.empty(y.shape[0])
-    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, y[0:0], y[0:0], tau, ydot, False)
+    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, y[0:0], y[0:0], tau, ydot)
     return ydot, st, arm
 
 
@@ -691,5 +689,5 @@ def minimal_derivative(Si, Sf, y, tau):
 def minimal_derivative_q(Si, Sf, y, q, qd, tau):
     """`minimal_derivative` with the joint state (from `joint_state`) given."""
     ydot = np.empty(y.shape[0])
-    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, q, qd, tau, ydot, True)
+    st, arm = _derivative_body(Si, Sf, _plant_buffer(Si), y, q, qd, tau, ydot)
     return ydot, st, arm

@@ -406,9 +406,9 @@ class CooperativeSystem:
         )
         if status != kern.STATUS_OK:
             self._check_status(status, bad, state)
-        N = out.shape[0] - 3 - 3 * len(self.arms)
+        N = out.shape[0] - 12 - 3 * len(self.arms)
         return CoopDynamics(out[:3], split_by_arm(out[3:3 + N], self._n_joints),
-                            out[3 + N:].reshape(-1, 3))
+                            out[3 + N:-9].reshape(-1, 3))
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:
