@@ -302,6 +302,17 @@ def test_an_integrator_failure_has_nan_metrics():
     assert out.status == "failed" and all(v != v for v in out.metrics.values())
 
 
+def test_a_case_formats_its_csv_where_it_runs():
+    """``run_case(..., csv=True)`` (what a study's workers run) carries the run's CSV
+    text, the text `to_csv` writes; the wall time does not include making it."""
+    from dualarm.study.build import Case
+
+    scn = short_scenario('["adaptive"]')
+    out = runner.run_case(scn, Case(1.0, "adaptive"), csv=True)
+    assert out.result is not None and out.csv_text == out.result.csv_text()
+    assert runner.run_case(scn, Case(1.0, "adaptive")).csv_text is None
+
+
 def test_scenario_check_refuses_a_goal_out_of_reach():
     from dualarm.study.build import check_scenario
     from dualarm.study.scenario import ScenarioError

@@ -96,7 +96,9 @@ SUMMARY_COLUMNS = ("case", "ratio", "controller", "status", "t_end", *METRICS, "
 
 @dataclass
 class CaseOutcome:
-    """What a case produced: its metrics, status and (in memory) its result."""
+    """What a case produced: its metrics, status and (in memory) its result; with
+    ``run_case(..., csv=True)`` also the result's CSV text (made where the case ran,
+    so that the workers format in parallel what the parent writes)."""
 
     case: Case
     status: str
@@ -105,6 +107,7 @@ class CaseOutcome:
     metrics: dict
     wall_time: float
     result: ClosedLoopResult | None = None
+    csv_text: str | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -112,7 +115,8 @@ class CaseOutcome:
 
 
 #: What loading the kernels is called while it runs (`run_study`'s ``busy``).
-KERNELS = "loading the numerical kernels (compiling them, where no cache of them exists: ~40 s)"
+KERNELS = ("loading the numerical kernels (compiling them, where no cache of them exists: "
+           "2-3 min on 2 cores)")
 
 
 def _quiet(text: str) -> AbstractContextManager:
@@ -143,7 +147,7 @@ def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
 
 
 def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | None = None,
-             stop: StopFlag | None = None) -> CaseOutcome:
+             stop: StopFlag | None = None, csv: bool = False) -> CaseOutcome:
     """Run one case (in any process: it writes nothing). Never raises for a physical
     stop (singular arm: status ``singular``); an unexpected failure is recorded
     with status ``error`` and its message.
@@ -152,6 +156,7 @@ def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | 
     sweeps' fast path): the metrics are the same bit for bit and the outcome
     carries no `ClosedLoopResult`. ``time_limit`` (wall-clock seconds) and ``stop``
     end the run short (status ``timed_out`` / ``interrupted``: `simulate_closed_loop`).
+    ``csv``: also the result's CSV text (``CaseOutcome.csv_text``; not in the wall time).
     """
     t0 = time.perf_counter()
     try:
@@ -170,8 +175,10 @@ def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | 
         # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
         metrics = error_metrics(res.t, cast(np.ndarray, res.error)) if res.status.code.measured \
             else nan_metrics()
+        wall = time.perf_counter() - t0
+        text = full.csv_text() if csv and full is not None else None
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end, metrics,
-                           time.perf_counter() - t0, full)
+                           wall, full, text)
     except Exception as exc:  # recorded, the other cases go on
         return CaseOutcome(case, RunStatus.ERROR, f"{type(exc).__name__}: {exc}", math.nan,
                            nan_metrics(), time.perf_counter() - t0, None)
@@ -204,7 +211,8 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
               case_timeout: float | None = None, log: Callable[[str], None] | None = None
               ) -> tuple[list[CaseOutcome], str | None]:
     """Run cases on a backend (`executors.drive`, the executor layer of sweeps too) and
-    write each case's ``runs_dir/<case>.csv`` in this process as it finishes.
+    write each case's ``runs_dir/<case>.csv`` in this process as it finishes (its text
+    made by the worker).
     ``case_timeout``: the wall-clock seconds a case may take (`run_case`); ``log``:
     one-line messages (what a first Ctrl-C does).
 
@@ -216,7 +224,12 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
 
     def record(case: Case, out: CaseOutcome) -> None:
         if runs_dir is not None and out.result is not None:
-            out.result.to_csv(Path(runs_dir) / f"{case.id}.csv")
+            path = Path(runs_dir) / f"{case.id}.csv"
+            if out.csv_text is None:
+                out.result.to_csv(path)
+            else:
+                atomic_write(path, out.csv_text)
+                out.csv_text = None  # written: not kept in memory
         outcomes[case] = out
         if progress:
             progress(len(outcomes), len(cases), out)
@@ -225,7 +238,8 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
         return CaseOutcome(case, RunStatus.ERROR, f"worker failed: {type(exc).__name__}: {exc}",
                            math.nan, nan_metrics(), math.nan, None)
 
-    run = functools.partial(run_case, time_limit=case_timeout, stop=backend.stop)
+    run = functools.partial(run_case, time_limit=case_timeout, stop=backend.stop,
+                            csv=runs_dir is not None)
     stop = drive(backend, cases, lambda c: (run, (scn, c)), record, worker_failed, log)
     return [outcomes[c] for c in cases if c in outcomes], stop
 
