@@ -16,7 +16,7 @@ from .jit import hot_kernel, kernel
 
 __all__ = ["cholesky", "cholesky_into", "cho_solve", "cho_solve_into", "cho_solve_jt",
            "cho_solve_jt_into", "matvec", "matvec_into", "matmul_tn", "matmul_tn_into",
-           "nan_fill1", "nan_fill2", "copy1", "copy2", "matmul", "matmul_into", "inv3", "inv3_into"]
+           "nan_fill1", "nan_fill2", "copy1", "matmul", "matmul_into", "inv3", "inv3_into"]
 
 
 @kernel
@@ -152,14 +152,6 @@ def copy1(src, dst):
     """``dst[:] = src`` (n,) without numba's runtime (which that slice assignment needs)."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
-
-
-@hot_kernel
-def copy2(src, dst):
-    """``dst[:, :] = src`` (r, c) without numba's runtime."""
-    for i in range(src.shape[0]):
-        for j in range(src.shape[1]):
-            dst[i, j] = src[i, j]
 
 
 @kernel

@@ -223,13 +223,9 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
     outcomes: dict[Case, CaseOutcome] = {}
 
     def record(case: Case, out: CaseOutcome) -> None:
-        if runs_dir is not None and out.result is not None:
-            path = Path(runs_dir) / f"{case.id}.csv"
-            if out.csv_text is None:
-                out.result.to_csv(path)
-            else:
-                atomic_write(path, out.csv_text)
-                out.csv_text = None  # written: not kept in memory
+        if runs_dir is not None and out.csv_text is not None:  # (run with csv=True)
+            atomic_write(Path(runs_dir) / f"{case.id}.csv", out.csv_text)
+            out.csv_text = None  # written: not kept in memory
         outcomes[case] = out
         if progress:
             progress(len(outcomes), len(cases), out)

@@ -177,11 +177,11 @@ def run_sweep_case(case_scn: dict, keep_run: bool = False, time_limit: float | N
     ``stop``: as for `run_case`."""
     c = case_scn["cases"]
     o = run_case(case_scn, Case(float(c["ratios"][0]), c["controllers"][0]), series=keep_run,
-                 time_limit=time_limit, stop=stop)
+                 time_limit=time_limit, stop=stop, csv=keep_run)
     out: dict[str, Any] = {"status": o.status, "t_end": o.t_end, **o.metrics,
                            "wall_time": o.wall_time, "message": o.message}
-    if keep_run and o.result is not None:
-        out["csv"] = o.result.csv_text()
+    if o.csv_text is not None:
+        out["csv"] = o.csv_text
     return out
 
 
