@@ -7,7 +7,9 @@ on each command shows examples.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import shlex
 import signal
 import sys
@@ -266,13 +268,17 @@ def _sweep(args) -> int:
                f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
     if not args.no_figures:
         from .plotting import write_sweep_figure
+        from .study.executors import figure_pool
         from .study.labels import labelled_axes
 
         axes = labelled_axes(swp.read_manifest(out)["axes"])
+        table = swp.read_table(out / swp.TABLE)
+        # a second process draws the PDF beside the PNG (it starts before the spinner)
+        two = (os.cpu_count() or 1) > 1 and args.jobs != 1
         try:
-            with _busy(args)("drawing the sweep figure"):
-                paths = write_sweep_figure(out / "figures" / "sweep",
-                                           swp.read_table(out / swp.TABLE), axes)
+            with (figure_pool(1) if two else contextlib.nullcontext(None)) as pool, \
+                    _busy(args)("drawing the sweep figure"):
+                paths = write_sweep_figure(out / "figures" / "sweep", table, axes, pool=pool)
             _say(args, f"figure: {paths[0]}")
         except DualarmError as exc:
             _say(args, f"no default figure ({exc}); draw one with: dualarm sweep plot {out} ...")
@@ -302,8 +308,12 @@ def _sweep_plot(args) -> int:
     else:
         parts = ["sweep", *(k.replace("[", "").replace("]", "") for k in (args.x, args.y) if k)]
         stem = d / "figures" / "-".join(parts)
-    paths = write_sweep_figure(stem, swp.read_table(d / swp.TABLE), labelled_axes(manifest["axes"]),
-                               x=args.x, y=args.y, metric=args.metric, where=where)
+    from .study.executors import figure_pool
+
+    table = swp.read_table(d / swp.TABLE)
+    with figure_pool(1) if (os.cpu_count() or 1) > 1 else contextlib.nullcontext(None) as pool:
+        paths = write_sweep_figure(stem, table, labelled_axes(manifest["axes"]), pool=pool,
+                                   x=args.x, y=args.y, metric=args.metric, where=where)
     print(f"wrote {paths[0]} and {paths[1]}", file=sys.stderr)
     return 0
 

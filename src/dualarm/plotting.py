@@ -184,9 +184,13 @@ def plot_rho(result: ClosedLoopResult, *, ax=None):
     return artists
 
 
-def _save(fig: Figure, stem: Path) -> list[Path]:
+#: The formats every figure is saved in, in this order.
+FORMATS = ("png", "pdf")
+
+
+def _save(fig: Figure, stem: Path, formats=FORMATS) -> list[Path]:
     paths = []
-    for ext in ("png", "pdf"):
+    for ext in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, dpi=150)
         # the layout the first format computed holds for the second (saves 0.05 s)
@@ -571,10 +575,25 @@ def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls, labels) -> Figure:
     return fig
 
 
-def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], **kw) -> list[str]:
-    """`plot_sweep` saved as ``stem.png`` and ``stem.pdf``; returns the paths."""
-    fig = plot_sweep(table, axes, **kw)
-    return [str(p) for p in _save(fig, Path(stem))]
+def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *, pool=None,
+                       **kw) -> list[str]:
+    """`plot_sweep` saved as ``stem.png`` and ``stem.pdf``; returns the paths.
+
+    With ``pool`` (a process pool, `dualarm.study.executors.figure_pool`) one of
+    its workers draws the PDF while this process draws the PNG: each format
+    takes about as long as the other (0.5-0.6 s for the mass-ratio sweep here).
+    """
+    stem = Path(stem)
+    if pool is None:
+        return [str(p) for p in _save(plot_sweep(table, axes, **kw), stem)]
+    pdf = pool.apply_async(_sweep_format, (stem, table, axes, kw, "pdf"))
+    png = _sweep_format(stem, table, axes, kw, "png")
+    return [str(png), str(pdf.get())]
+
+
+def _sweep_format(stem: Path, table: dict, axes: list[dict], kw: dict, ext: str) -> Path:
+    """`plot_sweep` saved in one format (a worker's share of `write_sweep_figure`)."""
+    return _save(plot_sweep(table, axes, **kw), stem, (ext,))[0]
 
 
 def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,

@@ -460,6 +460,28 @@ def test_cli_sweep_check_case_show_and_plot(tmp_path, capsys, reference):
     assert "not a numeric swept field" in capsys.readouterr().err
 
 
+def test_sweep_figure_drawn_in_two_processes_is_the_same_figure(reference, tmp_path):
+    """With a pool a worker draws the PDF while this process draws the PNG: the PNG is
+    the one the single-process path draws, bit for bit, and the PDF is a PDF."""
+    from dualarm.errors import DualarmError
+    from dualarm.plotting import write_sweep_figure
+    from dualarm.study.executors import figure_pool
+    from dualarm.study.labels import labelled_axes
+
+    table = swp.read_table(reference / swp.TABLE)
+    axes = labelled_axes(swp.read_manifest(reference)["axes"])
+    kw = {"where": [("controller.lam", "3")]}
+    one = write_sweep_figure(tmp_path / "one", table, axes, **kw)
+    with figure_pool(1) as pool:
+        two = write_sweep_figure(tmp_path / "two", table, axes, pool=pool, **kw)
+    assert [Path(p).name for p in two] == ["two.png", "two.pdf"]
+    assert Path(two[0]).read_bytes() == Path(one[0]).read_bytes()
+    assert Path(two[1]).read_bytes()[:5] == b"%PDF-"
+    with pytest.raises(DualarmError, match="varies too"), figure_pool(1) as pool:
+        write_sweep_figure(tmp_path / "bad", table, axes, pool=pool)
+    assert not list(tmp_path.glob("bad*"))
+
+
 def test_cli_sweep_end_to_end_with_figure(tmp_path):
     f = tmp_path / "one.toml"
     f.write_text(SMALL.replace("values = [3.0, 6.0]", "values = [5.0]"))
