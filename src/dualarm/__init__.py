@@ -56,7 +56,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
         paper_payload,
         paper_system,
     )
-    from .model.system import CoopDynamics, CooperativeSystem, CoopState
+    from .model.system import CoopDynamics, CooperativeSystem, CoopState, JointReading
     from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
     from .sim.guard import RunStatus, SingularityGuard, Status
     from .sim.integrate import Adaptive, FixedStep, StopFlag
@@ -117,6 +117,7 @@ _EXPORTS = {
     "CoopDynamics": ("model.system", "CoopDynamics"),
     "CooperativeSystem": ("model.system", "CooperativeSystem"),
     "CoopState": ("model.system", "CoopState"),
+    "JointReading": ("model.system", "JointReading"),
     "ClosedLoopResult": ("sim.closedloop", "ClosedLoopResult"),
     "simulate_closed_loop": ("sim.closedloop", "simulate_closed_loop"),
     "RunStatus": ("sim.guard", "RunStatus"),
@@ -169,6 +170,7 @@ __all__ = [
     "FullOrderAdaptive",
     "Execution",
     "InternalForce",
+    "JointReading",
     "Law",
     "LawRecord",
     "LeastSquares",

@@ -270,3 +270,67 @@ def test_compiled_guard_margin_matches_the_joint_angles(case):
         assert g == pytest.approx(expected, abs=1e-13)
     bad = np.full(system.state_size, np.nan)
     assert ode.margin(system.arrays, work, bad, system.state_size, elbows, 0.05) == -1.0
+
+
+# ---------------------------------------------------------------------------
+# the state from measured joints (closed-chain forward kinematics)
+
+
+def test_state_from_joints_inverts_state(case, rng):
+    """On consistent readings the payload state comes back to rounding, whatever the
+    weights, and the closure residual is zero."""
+    system, states = case
+    for st in states:
+        for weights in (None, rng.uniform(0.1, 3.0, system.n_arms)):
+            r = system.state_from_joints(st.q, st.qd_all, weights=weights)
+            assert np.allclose(r.state.x, st.x, rtol=0, atol=1e-12)
+            assert np.allclose(r.state.xd, st.xd, rtol=0, atol=1e-12)
+            assert r.position_error < 1e-12 and r.angle_error < 1e-12
+            assert np.abs(r.rate_residual).max() < 1e-12
+            for qk, mk in zip(st.q, r.state.q, strict=True):
+                assert np.array_equal(qk, mk)  # the measured joints, as given
+
+
+def test_closure_residual_is_the_demanded_minus_the_measured_tip(rng):
+    """An injected grasp slip shows in the residual, which is (independently of the
+    kernel) the tip pose the estimate demands minus each arm's forward kinematics."""
+    system = paper()
+    st = random_reachable_state(system, rng, da.PAPER_START)
+    q = [qk.copy() for qk in st.q]
+    qd = [qk.copy() for qk in st.qd]
+    q[1][0] += 0.01  # arm B's shoulder reads 10 mrad off
+    qd[0][2] -= 0.05
+    r = system.state_from_joints(q, qd, weights=[1.0, 3.0])
+    assert r.position_error > 1e-3 and r.angle_error > 1e-3
+    for k, arm in enumerate(system.arms):
+        demanded = system.payload.grasp_pose(k, r.state.x)
+        assert np.allclose(r.pose_residual[k], demanded - arm.forward_kinematics(q[k]),
+                           rtol=0, atol=1e-14)
+        twist = system.payload.grasp_jacobian(k, r.state.x[2]) @ r.state.xd
+        assert np.allclose(r.rate_residual[k], twist - arm.jacobian(q[k]) @ qd[k],
+                           rtol=0, atol=1e-14)
+    # the weighted means: the residuals weighted by the arms' weights sum to zero
+    assert np.allclose(1.0 * r.pose_residual[0, 2] + 3.0 * r.pose_residual[1, 2], 0, atol=1e-15)
+    assert np.allclose(1.0 * r.rate_residual[0] + 3.0 * r.rate_residual[1], 0, atol=1e-14)
+
+
+def test_state_from_joints_checks_its_input():
+    system = paper()
+    st = system.state(da.PAPER_START)
+    with pytest.raises(ValueError, match="q must hold 6 joint angles"):
+        system.state_from_joints(np.zeros(5), st.qd_all)
+    with pytest.raises(ValueError, match="qd has a non-finite entry"):
+        system.state_from_joints(st.q_all, np.full(6, np.nan))
+    with pytest.raises(ValueError, match="weights must be 2 positive numbers"):
+        system.state_from_joints(st.q_all, st.qd_all, weights=[1.0, 0.0])
+
+
+def test_the_payload_angle_is_the_turn_nearest_the_hint():
+    system = paper()
+    st = system.state(da.PAPER_START)
+    q = [qk.copy() for qk in st.q]
+    q[0][0] += 2 * math.pi  # the same pose, one encoder turn more on arm A
+    for near, turns in ((0.0, 0), (2 * math.pi, 1), (-5.0, -1)):
+        r = system.state_from_joints(q, st.qd, near=near)
+        assert abs(r.state.x[2] - (st.x[2] + 2 * math.pi * turns)) < 1e-12
+        assert r.angle_error < 1e-12

@@ -28,13 +28,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ParameterError, SingularityError, WorkspaceError
-from . import chain
+from . import chain, measure
 from . import kernels as kern
 from .arm import Arm
-from .checks import vector
+from .checks import finite_float, vector
 from .payload import Payload
 
-__all__ = ["CooperativeSystem", "CoopState", "CoopDynamics"]
+__all__ = ["CooperativeSystem", "CoopState", "CoopDynamics", "JointReading"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,37 @@ class CoopDynamics:
     xdd: np.ndarray
     qdd: tuple[np.ndarray, ...]
     wrenches: np.ndarray
+
+
+@dataclass(frozen=True)
+class JointReading:
+    """The closed-chain state from measured joints (`CooperativeSystem.state_from_joints`).
+
+    Attributes
+    ----------
+    state : CoopState
+        The payload pose and velocity (weighted least squares over the arms,
+        `dualarm.model.measure`) with the measured joint angles and rates.
+    pose_residual : ndarray, shape (K, 3)
+        Per arm, the tip pose the payload estimate demands (eq. 3) minus the one
+        its joints give (m, m, rad; the angle wrapped to (-pi, pi]).
+    rate_residual : ndarray, shape (K, 3)
+        The same for the tip twist ``J_ek xd_e - J_k qd_k`` (m/s, m/s, rad/s).
+    """
+
+    state: CoopState
+    pose_residual: np.ndarray
+    rate_residual: np.ndarray
+
+    @property
+    def position_error(self) -> float:
+        """The largest tip position residual over the arms (m): the closure error."""
+        return float(np.max(np.hypot(self.pose_residual[:, 0], self.pose_residual[:, 1])))
+
+    @property
+    def angle_error(self) -> float:
+        """The largest tip angle residual over the arms (rad)."""
+        return float(np.max(np.abs(self.pose_residual[:, 2])))
 
 
 def split_by_arm(v: np.ndarray, sizes) -> tuple[np.ndarray, ...]:
@@ -352,6 +383,66 @@ class CooperativeSystem:
             y[0:3].copy(), y[3 + nzt : 6 + nzt].copy(),
             split_by_arm(q, self.n_joints), split_by_arm(qd, self.n_joints),
         )
+
+    def state_from_joints(self, q, qd, *, weights: ArrayLike | None = None,
+                          near: float = 0.0) -> JointReading:
+        """The closed-chain state from measured joint angles and rates.
+
+        The inverse of `state` on consistent readings: every arm's forward
+        kinematics gives a payload pose and velocity (eq. 3 and Appendix A); they
+        are combined by weighted least squares (`dualarm.model.measure`), and the
+        closure residual says how far the readings are from one rigid grasp.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (N,), or sequence of (n_k,) arrays
+            Joint angles (rad) and rates (rad/s) of every arm, arm by arm.
+        weights : array_like, shape (K,), optional
+            Per arm, how much its reading counts (> 0; default all 1).
+        near : float
+            Joint angles fix the payload angle up to whole turns: the one within
+            pi of ``near`` is returned (rad; default 0; a loop passes its last
+            estimate).
+
+        Returns
+        -------
+        JointReading
+            The state (with the measured ``q``, ``qd``) and the residuals.
+        """
+        qv = self._joint_vector(q, "q", "joint angles")
+        qdv = self._joint_vector(qd, "qd", "joint rates")
+        K = self.n_arms
+        if weights is None:
+            w = np.ones(K)
+        else:
+            w = np.asarray(weights, dtype=float).reshape(-1)
+            if w.shape != (K,) or not np.all(np.isfinite(w)) or not np.all(w > 0):
+                raise ValueError(f"weights must be {K} positive numbers (one per arm "
+                                 f"{list(self.arm_names)}), got {np.asarray(weights).tolist()}")
+        x, xd, res = measure.payload_from_joints(*self.packed, qv, qdv, w,
+                                                 finite_float(near, "near"))
+        state = CoopState(x, xd, split_by_arm(qv, self._n_joints),
+                          split_by_arm(qdv, self._n_joints))
+        return JointReading(state, res[:, :3], res[:, 3:])
+
+    def _joint_vector(self, v, name: str, what: str) -> np.ndarray:
+        """A joint quantity as a fresh finite float array (N,), from a flat array or
+        one array per arm; ValueError naming the expected count otherwise."""
+        N = self.arrays.L.shape[0]
+        try:
+            if isinstance(v, np.ndarray) and v.ndim == 1:
+                out = v.astype(float, copy=True)
+            else:
+                out = np.concatenate([np.asarray(vk, dtype=float).reshape(-1) for vk in v])
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a flat array of {N} {what} or one array per "
+                             "arm") from None
+        if out.shape != (N,):
+            raise ValueError(f"{name} must hold {N} {what} ({list(self.n_joints)} per arm), "
+                             f"got {out.size}")
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"{name} has a non-finite entry: {out.tolist()}")
+        return out
 
     def minimal(self, state: CoopState) -> np.ndarray:
         """The minimal state vector ``y = [x, z, xd, zd]`` of a state."""
