@@ -40,6 +40,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
     from .control.computed_torque import ComputedTorque
     from .control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
     from .control.law import Law, LawRecord, law_record
+    from .control.runtime import ControllerRuntime
     from .control.trajectory import BangBang, Quintic, Reference, Trajectory, Waypoints
     from .model import closed_form
     from .model.arm import Arm, Link
@@ -92,6 +93,7 @@ _EXPORTS = {
     "Law": ("control.law", "Law"),
     "LawRecord": ("control.law", "LawRecord"),
     "law_record": ("control.law", "law_record"),
+    "ControllerRuntime": ("control.runtime", "ControllerRuntime"),
     "BangBang": ("control.trajectory", "BangBang"),
     "Quintic": ("control.trajectory", "Quintic"),
     "Reference": ("control.trajectory", "Reference"),
@@ -167,6 +169,7 @@ __all__ = [
     "ComputedTorque",
     "ControlOutput",
     "Controller",
+    "ControllerRuntime",
     "FullOrderAdaptive",
     "Execution",
     "InternalForce",

@@ -24,10 +24,11 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..model.kernels import SystemArrays
+from ..model.jit import inline_kernel
+from ..model.kernels import SystemArrays, pack_system, unpack_system
 from .kernels import Law
 
-__all__ = ["Law", "LawRecord", "law_record"]
+__all__ = ["Law", "LawRecord", "law_record", "pack_law", "unpack_law"]
 
 
 LawRecord = namedtuple(
@@ -97,3 +98,35 @@ def law_record(law: Law | int, model: SystemArrays, distribution: tuple, *,
         bool(printed), bool(shared), gains(kp, "kp"), gains(kd, "kd"), np.int64(rule),
         np.ascontiguousarray(weights, dtype=np.float64),
         np.ascontiguousarray(target, dtype=np.float64))
+
+
+def pack_law(P: LawRecord) -> tuple[np.ndarray, np.ndarray]:
+    """The record ``P`` in two flat buffers ``(Pi, Pf)``, what `unpack_law` reads (as
+    `dualarm.model.kernels.pack_system` packs a plant: a kernel called from Python
+    takes two plain arrays, which numba checks in C, instead of a record of 25).
+
+    ``Pi`` (6 + 3K,) int64: ``law``, ``n_state``, ``adapt``, ``printed``, ``shared``,
+    ``dist_rule``, then the model's ``Si``. ``Pf`` float64: ``lam``, ``ginv`` (m,),
+    ``kp``, ``kd``, ``dist_weights`` (N,), ``dist_target`` (K, 3) row by row, then the
+    model's ``Sf``.
+    """
+    Si, Sf = pack_system(P.model)
+    Pi = np.concatenate([np.array([P.law, P.n_state, P.adapt, P.printed, P.shared,
+                                   P.dist_rule], dtype=np.int64), Si])
+    Pf = np.concatenate([[P.lam], P.ginv, P.kp, P.kd, P.dist_weights, P.dist_target.ravel(),
+                         Sf]).astype(np.float64)
+    return Pi, Pf
+
+
+@inline_kernel
+def unpack_law(Pi, Pf):
+    """The `LawRecord` as views of its buffers (`pack_law`), in compiled code: no copy."""
+    K = (Pi.shape[0] - 6) // 3
+    m = Pi[1]
+    N = (Pf.shape[0] - 11 - m - 14 * K) // 5
+    o = 1 + m
+    e = o + 6 + N + 3 * K
+    return LawRecord(
+        Pi[0], unpack_system(Pi[6:], Pf[e:]), Pi[1], Pf[0], Pf[1:o], Pi[2] != 0, Pi[3] != 0,
+        Pi[4] != 0, Pf[o:o + 3], Pf[o + 3:o + 6], Pi[5], Pf[o + 6:o + 6 + N],
+        Pf[o + 6 + N:e].reshape((K, 3)))

@@ -57,7 +57,7 @@ __all__ = ["PlantWork", "plant_work", "plant_views", "plant_work_size", "joint_s
            "joint_state_on", "plant_terms_on", "terms_on", "dynamics_on", "kinematics_into",
            "plant_terms_into", "reduced_dynamics", "reduced_dynamics_into",
            "system_mass_matrix", "minimal_derivative", "minimal_derivative_q",
-           "minimal_derivative_into"]
+           "minimal_derivative_into", "positive_definite3"]
 
 #: The plant's workspace: per-evaluation quantities, overwritten by every evaluation
 #: (K arms, N joints in all, ``nmax`` links on the longest arm; arm k's entries are
@@ -388,7 +388,7 @@ def reduced_dynamics_into(S, W, xd, tau):
         if n == 3:
             if W.jdet[k] == 0.0:
                 return STATUS_SINGULAR, k
-            if not _positive_definite3(M):
+            if not positive_definite3(M):
                 return STATUS_NOT_PD, k
             Jinv = W.Jinv[k]
             matmul_tn_into(Jinv, M, A)
@@ -455,7 +455,7 @@ def reduced_dynamics_into(S, W, xd, tau):
 
 
 @inline_kernel
-def _positive_definite3(M):
+def positive_definite3(M):
     """Whether the symmetric 3x3 ``M`` is positive definite (its leading minors)."""
     m2 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
