@@ -140,3 +140,35 @@ def test_the_sweep_preset_sets_the_tolerances_and_refuses_a_conflicting_one():
     text = to_toml(paper_scenario()).replace("rtol = 1e-09\n", "").replace(
         "atol = 1e-11\n", "").replace('method = "DOP853"', 'method = "DOP853"\npreset = "sweep"')
     assert parse_scenario(text)["integrator"]["rtol"] == 1e-6  # a file giving the preset only
+
+
+@pytest.mark.parametrize("sets, where, says", [
+    (["controller.period=-0.001"], "controller.period", r"must be in \[0, 10\] s"),
+    (["controller.delay=2"], "controller.delay", "set controller.period"),
+    (["controller.update=bounded"], "controller.update", "set controller.period"),
+    (["sensors.q_noise=1e-4"], "sensors", "set controller.period"),
+    (["controller.period=0.3"], "controller.period", "does not divide the run's span"),
+    (["controller.period=0.001", "controller.delay=-1"], "controller.delay", "must be"),
+    (["controller.period=0.001", "controller.update=rk4"], "controller.update", "one of"),
+    (["controller.period=0.001", "sensors.velocity=kalman"], "sensors.velocity", "one of"),
+    (["controller.period=0.001", "sensors.encoder_resolution=-1"],
+     "sensors.encoder_resolution", "must be"),
+])
+def test_a_digital_controllers_bad_options_name_the_field(sets, where, says):
+    scn = paper_scenario()
+    with pytest.raises(ScenarioError, match=says) as err:
+        for s in sets:
+            scn = apply_set(scn, s)
+    assert err.value.path == where
+
+
+def test_a_digital_controller_builds_its_sampling():
+    scn = paper_scenario()
+    assert build.build_sampling(scn) is None
+    for s in ("controller.period=0.002", "controller.delay=1", "controller.update=bounded",
+              "sensors.qd_noise=0.01", "sensors.seed=9", "sensors.velocity=difference"):
+        scn = apply_set(scn, s)
+    samp = build.build_sampling(scn)
+    assert (samp.period, samp.delay, samp.update, samp.qd_noise, samp.seed, samp.velocity) == (
+        0.002, 1, "bounded", 0.01, 9, "difference")
+    assert "sensors" not in paper_scenario()  # absent unless given: case ids do not move

@@ -59,7 +59,7 @@ from .kernels import LAW_FULL_ORDER
 from .law import pack_law, unpack_law
 from .trajectory import Reference, Trajectory, trajectory_eval_into
 
-__all__ = ["ControllerRuntime", "UPDATES"]
+__all__ = ["ControllerRuntime", "UPDATES", "runtime_step", "step_into", "step_work"]
 
 #: The update rules of the estimate (see the module docstring).
 UPDATES = ("euler", "bounded")
@@ -117,9 +117,23 @@ def _loop_gain(P, Lw, Xw, W):
     return _trace_gain(Lw.Y, m, Lw.Hinv, P.ginv)
 
 
+@kernel
+def step_work(P):
+    """Fresh workspaces ``(W, Lw, Xw)`` of `step_into` for the law record ``P``: the
+    model's `PlantWork`, the law's `LawWork` and `LawExtra`."""
+    Sm = P.model
+    W = plant_work(Sm)
+    K = Sm.n.shape[0]
+    Lw = _new_law_work(K, Sm.L.shape[0], W.M.shape[1], P.n_state, np.zeros(4))
+    Xw = _new_law_extra(K, P.n_state, W)
+    return W, Lw, Xw
+
+
 @hot_kernel
-def _step_body(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update, tau,
-               c_next, info, res):
+def step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update, tau,
+              c_next, info, res):
+    """One step of the runtime (`runtime_step`, whose parameters these are) on the
+    workspaces of `step_work`; returns a status code."""
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
             return STATUS_BAD_READING
@@ -182,12 +196,8 @@ def runtime_step(Pi, Pf, breaks, coeffs, t, q, qd, w, near, c, period, update, t
         A status code (``STATUS_OK``; ``STATUS_SINGULAR``; `STATUS_BAD_READING`).
     """
     P = unpack_law(Pi, Pf)
-    Sm = P.model
-    W = plant_work(Sm)
-    K = Sm.n.shape[0]
-    Lw = _new_law_work(K, Sm.L.shape[0], W.M.shape[1], P.n_state, np.zeros(4))
-    Xw = _new_law_extra(K, P.n_state, W)
-    return _step_body(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update,
+    W, Lw, Xw = step_work(P)
+    return step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update,
                       tau, c_next, info, res)
 
 
@@ -374,6 +384,11 @@ class ControllerRuntime:
     def sliding_variable(self) -> np.ndarray:
         """The last step's ``s = dx_e - dx_r`` (3,) (NaN if the controller gave none)."""
         return self._info[15:18].copy()
+
+    @property
+    def commanded_wrench(self) -> np.ndarray:
+        """The last step's commanded payload wrench ``f_ec`` (3,) (NaN if none)."""
+        return self._info[18:21].copy()
 
     @property
     def normaliser(self) -> float:

@@ -16,6 +16,11 @@ on the result (`Execution`):
 * ``"python"``: a controller without a compiled law: its `compute` is called
   from Python at every stage.
 
+With ``sampling`` (`dualarm.sim.sampled.Sampling`) the controller is digital: it
+runs at a fixed period on what the sensors read, and the torques are held
+between samples (``"compiled"``: one compiled loop; ``"python"``: the
+`ControllerRuntime` from Python, the plant between samples by ``integrate``).
+
 The result is a `SimulationResult` (`dualarm.sim.result`), the one time-series
 type of open and closed loops; it exports to a tidy CSV (the columns are listed
 in ``docs/signals.md``) and reads back from it.
@@ -30,6 +35,7 @@ import numpy as np
 from ..control.base import Controller
 from ..control.distribution import internal_wrench
 from ..control.kernels import Law
+from ..control.runtime import ControllerRuntime
 from ..control.trajectory import Trajectory
 from ..errors import SingularityError
 from ..model import chain
@@ -51,6 +57,7 @@ from .integrate import (
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult
+from .sampled import Sampling, dop853_sampled
 from .signals import closed_loop_signals
 
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
@@ -80,6 +87,7 @@ def simulate_closed_loop(
     guard: SingularityGuard = DEFAULT_GUARD,
     time_limit: float | None = None,
     stop: StopFlag | None = None,
+    sampling: Sampling | None = None,
 ) -> ClosedLoopResult:
     """Simulate the plant under a controller tracking a payload trajectory.
 
@@ -105,11 +113,20 @@ def simulate_closed_loop(
     stop : StopFlag, optional
         Setting it (from another thread) stops the run at its next check with
         status ``interrupted``.
+    sampling : Sampling, optional
+        A digital controller (`dualarm.sim.sampled`): its period, delay and
+        sensors; the run then records every sample nearest the output rate
+        (at most ``output_rate`` a second), with what the sensors read
+        (``q_meas``, ``qd_meas``) and the commanded torques (``tau_cmd``). The
+        span must be a whole number of periods.
 
     Returns
     -------
     ClosedLoopResult
     """
+    if sampling is not None:
+        return _run_sampled(system, controller, trajectory, sampling, state0, t_final,
+                            integrator, output_rate, guard, Limits.start(time_limit, stop))
     out, ny, status, execution = _run(system, controller, trajectory, state0, t_final,
                                       integrator, output_rate, guard,
                                       Limits.start(time_limit, stop))
@@ -348,3 +365,185 @@ def _assemble_python(system, controller, trajectory, out, ny, status, execution
                    xdd=arr["xdd"], x_ref=arr["xr"], xd_ref=arr["xdr"], xdd_ref=arr["xddr"],
                    s=arr["s"], q=q, qd=qd, tau=tau, wrenches=wr, internal=internal,
                    f_ec=arr["f"], estimates=est, rho=rho)
+
+
+# ---------------------------------------------------------------------------
+# sampled-data runs
+
+
+def _run_sampled(system, controller, trajectory, sampling, state0, t_final, integrator,
+                 output_rate, guard, limits) -> ClosedLoopResult:
+    """A sampled-data closed loop (`dualarm.sim.sampled`): compiled for a compiled law,
+    DOP853 and the elbow guard, else from Python (`_sampled_python`)."""
+    if not isinstance(sampling, Sampling):
+        raise TypeError(f"sampling must be a dualarm Sampling, got {type(sampling).__name__}")
+    t0 = trajectory.t_start
+    tf = trajectory.t_final if t_final is None else float(t_final)
+    n_per = sampling.n_periods(t0, tf)
+    if not (output_rate > 0 and np.isfinite(output_rate)):
+        raise ValueError(f"output_rate must be a positive number of samples per second, got "
+                         f"{output_rate}")
+    stride = max(1, int(round(1.0 / (output_rate * sampling.period))))
+    if state0 is None:
+        ref0 = trajectory(t0)
+        state0 = system.state(ref0.x, ref0.xd)
+    guard.check_start(system, state0)
+    c0 = np.asarray(controller.initial_state(), dtype=float).reshape(-1)
+    if c0.size != len(controller.state_names):
+        raise ValueError(f"controller initial_state has {c0.size} entries but "
+                         f"{len(controller.state_names)} state_names")
+    law = controller.compiled_law()
+    if sampling.update != "euler" and law is None:
+        raise ValueError(f"sampling: update {sampling.update!r} needs a compiled controller; "
+                         f"{type(controller).__name__} computes in Python: use 'euler'")
+    yp0 = system.minimal(state0)
+    ny = yp0.size
+    y0 = np.concatenate([yp0, c0])
+    execution = _execution(controller, law, integrator, guard, True)
+    near = float(trajectory(t0).x[2])
+    if execution.path == "compiled":
+        rec, out, last_good = _sampled_compiled(system, law, trajectory, sampling, y0, t0,
+                                                n_per, stride, near, integrator, guard, limits)
+    else:
+        execution = Execution("python", execution.reason)
+        rec, out, last_good = _sampled_python(system, controller, trajectory, sampling, y0,
+                                              ny, t0, n_per, stride, integrator, guard, limits)
+    plant_out = dataclasses.replace(out, y_end=out.y_end[:ny])
+    status = run_status(system, guard, plant_out, last_good)
+    ts, ys = out.t, out.y
+    nzt = system.n_self_motion
+    xr, xdr, xddr = trajectory.sample(ts)
+    est = ys[:, ny:].copy()
+    rho = None
+    if controller.payload_estimate(np.asarray(controller.initial_state())) is not None:
+        p = controller.payload_estimates(est)
+        m_diag = rec["m_diag"]
+        rho = np.column_stack([p[:, 0] / m_diag[:, 0], p[:, 0] / m_diag[:, 1],
+                               p[:, 1] / m_diag[:, 2]])
+    return _result(system, controller, out, status, execution, x=ys[:, 0:3].copy(),
+                   xd=ys[:, 3 + nzt:6 + nzt].copy(), xdd=rec["xdd"], x_ref=xr, xd_ref=xdr,
+                   xdd_ref=xddr, s=rec["s"], q=rec["q"], qd=rec["qd"], tau=rec["tau"],
+                   wrenches=rec["wr"], internal=rec["internal"], f_ec=rec["f"], estimates=est,
+                   rho=rho, q_meas=rec["qm"], qd_meas=rec["qdm"], tau_cmd=rec["tau_cmd"])
+
+
+_RECORDED = ("q", "qd", "qm", "qdm", "tau", "tau_cmd", "xdd", "f", "s", "wr", "internal",
+             "m_diag")
+
+
+def _sampled_compiled(system, law, trajectory, sampling, y0, t0, n_per, stride, near,
+                      integrator, guard, limits):
+    """`dop853_sampled`: the recorded signals, the outcome and the last valid time."""
+    opt = ode.DOP853Settings(
+        max(integrator.rtol, 100 * np.finfo(float).eps), float(integrator.atol),
+        float(integrator.max_step), elbow_joints(system), float(guard.min_sin_elbow),
+        int(integrator.max_evaluations), float(limits.deadline), limits.stop.array)
+    r = dop853_sampled(system.arrays, law, trajectory.tables, y0, float(t0), sampling.period,
+                       n_per, stride, sampling.delay, 1 if sampling.update == "bounded" else 0,
+                       np.ones(system.n_arms), near, sampling.settings(), sampling.seed, opt)
+    ts, ys = r[0], r[1]
+    rec = dict(zip(_RECORDED, r[2:14], strict=True))
+    t_end, y_end, reason, nfev, good = r[14:]
+    if reason in ode.SHORT:
+        word, message = stopped_short(ode.SHORT[reason], integrator, limits)
+    else:
+        word = ODE_OUTCOME[reason]
+        message = ""
+        if reason == ode.FAILED:
+            message = (f"at the sample t = {float(t_end):.6g} s the controller's model is "
+                       "singular at the measured state, or the step size fell below the "
+                       "spacing of floats")
+    out = IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
+    return rec, out, max(float(good), float(ts[-1]) if ts.size else t0)
+
+
+def _sampled_python(system, controller, trajectory, sampling, y0, ny, t0, n_per, stride,
+                    integrator, guard, limits):
+    """The sampled-data loop from Python: the `ControllerRuntime` at every sample (with
+    the sensors of `Sampling`, NumPy's legacy generator drawing the noise in the compiled
+    loop's order) and the plant between samples by ``integrate`` with the torques held."""
+    T = sampling.period
+    N = int(system.arrays.L.shape[0])
+    K = system.n_arms
+    model = getattr(controller, "model", None)
+    rt = ControllerRuntime(controller, trajectory, T, update=sampling.update,
+                           model=model if isinstance(model, CooperativeSystem) else system)
+    rt.reset(y0[ny:])
+    rng = np.random.RandomState(sampling.seed)
+    Si, Sf = system.packed
+    nzt = system.n_self_motion
+    d = sampling.delay
+    queue = np.zeros((d + 1, N))
+    held = np.zeros(N)
+    q_prev = np.zeros(N)
+    v_f = np.zeros(N)
+    alpha = T / (sampling.velocity_filter + T)
+    res_q = sampling.encoder_resolution
+    names = _RECORDED
+    rec: dict[str, list] = {k: [] for k in names}
+    ts, ys = [], []
+    y = y0[:ny].copy()
+    c = y0[ny:].copy()
+    nfev = 0
+    word, message, t_end = RunStatus.COMPLETED, "", t0
+    event = guard.event(system, ny)
+    for k in range(n_per + 1):
+        t = t0 + k * T
+        q, qd, st, _, _ = chain.joint_state(Si, Sf, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
+                                            y[6 + nzt:ny])
+        qm = q + (sampling.q_noise * rng.normal(size=N) if sampling.q_noise > 0 else 0.0)
+        if res_q > 0:
+            qm = res_q * np.floor(qm / res_q + 0.5)
+        if sampling.velocity == "difference":
+            dq = np.zeros(N) if k == 0 else (qm - q_prev) / T
+            v_f = v_f + alpha * (dq - v_f)
+            qdm = v_f.copy()
+        else:
+            qdm = qd + (sampling.qd_noise * rng.normal(size=N) if sampling.qd_noise > 0 else 0.0)
+        q_prev = qm
+        c = rt.estimate
+        try:
+            cmd = rt.step(t, qm, qdm)
+        except SingularityError as exc:
+            word, message, t_end = RunStatus.FAILED, str(exc), t
+            break
+        queue[k % (d + 1)] = cmd
+        held = queue[(k + 1) % (d + 1)].copy() if k >= d else np.zeros(N)
+        if k % stride == 0 or k == n_per:
+            state = CoopState(y[0:3].copy(), y[3 + nzt:6 + nzt].copy(),
+                              split_by_arm(q, system.n_joints), split_by_arm(qd, system.n_joints))
+            dyn = system.forward_dynamics(state, held)
+            ts.append(t)
+            ys.append(np.concatenate([y, c]))
+            for key, v in (("q", q), ("qd", qd), ("qm", qm), ("qdm", qdm), ("tau", held),
+                           ("tau_cmd", cmd), ("xdd", dyn.xdd), ("s", rt.sliding_variable),
+                           ("f", rt.commanded_wrench), ("wr", dyn.wrenches),
+                           ("internal", internal_wrench(system, state, dyn.wrenches)),
+                           ("m_diag", np.diag(system.mass_matrix(state)))):
+                rec[key].append(np.array(v, dtype=float))
+        t_end = t
+        if k == n_per:
+            break
+        c = rt.estimate  # the next period's, held in the state over it
+
+        def fun(_t, yy, tau=held):
+            return system.derivative(yy, tau)[0]
+
+        seg = integrate(fun, y, t, t + T, np.array([t + T]), integrator=integrator, guard=event,
+                        limits=limits)
+        nfev += seg.nfev
+        if seg.reason != RunStatus.COMPLETED:
+            word, message = seg.reason, seg.message
+            if seg.reason == RunStatus.SINGULAR:
+                t_end, y = seg.t_end, seg.y_end
+            break
+        y = seg.y_end
+    n_rec = len(ts)
+    shapes = {"xdd": (3,), "f": (3,), "s": (3,), "wr": (K, 3), "internal": (K, 3),
+              "m_diag": (3,)}
+    arrays = {key: (np.array(v) if v else np.zeros((0, *shapes.get(key, (N,)))))
+              for key, v in rec.items()}
+    y_end = np.concatenate([y, c])
+    out = IntegrationOutcome(np.array(ts), np.array(ys).reshape(n_rec, -1), float(t_end), y_end,
+                             word, message, nfev)
+    return arrays, out, float(t_end)

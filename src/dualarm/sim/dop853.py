@@ -81,14 +81,18 @@ DOP853Settings = namedtuple("DOP853Settings",
 #: (`control.dispatch.LawWork` and `LawExtra`) and the reference at the evaluation's
 #: time ``ref`` (3, 3) (rows x_d, xd_d, xdd_d). Made once per run (`loop_work`);
 #: every evaluation overwrites it, so a right-hand-side evaluation allocates nothing.
-LoopWork = namedtuple("LoopWork", ["plant", "law", "extra", "ref"])
+#: A sampled-data run (`dualarm.sim.sampled`) sets ``held[0]`` to 1: the right-hand
+#: side then applies the torques ``tau_held`` (N,) instead of evaluating the law, and
+#: the controller state stays constant (zero-order hold between samples).
+LoopWork = namedtuple("LoopWork", ["plant", "law", "extra", "ref", "held", "tau_held"])
 
 
 @kernel
 def loop_work(S, P):
-    """A fresh `LoopWork` for plant ``S`` and law record ``P``."""
+    """A fresh `LoopWork` for plant ``S`` and law record ``P`` (not held)."""
     Lw, Xw = law_work(S, P)
-    return LoopWork(plant_work(S), Lw, Xw, np.zeros((3, 3)))
+    return LoopWork(plant_work(S), Lw, Xw, np.zeros((3, 3)), np.zeros(1),
+                    np.zeros(S.L.shape[0]))
 
 
 @inline_kernel
@@ -103,7 +107,9 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     distribution (`control_law_into`), then eq. (9) (`reduced_dynamics_into`).
     Returns ``(status, arm)``; ``ydot`` is all NaN when the plant state is invalid,
     the model singular or the law unknown (an adaptive integrator then retries the
-    step smaller, and fails if it cannot).
+    step smaller, and fails if it cannot). Held (``Wk.held[0]``, a sampled-data run):
+    the torques ``Wk.tau_held`` instead of the law, and the controller state's rate
+    stays the zeros of ``Wk.law.cdot`` (the law never runs on this workspace).
     """
     W = Wk.plant
     Lw = Wk.law
@@ -111,16 +117,18 @@ def closed_loop_rhs_into(S, P, ref, Wk, y, t, ydot):
     nzt = (ny - 6) // 2
     x = y[0:3]
     xd = y[3 + nzt:6 + nzt]
+    held = Wk.held[0] != 0.0
     st, arm = joint_state_into(S, W, x, y[3:3 + nzt], xd, y[6 + nzt:ny],
                                law_reads_joint_angles(P, Lw))
     if st == STATUS_OK:
         plant_terms_into(S, W, xd)
-        r = Wk.ref
-        trajectory_eval_into(ref.breaks, ref.coeffs, t, r[0], r[1], r[2])
-        st = control_law_into(P, Lw, Wk.extra, W, x, xd, r[0], r[1], r[2], y[ny:])
-        arm = -1
+        if not held:
+            r = Wk.ref
+            trajectory_eval_into(ref.breaks, ref.coeffs, t, r[0], r[1], r[2])
+            st = control_law_into(P, Lw, Wk.extra, W, x, xd, r[0], r[1], r[2], y[ny:])
+            arm = -1
     if st == STATUS_OK:
-        st, arm = reduced_dynamics_into(S, W, xd, Lw.tau)
+        st, arm = reduced_dynamics_into(S, W, xd, Wk.tau_held if held else Lw.tau)
     _rhs_output(S, W, Lw, y, ny, st, ydot)
     return st, arm
 

@@ -30,6 +30,8 @@ __all__ = ["Execution", "SimulationResult"]
 CSV_MAGIC = {"closed-loop": "# dualarm closed-loop run", "open-loop": "# dualarm open-loop run"}
 _AXES = {"": ("x", "y", "theta"), "v": ("vx", "vy", "omega"), "a": ("ax", "ay", "alpha")}
 _JOINT_SIGNALS = ("q", "qd", "qdd", "tau")
+#: A sampled-data run's joint signals: CSV column prefix -> attribute.
+_SAMPLED_SIGNALS = {"qm": "q_meas", "qdm": "qd_meas", "taucmd": "tau_cmd"}
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,13 @@ class SimulationResult:
         Normalised payload estimates ``[p1/M11, p1/M22, p2/M33]`` with M the
         system mass matrix of eq. (9) (paper notes item 13), for controllers
         with payload estimates.
+    q_meas, qd_meas : ndarray, shape (S, N)
+        Sampled-data run (`dualarm.sim.sampled`): what the joint sensors read at
+        the sample (noise, quantisation, differenced rates).
+    tau_cmd : ndarray, shape (S, N)
+        Sampled-data run: the torques the controller computed at the sample
+        (``tau`` is what the actuators apply: the command of ``delay`` periods
+        before).
     estimate_names : tuple of str
     geometry : dict
         What drawing the run needs: per arm its name, base pose and link
@@ -129,6 +138,9 @@ class SimulationResult:
     f_ec: np.ndarray | None = None
     estimates: np.ndarray | None = None
     rho: np.ndarray | None = None
+    q_meas: np.ndarray | None = None
+    qd_meas: np.ndarray | None = None
+    tau_cmd: np.ndarray | None = None
     estimate_names: tuple[str, ...] = ()
     geometry: dict | None = None
 
@@ -160,8 +172,8 @@ class SimulationResult:
                 for j, axis in enumerate(("x", "y", "theta")):
                     cols[f"{prefix}_{axis}"] = arr[:, j]
         tags = [_tag(a) for a in self.arm_names]
-        for sig in _JOINT_SIGNALS:
-            arr = getattr(self, sig)
+        for sig in (*_JOINT_SIGNALS, *_SAMPLED_SIGNALS):
+            arr = getattr(self, _SAMPLED_SIGNALS.get(sig, sig))
             if arr is None:
                 continue
             for k, tag in enumerate(tags):
@@ -302,7 +314,8 @@ class SimulationResult:
 
         per_arm = {sig: stack([f"{sig}_{tag}{i + 1}" for tag, n in zip(tags, n_joints,
                                                                         strict=True)
-                               for i in range(n)]) for sig in _JOINT_SIGNALS}
+                               for i in range(n)]) for sig in (*_JOINT_SIGNALS,
+                                                               *_SAMPLED_SIGNALS)}
         wr = {sig: (np.stack([stack([f"{sig}_{tag}_{c}" for c in ("x", "y", "m")])
                               for tag in tags], axis=1) if f"{sig}_{tags[0]}_x" in col else None)
               for sig in ("f", "fint")}
@@ -321,6 +334,7 @@ class SimulationResult:
             f_ec=stack(["fec_x", "fec_y", "fec_m"]),
             estimates=stack(list(est)) if closed else None,
             rho=stack(["rho1", "rho2", "rho3"]),
+            **{attr: per_arm[sig] for sig, attr in _SAMPLED_SIGNALS.items()},
             status=status, t_end=float(meta["t_end"]),
             y_end=np.array([float(v) for v in meta["y_end"].split()]),
             arm_names=arm_names, n_joints=n_joints, estimate_names=est,

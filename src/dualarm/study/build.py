@@ -28,6 +28,7 @@ from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem, CoopState
 from ..sim.guard import SingularityGuard
 from ..sim.integrate import MAX_EVALUATIONS, Adaptive, FixedStep
+from ..sim.sampled import Sampling
 from .scenario import ScenarioError
 from .spec import LinkSpec, Scenario, as_scenario
 
@@ -40,6 +41,7 @@ __all__ = [
     "build_trajectory",
     "build_integrator",
     "build_guard",
+    "build_sampling",
     "build_distribution",
     "build_controller",
     "initial_state",
@@ -135,6 +137,17 @@ def build_integrator(scn: Scenario | dict) -> Adaptive | FixedStep:
     if it.method == "RK4":
         return FixedStep(it.dt, budget)
     return Adaptive(it.method, it.rtol, it.atol, it.max_step, budget)  # type: ignore[arg-type]
+
+
+def build_sampling(scn: Scenario | dict) -> Sampling | None:
+    """The scenario's digital controller (`controller.period`, `sensors`), or None for
+    the continuous-time one."""
+    sc = as_scenario(scn)
+    c, se = sc.controller, sc.sensors
+    if c.period == 0.0:
+        return None
+    return Sampling(c.period, c.delay, c.update, se.q_noise, se.qd_noise, se.seed,
+                    se.encoder_resolution, se.velocity, se.velocity_filter)
 
 
 def build_guard(scn: Scenario | dict) -> SingularityGuard:

@@ -59,6 +59,7 @@ from .build import (
     build_controller,
     build_guard,
     build_integrator,
+    build_sampling,
     build_system,
     build_trajectory,
     check_scenario,
@@ -170,8 +171,13 @@ def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | 
             kw: dict[str, Any] = dict(state0=state0, t_final=sc.cases.t_final,
                       integrator=build_integrator(sc), output_rate=sc.output_rate,
                       guard=build_guard(sc), time_limit=time_limit, stop=stop)
-            full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
-            res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
+            sampling = build_sampling(sc)
+            if sampling is not None:  # a digital controller: one compiled loop records all
+                res = simulate_closed_loop(system, ctrl, traj, sampling=sampling, **kw)
+                full = res if series else None
+            else:
+                full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
+                res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
         # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
         metrics = error_metrics(res.t, cast(np.ndarray, res.error)) if res.status.code.measured \
             else nan_metrics()

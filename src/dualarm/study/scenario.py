@@ -174,6 +174,31 @@ SCHEMA: dict[str, F] = {
         "full_gamma_arm": F("floats", list(FULL_GAMMA_ARM), doc="full-order "
                             "controller: Gamma of the five shared arm parameters (its payload "
                             "part is the scaled gamma)", size=5, positive=True),
+        "period": F("float", None, doc="control period of a digital controller: it runs "
+                    "every period on what the sensors read and the torques are held between "
+                    "samples (absent or 0: the continuous-time controller); the run's span "
+                    "must be a whole number of periods", unit="s", low=0.0),
+        "delay": F("int", None, doc="whole periods between a sample and the application of "
+                   "its torques (needs a period; default 0)", low=0),
+        "update": F("choice", None, doc="how a digital controller's estimate advances over a "
+                    "period: 'euler' (default) or 'bounded' (stable at low rates; "
+                    "docs/runtime.md)", choices=("euler", "bounded")),
+    }),
+    "sensors": F("table", None, doc="what a digital controller reads (needs "
+                 "controller.period)", fields={
+        "q_noise": F("float", 0.0, doc="standard deviation of the joint-angle noise "
+                     "(Gaussian)", unit="rad", low=0.0),
+        "qd_noise": F("float", 0.0, doc="standard deviation of the joint-rate noise (velocity "
+                      "= 'measured')", unit="rad/s", low=0.0),
+        "seed": F("int", 0, doc="seed of the noise (NumPy legacy generator)", low=0,
+                  high=2**32 - 1),
+        "encoder_resolution": F("float", 0.0, doc="quantisation step of the joint angles "
+                                "(0: none)", unit="rad", low=0.0),
+        "velocity": F("choice", "measured", doc="joint rates from a sensor ('measured') or "
+                      "the backward difference of the encoder angles ('difference')",
+                      choices=("measured", "difference")),
+        "velocity_filter": F("float", 0.0, doc="time constant of the first-order low-pass "
+                             "filter on differenced rates (0: none)", unit="s", low=0.0),
     }),
     "distribution": F("table", {}, doc="force distribution (section 4)", fields={
         "rule": F("choice", "least_squares", doc="least_squares (eq. 15), weighted, or internal "
@@ -237,6 +262,9 @@ RANGES = {
     "trajectory.times": (-1e5, 1e5),
     "controller.lam": (None, 1e4), "controller.gamma": (1e-12, 1e12),
     "controller.p_hat0": (-1e9, 1e9), "controller.full_gamma_arm": (1e-12, 1e12),
+    "controller.period": (0.0, 10.0), "controller.delay": (0, 1000),
+    "sensors.q_noise": (0.0, 10.0), "sensors.qd_noise": (0.0, 100.0),
+    "sensors.encoder_resolution": (0.0, 1.0), "sensors.velocity_filter": (0.0, 100.0),
     "distribution.weights": (1e-12, 1e12), "distribution.target": (-1e9, 1e9),
     "integrator.rtol": (1e-14, 0.1), "integrator.atol": (1e-30, 1.0),
     "integrator.max_step": (1e-6, None), "integrator.dt": (1e-6, 1.0),
@@ -534,6 +562,7 @@ def validate(raw: dict) -> dict:
         raise ScenarioError("output.rate", f"a run would record {samples:.3g} samples "
                             f"({span:g} s x {scn['output']['rate']:g} Hz); at most "
                             f"{MAX_SAMPLES:,}: lower the rate or the duration")
+    _check_sampling(scn, span)
     dist = scn["distribution"]
     n_joints = sum(len(arm_links(scn, i)[0]) for i in range(len(arms)))
     if dist["rule"] == "weighted":
@@ -547,6 +576,27 @@ def validate(raw: dict) -> dict:
         raise ScenarioError("distribution.target", f"needs one [fx, fy, moment] per arm "
                             f"({len(arms)})")
     return scn
+
+
+def _check_sampling(scn: dict, span: float) -> None:
+    """The digital controller's options: a delay, an update rule or sensors need a
+    period, and the run's span must be a whole number of periods."""
+    c = scn["controller"]
+    period = c.get("period") or 0.0
+    if period == 0.0:
+        for key, what in (("delay", "a delay"), ("update", "an update rule")):
+            if c.get(key) not in (None, 0, "euler"):
+                raise ScenarioError(f"controller.{key}", f"{what} belongs to a digital "
+                                    "controller: set controller.period (s) too")
+        if "sensors" in scn:
+            raise ScenarioError("sensors", "the sensors are read by a digital controller: "
+                                "set controller.period (s) too")
+        return
+    n = span / period
+    if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
+        raise ScenarioError("controller.period", f"{period:g} s does not divide the run's span "
+                            f"{span:g} s ({n:.6g} periods): choose a period that does, or "
+                            "set cases.t_final")
 
 
 def parse_scenario(text: str, source: str = "scenario") -> dict:

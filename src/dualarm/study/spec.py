@@ -25,6 +25,7 @@ __all__ = [
     "DistributionSpec",
     "IntegratorSpec",
     "GuardSpec",
+    "SensorsSpec",
     "CasesSpec",
     "Scenario",
     "as_scenario",
@@ -99,6 +100,21 @@ class ControllerSpec:
     regressor: str
     p_hat0: Vec | None
     full_gamma_arm: Vec
+    period: float = 0.0
+    delay: int = 0
+    update: str = "euler"
+
+
+@dataclass(frozen=True)
+class SensorsSpec:
+    """The ``[sensors]`` of a digital controller (`dualarm.sim.sampled.Sampling`)."""
+
+    q_noise: float = 0.0
+    qd_noise: float = 0.0
+    seed: int = 0
+    encoder_resolution: float = 0.0
+    velocity: str = "measured"
+    velocity_filter: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -159,6 +175,7 @@ class Scenario:
     output_rate: float
     cases: CasesSpec
     raw: dict
+    sensors: SensorsSpec = SensorsSpec()
 
     @classmethod
     def of(cls, scn: dict) -> Scenario:
@@ -191,7 +208,8 @@ class Scenario:
                 _opt(tr, "times"), tr["shape"]),
             controller=ControllerSpec(c["lam"], _vec(c["gamma"]), c["gamma_scaling"],
                                       c["regressor"], _opt(c, "p_hat0"),
-                                      _vec(c["full_gamma_arm"])),
+                                      _vec(c["full_gamma_arm"]), float(c.get("period") or 0.0),
+                                      int(c.get("delay") or 0), c.get("update") or "euler"),
             distribution=DistributionSpec(
                 d["rule"], _opt(d, "weights"),
                 tuple(_vec(r) for r in d["target"]) if "target" in d else None),
@@ -203,6 +221,7 @@ class Scenario:
             cases=CasesSpec(_vec(cs["ratios"]), cs["scale_inertia"], tuple(cs["controllers"]),
                             cs.get("t_final")),
             raw=scn,
+            sensors=SensorsSpec(**scn["sensors"]) if "sensors" in scn else SensorsSpec(),
         )
 
 
