@@ -134,9 +134,9 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
 
     ``y0 = [plant minimal state, controller state]``; ``w`` (K,) the arm weights of the
     payload state and ``near`` the payload angle its first turn is taken near (as
-    `dualarm.ControllerRuntime`); ``sens`` `Sampling.settings`; ``opt`` the `dop853.DOP853Settings` of
-    the plant's integration between samples. Records samples ``0, stride, 2 stride, ...``
-    and the last.
+    `dualarm.ControllerRuntime`); ``sens`` `Sampling.settings`; ``opt`` the
+    `dop853.DOP853Settings` of the plant's integration between samples. Records the
+    samples ``0, stride, 2 stride, ...`` and the last.
 
     Returns ``(ts, ys, q, qd, qm, qdm, tau, tau_cmd, xdd, f, s, wr, internal, m_diag,
     t_end, y_end, reason, nfev, last_good)``: the recorded samples' times, states
@@ -159,7 +159,8 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
     Km = P.model.n.shape[0]
     q_noise, qd_noise, res_q, tf_v, diff = sens[0], sens[1], sens[2], sens[3], sens[4] != 0.0
     alpha = period / (tf_v + period)
-    np.random.seed(seed)
+    # numba's generator is NumPy's legacy one (the Python loop draws the same numbers)
+    np.random.seed(seed)  # noqa: NPY002
     n_rec = n_periods // stride + 1 + (0 if n_periods % stride == 0 else 1)
     ts = np.empty(n_rec)
     ys = np.empty((n_rec, n))
@@ -221,7 +222,7 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
             break
         # the sensors
         for j in range(N):
-            v = W.q[j] + (q_noise * np.random.normal() if q_noise > 0.0 else 0.0)
+            v = W.q[j] + (q_noise * np.random.normal() if q_noise > 0.0 else 0.0)  # noqa: NPY002
             qm[j] = res_q * math.floor(v / res_q + 0.5) if res_q > 0.0 else v
         for j in range(N):
             if diff:
@@ -229,7 +230,8 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
                 v_f[j] += alpha * (d - v_f[j])
                 qdm[j] = v_f[j]
             else:
-                qdm[j] = W.qd[j] + (qd_noise * np.random.normal() if qd_noise > 0.0 else 0.0)
+                e = qd_noise * np.random.normal() if qd_noise > 0.0 else 0.0  # noqa: NPY002
+                qdm[j] = W.qd[j] + e
             q_prev[j] = qm[j]
         # the controller (`dualarm.ControllerRuntime.step`)
         cst = step_into(P, Lw, Xw, Wc, ref.breaks, ref.coeffs, t, qm, qdm, w, near, c, period,
