@@ -12,7 +12,9 @@ measured state):
   empty numba cache, how long compiling it takes;
 * a 5-s loop at 1 kHz against dualarm's own plant stepped in Python (RK4, two
   substeps a period), as `examples/robot_loop.py` runs it: the share of the
-  runtime in it.
+  runtime in it;
+* a 5-s paper run simulated with the controller sampled at 1 kHz and 100 Hz
+  (`dualarm.sim.sampled`, one compiled loop) against the continuous run.
 
 Target (issue: controllers on a real robot): a step at the paper's size at most
 20 us, warm, on 2 cores.
@@ -34,6 +36,7 @@ from _common import per_call_us
 
 import dualarm as da
 from dualarm.control.base import Controller
+from dualarm.sim.sampled import Sampling
 
 warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
 
@@ -51,6 +54,12 @@ class InPython(Controller):
 
     def compute(self, t, state, c, ref):
         return self.inner.compute(t, state, c, ref)
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -102,6 +111,18 @@ def main() -> None:
     total = time.perf_counter() - t0
     print(f"  5-s loop at 1 kHz with a Python-stepped plant: {total * 1e3:.0f} ms, of which "
           f"the 5000 runtime steps {t_step * 1e3:.0f} ms ({t_step / 5000 * 1e6:.1f} us each)")
+
+    ts = {}
+    for label, kw in (("continuous", {}), ("sampled 1 kHz", {"sampling": Sampling(1e-3)}),
+                      ("sampled 100 Hz", {"sampling": Sampling(1e-2)})):
+        da.simulate_closed_loop(system, reduced, TRAJ, **kw)
+        best = min(_timed(lambda kw=kw: da.simulate_closed_loop(system, reduced, TRAJ, **kw))
+                   for _ in range(5))
+        r = da.simulate_closed_loop(system, reduced, TRAJ, **kw)
+        ts[label] = best
+        print(f"  5-s paper run, {label:15s} {best * 1e3:7.1f} ms  ({r.nfev} plant evaluations, "
+              f"{r.t.size} samples recorded)")
+    print(f"  sampled at 1 kHz / continuous: {ts['sampled 1 kHz'] / ts['continuous']:.1f}x")
 
     if "--no-compile" not in sys.argv:
         code = ("import time, warnings; warnings.simplefilter('ignore'); import dualarm as da; "
