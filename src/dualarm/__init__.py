@@ -63,6 +63,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
     from .sim.integrate import Adaptive, FixedStep, StopFlag
     from .sim.openloop import simulate
     from .sim.result import Execution, SimulationResult
+    from .sim.sampled import Sampling
     from .study import (
         builtin_sweep,
         load_scenario,
@@ -131,6 +132,7 @@ _EXPORTS = {
     "simulate": ("sim.openloop", "simulate"),
     "Execution": ("sim.result", "Execution"),
     "SimulationResult": ("sim.result", "SimulationResult"),
+    "Sampling": ("sim.sampled", "Sampling"),
     "builtin_sweep": ("study", "builtin_sweep"),
     "load_scenario": ("study", "load_scenario"),
     "load_sweep": ("study", "load_sweep"),
@@ -199,6 +201,7 @@ __all__ = [
     "PAPER_START",
     "ParameterError",
     "Payload",
+    "Sampling",
     "SimulationResult",
     "StopFlag",
     "SingularityError",
