@@ -172,3 +172,17 @@ def test_a_digital_controller_builds_its_sampling():
     assert (samp.period, samp.delay, samp.update, samp.qd_noise, samp.seed, samp.velocity) == (
         0.002, 1, "bounded", 0.01, 9, "difference")
     assert "sensors" not in paper_scenario()  # absent unless given: case ids do not move
+
+
+def test_torque_limits_of_a_scenario():
+    scn = apply_set(paper_scenario(), "actuators.torque_limit=0.05")
+    system = build.build_system(scn)
+    np.testing.assert_array_equal(system.arrays.tau_max, np.full(6, 0.05))
+    scn = apply_set(paper_scenario(), "actuators.torque_limit=[1, 2, 3, 4, 5, 6]")
+    assert build.build_system(scn).arms[1].torque_limit == (4.0, 5.0, 6.0)
+    with pytest.raises(ScenarioError, match="needs one number or 6") as err:
+        apply_set(paper_scenario(), "actuators.torque_limit=[1, 2]")
+    assert err.value.path == "actuators.torque_limit"
+    with pytest.raises(ScenarioError, match="must be > 0") as err:
+        apply_set(paper_scenario(), "actuators.torque_limit=-1")
+    assert err.value.path == "actuators.torque_limit[0]"

@@ -219,7 +219,7 @@ def bounded_distribution_into(AT, n, weights, wls, limits, f, lam, tau, Es, us, 
     for m in range(N):
         if abs(tau[m]) > limits[m]:
             inside = False
-    if inside:
+    if inside:  # (`dispatch.least_squares_into` checks before it calls)
         return STATUS_OK, 1.0
     # the scaled problem: sigma = W^(1/2) tau, E' = E W^(-1/2), u' = W^(1/2) u
     s0 = 0

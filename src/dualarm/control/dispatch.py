@@ -54,6 +54,7 @@ from ..model.linalg import (
     matmul_tn_into,
     matvec_into,
 )
+from .bounded import bounded_distribution_into
 from .kernels import (
     DIST_INTERNAL,
     DIST_LS,
@@ -99,6 +100,8 @@ LawWork = namedtuple(
         "r",  # (nmax,): scratch
         "A3", "B3",  # (3, 3): scratch
         "v3", "w3",  # (3,): scratch
+        "scale",  # (1,): the factor the torque limits scaled the commanded wrench by (1: none)
+        "Eb", "ub", "zb", "sb", "Jb", "Jbi", "rb", "db", "tb",  # `bounded_distribution_into`'s
     ],
 )
 
@@ -125,7 +128,8 @@ def _new_law_work(K, N, nmax, m, pe):
         np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 4)), np.zeros(m),
         np.zeros(N), pe, z33.copy(), np.zeros(3), np.zeros((nmax, nmax)),
         np.zeros((nmax, 3)), np.zeros(nmax), z33.copy(), z33.copy(), np.zeros(3),
-        np.zeros(3))
+        np.zeros(3), np.ones(1), np.zeros((3, N)), np.zeros(N), np.zeros(N), np.zeros(N),
+        z33.copy(), z33.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
 
 
 @kernel
@@ -229,23 +233,25 @@ def wrench_maps_into(n, T, Lw, need_qd):
 
 
 @hot_kernel
-def distribute_into(n, T, Lw, Iw, grasp, th, kind, weights, target, f):
+def distribute_into(n, T, Lw, Iw, grasp, th, kind, weights, target, f, limits):
     """Joint torques ``Lw.tau`` (N,) that make the modelled payload wrench equal ``f``,
     from the maps `wrench_maps_into` left in ``Lw`` (with Q_k, d_k for the internal rule).
 
-    LS and WLS: `least_squares_into`. INTERNAL: the model's arm-on-payload wrenches
-    get the internal part ``target`` (K, 3) and the motion part that produces f; it
-    needs the payload model (``Lw.Me``, ``Lw.ge``) for the predicted payload
-    acceleration, and ``Iw`` (`InternalWork`) as scratch. Returns a status code.
+    LS and WLS: `least_squares_into`, within the torque limits ``limits`` (N,).
+    INTERNAL (which does not know the limits: the plant saturates its torques): the
+    model's arm-on-payload wrenches get the internal part ``target`` (K, 3) and the
+    motion part that produces f; it needs the payload model (``Lw.Me``, ``Lw.ge``)
+    for the predicted payload acceleration, and ``Iw`` (`InternalWork`) as scratch.
+    Returns a status code.
     """
     if kind == DIST_LS or kind == DIST_WLS:
         return least_squares_into(n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, kind,
-                                  weights, f, Lw.tau)
+                                  weights, f, Lw.tau, limits, Lw)
     return _internal_rule(n, T, Lw, Iw, grasp, th, target, f)
 
 
 @inline_kernel
-def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau):
+def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau, limits, Lw):
     """The (weighted) least-squares distribution into ``tau`` (N,); returns a status.
 
     LS (eq. 15, K arms): tau_k = A_k (sum_j A_j^T A_j)^-1 f with
@@ -253,8 +259,9 @@ def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau):
     ``Ap`` (K, 3, nmax) = A'_k = Q_k J_k M_k^-1. WLS: tau_k = W_k^-1 A_k
     (sum_j A_j^T W_j^-1 A_j)^-1 f, ``weights`` (N,) the diagonal of W. ``AT``, ``H``,
     ``Hinv``, ``lam``: scratch (A_k^T, the normal matrix, its inverse, its solution).
-    The arrays are passed one by one (not in a workspace): a compiled call copies
-    every array of its arguments.
+    Where eq. (15)'s torques exceed the limits ``limits`` (N,), the bounded
+    least-squares torques instead (`dualarm.control.bounded`; ``Lw``: its scratch, and
+    ``Lw.scale[0]`` the factor the wrench was scaled by when it is beyond the limits).
     """
     K = n.shape[0]
     wls = kind == DIST_WLS
@@ -294,6 +301,14 @@ def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau):
             acc = AT[k, 0, c] * l0 + AT[k, 1, c] * l1 + AT[k, 2, c] * l2
             tau[s0 + c] = (1.0 / weights[s0 + c]) * acc if wls else acc
         s0 += nk
+    for i in range(tau.shape[0]):
+        if abs(tau[i]) > limits[i]:  # a limit binds (a NaN torque does not get here)
+            st, alpha = bounded_distribution_into(AT, n, weights, wls, limits, f, lam, tau,
+                                                  Lw.Eb, Lw.ub, Lw.zb, Lw.sb, Lw.Jb, Lw.Jbi,
+                                                  Lw.rb, Lw.db, Lw.tb)
+            Lw.scale[0] = alpha
+            return st
+    Lw.scale[0] = 1.0
     return STATUS_OK
 
 
@@ -557,7 +572,7 @@ def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
         payload_coriolis_force_into(Lw.pe, sth, cth, xd[2], Lw.ge)
         return _internal_rule(Sm.n, T, Lw, Xw.internal, Sm.grasp, x[2], P.dist_target, Lw.f)
     return least_squares_into(Sm.n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, rule,
-                              P.dist_weights, Lw.f, Lw.tau)
+                              P.dist_weights, Lw.f, Lw.tau, Sm.tau_max, Lw)
 
 
 # --------------------------------------------------------------------------
@@ -633,4 +648,5 @@ def _distribute_on(S, T, Lw, Xw, pe, th, xd_th, f, kind, weights, target):
         c = math.cos(th)
         payload_mass_matrix_into(pe, s, c, Lw.Me)
         payload_coriolis_force_into(pe, s, c, xd_th, Lw.ge)
-    return distribute_into(S.n, T, Lw, Xw.internal, S.grasp, th, kind, weights, target, f)
+    return distribute_into(S.n, T, Lw, Xw.internal, S.grasp, th, kind, weights, target, f,
+                           S.tau_max)

@@ -148,6 +148,11 @@ class Arm:
         (no physical body has one; the paper's Table 1 read literally does,
         paper notes item 7). A `NonPhysicalParameterWarning` says so. M(q) must
         still be positive definite over the joint space.
+    torque_limit : float or sequence of float, optional
+        Actuator torque limits (N m, > 0; ``inf``: none): one for every joint or
+        one per joint. The plant saturates torques beyond them
+        (`dualarm.model.chain.reduced_dynamics_into`), and the force distribution
+        keeps within them (`dualarm.control.bounded`). Default: no limits.
 
     Raises
     ------
@@ -161,6 +166,7 @@ class Arm:
     base: tuple[float, float, float] = (0.0, 0.0, 0.0)
     name: str = "arm"
     allow_nonphysical: bool = False
+    torque_limit: float | tuple[float, ...] | None = None
     _arrays: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -195,6 +201,16 @@ class Arm:
                 NonPhysicalParameterWarning,
                 stacklevel=3,
             )
+        if self.torque_limit is not None:
+            lim = np.array(self.torque_limit, dtype=float).reshape(-1)
+            if lim.size == 1:
+                lim = np.full(len(links), lim[0])
+            if lim.size != len(links) or np.any(np.isnan(lim)) or not np.all(lim > 0):
+                raise ParameterError(
+                    f"arm '{self.name}': torque_limit must be one positive number (N m) or "
+                    f"one per joint ({len(links)}), got {np.asarray(self.torque_limit).tolist()}")
+            object.__setattr__(self, "torque_limit",
+                               None if np.all(np.isinf(lim)) else tuple(float(v) for v in lim))
         L = np.array([lk.length for lk in links])
         m = np.array([lk.mass for lk in links])
         c = np.array([lk.com_proximal for lk in links])
@@ -212,6 +228,13 @@ class Arm:
     def lengths(self) -> np.ndarray:
         """Link lengths, shape (n,) (m)."""
         return self._arrays[0].copy()
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """Actuator torque limits, shape (n,) (N m; ``inf`` where there is none)."""
+        if self.torque_limit is None:
+            return np.full(self.n, np.inf)
+        return np.array(self.torque_limit)
 
     @property
     def reach(self) -> float:

@@ -345,7 +345,8 @@ def plant_terms_into(S, W, xd):
 def reduced_dynamics_into(S, W, xd, tau):
     """Payload-coordinate dynamics of the closed chain, eq. (9) for K arms, into ``W``
     (``W.xdd`` (3,), ``W.qdd`` (N,), ``W.f`` (K, 3)), from the terms
-    `plant_terms_into` left there; ``tau`` (N,) the joint torques.
+    `plant_terms_into` left there; ``tau`` (N,) the joint torques, saturated at the
+    actuator limits ``S.tau_max`` (the applied torques; ``tau`` itself is not changed).
 
     For every arm k (eq. 5): Q_k = (J_k M_k^-1 J_k^T)^-1. With
     u_k = M_k^-1 (tau_k - h_k) and b_k = Jdot_ek xd - Jdot_k qd_k - J_k u_k,
@@ -383,8 +384,14 @@ def reduced_dynamics_into(S, W, xd, tau):
         Q = W.Q[k]
         c = W.b[k]
         r_ = W.r[:n]
-        for i in range(n):
-            r_[i] = tau[s0 + i] - W.h[k, i]
+        for i in range(n):  # the actuators saturate at their limits
+            t = tau[s0 + i]
+            lim = S.tau_max[s0 + i]
+            if t > lim:
+                t = lim
+            elif t < -lim:
+                t = -lim
+            r_[i] = t - W.h[k, i]
         if n == 3:
             if W.jdet[k] == 0.0:
                 return STATUS_SINGULAR, k

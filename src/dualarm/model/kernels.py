@@ -44,6 +44,7 @@ SystemArrays = namedtuple(
         "m",  # float64 (N,): link masses
         "c",  # float64 (N,): c.m. distance from the proximal joint
         "Ic",  # float64 (N,): inertia about the c.m.
+        "tau_max",  # float64 (N,): actuator torque limits (inf: none)
         "base",  # float64 (K, 3): base pose (x0, y0, phi0)
         "grasp",  # float64 (K, 3): grasp frame in payload frame (gx, gy, alpha)
         "elbow",  # float64 (K,): +1 / -1, sign of sin(q[n-2]) (elbow branch)
@@ -56,14 +57,14 @@ SystemArrays = namedtuple(
 def pack_system(S) -> tuple[np.ndarray, np.ndarray]:
     """The record ``S`` in two flat buffers ``(Si, Sf)``, what `unpack_system` reads.
 
-    ``Si`` (3K,) int64: ``n``, ``start``, ``zstart``. ``Sf`` (4N + 11K + 4,) float64:
-    ``L``, ``m``, ``c``, ``Ic``, ``base`` and ``grasp`` (row by row), ``elbow``,
+    ``Si`` (3K,) int64: ``n``, ``start``, ``zstart``. ``Sf`` (5N + 11K + 4,) float64:
+    ``L``, ``m``, ``c``, ``Ic``, ``tau_max``, ``base`` and ``grasp`` (row by row), ``elbow``,
     ``pe``, ``trig`` (row by row). A kernel called from Python takes these two arrays instead of the
     record: numba checks the type of every array of a tuple argument in Python
     on every call (11 arrays: 1.7 us), of a plain array in C (about 0.06 us).
     """
     Si = np.concatenate([S.n, S.start, S.zstart]).astype(np.int64)
-    Sf = np.concatenate([S.L, S.m, S.c, S.Ic, S.base.ravel(), S.grasp.ravel(), S.elbow,
+    Sf = np.concatenate([S.L, S.m, S.c, S.Ic, S.tau_max, S.base.ravel(), S.grasp.ravel(), S.elbow,
                          S.pe, S.trig.ravel()]).astype(np.float64)
     return Si, Sf
 
@@ -73,12 +74,12 @@ def unpack_system(Si, Sf):
     """The `SystemArrays` record as views of its buffers (`pack_system`), in compiled
     code: no copy."""
     K = Si.shape[0] // 3
-    N = (Sf.shape[0] - 11 * K - 4) // 4
-    o = 4 * N
+    N = (Sf.shape[0] - 11 * K - 4) // 5
+    o = 5 * N
     e = o + 7 * K + 4
     return SystemArrays(
         Si[0:K], Si[K:2 * K], Si[2 * K:3 * K],
-        Sf[0:N], Sf[N:2 * N], Sf[2 * N:3 * N], Sf[3 * N:o],
+        Sf[0:N], Sf[N:2 * N], Sf[2 * N:3 * N], Sf[3 * N:4 * N], Sf[4 * N:o],
         Sf[o:o + 3 * K].reshape((K, 3)), Sf[o + 3 * K:o + 6 * K].reshape((K, 3)),
         Sf[o + 6 * K:o + 7 * K], Sf[o + 7 * K:e], Sf[e:e + 4 * K].reshape((K, 4)),
     )

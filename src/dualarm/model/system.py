@@ -201,8 +201,9 @@ class CooperativeSystem:
         Ic = np.concatenate([a._arrays[3] for a in arms])
         base = np.array([a._arrays[4] for a in arms])
         grasp = np.array([g.as_array() for g in self.payload.grasps])
+        tau_max = np.concatenate([a.torque_limits for a in arms])
         S = kern.SystemArrays(
-            n, start, zstart, L, m, c, Ic, base, grasp,
+            n, start, zstart, L, m, c, Ic, tau_max, base, grasp,
             np.array(self.elbows, dtype=float), self.payload._pe.copy(),
             np.column_stack([np.cos(base[:, 2]), np.sin(base[:, 2]),
                              np.cos(grasp[:, 2]), np.sin(grasp[:, 2])]),

@@ -56,7 +56,7 @@ from .integrate import (
     stopped_short,
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
-from .result import Execution, SimulationResult
+from .result import Execution, SimulationResult, applied_torques
 from .sampled import Sampling, dop853_sampled
 from .signals import closed_loop_signals
 
@@ -313,7 +313,9 @@ def _assemble(system, controller, trajectory, out, ny, status, execution
 def _result(system, controller, out, status, execution, *, q, x, x_ref, **signals
             ) -> ClosedLoopResult:
     """The `SimulationResult` of a closed-loop run from its per-sample signals (joint
-    angles unwrapped in time, the tracking error ``x - x_ref``) and its run data."""
+    angles unwrapped in time, the tracking error ``x - x_ref``, the applied torques
+    within the actuator limits) and its run data."""
+    signals.update(applied_torques(system.arrays.tau_max, signals.get("tau")))
     return SimulationResult(
         t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref,
         q=np.unwrap(q, axis=0) if len(out.t) > 1 else q, **signals, status=status,

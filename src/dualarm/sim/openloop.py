@@ -18,7 +18,7 @@ from ..model import kernels as kern
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from .guard import DEFAULT_GUARD, SingularityGuard, Status, run_status
 from .integrate import Adaptive, FixedStep, integrate, sample_times
-from .result import Execution, SimulationResult
+from .result import Execution, SimulationResult, applied_torques
 
 __all__ = ["SimulationResult", "simulate", "DEFAULT_INTEGRATOR", "geometry"]
 
@@ -134,10 +134,12 @@ def _assemble(system: CooperativeSystem, torque, out, status: Status) -> Simulat
         wr[i] = dyn.wrenches
     if S > 1:
         q = np.unwrap(q, axis=0)
+    sat = applied_torques(system.arrays.tau_max, tau)
     return SimulationResult(
-        t=out.t.copy(), x=x, xd=xd, xdd=xdd, q=q, qd=qd, qdd=qdd, tau=tau, wrenches=wr,
-        status=status, t_end=out.t_end, y_end=out.y_end, arm_names=system.arm_names,
-        n_joints=system.n_joints, nfev=out.nfev, geometry=geometry(system),
+        t=out.t.copy(), x=x, xd=xd, xdd=xdd, q=q, qd=qd, qdd=qdd, wrenches=wr,
+        **{"tau": tau, **sat}, status=status, t_end=out.t_end, y_end=out.y_end,
+        arm_names=system.arm_names, n_joints=system.n_joints, nfev=out.nfev,
+        geometry=geometry(system),
         execution=Execution("python", "the open loop calls its torque function from Python"))
 
 

@@ -25,13 +25,13 @@ from ..errors import DualarmError
 from ..files import atomic_write
 from .guard import RunStatus, Status
 
-__all__ = ["Execution", "SimulationResult"]
+__all__ = ["Execution", "SimulationResult", "applied_torques"]
 
 CSV_MAGIC = {"closed-loop": "# dualarm closed-loop run", "open-loop": "# dualarm open-loop run"}
 _AXES = {"": ("x", "y", "theta"), "v": ("vx", "vy", "omega"), "a": ("ax", "ay", "alpha")}
 _JOINT_SIGNALS = ("q", "qd", "qdd", "tau")
 #: A sampled-data run's joint signals: CSV column prefix -> attribute.
-_SAMPLED_SIGNALS = {"qm": "q_meas", "qdm": "qd_meas", "taucmd": "tau_cmd"}
+_SAMPLED_SIGNALS = {"qm": "q_meas", "qdm": "qd_meas", "taucmd": "tau_cmd", "sat": "saturated"}
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,9 @@ class SimulationResult:
         Sampled-data run: the torques the controller computed at the sample
         (``tau`` is what the actuators apply: the command of ``delay`` periods
         before).
+    saturated : ndarray of bool, shape (S, N)
+        With actuator torque limits (`Arm.torque_limit`): whether each joint's
+        torque is at its limit (``tau`` is the applied, saturated torque).
     estimate_names : tuple of str
     geometry : dict
         What drawing the run needs: per arm its name, base pose and link
@@ -141,6 +144,7 @@ class SimulationResult:
     q_meas: np.ndarray | None = None
     qd_meas: np.ndarray | None = None
     tau_cmd: np.ndarray | None = None
+    saturated: np.ndarray | None = None
     estimate_names: tuple[str, ...] = ()
     geometry: dict | None = None
 
@@ -334,7 +338,8 @@ class SimulationResult:
             f_ec=stack(["fec_x", "fec_y", "fec_m"]),
             estimates=stack(list(est)) if closed else None,
             rho=stack(["rho1", "rho2", "rho3"]),
-            **{attr: per_arm[sig] for sig, attr in _SAMPLED_SIGNALS.items()},
+            **{attr: per_arm[sig] for sig, attr in _SAMPLED_SIGNALS.items() if sig != "sat"},
+            saturated=None if per_arm["sat"] is None else per_arm["sat"] != 0,
             status=status, t_end=float(meta["t_end"]),
             y_end=np.array([float(v) for v in meta["y_end"].split()]),
             arm_names=arm_names, n_joints=n_joints, estimate_names=est,
@@ -343,6 +348,15 @@ class SimulationResult:
             execution=Execution(meta.get("execution", "python"),
                                 meta.get("execution_reason", "not recorded")),
         )
+
+
+def applied_torques(tau_max: np.ndarray, tau: np.ndarray | None) -> dict:
+    """The torques the actuators apply, saturated at ``tau_max`` (N,), and which are at
+    their limit: ``{"tau": ..., "saturated": ...}`` for a result (empty without limits)."""
+    if tau is None or not np.isfinite(tau_max).any():
+        return {}
+    return {"tau": np.clip(tau, -tau_max, tau_max),
+            "saturated": np.abs(tau) >= tau_max * (1 - 1e-9)}
 
 
 def _tag(name: str) -> str:

@@ -98,13 +98,17 @@ def build_system(scn: Scenario | dict, ratio: float = 1.0) -> CooperativeSystem:
     """The plant of a case: the scenario's arms and its payload scaled by ``ratio``."""
     sc = as_scenario(scn)
     arms = []
+    lim = sc.torque_limit
+    s0 = 0
     for i, a in enumerate(sc.arms):
         lks = tuple(_link(lk) for lk in a.links)
+        limit = None if lim is None else (lim[0] if len(lim) == 1 else lim[s0:s0 + len(lks)])
+        s0 += len(lks)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", NonPhysicalParameterWarning)
                 arms.append(Arm(lks, base=(a.base[0], a.base[1], a.base[2]), name=a.name,
-                                allow_nonphysical=sc.allow_nonphysical))
+                                allow_nonphysical=sc.allow_nonphysical, torque_limit=limit))
         except DualarmError as exc:
             raise ScenarioError(f"arms[{i}] ({a.links_path})", str(exc)) from None
     p = sc.payload

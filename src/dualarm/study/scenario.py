@@ -208,6 +208,8 @@ def _value(v, path: str, f: F):
             raise ScenarioError(path, f"must be one of {allowed}, got {v!r}")
         return v
     if f.kind == "floats":
+        if f.scalar_ok and isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = [v]
         if not isinstance(v, list):
             raise ScenarioError(path, f"must be an array, got {_type_name(v)} {v!r}")
         if f.size is not None and len(v) != f.size:
@@ -342,6 +344,10 @@ def validate(raw: dict) -> dict:
     _check_sampling(scn, span)
     dist = scn["distribution"]
     n_joints = sum(len(arm_links(scn, i)[0]) for i in range(len(arms)))
+    lim = scn.get("actuators", {}).get("torque_limit")
+    if lim is not None and len(lim) not in (1, n_joints):
+        raise ScenarioError("actuators.torque_limit", f"needs one number or {n_joints} (one per "
+                            f"joint, arm by arm), got {len(lim)}")
     if dist["rule"] == "weighted":
         if "weights" not in dist:
             raise ScenarioError("distribution.weights", "missing (required by rule = 'weighted')")

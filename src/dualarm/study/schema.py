@@ -44,6 +44,7 @@ class F:
     fields: dict | None = None
     note: str = ""  # the item of docs/paper-notes.md this field encodes
     inf_ok: bool = False  # +inf is a meaningful value ("no limit")
+    scalar_ok: bool = False  # "floats": a single number stands for a one-entry array
 
 
 POSE = "m, m, rad"
@@ -145,6 +146,12 @@ SCHEMA: dict[str, F] = {
         "delay": F("int", None, low=0, doc="periods from a sample to its torques (default 0)"),
         "update": F("choice", None, choices=("euler", "bounded"), doc="a digital controller's "
                     "estimate update: 'euler' (default), 'bounded' (docs/runtime.md)"),
+    }),
+    "actuators": F("table", None, doc="the arms' actuators", fields={
+        "torque_limit": F("floats", None, unit="N m", positive=True, inf_ok=True,
+                          scalar_ok=True, doc="torque limits: one for every joint, or one per "
+                          "joint, arm by arm; the plant saturates there and the least-squares "
+                          "distribution keeps within them (docs/runtime.md)"),
     }),
     "sensors": F("table", None, doc="what a digital controller reads", fields={
         "q_noise": F("float", 0.0, unit="rad", low=0.0, doc="joint-angle noise (std. dev.)"),

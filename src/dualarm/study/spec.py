@@ -176,6 +176,7 @@ class Scenario:
     cases: CasesSpec
     raw: dict
     sensors: SensorsSpec = SensorsSpec()
+    torque_limit: Vec | None = None  # (1,) or (N,): ``actuators.torque_limit``
 
     @classmethod
     def of(cls, scn: dict) -> Scenario:
@@ -222,6 +223,7 @@ class Scenario:
                             cs.get("t_final")),
             raw=scn,
             sensors=SensorsSpec(**scn["sensors"]) if "sensors" in scn else SensorsSpec(),
+            torque_limit=_opt(scn.get("actuators", {}), "torque_limit"),
         )
 
 
