@@ -35,7 +35,7 @@ from .errors import (
 
 if TYPE_CHECKING:  # what the names below are, for type checkers and editors
     from .control import distribution
-    from .control.adaptive import PAPER_GAMMA, FullOrderAdaptive, ReducedOrderAdaptive
+    from .control.adaptive import PAPER_GAMMA, Adaptation, FullOrderAdaptive, ReducedOrderAdaptive
     from .control.base import CompiledController, Controller, ControlOutput
     from .control.computed_torque import ComputedTorque
     from .control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
@@ -82,6 +82,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
 _EXPORTS = {
     "distribution": ("control.distribution", None),
     "PAPER_GAMMA": ("control.adaptive", "PAPER_GAMMA"),
+    "Adaptation": ("control.adaptive", "Adaptation"),
     "FullOrderAdaptive": ("control.adaptive", "FullOrderAdaptive"),
     "ReducedOrderAdaptive": ("control.adaptive", "ReducedOrderAdaptive"),
     "CompiledController": ("control.base", "CompiledController"),
@@ -163,6 +164,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "Adaptation",
     "Adaptive",
     "Arm",
     "BangBang",

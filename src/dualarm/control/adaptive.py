@@ -28,6 +28,7 @@ from .distribution import LeastSquares, Rule
 from .law import Law, LawRecord, law_record
 
 __all__ = [
+    "Adaptation",
     "ReducedOrderAdaptive",
     "FullOrderAdaptive",
     "PAPER_GAMMA",
@@ -53,6 +54,101 @@ def check_lambda(lam) -> float:
     if not (lam > 0 and np.isfinite(lam)):
         raise ValueError(f"lam (control bandwidth) must be > 0 rad/s, got {lam}")
     return lam
+
+
+ANTI_WINDUP = ("none", "scale")
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """Robust modifications of the adaptation law ``dp^/dt = -Gamma^-1 Y^T s`` (eq. 13).
+
+    The classical repertoire (Ioannou & Sun, *Robust Adaptive Control*, 1996,
+    ch. 8; Slotine & Li, *Applied Nonlinear Control*, 1991, section 8.5); every one
+    is off by default, which is eq. (13) itself.
+
+    Parameters
+    ----------
+    projection : bool
+        Keep the estimates in the box ``[p_min, p_max]``: a rate that would take
+        an estimate out of it at its boundary is set to zero (continuous time),
+        the updated estimate is the box's nearest point (a digital controller).
+    p_min, p_max : sequence of float, optional
+        The box, one bound per estimate (``-inf``/``inf``: none). Default: the
+        payload mass and inertia at least 1e-3 of their initial estimates (they
+        stay positive: physical), every other bound open.
+    leakage : float
+        sigma >= 0 of the sigma-modification ``dp^/dt = -Gamma^-1 (Y^T s +
+        sigma (p^ - p^_0))``: the estimates leak towards their initial values,
+        which bounds them when the regressor does not excite them (units of
+        ``Y^T s`` per unit of estimate).
+    dead_zone : sequence of 3 float
+        ``(m/s, m/s, rad/s)``: each component of ``s`` moves towards 0 by this
+        much before it drives the adaptation (0 inside the zone), so that noise
+        and small residual errors do not make the estimates drift.
+    anti_windup : {"none", "scale"}
+        ``"scale"``: while the torque limits scale the commanded wrench down to
+        ``alpha f`` (`dualarm.control.bounded`, ``alpha < 1``), adapt ``alpha``
+        times as fast: the tracking error then comes partly from the saturation,
+        which the adaptation law would read as a parameter error and wind up on.
+        (Holding the estimates outright switches the law on and off with the
+        state, and an adaptive integrator chatters on the switch; the scaling is
+        continuous and holds them as the wrench's feasible part vanishes.)
+    """
+
+    projection: bool = False
+    p_min: tuple[float, ...] | None = None
+    p_max: tuple[float, ...] | None = None
+    leakage: float = 0.0
+    dead_zone: tuple[float, ...] = (0.0, 0.0, 0.0)
+    anti_windup: str = "none"
+
+    def __post_init__(self) -> None:
+        leak = float(self.leakage)
+        if not (leak >= 0 and np.isfinite(leak)):
+            raise ValueError(f"Adaptation: leakage must be a finite number >= 0, got "
+                             f"{self.leakage!r}")
+        object.__setattr__(self, "leakage", leak)
+        dz = np.array(self.dead_zone, dtype=float).reshape(-1)
+        if dz.shape != (3,) or not np.all(np.isfinite(dz)) or np.any(dz < 0):
+            raise ValueError(f"Adaptation: dead_zone must be 3 finite numbers >= 0 (m/s, m/s, "
+                             f"rad/s), got {np.asarray(self.dead_zone).tolist()}")
+        object.__setattr__(self, "dead_zone", tuple(float(v) for v in dz))
+        if self.anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"Adaptation: anti_windup must be one of {', '.join(ANTI_WINDUP)}, "
+                             f"got {self.anti_windup!r}")
+        for name in ("p_min", "p_max"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, tuple(float(x) for x in np.ravel(v)))
+
+    def pack(self, p0: np.ndarray, payload: slice) -> tuple:
+        """``(adapt_opts (5,), p_lo, p_hi, p_ref (m,))`` of the `LawRecord` for the
+        initial estimates ``p0`` (m,), whose payload part is ``p0[payload]``."""
+        m = p0.size
+        lo = np.full(m, -np.inf)
+        hi = np.full(m, np.inf)
+        if self.projection:
+            if self.p_min is None:
+                pe = np.arange(m)[payload]
+                lo[pe[:2]] = 1e-3 * np.abs(p0[pe[:2]])
+            else:
+                lo = self._bound(self.p_min, m, "p_min")
+            if self.p_max is not None:
+                hi = self._bound(self.p_max, m, "p_max")
+            if np.any(lo > hi) or np.any(p0 < lo) or np.any(p0 > hi):
+                raise ValueError(f"Adaptation: the initial estimates {p0.tolist()} must lie in "
+                                 f"the box [p_min, p_max] = [{lo.tolist()}, {hi.tolist()}]")
+        opts = np.array([self.leakage, *self.dead_zone, float(self.anti_windup == "scale")])
+        return opts, lo, hi, p0.astype(float).copy()
+
+    @staticmethod
+    def _bound(v, m: int, name: str) -> np.ndarray:
+        b = np.array(v, dtype=float).reshape(-1)
+        if b.shape != (m,) or np.any(np.isnan(b)):
+            raise ValueError(f"Adaptation: {name} needs {m} numbers (one per estimate), got "
+                             f"{np.asarray(v).tolist()}")
+        return b
 
 
 @dataclass(frozen=True)
@@ -86,6 +182,8 @@ class ReducedOrderAdaptive(CompiledController):
         Appendix B regressor: its defining identity (C_e at the payload's
         actual rate, the default) or the printed matrix (erratum 6).
     distribution : LeastSquares, WeightedLeastSquares or InternalForce
+    adaptation : Adaptation
+        Robust modifications of eq. (13) (default: none).
     """
 
     model: CooperativeSystem
@@ -95,6 +193,7 @@ class ReducedOrderAdaptive(CompiledController):
     adapt: bool = True
     regressor: Literal["definition", "printed"] = "definition"
     distribution: Rule = field(default_factory=LeastSquares)
+    adaptation: Adaptation = field(default_factory=Adaptation)
     state_names: tuple[str, ...] = field(default=("p_hat1", "p_hat2", "p_hat3", "p_hat4"),
                                          init=False)
     _law: LawRecord = field(init=False, repr=False, compare=False)
@@ -112,7 +211,8 @@ class ReducedOrderAdaptive(CompiledController):
         object.__setattr__(self, "_law", law_record(  # validates the rule too
             Law.REDUCED_ORDER, self.model.arrays, self.distribution.pack(self.model),
             n_state=4, lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt,
-            printed=self.regressor == "printed"))
+            printed=self.regressor == "printed",
+            adaptation=self.adaptation.pack(p0, slice(0, 4))))
 
     def initial_state(self) -> np.ndarray:
         return np.array(self.p_hat0)
@@ -165,6 +265,8 @@ class FullOrderAdaptive(CompiledController):
     adapt : bool
     distribution : LeastSquares, WeightedLeastSquares or InternalForce
         Uses the current arm and payload estimates.
+    adaptation : Adaptation
+        Robust modifications of the adaptation law (default: none).
     """
 
     model: CooperativeSystem
@@ -174,6 +276,7 @@ class FullOrderAdaptive(CompiledController):
     shared: bool | None = None
     adapt: bool = True
     distribution: Rule = field(default_factory=LeastSquares)
+    adaptation: Adaptation = field(default_factory=Adaptation)
     state_names: tuple[str, ...] = field(default=(), init=False)
     _law: LawRecord = field(init=False, repr=False, compare=False)
 
@@ -207,7 +310,8 @@ class FullOrderAdaptive(CompiledController):
         object.__setattr__(self, "gamma", tuple(positive_vector(self.gamma, m, "gamma")))
         object.__setattr__(self, "_law", law_record(
             Law.FULL_ORDER, self.model.arrays, self.distribution.pack(self.model), n_state=m,
-            lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt, shared=shared))
+            lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt, shared=shared,
+            adaptation=self.adaptation.pack(p0, slice(m - 4, m))))
 
     def initial_state(self) -> np.ndarray:
         return np.array(self.p_hat0)

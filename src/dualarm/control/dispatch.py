@@ -396,15 +396,36 @@ def _internal_rule(n, T, Lw, iw, grasp, th, target, f):
 
 
 @hot_kernel
-def adaptation_rate_into(Y, s, ginv, cdot):
+def _dead_zone(v, d):
+    """``v`` moved towards 0 by ``d`` >= 0 (0 inside the zone); ``v`` itself for ``d = 0``."""
+    if d == 0.0:
+        return v
+    return v - d if v > d else (v + d if v < -d else 0.0)
+
+
+@hot_kernel
+def adaptation_rate_into(P, Y, s, c, cdot):
     """The adaptation law dp^/dt = -Gamma^-1 Y^T s (eq. 13) into ``cdot`` (m,), for the
-    regressor ``Y`` (3, m), the sliding variable ``s`` (3,) and the diagonal of
-    Gamma^-1 ``ginv`` (m,)."""
-    for j in range(Y.shape[1]):
-        acc = 0.0
-        for i in range(3):
-            acc += Y[i, j] * s[i]
-        cdot[j] = -ginv[j] * acc
+    regressor ``Y`` (3, >= m), the sliding variable ``s`` (3,), the estimates ``c`` (m,)
+    and the diagonal of Gamma^-1 ``P.ginv``, with the robust options of the record
+    (`dualarm.control.adaptive.Adaptation`; all off: eq. 13 itself): a dead zone on each
+    component of ``s`` (``P.adapt_opts[1:4]``), leakage ``-Gamma^-1 sigma (p^ - p_ref)``
+    (sigma-modification, ``P.adapt_opts[0]``), and projection onto the box
+    ``[P.p_lo, P.p_hi]`` (a rate that would leave it at its boundary is zero)."""
+    ginv = P.ginv
+    opts = P.adapt_opts
+    s0 = _dead_zone(s[0], opts[1])
+    s1 = _dead_zone(s[1], opts[2])
+    s2 = _dead_zone(s[2], opts[3])
+    sigma = opts[0]
+    for j in range(cdot.shape[0]):
+        acc = Y[0, j] * s0 + Y[1, j] * s1 + Y[2, j] * s2
+        if sigma != 0.0:
+            acc += sigma * (c[j] - P.p_ref[j])
+        v = -ginv[j] * acc
+        if (c[j] <= P.p_lo[j] and v < 0.0) or (c[j] >= P.p_hi[j] and v > 0.0):
+            v = 0.0
+        cdot[j] = v
 
 
 @inline_kernel
@@ -425,7 +446,7 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         Lw.cdot[j] = 0.0
     if P.adapt:
         payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Lw.Y)
-        adaptation_rate_into(Lw.Y, Lw.s, P.ginv, Lw.cdot)
+        adaptation_rate_into(P, Lw.Y, Lw.s, phat, Lw.cdot)
     return STATUS_OK
 
 
@@ -450,7 +471,7 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     Y = F.Y[:, :m]
     matvec_into(Y, phat, Lw.f)
     if P.adapt:
-        adaptation_rate_into(Y, Lw.s, P.ginv, Lw.cdot)
+        adaptation_rate_into(P, Y, Lw.s, phat, Lw.cdot)
     return STATUS_OK
 
 
@@ -571,8 +592,17 @@ def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
         payload_mass_matrix_into(Lw.pe, sth, cth, Lw.Me)
         payload_coriolis_force_into(Lw.pe, sth, cth, xd[2], Lw.ge)
         return _internal_rule(Sm.n, T, Lw, Xw.internal, Sm.grasp, x[2], P.dist_target, Lw.f)
-    return least_squares_into(Sm.n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, rule,
-                              P.dist_weights, Lw.f, Lw.tau, Sm.tau_max, Lw)
+    st = least_squares_into(Sm.n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, rule,
+                            P.dist_weights, Lw.f, Lw.tau, Sm.tau_max, Lw)
+    if P.adapt_opts[4] != 0.0 and Lw.scale[0] < 1.0:
+        # anti-windup: the limits scaled the wrench down by alpha, and the tracking error
+        # is partly the saturation's: adapt alpha times as fast (continuous in the state,
+        # so an integrator does not chatter as it would on a freeze;
+        # `dualarm.control.adaptive.Adaptation`)
+        a = Lw.scale[0]
+        for i in range(Lw.cdot.shape[0]):
+            Lw.cdot[i] *= a
+    return st
 
 
 # --------------------------------------------------------------------------

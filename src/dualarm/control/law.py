@@ -47,6 +47,10 @@ LawRecord = namedtuple(
         "dist_rule",  # int64: force distribution rule (`control.kernels.DIST_*`)
         "dist_weights",  # float64 (N,): weighted least squares: one weight per joint
         "dist_target",  # float64 (K, 3): internal rule: commanded internal wrenches
+        "adapt_opts",  # float64 (5,): robust adaptation: leakage sigma, dead zone (3,),
+        #               anti-windup (0 none, 1 scale) (`control.adaptive.Adaptation`)
+        "p_lo", "p_hi",  # float64 (m,): projection bounds of the estimates (-inf, inf: none)
+        "p_ref",  # float64 (m,): what leakage pulls the estimates towards
     ],
 )
 LawRecord.__doc__ = """Parameters of one compiled control law (see the module docstring).
@@ -59,7 +63,8 @@ the same record type and the compiled code one specialisation).
 
 def law_record(law: Law | int, model: SystemArrays, distribution: tuple, *,
                n_state: int = 0, lam: float = 0.0, ginv=None, adapt: bool = False,
-               printed: bool = False, shared: bool = False, kp=None, kd=None) -> LawRecord:
+               printed: bool = False, shared: bool = False, kp=None, kd=None,
+               adaptation: tuple | None = None) -> LawRecord:
     """A checked `LawRecord`.
 
     Parameters
@@ -73,6 +78,9 @@ def law_record(law: Law | int, model: SystemArrays, distribution: tuple, *,
         (``rule.pack(model_system)``).
     n_state, lam, ginv, adapt, printed, shared, kp, kd
         As documented on `LawRecord`; unused ones keep their neutral defaults.
+    adaptation : tuple, optional
+        ``(adapt_opts (5,), p_lo (m,), p_hi (m,), p_ref (m,))``
+        (`dualarm.control.adaptive.Adaptation.pack`); default: the plain law.
     """
     try:
         law = Law(law)
@@ -93,11 +101,17 @@ def law_record(law: Law | int, model: SystemArrays, distribution: tuple, *,
             raise ValueError(f"law_record: {what} must have 3 entries, got {a.size}")
         return a
 
+    m = int(n_state)
+    if adaptation is None:
+        adaptation = (np.zeros(5), np.full(m, -np.inf), np.full(m, np.inf), np.zeros(m))
+    opts, lo, hi, ref = (np.ascontiguousarray(a, dtype=np.float64) for a in adaptation)
+    if opts.shape != (5,) or lo.shape != (m,) or hi.shape != (m,) or ref.shape != (m,):
+        raise ValueError(f"law_record: adaptation needs (5,), ({m},), ({m},), ({m},) arrays")
     return LawRecord(
         np.int64(law.value), model, np.int64(n_state), float(lam), g, bool(adapt),
         bool(printed), bool(shared), gains(kp, "kp"), gains(kd, "kd"), np.int64(rule),
         np.ascontiguousarray(weights, dtype=np.float64),
-        np.ascontiguousarray(target, dtype=np.float64))
+        np.ascontiguousarray(target, dtype=np.float64), opts, lo, hi, ref)
 
 
 def pack_law(P: LawRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -107,14 +121,14 @@ def pack_law(P: LawRecord) -> tuple[np.ndarray, np.ndarray]:
 
     ``Pi`` (6 + 3K,) int64: ``law``, ``n_state``, ``adapt``, ``printed``, ``shared``,
     ``dist_rule``, then the model's ``Si``. ``Pf`` float64: ``lam``, ``ginv`` (m,),
-    ``kp``, ``kd``, ``dist_weights`` (N,), ``dist_target`` (K, 3) row by row, then the
-    model's ``Sf``.
+    ``kp``, ``kd``, ``dist_weights`` (N,), ``dist_target`` (K, 3) row by row,
+    ``adapt_opts`` (5,), ``p_lo``, ``p_hi``, ``p_ref`` (m,), then the model's ``Sf``.
     """
     Si, Sf = pack_system(P.model)
     Pi = np.concatenate([np.array([P.law, P.n_state, P.adapt, P.printed, P.shared,
                                    P.dist_rule], dtype=np.int64), Si])
     Pf = np.concatenate([[P.lam], P.ginv, P.kp, P.kd, P.dist_weights, P.dist_target.ravel(),
-                         Sf]).astype(np.float64)
+                         P.adapt_opts, P.p_lo, P.p_hi, P.p_ref, Sf]).astype(np.float64)
     return Pi, Pf
 
 
@@ -123,10 +137,12 @@ def unpack_law(Pi, Pf):
     """The `LawRecord` as views of its buffers (`pack_law`), in compiled code: no copy."""
     K = (Pi.shape[0] - 6) // 3
     m = Pi[1]
-    N = (Pf.shape[0] - 11 - m - 14 * K) // 5
+    N = (Pf.shape[0] - 16 - 4 * m - 14 * K) // 5
     o = 1 + m
-    e = o + 6 + N + 3 * K
+    d = o + 6 + N + 3 * K
+    e = d + 5 + 3 * m
     return LawRecord(
         Pi[0], unpack_system(Pi[6:], Pf[e:]), Pi[1], Pf[0], Pf[1:o], Pi[2] != 0, Pi[3] != 0,
         Pi[4] != 0, Pf[o:o + 3], Pf[o + 3:o + 6], Pi[5], Pf[o + 6:o + 6 + N],
-        Pf[o + 6 + N:e].reshape((K, 3)))
+        Pf[o + 6 + N:d].reshape((K, 3)), Pf[d:d + 5], Pf[d + 5:d + 5 + m],
+        Pf[d + 5 + m:d + 5 + 2 * m], Pf[d + 5 + 2 * m:e])

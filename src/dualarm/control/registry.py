@@ -17,7 +17,7 @@ import numpy as np
 from ..model import closed_form
 from ..model.presets import PAPER_GAMMA, PAPER_LAMBDA
 from ..model.system import CooperativeSystem
-from .adaptive import FullOrderAdaptive, ReducedOrderAdaptive
+from .adaptive import Adaptation, FullOrderAdaptive, ReducedOrderAdaptive
 from .base import Controller
 from .computed_torque import ComputedTorque
 from .distribution import LeastSquares, Rule
@@ -47,6 +47,8 @@ class ControllerSettings:
     full_gamma_arm : tuple of 5 float
         Gamma of the full-order controller's five arm parameters.
     distribution : LeastSquares, WeightedLeastSquares or InternalForce
+    adaptation : Adaptation
+        Robust modifications of the adaptive controllers' laws (default: none).
     """
 
     lam: float = PAPER_LAMBDA
@@ -55,6 +57,7 @@ class ControllerSettings:
     regressor: str = "definition"
     full_gamma_arm: tuple[float, ...] = FULL_GAMMA_ARM
     distribution: Rule = field(default_factory=LeastSquares)
+    adaptation: Adaptation = field(default_factory=Adaptation)
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,8 @@ def _reduced(adapt: bool):
     def build(model: CooperativeSystem, s: ControllerSettings) -> Controller:
         return ReducedOrderAdaptive(model, lam=s.lam, gamma=s.gamma, p_hat0=s.p_hat0,
                                     adapt=adapt, regressor=s.regressor,  # type: ignore[arg-type]
-                                    distribution=s.distribution)
+                                    distribution=s.distribution,
+                                    adaptation=s.adaptation if adapt else Adaptation())
     return build
 
 
@@ -102,7 +106,18 @@ def _full(model: CooperativeSystem, s: ControllerSettings) -> Controller:
     return FullOrderAdaptive(model, lam=s.lam,
                              gamma=(*list(s.full_gamma_arm) * len(arms), *s.gamma),
                              p_hat0=tuple(np.concatenate([p_arm, p_e])), shared=identical,
-                             distribution=s.distribution)
+                             distribution=s.distribution, adaptation=_full_adaptation(s, p_arm))
+
+
+def _full_adaptation(s: ControllerSettings, p_arm: np.ndarray) -> Adaptation:
+    """The scenario's adaptation options for the full-order law, whose estimates are the
+    arms' parameters (unbounded) and then the payload's (the options' four bounds)."""
+    a = s.adaptation
+    pad = [(-np.inf,) * p_arm.size, (np.inf,) * p_arm.size]
+    return Adaptation(a.projection,
+                      None if a.p_min is None else (*pad[0], *a.p_min),
+                      None if a.p_max is None else (*pad[1], *a.p_max),
+                      a.leakage, a.dead_zone, a.anti_windup)
 
 
 def _computed_torque(model: CooperativeSystem, s: ControllerSettings) -> Controller:

@@ -157,7 +157,13 @@ def step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update
             st = STATUS_SINGULAR
     info[21] = m2
     for j in range(c.shape[0]):
-        c_next[j] = c[j] + period * Lw.cdot[j] / m2 if st == STATUS_OK else c[j]
+        v = c[j] + period * Lw.cdot[j] / m2 if st == STATUS_OK else c[j]
+        # projection (`dualarm.control.adaptive.Adaptation`): the box's nearest point
+        if v < P.p_lo[j]:
+            v = P.p_lo[j]
+        elif v > P.p_hi[j]:
+            v = P.p_hi[j]
+        c_next[j] = v
     return st
 
 

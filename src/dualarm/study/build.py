@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control.adaptive import Adaptation
 from ..control.base import Controller
 from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
 from ..control.registry import ControllerSettings, controller_entry
@@ -177,11 +178,20 @@ def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem
     sc = as_scenario(scn)
     c = sc.controller
     gamma = np.array(c.gamma) * gamma_factor(case.ratio, c.gamma_scaling)
+    ad = c.adaptation
+    adaptation = Adaptation() if ad is None else Adaptation(
+        ad["projection"], ad.get("p_min"), ad.get("p_max"), ad["leakage"], ad["dead_zone"],
+        ad["anti_windup"])
     settings = ControllerSettings(
         lam=c.lam, gamma=tuple(float(g) for g in gamma), p_hat0=c.p_hat0,
         regressor=c.regressor, full_gamma_arm=c.full_gamma_arm,
-        distribution=build_distribution(sc))
-    return controller_entry(case.controller).build(system, settings)
+        distribution=build_distribution(sc), adaptation=adaptation)
+    try:
+        return controller_entry(case.controller).build(system, settings)
+    except ValueError as exc:
+        if ad is None or "Adaptation" not in str(exc):
+            raise
+        raise ScenarioError("controller.adaptation", str(exc)) from None
 
 
 def initial_state(scn: Scenario | dict, system: CooperativeSystem, traj: Trajectory) -> CoopState:

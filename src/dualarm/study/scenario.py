@@ -155,7 +155,7 @@ def _number(v, path: str, f: F) -> float:
         raise ScenarioError(path, "must be a number, got nan")
     if f.positive and not x > 0:
         raise ScenarioError(path, f"must be > 0{_unit(f)}, got {v!r}")
-    if not math.isfinite(x) and not (f.inf_ok and x > 0):
+    if not math.isfinite(x) and not f.inf_ok:  # (-inf too where it is allowed: no bound)
         raise ScenarioError(path, f"must be finite, got {v!r}")
     if math.isfinite(x) and ((f.low is not None and x < f.low)
                              or (f.high is not None and x > f.high)):
@@ -216,7 +216,8 @@ def _value(v, path: str, f: F):
             raise ScenarioError(path, f"must have {f.size} entries{_unit(f)}, got {len(v)}")
         if not v:
             raise ScenarioError(path, "must not be empty")
-        sub = F("float", positive=f.positive, low=f.low, high=f.high, unit=f.unit)
+        sub = F("float", positive=f.positive, low=f.low, high=f.high, unit=f.unit,
+                inf_ok=f.inf_ok)
         return [_number(x, f"{path}[{i}]", sub) for i, x in enumerate(v)]
     if f.kind == "choices":
         if not isinstance(v, list) or not v:

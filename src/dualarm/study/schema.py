@@ -146,6 +146,20 @@ SCHEMA: dict[str, F] = {
         "delay": F("int", None, low=0, doc="periods from a sample to its torques (default 0)"),
         "update": F("choice", None, choices=("euler", "bounded"), doc="a digital controller's "
                     "estimate update: 'euler' (default), 'bounded' (docs/runtime.md)"),
+        "adaptation": F("table", None, doc="robust modifications of the adaptation law "
+                        "(eq. 13; all off by default; docs/runtime.md)", fields={
+            "projection": F("bool", False, doc="keep the payload estimates in [p_min, p_max]"),
+            "p_min": F("floats", None, size=4, inf_ok=True, doc="lower bounds of [m, I, m "
+                       "x_cm, m y_cm] (default: mass and inertia >= 1e-3 of their start)"),
+            "p_max": F("floats", None, size=4, inf_ok=True, doc="upper bounds (default: none)"),
+            "leakage": F("float", 0.0, low=0.0, doc="sigma of the sigma-modification: the "
+                         "estimates leak towards their initial values"),
+            "dead_zone": F("floats", [0.0, 0.0, 0.0], size=3, low=0.0, unit="m/s, m/s, rad/s",
+                           doc="no adaptation on the part of s within this of zero"),
+            "anti_windup": F("choice", "none", choices=("none", "scale"), doc="'scale': adapt "
+                             "alpha times as fast while the torque limits scale the wrench "
+                             "down to alpha f"),
+        }),
     }),
     "actuators": F("table", None, doc="the arms' actuators", fields={
         "torque_limit": F("floats", None, unit="N m", positive=True, inf_ok=True,

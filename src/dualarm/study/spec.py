@@ -103,6 +103,7 @@ class ControllerSpec:
     period: float = 0.0
     delay: int = 0
     update: str = "euler"
+    adaptation: dict | None = None  # ``controller.adaptation`` as given (defaults filled)
 
 
 @dataclass(frozen=True)
@@ -210,7 +211,8 @@ class Scenario:
             controller=ControllerSpec(c["lam"], _vec(c["gamma"]), c["gamma_scaling"],
                                       c["regressor"], _opt(c, "p_hat0"),
                                       _vec(c["full_gamma_arm"]), float(c.get("period") or 0.0),
-                                      int(c.get("delay") or 0), c.get("update") or "euler"),
+                                      int(c.get("delay") or 0), c.get("update") or "euler",
+                                      c.get("adaptation")),
             distribution=DistributionSpec(
                 d["rule"], _opt(d, "weights"),
                 tuple(_vec(r) for r in d["target"]) if "target" in d else None),
