@@ -137,7 +137,7 @@ def unpack_law(Pi, Pf):
     """The `LawRecord` as views of its buffers (`pack_law`), in compiled code: no copy."""
     K = (Pi.shape[0] - 6) // 3
     m = Pi[1]
-    N = (Pf.shape[0] - 16 - 4 * m - 14 * K) // 5
+    N = (Pf.shape[0] - 16 - 4 * m - 14 * K) // 6  # Sf holds 5 N of them (`pack_system`)
     o = 1 + m
     d = o + 6 + N + 3 * K
     e = d + 5 + 3 * m

@@ -67,6 +67,7 @@ def to_mjcf(
     timestep: float = 1e-4,
     solref: tuple[float, float] = (2e-4, 1.0),
     solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0),
+    actuators: bool = False,
 ) -> str:
     """MJCF text of the closed chain.
 
@@ -79,6 +80,11 @@ def to_mjcf(
     solref, solimp
         Softness of the weld constraints (MuJoCo's constraint model): the
         defaults make them as stiff as MuJoCo allows at this time step.
+    actuators : bool
+        Also a torque motor on every arm joint (``<arm>_q<i>_motor``, gear 1,
+        its control range the arm's `Arm.torque_limit` where it has one), and a
+        position and a velocity sensor (``<arm>_q<i>_pos``, ``<arm>_q<i>_vel``):
+        what a controller drives (`dualarm.sim.mujoco_plant`).
 
     Returns
     -------
@@ -124,5 +130,24 @@ def to_mjcf(
             f'    <weld site1="{arm.name}_tip" site2="{arm.name}_grasp" '
             f'solref="{sr}" solimp="{si}"/>'
         )
-    lines += ["  </equality>", "</mujoco>", ""]
+    lines.append("  </equality>")
+    if actuators:
+        lines.append("  <actuator>")
+        for arm in system.arms:
+            for i, u in enumerate(arm.torque_limits):
+                rng = f' ctrllimited="true" ctrlrange="{_f(-u)} {_f(u)}"' if math.isfinite(u) \
+                    else ""
+                lines.append(f'    <motor name="{arm.name}_q{i + 1}_motor" '
+                             f'joint="{arm.name}_q{i + 1}" gear="1"{rng}/>')
+        lines += ["  </actuator>", "  <sensor>"]
+        for arm in system.arms:
+            for i in range(arm.n):
+                lines.append(f'    <jointpos name="{arm.name}_q{i + 1}_pos" '
+                             f'joint="{arm.name}_q{i + 1}"/>')
+        for arm in system.arms:
+            for i in range(arm.n):
+                lines.append(f'    <jointvel name="{arm.name}_q{i + 1}_vel" '
+                             f'joint="{arm.name}_q{i + 1}"/>')
+        lines.append("  </sensor>")
+    lines += ["</mujoco>", ""]
     return "\n".join(lines)

@@ -57,7 +57,7 @@ from .integrate import (
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult, applied_torques
-from .sampled import Sampling, dop853_sampled
+from .sampled import Sampling, SensorModel, dop853_sampled
 from .signals import closed_loop_signals
 
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
@@ -471,16 +471,9 @@ def _sampled_python(system, controller, trajectory, sampling, y0, ny, t0, n_per,
     rt = ControllerRuntime(controller, trajectory, T, update=sampling.update,
                            model=model if isinstance(model, CooperativeSystem) else system)
     rt.reset(y0[ny:])
-    rng = np.random.RandomState(sampling.seed)
+    sensors = SensorModel(sampling, N)
     Si, Sf = system.packed
     nzt = system.n_self_motion
-    d = sampling.delay
-    queue = np.zeros((d + 1, N))
-    held = np.zeros(N)
-    q_prev = np.zeros(N)
-    v_f = np.zeros(N)
-    alpha = T / (sampling.velocity_filter + T)
-    res_q = sampling.encoder_resolution
     names = _RECORDED
     rec: dict[str, list] = {k: [] for k in names}
     ts, ys = [], []
@@ -493,24 +486,14 @@ def _sampled_python(system, controller, trajectory, sampling, y0, ny, t0, n_per,
         t = t0 + k * T
         q, qd, st, _, _ = chain.joint_state(Si, Sf, y[0:3], y[3:3 + nzt], y[3 + nzt:6 + nzt],
                                             y[6 + nzt:ny])
-        qm = q + (sampling.q_noise * rng.normal(size=N) if sampling.q_noise > 0 else 0.0)
-        if res_q > 0:
-            qm = res_q * np.floor(qm / res_q + 0.5)
-        if sampling.velocity == "difference":
-            dq = np.zeros(N) if k == 0 else (qm - q_prev) / T
-            v_f = v_f + alpha * (dq - v_f)
-            qdm = v_f.copy()
-        else:
-            qdm = qd + (sampling.qd_noise * rng.normal(size=N) if sampling.qd_noise > 0 else 0.0)
-        q_prev = qm
+        qm, qdm = sensors.read(k, q, qd)
         c = rt.estimate
         try:
             cmd = rt.step(t, qm, qdm)
         except SingularityError as exc:
             word, message, t_end = RunStatus.FAILED, str(exc), t
             break
-        queue[k % (d + 1)] = cmd
-        held = queue[(k + 1) % (d + 1)].copy() if k >= d else np.zeros(N)
+        held = sensors.apply(k, cmd)
         if k % stride == 0 or k == n_per:
             state = CoopState(y[0:3].copy(), y[3 + nzt:6 + nzt].copy(),
                               split_by_arm(q, system.n_joints), split_by_arm(qd, system.n_joints))

@@ -40,10 +40,11 @@ class Execution:
 
     Attributes
     ----------
-    path : {"compiled", "compiled-rhs", "python"}
+    path : {"compiled", "compiled-rhs", "python", "mujoco"}
         The whole integration compiled; the compiled right-hand side under a
-        Python-driven integrator; or Python callbacks (the controller's
-        `compute`, or an open loop's torque function) at every stage.
+        Python-driven integrator; Python callbacks (the controller's
+        `compute`, or an open loop's torque function) at every stage; or MuJoCo
+        as the plant (`dualarm.sim.mujoco_plant`).
     reason : str
         Empty for ``"compiled"``; else what kept the run off the faster path.
     """

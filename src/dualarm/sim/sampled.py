@@ -42,7 +42,7 @@ from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_i
 from ..model.kernels import STATUS_OK, kernel
 from .dop853 import DONE, FAILED, GUARD, _segment, loop_work
 
-__all__ = ["Sampling", "dop853_sampled", "VELOCITY"]
+__all__ = ["Sampling", "SensorModel", "dop853_sampled", "VELOCITY"]
 
 #: How the joint rates reach the controller (see the module docstring).
 VELOCITY = ("measured", "difference")
@@ -124,6 +124,43 @@ class Sampling:
                              f"periods of {self.period:g} s ({n:.6g}); change the period or "
                              "the end time")
         return int(k)
+
+
+class SensorModel:
+    """The sensors and the actuators' delay of a `Sampling`, read from Python (the
+    Python and the MuJoCo loops): the same numbers as the compiled loop's (NumPy's
+    legacy generator drawing the angles' noise, then the rates', at every sample)."""
+
+    def __init__(self, sampling: Sampling, n_joints: int) -> None:
+        self.s = sampling
+        self.N = n_joints
+        self.rng = np.random.RandomState(sampling.seed)  # noqa: NPY002 - numba's generator
+        self.q_prev = np.zeros(n_joints)
+        self.v_f = np.zeros(n_joints)
+        self.alpha = sampling.period / (sampling.velocity_filter + sampling.period)
+        self.queue = np.zeros((sampling.delay + 1, n_joints))
+
+    def read(self, k: int, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the sensors read at sample ``k`` of the true joint angles and rates."""
+        s, N = self.s, self.N
+        qm = q + (s.q_noise * self.rng.normal(size=N) if s.q_noise > 0 else 0.0)
+        if s.encoder_resolution > 0:
+            qm = s.encoder_resolution * np.floor(qm / s.encoder_resolution + 0.5)
+        if s.velocity == "difference":
+            d = np.zeros(N) if k == 0 else (qm - self.q_prev) / s.period
+            self.v_f = self.v_f + self.alpha * (d - self.v_f)
+            qdm = self.v_f.copy()
+        else:
+            qdm = qd + (s.qd_noise * self.rng.normal(size=N) if s.qd_noise > 0 else 0.0)
+        self.q_prev = qm
+        return qm, qdm
+
+    def apply(self, k: int, command: np.ndarray) -> np.ndarray:
+        """The torques the actuators apply over period ``k`` once ``command`` was computed
+        at its sample: the command of ``delay`` periods before (zeros until then)."""
+        d = self.s.delay
+        self.queue[k % (d + 1)] = command
+        return self.queue[(k + 1) % (d + 1)].copy() if k >= d else np.zeros(self.N)
 
 
 @kernel

@@ -8,6 +8,7 @@ scenario dict.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import warnings
@@ -29,6 +30,7 @@ from ..model.payload import Grasp, Payload
 from ..model.system import CooperativeSystem, CoopState
 from ..sim.guard import SingularityGuard
 from ..sim.integrate import MAX_EVALUATIONS, Adaptive, FixedStep
+from ..sim.mujoco_plant import NO_MUJOCO
 from ..sim.sampled import Sampling
 from .scenario import ScenarioError
 from .spec import LinkSpec, Scenario, as_scenario
@@ -210,6 +212,8 @@ def check_scenario(scn: Scenario | dict) -> list[Case]:
     problem (nothing is run or written). Returns the cases."""
     sc = as_scenario(scn)
     cases = expand_cases(sc)
+    if sc.engine == "mujoco" and importlib.util.find_spec("mujoco") is None:
+        raise ScenarioError("plant.engine", NO_MUJOCO)
     try:
         traj = build_trajectory(sc)
     except (DualarmError, ValueError) as exc:

@@ -54,6 +54,7 @@ from ..files import atomic_write
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from ..sim.guard import RunStatus
 from ..sim.integrate import StopFlag
+from ..sim.mujoco_plant import simulate_mujoco
 from .build import (
     Case,
     build_controller,
@@ -172,7 +173,12 @@ def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | 
                       integrator=build_integrator(sc), output_rate=sc.output_rate,
                       guard=build_guard(sc), time_limit=time_limit, stop=stop)
             sampling = build_sampling(sc)
-            if sampling is not None:  # a digital controller: one compiled loop records all
+            if sc.engine == "mujoco":
+                res = simulate_mujoco(system, ctrl, traj, sampling, state0=state0,
+                                      t_final=sc.cases.t_final, output_rate=sc.output_rate,
+                                      timestep=sc.timestep, guard=build_guard(sc))
+                full = res if series else None
+            elif sampling is not None:  # a digital controller: one compiled loop records all
                 res = simulate_closed_loop(system, ctrl, traj, sampling=sampling, **kw)
                 full = res if series else None
             else:

@@ -366,6 +366,15 @@ def _check_sampling(scn: dict, span: float) -> None:
     """A delay, an update rule or sensors need a period, which must divide the span."""
     c = scn["controller"]
     period = c.get("period") or 0.0
+    pl = scn.get("plant", {})
+    if pl.get("engine") == "mujoco":
+        if period == 0.0:
+            raise ScenarioError("plant.engine", "the MuJoCo plant is driven by a digital "
+                                "controller: set controller.period (s) too")
+        n = period / pl["timestep"]
+        if abs(n - round(n)) > 1e-9 * n or round(n) < 1:
+            raise ScenarioError("plant.timestep", f"{pl['timestep']:g} s does not divide "
+                                f"controller.period = {period:g} s")
     if period == 0.0:
         bad = [k for k in ("delay", "update") if c.get(k) not in (None, 0, "euler")]
         if bad or "sensors" in scn:

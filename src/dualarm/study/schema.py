@@ -161,6 +161,13 @@ SCHEMA: dict[str, F] = {
                              "down to alpha f"),
         }),
     }),
+    "plant": F("table", None, doc="what simulates the arms and payload", fields={
+        "engine": F("choice", "dualarm", choices=("dualarm", "mujoco"), doc="dualarm's eq. (9), "
+                    "or MuJoCo driven by the digital controller (needs controller.period and "
+                    "the mujoco extra: pip install 'dualarm[mujoco]')"),
+        "timestep": F("float", 2.5e-5, unit="s", positive=True, doc="MuJoCo's time step (a "
+                      "whole number of them per control period)"),
+    }),
     "actuators": F("table", None, doc="the arms' actuators", fields={
         "torque_limit": F("floats", None, unit="N m", positive=True, inf_ok=True,
                           scalar_ok=True, doc="torque limits: one for every joint, or one per "
@@ -240,6 +247,7 @@ RANGES = {
     "controller.lam": (None, 1e4), "controller.gamma": (1e-12, 1e12),
     "controller.p_hat0": (-1e9, 1e9), "controller.full_gamma_arm": (1e-12, 1e12),
     "controller.period": (0.0, 10.0), "controller.delay": (0, 1000),
+    "plant.timestep": (1e-7, 0.1),
     "sensors.q_noise": (0.0, 10.0), "sensors.qd_noise": (0.0, 100.0),
     "sensors.encoder_resolution": (0.0, 1.0), "sensors.velocity_filter": (0.0, 100.0),
     "distribution.weights": (1e-12, 1e12), "distribution.target": (-1e9, 1e9),

@@ -178,6 +178,8 @@ class Scenario:
     raw: dict
     sensors: SensorsSpec = SensorsSpec()
     torque_limit: Vec | None = None  # (1,) or (N,): ``actuators.torque_limit``
+    engine: str = "dualarm"  # ``plant.engine``
+    timestep: float = 2.5e-5  # ``plant.timestep`` (MuJoCo)
 
     @classmethod
     def of(cls, scn: dict) -> Scenario:
@@ -226,6 +228,8 @@ class Scenario:
             raw=scn,
             sensors=SensorsSpec(**scn["sensors"]) if "sensors" in scn else SensorsSpec(),
             torque_limit=_opt(scn.get("actuators", {}), "torque_limit"),
+            engine=scn.get("plant", {}).get("engine", "dualarm"),
+            timestep=scn.get("plant", {}).get("timestep", 2.5e-5),
         )
 
 
