@@ -29,7 +29,6 @@ from ..control.base import Controller
 from ..control.runtime import ControllerRuntime
 from ..control.trajectory import Trajectory
 from ..errors import DualarmError, NonPhysicalParameterWarning, SingularityError
-from ..model.equivalence import physically_equivalent_arm
 from ..model.mjcf import to_mjcf
 from ..model.system import CooperativeSystem, CoopState, split_by_arm
 from .guard import DEFAULT_GUARD, RunStatus, SingularityGuard, Status, elbow_joints
@@ -54,6 +53,8 @@ def mujoco_model_xml(system: CooperativeSystem, timestep: float) -> str:
     the welds' time constant twice the time step (the stiffest MuJoCo integrates
     stably: the runs converge to dualarm's as the step shrinks, 0.7% in the RMS errors
     of the paper's cases at 2.5e-5 s, 3% at 1e-4 s)."""
+    from ..model.equivalence import physically_equivalent_arm  # (scipy.optimize: when used)
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NonPhysicalParameterWarning)
         arms = tuple(a if all(lk.inertia_com > 0 for lk in a.links)
