@@ -60,7 +60,7 @@ def worker_context():
 _HELD_LOCKS: set[int] = set()
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int | None = None) -> None:
     """Initialiser of a pool worker process.
 
     * Ctrl-C reaches the whole process group; the parent decides (finish the
@@ -68,7 +68,9 @@ def _worker_init() -> None:
     * The worker closes the parent's folder locks it inherited: a lock lives only
       as long as the process that took it.
     * On Linux the worker is killed when its parent dies (any signal, kill -9
-      included), so no worker outlives a dead run.
+      included), so no worker outlives a dead run. ``parent``: the pid of the
+      process that made the pool, taken before the fork, so that a parent that died
+      before this worker reached its initialiser is noticed too.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for fd in list(_HELD_LOCKS):
@@ -77,15 +79,15 @@ def _worker_init() -> None:
         except OSError:
             pass
     _HELD_LOCKS.clear()
-    _die_with_parent()
+    _die_with_parent(parent)
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent: int | None = None) -> None:
     if not sys.platform.startswith("linux"):
         return
     import ctypes
 
-    parent = os.getppid()
+    parent = os.getppid() if parent is None else parent
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
@@ -269,7 +271,7 @@ def _local_backend(jobs: int) -> Backend:
         return Backend(threads, 1, lambda: threads.shutdown(wait=True, cancel_futures=True),
                        abort=stop.set, stop=stop)
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=worker_context(),
-                                  initializer=_worker_init)
+                                  initializer=_worker_init, initargs=(os.getpid(),))
     aborted = []
 
     def abort():
@@ -292,7 +294,7 @@ def figure_pool(jobs: int):
     process's matplotlib; they die with it and leave Ctrl-C to it, as case workers
     do). The workers start at once, before any thread of a spinner could be
     inside a lock at the fork."""
-    pool = worker_context().Pool(jobs, initializer=_worker_init)
+    pool = worker_context().Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),))
     try:
         yield pool
         pool.close()
