@@ -76,6 +76,7 @@ from .kernels import (
 
 __all__ = ["LawWork", "LawExtra", "InternalWork", "law_work", "least_squares_into",
            "control_law_into", "control_law_on", "law_reads_joint_angles", "control_law",
+           "model_law_work",
            "distribute", "distribute_into", "model_terms_links"]
 
 #: A law's workspace (K arms, N joints, ``nmax`` links on the longest arm, m the
@@ -611,18 +612,25 @@ def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
 
 
 @kernel
+def model_law_work(P):
+    """Fresh workspaces ``(W, Lw, Xw)`` for evaluating the law record ``P`` at a joint
+    state of its own model (`_control_law_on`): the model's `PlantWork`, serving as both
+    plant and model, the law's `LawWork` and `LawExtra`."""
+    Sm = P.model
+    W = plant_work(Sm)
+    K = Sm.n.shape[0]
+    Lw = _new_law_work(K, Sm.L.shape[0], W.M.shape[1], P.n_state, np.zeros(4))
+    Xw = _new_law_extra(K, P.n_state, W)
+    return W, Lw, Xw
+
+
+@kernel
 def control_law(P, x, xd, q, qd, xr, xdr, xddr, c):
     """`control_law_into` at the joint state ``q``, ``qd`` (N,) with fresh workspaces.
 
     Returns ``(tau (N,), c_dot (m,), f (3,), s (3,), status)``.
     """
-    Sm = P.model
-    W = plant_work(Sm)
-    nmax = W.M.shape[1]
-    K = Sm.n.shape[0]
-    # the model is its own plant here: one PlantWork serves as both
-    Lw = _new_law_work(K, Sm.L.shape[0], nmax, P.n_state, np.zeros(4))
-    Xw = _new_law_extra(K, P.n_state, W)
+    W, Lw, Xw = model_law_work(P)
     st = _control_law_on(P, Lw, Xw, W, x, xd, q, qd, xr, xdr, xddr, c)
     return Lw.tau, Lw.cdot, Lw.f, Lw.s, st
 

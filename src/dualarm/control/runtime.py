@@ -47,19 +47,19 @@ import time
 import numpy as np
 
 from ..errors import SingularityError
-from ..model.chain import plant_work, positive_definite3
+from ..model.chain import positive_definite3
 from ..model.jit import hot_kernel, kernel
 from ..model.kernels import STATUS_OK, STATUS_SINGULAR, payload_mass_matrix_into
 from ..model.linalg import inv3_into, matmul_into, matmul_tn_into
 from ..model.measure import payload_from_joints_into
 from ..model.system import CooperativeSystem
 from .base import Controller
-from .dispatch import _control_law_on, _new_law_extra, _new_law_work, wrench_maps_into
+from .dispatch import _control_law_on, model_law_work, wrench_maps_into
 from .kernels import LAW_FULL_ORDER
 from .law import pack_law, unpack_law
 from .trajectory import Reference, Trajectory, trajectory_eval_into
 
-__all__ = ["ControllerRuntime", "UPDATES", "runtime_step", "step_into", "step_work"]
+__all__ = ["ControllerRuntime", "UPDATES", "runtime_step", "step_into"]
 
 #: The update rules of the estimate (see the module docstring).
 UPDATES = ("euler", "bounded")
@@ -117,23 +117,11 @@ def _loop_gain(P, Lw, Xw, W):
     return _trace_gain(Lw.Y, m, Lw.Hinv, P.ginv)
 
 
-@kernel
-def step_work(P):
-    """Fresh workspaces ``(W, Lw, Xw)`` of `step_into` for the law record ``P``: the
-    model's `PlantWork`, the law's `LawWork` and `LawExtra`."""
-    Sm = P.model
-    W = plant_work(Sm)
-    K = Sm.n.shape[0]
-    Lw = _new_law_work(K, Sm.L.shape[0], W.M.shape[1], P.n_state, np.zeros(4))
-    Xw = _new_law_extra(K, P.n_state, W)
-    return W, Lw, Xw
-
-
 @hot_kernel
 def step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update, tau,
               c_next, info, res):
     """One step of the runtime (`runtime_step`, whose parameters these are) on the
-    workspaces of `step_work`; returns a status code."""
+    workspaces of `dispatch.model_law_work`; returns a status code."""
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
             return STATUS_BAD_READING
@@ -202,7 +190,7 @@ def runtime_step(Pi, Pf, breaks, coeffs, t, q, qd, w, near, c, period, update, t
         A status code (``STATUS_OK``; ``STATUS_SINGULAR``; `STATUS_BAD_READING`).
     """
     P = unpack_law(Pi, Pf)
-    W, Lw, Xw = step_work(P)
+    W, Lw, Xw = model_law_work(P)
     return step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update,
                       tau, c_next, info, res)
 

@@ -36,8 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.dispatch import model_law_work
 from ..control.kernels import grasp_metric_length2, internal_part_into
-from ..control.runtime import UPDATES, step_into, step_work
+from ..control.runtime import UPDATES, step_into
 from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
 from ..model.kernels import STATUS_OK, kernel
 from .dop853 import DONE, FAILED, GUARD, _segment, loop_work
@@ -192,7 +193,7 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
     Wk = loop_work(S, P)
     Wk.held[0] = 1.0
     W = Wk.plant
-    Wc, Lw, Xw = step_work(P)
+    Wc, Lw, Xw = model_law_work(P)
     Km = P.model.n.shape[0]
     q_noise, qd_noise, res_q, tf_v, diff = sens[0], sens[1], sens[2], sens[3], sens[4] != 0.0
     alpha = period / (tf_v + period)
