@@ -268,21 +268,30 @@ def _integrate_compiled(system, law, y0, t0, tf, t_out, trajectory, integrator, 
                         last_good, limits) -> IntegrationOutcome:
     """`integrate` with the elbow guard, in compiled code (`dop853.dop853_closed_loop`)."""
     edges = np.array(segment_edges(t0, tf, trajectory.breakpoints))
-    opt = ode.DOP853Settings(
+    ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
+        system.arrays, law, trajectory.tables, y0, edges, t_out,
+        _dop853_settings(system, integrator, guard, limits))
+    last_good[0] = max(last_good[0], good)
+    word, message = _outcome(reason, integrator, limits,
+                             "Required step size is less than spacing between numbers.")
+    return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
+
+
+def _dop853_settings(system, integrator, guard, limits) -> ode.DOP853Settings:
+    """The compiled DOP853's settings from the integrator, the guard and the limits."""
+    return ode.DOP853Settings(
         max(integrator.rtol, 100 * np.finfo(float).eps),  # as solve_ivp clamps it
         float(integrator.atol), float(integrator.max_step), elbow_joints(system),
         float(guard.min_sin_elbow), int(integrator.max_evaluations), float(limits.deadline),
         limits.stop.array)
-    ts, ys, t_end, y_end, reason, nfev, good = ode.dop853_closed_loop(
-        system.arrays, law, trajectory.tables, y0, edges, t_out, opt)
-    last_good[0] = max(last_good[0], good)
+
+
+def _outcome(reason: int, integrator, limits, failed: str) -> tuple[RunStatus, str]:
+    """The run status and message of a compiled loop's outcome code (``failed``: the
+    message of `ode.FAILED`)."""
     if reason in ode.SHORT:
-        word, message = stopped_short(ode.SHORT[reason], integrator, limits)
-    else:
-        word = ODE_OUTCOME[reason]
-        message = "Required step size is less than spacing between numbers." \
-            if reason == ode.FAILED else ""
-    return IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
+        return stopped_short(ode.SHORT[reason], integrator, limits)
+    return ODE_OUTCOME[reason], failed if reason == ode.FAILED else ""
 
 
 def _assemble(system, controller, trajectory, out, ny, status, execution
@@ -436,25 +445,17 @@ _RECORDED = ("q", "qd", "qm", "qdm", "tau", "tau_cmd", "xdd", "f", "s", "wr", "i
 def _sampled_compiled(system, law, trajectory, sampling, y0, t0, n_per, stride, near,
                       integrator, guard, limits):
     """`dop853_sampled`: the recorded signals, the outcome and the last valid time."""
-    opt = ode.DOP853Settings(
-        max(integrator.rtol, 100 * np.finfo(float).eps), float(integrator.atol),
-        float(integrator.max_step), elbow_joints(system), float(guard.min_sin_elbow),
-        int(integrator.max_evaluations), float(limits.deadline), limits.stop.array)
     r = dop853_sampled(system.arrays, law, trajectory.tables, y0, float(t0), sampling.period,
                        n_per, stride, sampling.delay, 1 if sampling.update == "bounded" else 0,
-                       np.ones(system.n_arms), near, sampling.settings(), sampling.seed, opt)
+                       np.ones(system.n_arms), near, sampling.settings(), sampling.seed,
+                       _dop853_settings(system, integrator, guard, limits))
     ts, ys = r[0], r[1]
     rec = dict(zip(_RECORDED, r[2:14], strict=True))
     t_end, y_end, reason, nfev, good = r[14:]
-    if reason in ode.SHORT:
-        word, message = stopped_short(ode.SHORT[reason], integrator, limits)
-    else:
-        word = ODE_OUTCOME[reason]
-        message = ""
-        if reason == ode.FAILED:
-            message = (f"at the sample t = {float(t_end):.6g} s the controller's model is "
-                       "singular at the measured state, or the step size fell below the "
-                       "spacing of floats")
+    word, message = _outcome(reason, integrator, limits,
+                             f"at the sample t = {float(t_end):.6g} s the controller's model is "
+                             "singular at the measured state, or the step size fell below the "
+                             "spacing of floats")
     out = IntegrationOutcome(ts, ys, float(t_end), y_end, word, message, int(nfev))
     return rec, out, max(float(good), float(ts[-1]) if ts.size else t0)
 

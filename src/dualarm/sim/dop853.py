@@ -257,21 +257,13 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
     ny = y0.size - P.n_state
     n = y0.size
     Wk = loop_work(S, P)
-    ks = np.empty(n)
     ts = np.empty(t_out.size)
     ys = np.empty((t_out.size, n))
     m = 0
     nfev_a = np.zeros(1, dtype=np.int64)  # evaluations so far
     last_a = np.full(1, edges[0])  # the last time the plant state was valid
     y = y0.copy()
-    y_new = np.empty(n)
-    y_old = np.empty(n)
-    f = np.empty(n)
-    ytmp = np.empty(n)
-    scale = np.empty(n)
-    K = np.empty((16, n))
-    F = np.empty((7, n))
-    ybuf = np.empty(n)
+    y_new, y_old, f, ytmp, scale, K, F, ks, ybuf = segment_work(n)
     n_seg = edges.size - 1
     for iseg in range(n_seg):
         a = edges[iseg]
@@ -313,6 +305,14 @@ def dop853_closed_loop(S, P, ref, y0, edges, t_out, opt):
             return ts[:m], ys[:m], t_end, y, reason, nfev_a[0], last_a[0]
         y = y_eval[n_eval - 1].copy()
     return ts[:m], ys[:m], edges[-1], y, DONE, nfev_a[0], last_a[0]
+
+
+@kernel
+def segment_work(n):
+    """The scratch arrays `_segment` steps in, for a state of size ``n``: ``(y_new,
+    y_old, f, ytmp, scale (n,), K (16, n), F (7, n), ks, ybuf (n,))``."""
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+            np.empty((16, n)), np.empty((7, n)), np.empty(n), np.empty(n))
 
 
 @hot_kernel

@@ -37,11 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.dispatch import model_law_work
-from ..control.kernels import grasp_metric_length2, internal_part_into
 from ..control.runtime import UPDATES, step_into
 from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
 from ..model.kernels import STATUS_OK, kernel
-from .dop853 import DONE, FAILED, GUARD, _segment, loop_work
+from .dop853 import DONE, FAILED, GUARD, _segment, loop_work, segment_work
+from .signals import dynamics_signals_into
 
 __all__ = ["Sampling", "SensorModel", "dop853_sampled", "VELOCITY"]
 
@@ -226,27 +226,14 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
     res = np.zeros((Km, 6))
     # the integrator's arrays (`dop853.dop853_closed_loop`)
     y = y0.copy()
-    y_new = np.empty(n)
-    y_old = np.empty(n)
-    f = np.empty(n)
-    ytmp = np.empty(n)
-    scale = np.empty(n)
-    Kst = np.empty((16, n))
-    F = np.empty((7, n))
-    ybuf = np.empty(n)
-    ks = np.empty(n)
+    y_new, y_old, f, ytmp, scale, Kst, F, ks, ybuf = segment_work(n)
     t_eval = np.empty(0)  # no samples inside a period: the segment ends at its end
     y_eval = np.empty((0, n))
     y_start = np.empty(n)
     nfev_a = np.zeros(1, dtype=np.int64)
     last_a = np.full(1, t0)
-    wk = np.empty((K, 3))
-    internal = np.empty((K, 3))
-    mm = np.empty((K, 3))
-    net = np.empty(3)
-    H = np.empty((3, 3))
-    Hinv = np.empty((3, 3))
-    lam = np.empty(3)
+    scratch = (np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3)), np.empty(3),
+               np.empty((3, 3)), np.empty((3, 3)), np.empty(3))  # `dynamics_signals_into`'s
     i_rec = 0
     reason = DONE
     t_end = t0
@@ -281,7 +268,7 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
         slot = k % (delay + 1)
         for j in range(N):
             queue[slot, j] = tau_cmd[j]
-        applied = queue[(k + 1) % (delay + 1)] if delay > 0 else queue[slot]
+        applied = queue[(k + 1) % (delay + 1)]  # (the slot just written when delay = 0)
         for j in range(N):
             Wk.tau_held[j] = applied[j] if k >= delay else 0.0
         if k % stride == 0 or k == n_periods:
@@ -297,19 +284,10 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
                 qdm_o[i_rec, j] = qdm[j]
                 tau_o[i_rec, j] = Wk.tau_held[j]
                 cmd_o[i_rec, j] = tau_cmd[j]
-            for kk in range(K):
-                for r in range(3):
-                    wk[kk, r] = -W.f[kk, r]
-            internal_part_into(W.Je, grasp_metric_length2(S.grasp, x[2]), wk, internal, mm, net,
-                               H, Hinv, lam)
+            dynamics_signals_into(S, W, x[2], i_rec, True, xdd_o, wr_o, int_o, m_o, scratch)
             for r in range(3):
-                xdd_o[i_rec, r] = W.xdd[r]
                 s_o[i_rec, r] = info[15 + r]
                 f_o[i_rec, r] = info[18 + r]
-                m_o[i_rec, r] = W.Ms[r, r]
-                for kk in range(K):
-                    wr_o[i_rec, kk, r] = W.f[kk, r]
-                    int_o[i_rec, kk, r] = internal[kk, r]
             i_rec += 1
         t_end = t
         if k == n_periods:

@@ -21,10 +21,11 @@ import numpy as np
 from ..control.dispatch import control_law_into
 from ..control.kernels import grasp_metric_length2, internal_part_into
 from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
+from ..model.jit import inline_kernel
 from ..model.kernels import STATUS_OK, hot_kernel, kernel
 from .dop853 import loop_work
 
-__all__ = ["closed_loop_signals"]
+__all__ = ["closed_loop_signals", "dynamics_signals_into"]
 
 
 @kernel
@@ -74,12 +75,10 @@ def _signals_into(S, P, Wk, ys, ny, xr, xdr, xddr, with_mass, q_out, qd_out, tau
     about 14 s more of the first compile, done when the package is built; called
     instead of inlined, a 5-s paper run took 3.2 ms instead of 2.9)."""
     T = ys.shape[0]
-    K = S.n.shape[0]
     N = S.L.shape[0]
     nzt = (ny - 6) // 2
     W = Wk.plant
     Lw = Wk.law
-    w, internal, m, net, H, Hinv, lam = scratch
     bad = -1
     st = STATUS_OK
     for i in range(T):
@@ -95,23 +94,36 @@ def _signals_into(S, P, Wk, ys, ny, xr, xdr, xddr, with_mass, q_out, qd_out, tau
         if st != STATUS_OK:
             bad = i
             break
-        if with_mass:  # eq. (9)'s mass matrix, left by reduced_dynamics_into
-            for r in range(3):
-                m_out[i, r] = W.Ms[r, r]
-        for k in range(K):
-            for r in range(3):
-                w[k, r] = -W.f[k, r]
-        internal_part_into(W.Je, grasp_metric_length2(S.grasp, x[2]), w, internal, m, net, H,
-                           Hinv, lam)
+        dynamics_signals_into(S, W, x[2], i, with_mass, xdd_out, wr_out, int_out, m_out,
+                              scratch)
         for j in range(N):
             q_out[i, j] = W.q[j]
             qd_out[i, j] = W.qd[j]
             tau_out[i, j] = Lw.tau[j]
         for r in range(3):
-            xdd_out[i, r] = W.xdd[r]
             f_out[i, r] = Lw.f[r]
             s_out[i, r] = Lw.s[r]
-            for k in range(K):
-                wr_out[i, k, r] = W.f[k, r]
-                int_out[i, k, r] = internal[k, r]
     return bad, st
+
+
+@inline_kernel
+def dynamics_signals_into(S, W, th, i, with_mass, xdd_out, wr_out, int_out, m_out, scratch):
+    """Sample ``i``'s signals of eq. (9), after `reduced_dynamics_into` left them in ``W``
+    (payload angle ``th``): the payload acceleration, the tip wrenches, the internal part
+    of the arms' wrenches on the payload and (``with_mass``) the diagonal of eq. (9)'s
+    mass matrix, into the outputs' row ``i``. ``scratch``: as `closed_loop_signals`'."""
+    K = S.n.shape[0]
+    w, internal, m, net, H, Hinv, lam = scratch
+    if with_mass:
+        for r in range(3):
+            m_out[i, r] = W.Ms[r, r]
+    for k in range(K):
+        for r in range(3):
+            w[k, r] = -W.f[k, r]
+    internal_part_into(W.Je, grasp_metric_length2(S.grasp, th), w, internal, m, net, H, Hinv,
+                       lam)
+    for r in range(3):
+        xdd_out[i, r] = W.xdd[r]
+        for k in range(K):
+            wr_out[i, k, r] = W.f[k, r]
+            int_out[i, k, r] = internal[k, r]
