@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import dualarm as da
+from dualarm.control.base import Controller
 from dualarm.errors import NonPhysicalParameterWarning
 
 
@@ -118,3 +119,23 @@ def initial_redundant_state(system, rng):
                     seeds[arm.name] = q
                     break
     return system.state(np.zeros(3), seeds=seeds)
+
+
+class InPython(Controller):
+    """A built-in controller without its compiled law: the same law through `compute`
+    from Python, so that the Python paths run it (their results are compared with the
+    compiled paths')."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.model = getattr(inner, "model", None)
+        self.state_names = inner.state_names
+
+    def initial_state(self):
+        return self.inner.initial_state()
+
+    def compute(self, t, state, c, ref):
+        return self.inner.compute(t, state, c, ref)
+
+    def payload_estimate(self, c):
+        return self.inner.payload_estimate(c)

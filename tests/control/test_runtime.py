@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import initial_redundant_state, paper, random_reachable_state, random_system
+from conftest import (
+    InPython,
+    initial_redundant_state,
+    paper,
+    random_reachable_state,
+    random_system,
+)
 
 import dualarm as da
 from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
@@ -23,21 +29,6 @@ def controllers(system):
             "fixed": ReducedOrderAdaptive(system, adapt=False),
             "full": FullOrderAdaptive(system, gamma=(0.01,) * 9),
             "computed-torque": ComputedTorque(system)}
-
-
-class PythonTwin(Controller):
-    """A controller computed in Python (no compiled law) with another's law."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.model = inner.model
-        self.state_names = inner.state_names
-
-    def initial_state(self):
-        return self.inner.initial_state()
-
-    def compute(self, t, state, c, ref):
-        return self.inner.compute(t, state, c, ref)
 
 
 def test_pack_law_round_trip():
@@ -72,7 +63,7 @@ def test_step_is_the_controller_at_the_measured_state(name, rng):
     c = controllers(system)[name]
     period = 2e-3
     rt = ControllerRuntime(c, TRAJ, period)
-    py = ControllerRuntime(PythonTwin(c), TRAJ, period)
+    py = ControllerRuntime(InPython(c), TRAJ, period)
     c0 = c.initial_state() * (1 + 0.1 * rng.normal(size=len(c.state_names)))
     for _ in range(3):
         st = random_reachable_state(system, rng, da.PAPER_START)
@@ -209,7 +200,7 @@ def test_runtime_errors_say_what_is_wrong():
     with pytest.raises(ValueError, match="update must be one of euler, bounded"):
         ControllerRuntime(c, TRAJ, 1e-3, update="rk4")
     with pytest.raises(ValueError, match="needs a compiled controller"):
-        ControllerRuntime(PythonTwin(c), TRAJ, 1e-3, update="bounded")
+        ControllerRuntime(InPython(c), TRAJ, 1e-3, update="bounded")
     with pytest.raises(ValueError, match="weights must be 2 positive numbers"):
         ControllerRuntime(c, TRAJ, 1e-3, weights=[1.0])
     rt = ControllerRuntime(c, TRAJ, 1e-3)

@@ -7,11 +7,10 @@ import re
 
 import numpy as np
 import pytest
-from conftest import paper
+from conftest import InPython, paper
 
 import dualarm as da
 from dualarm.control.adaptive import FullOrderAdaptive, ReducedOrderAdaptive
-from dualarm.control.base import Controller
 from dualarm.control.trajectory import BangBang
 from dualarm.sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from dualarm.sim.guard import DEFAULT_GUARD
@@ -87,23 +86,6 @@ def test_full_order_estimate_columns(tmp_path):
     np.testing.assert_array_equal(back.estimates, res.estimates)
 
 
-class Generic(Controller):
-    """Wraps a built-in controller without its compiled fast path."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.state_names = inner.state_names
-
-    def initial_state(self):
-        return self.inner.initial_state()
-
-    def compute(self, t, state, c, ref):
-        return self.inner.compute(t, state, c, ref)
-
-    def payload_estimate(self, c):
-        return self.inner.payload_estimate(c)
-
-
 @pytest.mark.parametrize("kind", ["reduced", "full"])
 def test_fused_and_generic_paths_agree(kind):
     system = paper("distal")
@@ -112,7 +94,7 @@ def test_fused_and_generic_paths_agree(kind):
                 np.r_[np.array([0.5, 0.12, 0.012, 0.3, 0.025]), system.payload.parameters])))
     integ = da.Adaptive(rtol=1e-10, atol=1e-12)
     a = simulate_closed_loop(system, ctrl, TRAJ, t_final=1.5, integrator=integ)
-    b = simulate_closed_loop(system, Generic(ctrl), TRAJ, t_final=1.5, integrator=integ)
+    b = simulate_closed_loop(system, InPython(ctrl), TRAJ, t_final=1.5, integrator=integ)
     np.testing.assert_allclose(a.x, b.x, atol=1e-10)
     np.testing.assert_allclose(a.estimates, b.estimates, atol=1e-9)
 

@@ -5,32 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import paper
+from conftest import InPython, paper
 
 import dualarm as da
 from dualarm.control.adaptive import ReducedOrderAdaptive
-from dualarm.control.base import Controller
 from dualarm.sim.closedloop import simulate_closed_loop
 from dualarm.sim.sampled import Sampling
 
 TRAJ = da.BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
 TIGHT = da.Adaptive(rtol=1e-10, atol=1e-12)
-
-
-class PythonTwin(Controller):
-    """The same law computed in Python (no compiled law): the Python loop runs it."""
-
-    def __init__(self, inner):
-        self.inner, self.model, self.state_names = inner, inner.model, inner.state_names
-
-    def initial_state(self):
-        return self.inner.initial_state()
-
-    def compute(self, t, state, c, ref):
-        return self.inner.compute(t, state, c, ref)
-
-    def payload_estimate(self, c):
-        return self.inner.payload_estimate(c)
 
 
 def test_sampling_checks_its_options():
@@ -78,7 +61,7 @@ def test_compiled_and_python_loops_agree():
                     velocity="difference", velocity_filter=0.02)
     kw = {"t_final": 1.0, "output_rate": 100.0, "sampling": samp}
     a = simulate_closed_loop(system, c, TRAJ, **kw)
-    b = simulate_closed_loop(system, PythonTwin(c), TRAJ, **kw)
+    b = simulate_closed_loop(system, InPython(c), TRAJ, **kw)
     assert a.execution.path == "compiled" and b.execution.path == "python"
     assert a.status.code == b.status.code == da.RunStatus.COMPLETED
     for name in ("x", "xd", "q", "qd", "q_meas", "qd_meas", "tau", "tau_cmd", "xdd",
