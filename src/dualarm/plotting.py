@@ -300,6 +300,7 @@ def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:
 SWEEP_METRICS = {"rms_x": "RMS $x_e$ error (m)", "rms_y": "RMS $y_e$ error (m)",
                  "rms_theta": r"RMS $\theta_e$ error (rad)", "max_x": "max $|x_e|$ error (m)",
                  "max_y": "max $|y_e|$ error (m)", "max_theta": r"max $|\theta_e|$ error (rad)",
+                 "estimate_bound": r"estimate bound $|\hat p - p|_\infty / |p|_\infty$",
                  "t_end": "end time (s)", "wall_time": "wall time per run (s)"}
 #: A curve whose largest value is this many times below every other curve's smallest
 #: (the exact-model controller at rounding level, 1e-16) is left off the log axis,

@@ -15,17 +15,20 @@ this one is as good as its model and no better.
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import NonPhysicalParameterWarning
 from ..model.system import CooperativeSystem
 from .adaptive import positive_vector
 from .base import CompiledController
 from .distribution import LeastSquares, Rule
 from .law import Law, LawRecord, law_record
 
-__all__ = ["ComputedTorque"]
+__all__ = ["ComputedTorque", "reference_torques"]
 
 
 @dataclass(frozen=True)
@@ -77,3 +80,54 @@ class ComputedTorque(CompiledController):
     def compiled_law(self) -> LawRecord:
         """The `LawRecord` of `Law.COMPUTED_TORQUE` (``control.dispatch.computed_torque_law``)."""
         return self._law
+
+
+#: Reference samples of `reference_torques` by default (besides both sides of every
+#: breakpoint of the trajectory).
+REFERENCE_SAMPLES = 401
+
+
+def reference_torques(system: CooperativeSystem, trajectory, times=None, *,
+                      seeds: dict | None = None) -> np.ndarray:
+    """The joint torques that make ``system`` follow ``trajectory`` exactly.
+
+    At each time the chain is put on the reference (`CooperativeSystem.state`)
+    and `ComputedTorque` with the system as its model and the least-squares rule
+    (eq. 15) gives the torques: at zero tracking error its wrench is eq. (9)'s
+    ``M (xdd_d - xdd_0)``. Torque limits of the system are ignored (the arms are
+    taken without them): this is what the task needs, e.g. to set limits as a
+    fraction of its peak (scenario ``actuators.torque_limit_fraction``).
+
+    Parameters
+    ----------
+    system : CooperativeSystem
+    trajectory : Trajectory
+    times : array_like, shape (n,), optional
+        Default: `REFERENCE_SAMPLES` evenly spaced over the trajectory, and both
+        sides (1e-9 s off) of each of its breakpoints.
+    seeds : dict, optional
+        Inverse-kinematics seeds of redundant arms (`CooperativeSystem.state`).
+
+    Returns
+    -------
+    tau : ndarray, shape (n, N)
+    """
+    if times is None:
+        t0, t1 = trajectory.t_start, trajectory.t_final
+        sides = [b + d for b in trajectory.breakpoints for d in (-1e-9, 1e-9)]
+        times = np.unique(np.clip(np.concatenate(
+            [np.linspace(t0, t1, REFERENCE_SAMPLES), sides]), t0, t1))
+    times = np.asarray(times, dtype=float).reshape(-1)
+    free = system
+    if any(a.torque_limit is not None for a in system.arms):
+        with warnings.catch_warnings():  # (the arms were accepted once already)
+            warnings.simplefilter("ignore", NonPhysicalParameterWarning)
+            free = CooperativeSystem(tuple(dataclasses.replace(a, torque_limit=None)
+                                           for a in system.arms), system.payload, system.elbows)
+    ct = ComputedTorque(free)
+    c = np.zeros(0)
+    out = np.empty((times.size, sum(free.n_joints)))
+    for i, t in enumerate(times):
+        ref = trajectory(float(t))
+        out[i] = ct.compute(float(t), free.state(ref.x, ref.xd, seeds=seeds), c, ref).tau
+    return out

@@ -23,7 +23,7 @@ from .computed_torque import ComputedTorque
 from .distribution import LeastSquares, Rule
 
 __all__ = ["ControllerSettings", "ControllerEntry", "REGISTRY", "controller_entry",
-           "IMPROVEMENT_PAIR", "FULL_GAMMA_ARM"]
+           "IMPROVEMENT_PAIR", "FULL_GAMMA_ARM", "robust_preset", "BOX_FACTOR", "LEAKAGE_TIME"]
 
 #: Default Gamma of the full-order controller's five arm parameters (beyond the paper).
 FULL_GAMMA_ARM = (0.01,) * 5
@@ -120,6 +120,47 @@ def _full_adaptation(s: ControllerSettings, p_arm: np.ndarray) -> Adaptation:
                       a.leakage, a.dead_zone, a.anti_windup)
 
 
+#: The robust variants' presets (``adaptive-*``; ``docs/runtime.md``): the projection
+#: box's factor around the initial estimate, and the leakage time (s).
+BOX_FACTOR = 10.0
+LEAKAGE_TIME = 0.1
+
+
+def robust_preset(model: CooperativeSystem, s: ControllerSettings, *, projection: bool = False,
+                  leakage: bool = False, anti_windup: bool = False) -> Adaptation:
+    """The adaptation options of a robust variant of the reduced-order controller.
+
+    * projection onto a box around the initial estimate ``p^_0 = [m, I, m x, m y]``:
+      mass and inertia within a factor `BOX_FACTOR` of it, ``|m x_cm|`` and
+      ``|m y_cm|`` at most ``BOX_FACTOR m R`` with R the farthest grasp from the
+      payload's reference point (a centre of mass among the grasps); the
+      scenario's ``[controller.adaptation]`` ``p_min``/``p_max`` replace it;
+    * leakage ``sigma = min(Gamma) / LEAKAGE_TIME``: the fastest-adapting estimate
+      leaks back to ``p^_0`` with the time constant `LEAKAGE_TIME`;
+    * anti-windup ``"scale"``.
+    """
+    p0 = model.payload.parameters if s.p_hat0 is None else np.asarray(s.p_hat0, dtype=float)
+    a = s.adaptation
+    lo, hi = a.p_min, a.p_max
+    if projection and lo is None and hi is None:
+        m, inertia = abs(p0[0]), abs(p0[1])
+        r = max((float(np.hypot(g.x, g.y)) for g in model.payload.grasps), default=1.0)
+        lo = (m / BOX_FACTOR, inertia / BOX_FACTOR, -BOX_FACTOR * m * r, -BOX_FACTOR * m * r)
+        hi = (m * BOX_FACTOR, inertia * BOX_FACTOR, BOX_FACTOR * m * r, BOX_FACTOR * m * r)
+    sigma = float(np.min(s.gamma)) / LEAKAGE_TIME if leakage else a.leakage
+    return Adaptation(projection or a.projection, lo, hi, sigma, a.dead_zone,
+                      "scale" if anti_windup else a.anti_windup)
+
+
+def _robust(**preset):
+    def build(model: CooperativeSystem, s: ControllerSettings) -> Controller:
+        return ReducedOrderAdaptive(model, lam=s.lam, gamma=s.gamma, p_hat0=s.p_hat0,
+                                    regressor=s.regressor,  # type: ignore[arg-type]
+                                    distribution=s.distribution,
+                                    adaptation=robust_preset(model, s, **preset))
+    return build
+
+
 def _computed_torque(model: CooperativeSystem, s: ControllerSettings) -> Controller:
     return ComputedTorque.with_bandwidth(model, s.lam, distribution=s.distribution)
 
@@ -132,6 +173,19 @@ REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
                     _reduced(False), "its non-adaptive baseline"),
     ControllerEntry("full", "full-order adaptive", {"color": "tab:green", "linestyle": ":"},
                     _full, "full-order adaptive, beyond the paper", square_arms_only=True),
+    ControllerEntry("adaptive-projection", "adaptive, projection",
+                    {"color": "tab:orange", "linestyle": "-"}, _robust(projection=True),
+                    "reduced-order adaptive with projection onto a box around p_hat0"),
+    ControllerEntry("adaptive-leakage", "adaptive, leakage",
+                    {"color": "tab:brown", "linestyle": "-"}, _robust(leakage=True),
+                    "reduced-order adaptive with sigma-modification (min Gamma / 0.1 s)"),
+    ControllerEntry("adaptive-antiwindup", "adaptive, anti-windup",
+                    {"color": "tab:cyan", "linestyle": "-"}, _robust(anti_windup=True),
+                    "reduced-order adaptive, adaptation scaled with the feasible wrench"),
+    ControllerEntry("adaptive-robust", "adaptive, all three",
+                    {"color": "tab:olive", "linestyle": "-"},
+                    _robust(projection=True, leakage=True, anti_windup=True),
+                    "reduced-order adaptive with projection, leakage and anti-windup"),
     ControllerEntry("computed_torque", "computed torque (known model)",
                     {"color": "tab:purple", "linestyle": "-."}, _computed_torque,
                     "computed torque on eq. 9 with the exact model, gains lam^2 and 2 lam"),

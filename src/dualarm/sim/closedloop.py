@@ -155,14 +155,16 @@ def simulate_tracking(
     states, torques and wrenches is skipped. Parameters (``time_limit`` and
     ``stop`` included) as in `simulate_closed_loop`.
     """
-    out, _, status, execution = _run(system, controller, trajectory, state0, t_final,
-                                     integrator, output_rate, guard,
-                                     Limits.start(time_limit, stop))
+    out, ny, status, execution = _run(system, controller, trajectory, state0, t_final,
+                                      integrator, output_rate, guard,
+                                      Limits.start(time_limit, stop))
     x = out.y[:, 0:3].copy()
     x_ref = trajectory.sample(out.t)[0]
     return SimulationResult(t=out.t.copy(), x=x, x_ref=x_ref, error=x - x_ref, status=status,
                             t_end=out.t_end, y_end=out.y_end, arm_names=system.arm_names,
-                            n_joints=system.n_joints, nfev=out.nfev, execution=execution)
+                            n_joints=system.n_joints, nfev=out.nfev, execution=execution,
+                            estimates=out.y[:, ny:].copy(),
+                            estimate_names=tuple(controller.state_names))
 
 
 def _run(system, controller, trajectory, state0, t_final, integrator, output_rate, guard,

@@ -8,6 +8,7 @@ scenario dict.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import os
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..control.adaptive import Adaptation
 from ..control.base import Controller
+from ..control.computed_torque import reference_torques
 from ..control.distribution import InternalForce, LeastSquares, WeightedLeastSquares
 from ..control.registry import ControllerSettings, controller_entry
 from ..control.trajectory import BangBang, Quintic, Trajectory, Waypoints
@@ -47,6 +49,7 @@ __all__ = [
     "build_sampling",
     "build_distribution",
     "build_controller",
+    "controller_model",
     "initial_state",
     "check_scenario",
     "nonphysical_note",
@@ -122,9 +125,52 @@ def build_system(scn: Scenario | dict, ratio: float = 1.0) -> CooperativeSystem:
     except DualarmError as exc:
         raise ScenarioError(f"payload (at ratio {ratio:g})", str(exc)) from None
     try:
-        return CooperativeSystem(tuple(arms), payload, tuple(a.elbow for a in sc.arms))
+        system = CooperativeSystem(tuple(arms), payload, tuple(a.elbow for a in sc.arms))
     except DualarmError as exc:
         raise ScenarioError("arms", str(exc)) from None
+    if sc.torque_limit_fraction is not None:
+        system = _limits_from_reference(sc, system)
+    return system
+
+
+def _limits_from_reference(sc: Scenario, system: CooperativeSystem) -> CooperativeSystem:
+    """``system`` with torque limits at ``actuators.torque_limit_fraction`` of each
+    joint's peak torque along the reference (`reference_torques`)."""
+    try:
+        peak = np.abs(reference_torques(system, build_trajectory(sc), seeds=_seeds(sc))).max(axis=0)
+    except DualarmError as exc:
+        raise ScenarioError("actuators.torque_limit_fraction", f"needs the torques along the "
+                            f"reference, which failed: {exc}") from None
+    limit = sc.torque_limit_fraction * peak
+    if not np.all(limit > 0):
+        j = int(np.argmin(limit))
+        raise ScenarioError("actuators.torque_limit_fraction", f"joint {j} needs no torque "
+                            "along the reference, so a fraction of its peak is no limit: give "
+                            "actuators.torque_limit instead")
+    arms, j0 = [], 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonPhysicalParameterWarning)
+        for a in system.arms:
+            arms.append(dataclasses.replace(a, torque_limit=tuple(limit[j0:j0 + a.n])))
+            j0 += a.n
+    return CooperativeSystem(tuple(arms), system.payload, system.elbows)
+
+
+def controller_model(system: CooperativeSystem, error: float) -> CooperativeSystem:
+    """What a controller with a relative model error ``error`` knows of ``system``: every
+    link's mass and inertia, and the payload's, times ``1 + error`` (the kinematics, the
+    grasps and the actuators' limits exact). ``error = 0`` is ``system`` itself."""
+    if error == 0.0:
+        return system
+    f = 1.0 + error
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonPhysicalParameterWarning)
+        arms = tuple(dataclasses.replace(a, links=tuple(
+            dataclasses.replace(lk, mass=lk.mass * f, inertia=lk.inertia * f) for lk in a.links))
+            for a in system.arms)
+        payload = dataclasses.replace(system.payload, mass=system.payload.mass * f,
+                                      inertia=system.payload.inertia * f)
+    return CooperativeSystem(arms, payload, system.elbows)
 
 
 def build_trajectory(scn: Scenario | dict) -> Trajectory:
@@ -176,7 +222,8 @@ def build_distribution(scn: Scenario | dict):
 def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem) -> Controller:
     """The controller of a case, from the registry (`dualarm.control.registry`); its
     model is the plant itself (the paper: "the arm parameters and configuration
-    geometry were all assumed to be known precisely")."""
+    geometry were all assumed to be known precisely"), or with ``controller.model_error``
+    the plant's inertial parameters off by that fraction (`controller_model`)."""
     sc = as_scenario(scn)
     c = sc.controller
     gamma = np.array(c.gamma) * gamma_factor(case.ratio, c.gamma_scaling)
@@ -189,7 +236,8 @@ def build_controller(scn: Scenario | dict, case: Case, system: CooperativeSystem
         regressor=c.regressor, full_gamma_arm=c.full_gamma_arm,
         distribution=build_distribution(sc), adaptation=adaptation)
     try:
-        return controller_entry(case.controller).build(system, settings)
+        return controller_entry(case.controller).build(
+            controller_model(system, c.model_error), settings)
     except ValueError as exc:
         if ad is None or "Adaptation" not in str(exc):
             raise

@@ -91,7 +91,7 @@ __all__ = [
     "warm_up",
 ]
 
-METRICS = ("rms_x", "rms_y", "rms_theta", "max_x", "max_y", "max_theta")
+METRICS = ("rms_x", "rms_y", "rms_theta", "max_x", "max_y", "max_theta", "estimate_bound")
 SUMMARY_COLUMNS = ("case", "ratio", "controller", "status", "t_end", *METRICS, "wall_time",
                    "message")
 
@@ -139,13 +139,29 @@ def nan_metrics() -> dict:
 
 
 def error_metrics(t: np.ndarray, error: np.ndarray) -> dict:
-    """RMS and maximum absolute tracking error per coordinate over the samples."""
+    """RMS and maximum absolute tracking error per coordinate over the samples (and a
+    NaN `estimate_bound`, which needs the controller)."""
     if t.size == 0:
         return nan_metrics()
     rms = np.sqrt(np.mean(error**2, axis=0))
     mx = np.max(np.abs(error), axis=0)
     return {"rms_x": rms[0], "rms_y": rms[1], "rms_theta": rms[2],
-            "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2]}
+            "max_x": mx[0], "max_y": mx[1], "max_theta": mx[2], "estimate_bound": math.nan}
+
+
+def estimate_bound(controller, estimates: np.ndarray | None, p: np.ndarray) -> float:
+    """The largest relative error of the payload estimate over a run:
+    ``max_t |p^(t) - p|_inf / |p|_inf`` with ``p = [m, I, m x_cm, m y_cm]`` the
+    plant's payload (Appendix A); a controller that holds its estimate (``fixed``)
+    has its initial one's, one without a payload estimate NaN."""
+    if estimates is not None and estimates.shape[1] > 0:
+        pe = controller.payload_estimates(estimates)
+    else:
+        pe = controller.payload_estimate(controller.initial_state())
+        pe = None if pe is None else np.asarray(pe, dtype=float).reshape(1, -1)
+    if pe is None or pe.size == 0:
+        return math.nan
+    return float(np.max(np.abs(pe - p)) / np.max(np.abs(p)))
 
 
 def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | None = None,
@@ -185,8 +201,12 @@ def run_case(scn: dict, case: Case, *, series: bool = True, time_limit: float | 
                 full = simulate_closed_loop(system, ctrl, traj, **kw) if series else None
                 res = full if full is not None else simulate_tracking(system, ctrl, traj, **kw)
         # a run that failed has no metrics (NaN, never the 0.0 of a lone first sample)
-        metrics = error_metrics(res.t, cast(np.ndarray, res.error)) if res.status.code.measured \
-            else nan_metrics()
+        if res.status.code.measured:
+            metrics = error_metrics(res.t, cast(np.ndarray, res.error))
+            metrics["estimate_bound"] = estimate_bound(ctrl, res.estimates,
+                                                       system.payload.parameters)
+        else:
+            metrics = nan_metrics()
         wall = time.perf_counter() - t0
         text = full.csv_text() if csv and full is not None else None
         return CaseOutcome(case, res.status.code, res.status.message, res.t_end, metrics,
@@ -282,10 +302,11 @@ def _g(v) -> str:
 def summary_markdown(rows: list[dict], scn: dict) -> str:
     lines = [f"# Results: {scn['scenario']['name']}", "",
              "Tracking error `x_e - x_ed` over the output samples from 0 to `t_end` "
-             "(m, m, rad).", "",
+             "(m, m, rad); estimate bound: the payload estimate's largest relative error "
+             "`max |p^ - p| / max |p|` over the run.", "",
              "| case | ratio | controller | status | t_end (s) | rms x | rms y | rms theta | "
-             "max x | max y | max theta |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "max x | max y | max theta | estimate bound |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['case']} | {r['ratio']:g} | {r['controller']} | {r['status']} | "
                      f"{_g(r['t_end'])} | " + " | ".join(_g(r[m]) for m in METRICS) + " |")

@@ -346,6 +346,9 @@ def validate(raw: dict) -> dict:
     dist = scn["distribution"]
     n_joints = sum(len(arm_links(scn, i)[0]) for i in range(len(arms)))
     lim = scn.get("actuators", {}).get("torque_limit")
+    if lim is not None and "torque_limit_fraction" in scn.get("actuators", {}):
+        raise ScenarioError("actuators.torque_limit_fraction", "is set with "
+                            "actuators.torque_limit: give one of them")
     if lim is not None and len(lim) not in (1, n_joints):
         raise ScenarioError("actuators.torque_limit", f"needs one number or {n_joints} (one per "
                             f"joint, arm by arm), got {len(lim)}")

@@ -144,6 +144,10 @@ SCHEMA: dict[str, F] = {
                     "it reads the sensors every period, the torques are held between samples "
                     "(absent or 0: continuous time); the span must be whole periods"),
         "delay": F("int", None, low=0, doc="periods from a sample to its torques (default 0)"),
+        "model_error": F("float", None, doc="relative error of the controller's model: "
+                         "its arms' link masses and inertias and its payload's mass and "
+                         "inertia are (1 + model_error) times the plant's (the kinematics are "
+                         "exact; the initial estimate follows unless p_hat0 is given)"),
         "update": F("choice", None, choices=("euler", "bounded"), doc="a digital controller's "
                     "estimate update: 'euler' (default), 'bounded' (docs/runtime.md)"),
         "adaptation": F("table", None, doc="robust modifications of the adaptation law "
@@ -173,6 +177,10 @@ SCHEMA: dict[str, F] = {
                           scalar_ok=True, doc="torque limits: one for every joint, or one per "
                           "joint, arm by arm; the plant saturates there and the least-squares "
                           "distribution keeps within them (docs/runtime.md)"),
+        "torque_limit_fraction": F("float", None, positive=True, doc="torque limits at this "
+                                   "fraction of each joint's peak torque along the reference "
+                                   "(the least-squares torques that follow it exactly on the "
+                                   "case's plant); instead of torque_limit"),
     }),
     "sensors": F("table", None, doc="what a digital controller reads", fields={
         "q_noise": F("float", 0.0, unit="rad", low=0.0, doc="joint-angle noise (std. dev.)"),
@@ -246,6 +254,7 @@ RANGES = {
     "trajectory.times": (-1e5, 1e5),
     "controller.lam": (None, 1e4), "controller.gamma": (1e-12, 1e12),
     "controller.p_hat0": (-1e9, 1e9), "controller.full_gamma_arm": (1e-12, 1e12),
+    "controller.model_error": (-0.9, 10.0), "actuators.torque_limit_fraction": (1e-3, 1e3),
     "controller.period": (0.0, 10.0), "controller.delay": (0, 1000),
     "plant.timestep": (1e-7, 0.1),
     "sensors.q_noise": (0.0, 10.0), "sensors.qd_noise": (0.0, 100.0),

@@ -104,6 +104,7 @@ class ControllerSpec:
     delay: int = 0
     update: str = "euler"
     adaptation: dict | None = None  # ``controller.adaptation`` as given (defaults filled)
+    model_error: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -178,6 +179,7 @@ class Scenario:
     raw: dict
     sensors: SensorsSpec = SensorsSpec()
     torque_limit: Vec | None = None  # (1,) or (N,): ``actuators.torque_limit``
+    torque_limit_fraction: float | None = None  # ``actuators.torque_limit_fraction``
     engine: str = "dualarm"  # ``plant.engine``
     timestep: float = 2.5e-5  # ``plant.timestep`` (MuJoCo)
 
@@ -214,7 +216,7 @@ class Scenario:
                                       c["regressor"], _opt(c, "p_hat0"),
                                       _vec(c["full_gamma_arm"]), float(c.get("period") or 0.0),
                                       int(c.get("delay") or 0), c.get("update") or "euler",
-                                      c.get("adaptation")),
+                                      c.get("adaptation"), float(c.get("model_error") or 0.0)),
             distribution=DistributionSpec(
                 d["rule"], _opt(d, "weights"),
                 tuple(_vec(r) for r in d["target"]) if "target" in d else None),
@@ -228,6 +230,7 @@ class Scenario:
             raw=scn,
             sensors=SensorsSpec(**scn["sensors"]) if "sensors" in scn else SensorsSpec(),
             torque_limit=_opt(scn.get("actuators", {}), "torque_limit"),
+            torque_limit_fraction=scn.get("actuators", {}).get("torque_limit_fraction"),
             engine=scn.get("plant", {}).get("engine", "dualarm"),
             timestep=scn.get("plant", {}).get("timestep", 2.5e-5),
         )

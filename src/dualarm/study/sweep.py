@@ -303,7 +303,8 @@ def _run_locked(sweep, cases, out, jobs, dask, keep_runs, retry_errors, command,
             try:
                 res = {k: (r[k] if k in ("status", "message") else float(r[k]))
                        for k in RESULT_COLUMNS[2:]}
-            except ValueError:  # a damaged row: the case runs again
+            except (ValueError, KeyError):  # a damaged row, or one of a table written
+                # before a metric was added: the case runs again
                 continue
             lines[c.id] = _row_line(c, res)
             results[c.id] = res
