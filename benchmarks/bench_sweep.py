@@ -7,6 +7,8 @@
 * Where a run's time goes: per controller, the wall time of a run on the
   compiled integrator and on scipy's solve_ivp (which take the same steps), the
   right-hand-side evaluations per run and the cost of one evaluation.
+* The built-in robustness study (432 sampled-data runs at 1 kHz to 5 Hz): runs
+  per minute, the same way.
 * The Dask path: the same study on a `LocalCluster` with as many workers
   (cluster start-up included), and the overhead per case against the local
   pool: cases that do almost no work (t_final = 0.01 s) mapped on a warm pool
@@ -118,6 +120,12 @@ if __name__ == "__main__":
         print(f"mass-ratio study, local pool of {jobs}: {n} runs in {best:.2f} s (best of 3) "
               f"-> {n / best * 60:.0f} runs/min   (target >= 1000)")
         print(f"  of which checking every case up front: {t_check:.2f} s")
+        rob = swp.builtin_sweep("robustness")
+        warm_up(rob.point_scenario(next(iter(rob.points()))))  # the sampled loop's kernels
+        t_rob, res_rob = timed_sweep(rob, os.path.join(tmp, "robustness"), jobs=jobs)
+        print(f"robustness study (digital controllers, 1 kHz to 5 Hz), local pool of {jobs}: "
+              f"{res_rob.n_run} runs in {t_rob:.1f} s -> {res_rob.n_run / t_rob * 60:.0f} "
+              "runs/min")
         try:
             import distributed  # noqa: F401
         except ImportError:

@@ -69,6 +69,9 @@ def test_summary_equals_metrics_recomputed_from_run_csvs(short_study):
         np.testing.assert_allclose(run.t, np.arange(run.t.size) / 100.0)
         err = np.column_stack([run.columns()[f"e_{c}"] for c in ("x", "y", "theta")])
         metrics = error_metrics(run.t, err)
+        # the payload's estimates are the last four of every built-in law's state
+        p = da.paper_system(1.0).payload.parameters
+        metrics["estimate_bound"] = np.max(np.abs(run.estimates[:, -4:] - p)) / np.max(np.abs(p))
         for m in METRICS:
             assert float(row[m]) == pytest.approx(metrics[m], rel=1e-12, abs=1e-300)
     md = (out / "summary.md").read_text()

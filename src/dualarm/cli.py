@@ -66,6 +66,7 @@ examples:
 EXAMPLES_SWEEP = """\
 examples:
   dualarm sweep --builtin mass-ratio             # ratio 0.05-20 -> results/mass-ratio
+  dualarm sweep --builtin robustness             # 432 runs -> results/robustness
   dualarm sweep show mass-ratio > my-sweep.toml  # a sweep file to edit
   dualarm sweep my-sweep.toml                    # -> results/my-mass-ratio
   dualarm sweep my-sweep.toml --check            # validate every case, run nothing
@@ -147,8 +148,9 @@ def _parser() -> argparse.ArgumentParser:
                                     "'dualarm sweep show NAME' prints a built-in sweep file.")
     src = sw.add_mutually_exclusive_group(required=True)
     src.add_argument("file", metavar="SWEEP.toml", nargs="?", help="the sweep file")
-    src.add_argument("--builtin", metavar="NAME", choices=["mass-ratio"],
-                     help="a built-in sweep: mass-ratio")
+    src.add_argument("--builtin", metavar="NAME", choices=["mass-ratio", "robustness"],
+                     help="a built-in sweep: mass-ratio (the paper's ratios, 123 runs), "
+                     "robustness (rate, noise, limits, model error; 432 runs)")
     sw.add_argument("--out", metavar="DIR", help="results folder (default: results/NAME)")
     sw.add_argument("--jobs", type=int, metavar="N", default=None,
                     help="local worker processes, or workers of --dask local (default: one "
@@ -207,7 +209,7 @@ def _sweep_aux_parser(action: str) -> argparse.ArgumentParser:
         return p
     p = argparse.ArgumentParser(prog="dualarm sweep show", formatter_class=fmt,
                                 epilog=EXAMPLES_SWEEP, description="Print a built-in sweep file.")
-    p.add_argument("name", choices=["mass-ratio"])
+    p.add_argument("name", choices=["mass-ratio", "robustness"])
     return p
 
 
@@ -271,15 +273,23 @@ def _sweep(args) -> int:
         from .study.executors import figure_pool
         from .study.labels import labelled_axes
 
-        axes = labelled_axes(swp.read_manifest(out)["axes"])
+        manifest = swp.read_manifest(out)
+        axes = labelled_axes(manifest["axes"])
         table = swp.read_table(out / swp.TABLE)
         # a second process draws the PDF beside the PNG (it starts before the spinner)
         two = (os.cpu_count() or 1) > 1 and args.jobs != 1
         try:
             with (figure_pool(1) if two else contextlib.nullcontext(None)) as pool, \
                     _busy(args)("drawing the sweep figure"):
-                paths = write_sweep_figure(out / "figures" / "sweep", table, axes, pool=pool)
-            _say(args, f"figure: {paths[0]}")
+                if manifest.get("combine") == "each":
+                    from .plotting.each import write_each_figures
+
+                    paths = write_each_figures(out / "figures", table, axes, pool=pool)
+                else:
+                    paths = write_sweep_figure(out / "figures" / "sweep", table, axes,
+                                               pool=pool)
+            _say(args, f"figure{'s' if len(paths) > 2 else ''}: "
+                       f"{', '.join(paths[:max(1, len(paths) // 2)])}")
         except DualarmError as exc:
             _say(args, f"no default figure ({exc}); draw one with: dualarm sweep plot {out} ...")
     if res.n_errors:

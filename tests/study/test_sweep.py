@@ -157,7 +157,8 @@ BAD = [
     ("values = [3.0, 6.0]", "values = [3.0]\nrange = { start = 1, stop = 2, num = 2 }",
      "axis[1] 'controller.lam': needs exactly one of values"),
     ('base = "paper"', 'base = "missing.toml"', "sweep.base: scenario: cannot read"),
-    ('base = "paper"', 'base = "paper"\ncombine = "outer"', "sweep.combine: must be 'grid' or"),
+    ('base = "paper"', 'base = "paper"\ncombine = "outer"',
+     "sweep.combine: must be one of grid, zip, each"),
     ('base = "paper"', 'base = "paper"\ncombine = "zip"',
      "sweep.combine: 'zip' needs axes of equal length, got 'cases.ratios' 3, 'controller.lam' 2"),
     ('"cases.t_final" = 0.3', '"cases.t_final" = "soon"',
@@ -404,8 +405,8 @@ def test_keep_runs_writes_time_series_and_leaves_the_table_unchanged(tmp_path, r
     assert without_wall_time(table) == without_wall_time(rows(reference))
     for r in table[:3]:
         res = ClosedLoopResult.from_csv(out / "runs" / f"{r['case_id']}.csv")
-        m = error_metrics(res.t, res.error)
-        assert all(float(r[k]) == m[k] for k in METRICS)
+        m = error_metrics(res.t, res.error)  # (the estimate bound needs the controller)
+        assert all(float(r[k]) == m[k] for k in METRICS if k != "estimate_bound")
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path):

@@ -123,7 +123,7 @@ def _full_adaptation(s: ControllerSettings, p_arm: np.ndarray) -> Adaptation:
 #: The robust variants' presets (``adaptive-*``; ``docs/runtime.md``): the projection
 #: box's factor around the initial estimate, and the leakage time (s).
 BOX_FACTOR = 10.0
-LEAKAGE_TIME = 0.1
+LEAKAGE_TIME = 1.0
 
 
 def robust_preset(model: CooperativeSystem, s: ControllerSettings, *, projection: bool = False,
@@ -178,7 +178,7 @@ REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
                     "reduced-order adaptive with projection onto a box around p_hat0"),
     ControllerEntry("adaptive-leakage", "adaptive, leakage",
                     {"color": "tab:brown", "linestyle": "-"}, _robust(leakage=True),
-                    "reduced-order adaptive with sigma-modification (min Gamma / 0.1 s)"),
+                    "reduced-order adaptive with sigma-modification (min Gamma / 1 s)"),
     ControllerEntry("adaptive-antiwindup", "adaptive, anti-windup",
                     {"color": "tab:cyan", "linestyle": "-"}, _robust(anti_windup=True),
                     "reduced-order adaptive, adaptation scaled with the feasible wrench"),

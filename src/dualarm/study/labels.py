@@ -19,6 +19,11 @@ SYMBOLS = {
     "integrator.atol": "integrator atol",
     "integrator.max_step": "largest step (s)",
     "guard.min_sin_elbow": "guard: min |sin elbow angle|",
+    "controller.period": "control period T (s)",
+    "sensors.q_noise": "encoder noise σ_q (rad)",
+    "sensors.qd_noise": "rate noise σ_qd (rad/s)",
+    "actuators.torque_limit_fraction": "torque limit / peak along the reference",
+    "controller.model_error": "controller's inertia model error (relative)",
 }
 _GAMMA = re.compile(r"^controller\.gamma\[(\d)\]$")
 _POSE = re.compile(r"^trajectory\.(start|goal)\[(\d)\]$")

@@ -51,6 +51,7 @@ __all__ = [
     "arm_links",
     "with_value",
     "assign",
+    "lookup",
     "field_at",
     "toml_string",
     "to_toml",
@@ -493,6 +494,22 @@ def _assign(scn: dict, key: str, value: Any) -> None:
                 node[i] = value
                 return
             node = node[i]
+
+
+def lookup(scn: dict, key: str) -> Any:
+    """The value at key path ``key`` of a scenario dict (as `assign` takes it), or None
+    where the scenario does not give one."""
+    node: Any = scn
+    for seg in key.split("."):
+        m = _SEG.match(seg)
+        if not m or not isinstance(node, dict) or m.group(1) not in node:
+            return None
+        node = node[m.group(1)]
+        for i in (int(i) for i in re.findall(r"\d+", m.group(2))):
+            if not isinstance(node, list) or i >= len(node):
+                return None
+            node = node[i]
+    return copy.deepcopy(node)
 
 
 def field_at(key: str) -> F | None:

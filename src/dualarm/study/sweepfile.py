@@ -18,6 +18,7 @@ import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from .scenario import (
     assign,
     field_at,
     load_scenario,
+    lookup,
     paper_scenario,
     validate,
 )
@@ -72,14 +74,23 @@ class Axis:
     scale : str
         ``"linear"`` or ``"log"``: the spacing of a range, the distribution
         of random samples, or a plotting hint for explicit values.
-    spec : dict
-        The axis as written (for ``sweep.toml``).
+    spec : dict or None
+        The axis as written (for ``sweep.toml``); None for a key of another axis's
+        ``with`` table.
+    group : int
+        Axes of one group (an axis and the keys of its ``with``) take their i-th
+        values together.
+    base : object
+        The base scenario's value of the field (None: not given); the value of
+        the other axes' points in ``combine = "each"``.
     """
 
     key: str
     values: tuple
     scale: str
-    spec: dict = field(compare=False)
+    spec: dict | None = field(compare=False)
+    group: int = 0
+    base: Any = None
 
 
 @dataclass(frozen=True)
@@ -96,22 +107,52 @@ class Sweep:
 
     @property
     def n_points(self) -> int:
-        if not self.axes:
-            return 1
-        sizes = [len(a.values) for a in self.axes]
-        return math.prod(sizes) if self.combine == "grid" else sizes[0]
+        return sum(1 for _ in self.points())
+
+    def groups(self) -> list[list[int]]:
+        """The indices of the axes of each group, in order."""
+        out: dict[int, list[int]] = {}
+        for i, a in enumerate(self.axes):
+            out.setdefault(a.group, []).append(i)
+        return list(out.values())
 
     def points(self) -> Iterator[tuple]:
-        """The axis values of every point, in order (grid: the last axis fastest)."""
-        if self.combine == "grid":
-            return itertools.product(*(a.values for a in self.axes))
-        return zip(*(a.values for a in self.axes), strict=True)
+        """The axis values of every point, in order: ``grid``, every combination of the
+        groups (the last fastest); ``zip``, the i-th values of all; ``each``, the base
+        (every axis at its base value) and then one group at a time through its values,
+        the others at their base values (a value equal to the base's is the base point)."""
+        groups = self.groups()
+        n = len(self.axes)
+        if not self.axes:
+            yield ()
+        elif self.combine == "zip":
+            yield from zip(*(a.values for a in self.axes), strict=True)
+        elif self.combine == "grid":
+            for combo in itertools.product(*(range(len(self.axes[g[0]].values))
+                                             for g in groups)):
+                v: list = [None] * n
+                for g, i in zip(groups, combo, strict=True):
+                    for j in g:
+                        v[j] = self.axes[j].values[i]
+                yield tuple(v)
+        else:
+            base = tuple(a.base for a in self.axes)
+            yield base
+            for g in groups:
+                for i in range(len(self.axes[g[0]].values)):
+                    v = list(base)
+                    for j in g:
+                        v[j] = self.axes[j].values[i]
+                    if _canon(v) != _canon(list(base)):
+                        yield tuple(v)
 
     def point_scenario(self, values: tuple) -> dict:
-        """The validated scenario of one point (its axis values in axis order)."""
+        """The validated scenario of one point (its axis values in axis order; None
+        keeps the base scenario's field)."""
         scn = copy.deepcopy(self.base)
         for axis, v in zip(self.axes, values, strict=True):
-            assign(scn, axis.key, _wrap(axis.key, v))
+            if v is not None:
+                assign(scn, axis.key, _wrap(axis.key, v))
         return validate(scn)
 
     def to_toml(self) -> str:
@@ -122,7 +163,8 @@ class Sweep:
         if self.fixed:
             lines += ["", "[sweep.set]"] + [f"{_fmt(k)} = {_fmt(v)}" for k, v in self.fixed]
         for a in self.axes:
-            lines += ["", "[[axis]]"] + [f"{k} = {_fmt(v)}" for k, v in a.spec.items()]
+            if a.spec is not None:
+                lines += ["", "[[axis]]"] + [f"{k} = {_fmt(v)}" for k, v in a.spec.items()]
         return "\n".join(lines) + "\n"
 
 
@@ -130,7 +172,8 @@ class Sweep:
 MAX_CASES = 100_000
 
 SWEEP_KEYS = {"name", "description", "base", "combine", "set"}
-AXIS_KEYS = {"key", "values", "range", "random", "scale"}
+AXIS_KEYS = {"key", "values", "range", "random", "scale", "with"}
+COMBINE = ("grid", "zip", "each")
 RANGE_KEYS = {"start", "stop", "num", "scale"}
 RANDOM_KEYS = {"distribution", "low", "high", "mean", "std", "num", "seed"}
 DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"),
@@ -167,7 +210,7 @@ def _num(where: str, v, *, integer: bool = False, positive: bool = False) -> flo
     return v
 
 
-def _axis(i: int, raw, base: dict, max_cases: int) -> Axis:
+def _axis(i: int, raw, base: dict, max_cases: int) -> list[Axis]:
     where = f"axis[{i}]"
     if not isinstance(raw, dict):
         raise SweepError(where, "must be a table ([[axis]])")
@@ -249,22 +292,44 @@ def _axis(i: int, raw, base: dict, max_cases: int) -> Axis:
         scale = "log" if dist == "loguniform" else raw.get("scale", "linear")
     if scale not in ("linear", "log"):
         raise SweepError(f"{where} scale", f"must be 'linear' or 'log', got {scale!r}")
-    if len(set(map(_canon, values))) != len(values):
+    linked = _linked(where, raw.get("with", {}), key, len(values))
+    if len(set(map(_canon, zip(values, *linked.values(), strict=True)))) != len(values):
         raise SweepError(where, "lists a value twice (each value must be a different case)")
-    # the field must exist and take each value on its own
-    try:
-        assign(copy.deepcopy(base), key, None)
-    except ScenarioError as exc:
-        raise SweepError(where, f"not a scenario field ({exc}); the fields are listed in "
-                         "docs/scenario.md") from None
-    for v in values:
+    # the fields must exist and take each value on their own
+    for k in (key, *linked):
+        try:
+            assign(copy.deepcopy(base), k, None)
+        except ScenarioError as exc:
+            raise SweepError(where if k == key else f"{where} with '{k}'", f"not a scenario "
+                             f"field ({exc}); the fields are listed in docs/scenario.md") from None
+    for n, v in enumerate(values):
         scn = copy.deepcopy(base)
         assign(scn, key, _wrap(key, v))
+        for k, vs in linked.items():
+            assign(scn, k, _wrap(k, vs[n]))
         try:
             validate(scn)
         except ScenarioError as exc:
-            raise SweepError(where, f"value {v!r}: {exc}") from None
-    return Axis(key, values, scale, dict(raw))
+            with_ = "".join(f", {k} = {vs[n]!r}" for k, vs in linked.items())
+            raise SweepError(where, f"value {v!r}{with_}: {exc}") from None
+    return [Axis(key, values, scale, dict(raw), i, lookup(base, key))] + [
+        Axis(k, vs, scale, None, i, lookup(base, k)) for k, vs in linked.items()]
+
+
+def _linked(where: str, raw, key: str, n: int) -> dict[str, tuple]:
+    """An axis's ``with`` table: other fields that take their i-th values with it."""
+    if not isinstance(raw, dict):
+        raise SweepError(f"{where} with", "must be a table of \"key.path\" = [values], one "
+                         "value per value of the axis")
+    out = {}
+    for k, vs in raw.items():
+        if k == key:
+            raise SweepError(f"{where} with '{k}'", "is the axis's own key")
+        if not isinstance(vs, list) or len(vs) != n:
+            raise SweepError(f"{where} with '{k}'", f"needs {n} values (one per value of the "
+                             f"axis), got {_short(vs)}")
+        out[k] = tuple(vs)
+    return out
 
 
 def _canon(v) -> str:
@@ -305,8 +370,9 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
             raise SweepError("sweep.base", str(exc)) from None
         base_source = str(path.resolve())  # sweep.toml in the results folder must find it
     combine = head.get("combine", "grid")
-    if combine not in ("grid", "zip"):
-        raise SweepError("sweep.combine", f"must be 'grid' or 'zip', got {combine!r}")
+    if combine not in COMBINE:
+        raise SweepError("sweep.combine", f"must be one of {', '.join(COMBINE)}, got "
+                         f"{combine!r}")
     for k in ("name", "description"):
         if k in head and not isinstance(head[k], str):
             raise SweepError(f"sweep.{k}", f"must be a string, got {head[k]!r}")
@@ -322,13 +388,13 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
     raw_axes = raw.get("axis", [])
     if not isinstance(raw_axes, list):
         raise SweepError("axis", "must be an array of tables ([[axis]])")
-    axes = tuple(_axis(i, a, base, max_cases) for i, a in enumerate(raw_axes))
+    axes = tuple(a for i, r in enumerate(raw_axes) for a in _axis(i, r, base, max_cases))
     keys = [a.key for a in axes]
     for k in keys:
         if keys.count(k) > 1:
             raise SweepError(f"axis '{k}'", "is swept twice")
     for k in keys:
-        if k in fixed:
+        if k in fixed and combine != "each":  # ("each": the set gives its base value)
             raise SweepError(f"axis '{k}'", "is also fixed in [sweep.set]")
     if combine == "zip" and len({len(a.values) for a in axes}) > 1:
         sizes = ", ".join(f"'{a.key}' {len(a.values)}" for a in axes)
@@ -346,8 +412,10 @@ def parse_sweep(text: str, source: str = "sweep", base_dir: str | os.PathLike | 
 def _case_bound(axes, combine: str, base: dict) -> int:
     """An upper bound of the cases of a sweep, from its axis sizes and the ratios and
     controllers of each point (computed before any point is built)."""
-    sizes = [len(a.values) for a in axes]
-    points = (math.prod(sizes) if combine == "grid" else sizes[0]) if axes else 1
+    sizes = {a.group: len(a.values) for a in axes}.values()
+    points = 1
+    if axes:
+        points = {"grid": math.prod(sizes), "zip": max(sizes), "each": 1 + sum(sizes)}[combine]
     per_point = 1
     for key in ("cases.ratios", "cases.controllers"):
         axis = next((a for a in axes if a.key == key), None)
@@ -391,6 +459,48 @@ combine = "grid"
 [[axis]]
 key = "cases.ratios"
 range = { start = 0.05, stop = 20.0, num = 41, scale = "log" }
+""",
+    "robustness": """\
+# How the paper's controllers and their robust variants hold up on a digital
+# controller (1 kHz at the base), one field at a time, the others at the base:
+# the control rate from 1 kHz down to 5 Hz, encoder noise (angle and rate
+# noise together, rate noise 10x the angle's), torque limits at a fraction of
+# each joint's peak along the reference (2 down to 0.5; the base has none), and
+# an error in the controller's model of the arms' and payload's inertia
+# (-50% to +100%; the initial estimates follow it). Fixed parameters, plain
+# adaptive (eq. 13) and its variants with projection, leakage, anti-windup and
+# all three, at the paper's three mass ratios. The estimate update is the
+# bounded one (docs/runtime.md).
+[sweep]
+name = "robustness"
+description = "control rate, encoder noise, torque limits, model error x 6 controllers x 3 ratios"
+base = "paper"
+combine = "each"
+
+[sweep.set]
+"cases.controllers" = ["fixed", "adaptive", "adaptive-projection", "adaptive-leakage",
+                       "adaptive-antiwindup", "adaptive-robust"]
+"controller.period" = 0.001
+"controller.update" = "bounded"
+
+[[axis]]
+key = "controller.period"
+values = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2]
+scale = "log"
+
+[[axis]]
+key = "sensors.q_noise"
+values = [1e-5, 1e-4, 1e-3, 1e-2]
+with = { "sensors.qd_noise" = [1e-4, 1e-3, 1e-2, 1e-1] }
+scale = "log"
+
+[[axis]]
+key = "actuators.torque_limit_fraction"
+values = [2.0, 1.5, 1.2, 1.0, 0.8, 0.65, 0.5]
+
+[[axis]]
+key = "controller.model_error"
+values = [-0.5, -0.25, 0.25, 0.5, 1.0]
 """,
 }
 

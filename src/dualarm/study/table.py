@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -53,6 +54,8 @@ def table_columns(sweep: Sweep) -> list[str]:
 
 
 def _cell(v) -> str:
+    if v is None:  # (a field the base scenario does not give)
+        return ""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (float, np.floating)):
@@ -118,7 +121,10 @@ def read_table(path: str | os.PathLike) -> dict[str, np.ndarray]:
         try:
             if k in TEXT_COLUMNS:  # a case id of hex digits may look like a number
                 raise ValueError
-            out[k] = np.array([float(v) for v in col])
+            nums = [math.nan if v == "" else float(v) for v in col]
+            if all(v == "" for v in col):
+                raise ValueError  # (nothing says it is a number)
+            out[k] = np.array(nums)
         except ValueError:
             out[k] = np.array(col, dtype=str)
     return out

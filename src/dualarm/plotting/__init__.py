@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .control.registry import IMPROVEMENT_PAIR, REGISTRY
-from .errors import DualarmError
-from .files import FILE_MODE, atomic_write
-from .sim.closedloop import ClosedLoopResult
-from .sim.result import SimulationResult
+from ..control.registry import IMPROVEMENT_PAIR, REGISTRY
+from ..errors import DualarmError
+from ..files import FILE_MODE, atomic_write
+from ..sim.closedloop import ClosedLoopResult
+from ..sim.result import SimulationResult
 
 __all__ = [
     "arm_points",
