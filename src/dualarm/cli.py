@@ -321,10 +321,18 @@ def _sweep_plot(args) -> int:
     from .study.executors import figure_pool
 
     table = swp.read_table(d / swp.TABLE)
+    each = manifest.get("combine") == "each" and not (args.x or args.y or args.metric or where
+                                                       or args.out)
     with figure_pool(1) if (os.cpu_count() or 1) > 1 else contextlib.nullcontext(None) as pool:
-        paths = write_sweep_figure(stem, table, labelled_axes(manifest["axes"]), pool=pool,
-                                   x=args.x, y=args.y, metric=args.metric, where=where)
-    print(f"wrote {paths[0]} and {paths[1]}", file=sys.stderr)
+        if each:  # one-at-a-time: its own figures, one per ratio
+            from .plotting.each import write_each_figures
+
+            paths = write_each_figures(d / "figures", table, labelled_axes(manifest["axes"]),
+                                       pool=pool)
+        else:
+            paths = write_sweep_figure(stem, table, labelled_axes(manifest["axes"]), pool=pool,
+                                       x=args.x, y=args.y, metric=args.metric, where=where)
+    print(f"wrote {', '.join(paths)}", file=sys.stderr)
     return 0
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import dualarm as da
+from dualarm import cli
 from dualarm.control.computed_torque import reference_torques
 from dualarm.control.registry import BOX_FACTOR, REGISTRY, ControllerSettings, robust_preset
 from dualarm.errors import NonPhysicalParameterWarning
@@ -117,6 +118,9 @@ def test_each_sweep_table_and_figures(tmp_path):
     paths = write_each_figures(out / "figures", table, labelled_axes(manifest["axes"]))
     assert [p.rsplit("/", 1)[1] for p in paths] == ["sweep-r1.png", "sweep-r1.pdf"]
     assert open(paths[0], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    (out / "figures" / "sweep-r1.png").unlink()
+    assert cli.main(["sweep", "plot", str(out)]) == 0  # the same figures, by default
+    assert (out / "figures" / "sweep-r1.png").exists()
 
 
 # ---------------------------------------------------------------------------
