@@ -57,6 +57,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
         paper_payload,
         paper_system,
     )
+    from .model.spatial_arm import SpatialArm
     from .model.system import CoopDynamics, CooperativeSystem, CoopState, JointReading
     from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
     from .sim.guard import RunStatus, SingularityGuard, Status
@@ -103,6 +104,7 @@ _EXPORTS = {
     "Waypoints": ("control.trajectory", "Waypoints"),
     "closed_form": ("model.closed_form", None),
     "Arm": ("model.arm", "Arm"),
+    "SpatialArm": ("model.spatial_arm", "SpatialArm"),
     "Link": ("model.arm", "Link"),
     "base_parameters": ("model.equivalence", "base_parameters"),
     "physically_equivalent_arm": ("model.equivalence", "physically_equivalent_arm"),
@@ -167,6 +169,7 @@ __all__ = [
     "Adaptation",
     "Adaptive",
     "Arm",
+    "SpatialArm",
     "BangBang",
     "ClosedLoopResult",
     "CompiledController",
