@@ -58,6 +58,7 @@ if TYPE_CHECKING:  # what the names below are, for type checkers and editors
         paper_system,
     )
     from .model.spatial_arm import SpatialArm
+    from .model.spatial_chain import SpatialPayload, SpatialState, SpatialSystem
     from .model.system import CoopDynamics, CooperativeSystem, CoopState, JointReading
     from .sim.closedloop import ClosedLoopResult, simulate_closed_loop
     from .sim.guard import RunStatus, SingularityGuard, Status
@@ -105,6 +106,9 @@ _EXPORTS = {
     "closed_form": ("model.closed_form", None),
     "Arm": ("model.arm", "Arm"),
     "SpatialArm": ("model.spatial_arm", "SpatialArm"),
+    "SpatialPayload": ("model.spatial_chain", "SpatialPayload"),
+    "SpatialSystem": ("model.spatial_chain", "SpatialSystem"),
+    "SpatialState": ("model.spatial_chain", "SpatialState"),
     "Link": ("model.arm", "Link"),
     "base_parameters": ("model.equivalence", "base_parameters"),
     "physically_equivalent_arm": ("model.equivalence", "physically_equivalent_arm"),
@@ -170,6 +174,9 @@ __all__ = [
     "Adaptive",
     "Arm",
     "SpatialArm",
+    "SpatialPayload",
+    "SpatialState",
+    "SpatialSystem",
     "BangBang",
     "ClosedLoopResult",
     "CompiledController",

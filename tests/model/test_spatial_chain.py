@@ -148,3 +148,37 @@ def test_bad_input_names_what_is_wrong():
     with pytest.raises(ParameterError, match="same"):
         SpatialSystem((SpatialArm.generic(7, gravity=(0, 0, 0)),),
                       SpatialPayload(1.0, (0, 0, 0), np.eye(3) * 0.01, (((0, 0, 0), np.eye(3)),)))
+
+
+def test_mujoco_agrees_on_the_open_loop():
+    """The same two arms and box in MuJoCo (weld constraints, its own solver and RK4),
+    driven by the same torques from the same state: after 0.3 s and a 0.4 m motion
+    the poses agree to 1e-6."""
+    mujoco = pytest.importorskip("mujoco")
+    from scipy.integrate import solve_ivp
+
+    from dualarm.model.spatial_mjcf import mujoco_state, spatial_mjcf
+
+    system = two_arms()
+    s0 = system.state((0.5, 0.0, 0.5), rotation(0.0, 0.0, 0.2),
+                      np.array([0.05, 0.0, 0.02, 0.0, 0.1, 0.3]))
+    tau = (np.linspace(20, 2, 7), np.linspace(20, 2, 7) * np.array([1, -1, 1, -1, 1, -1, 1]))
+    T, DT = 0.3, 1e-4
+    model = mujoco.MjModel.from_xml_string(spatial_mjcf(system, timestep=DT))
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = mujoco_state(system, s0)
+    mujoco.mj_forward(model, data)
+    assert np.abs(data.efc_pos).max() < 1e-12  # the welds hold at the start
+    data.qfrc_applied[:14] = np.concatenate(tau)
+    for _ in range(int(round(T / DT))):
+        mujoco.mj_step(model, data)
+    sol = solve_ivp(lambda t, y: system.derivative(y, tau), (0, T), system.pack(s0),
+                    method="DOP853", rtol=1e-11, atol=1e-13)
+    end = system.unpack(sol.y[:, -1])
+    assert np.abs(end.p - s0.p).max() > 0.3  # it really moved
+    qpos, _ = mujoco_state(system, end)
+    assert np.allclose(data.qpos[14:17], end.p, atol=1e-6)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, data.qpos[17:21])
+    assert np.allclose(R.reshape(3, 3), end.R, atol=1e-6)
+    assert np.allclose(data.qpos[:14], qpos[:14], atol=2e-6)
