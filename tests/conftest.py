@@ -139,3 +139,16 @@ class InPython(Controller):
 
     def payload_estimate(self, c):
         return self.inner.payload_estimate(c)
+
+
+def spatial_two_arms(n_a: int = 7, n_b: int = 7, gravity=(0.0, 0.0, -9.81)):
+    """Two generic spatial arms 1.2 m apart holding a 2 kg box between them by its
+    sides, the tools' z axes into the box (needs Pinocchio)."""
+    from dualarm.model.spatial_chain import rotation
+
+    a = da.SpatialArm.generic(n_a, name="A", base_position=(0, 0.6, 0), gravity=gravity)
+    b = da.SpatialArm.generic(n_b, name="B", base_position=(0, -0.6, 0), gravity=gravity)
+    box = da.SpatialPayload(2.0, (0.01, -0.02, 0.03), np.diag([0.02, 0.012, 0.025]),
+                            (((0, 0.2, 0), rotation(np.pi / 2)),
+                             ((0, -0.2, 0), rotation(-np.pi / 2))))
+    return da.SpatialSystem((a, b), box, gravity)

@@ -9,6 +9,8 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
+from conftest import spatial_two_arms  # noqa: E402
+
 from dualarm.errors import ParameterError, WorkspaceError  # noqa: E402
 from dualarm.model.spatial_arm import SpatialArm  # noqa: E402
 from dualarm.model.spatial_chain import (  # noqa: E402
@@ -19,15 +21,10 @@ from dualarm.model.spatial_chain import (  # noqa: E402
 )
 
 RNG = np.random.default_rng(11)
-BOX = dict(mass=2.0, com=(0.01, -0.02, 0.03), inertia=np.diag([0.02, 0.012, 0.025]))
 
 
 def two_arms(n_a: int = 7, n_b: int = 7, gravity=(0.0, 0.0, -9.81)) -> SpatialSystem:
-    a = SpatialArm.generic(n_a, name="A", base_position=(0, 0.6, 0), gravity=gravity)
-    b = SpatialArm.generic(n_b, name="B", base_position=(0, -0.6, 0), gravity=gravity)
-    box = SpatialPayload(**BOX, grasps=(((0, 0.2, 0), rotation(np.pi / 2)),
-                                        ((0, -0.2, 0), rotation(-np.pi / 2))))
-    return SpatialSystem((a, b), box, gravity)
+    return spatial_two_arms(n_a, n_b, gravity)
 
 
 def moving_state(system: SpatialSystem):

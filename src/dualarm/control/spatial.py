@@ -1,0 +1,155 @@
+"""Controlling the spatial closed chain: an SE(3) reference, the least-squares torque
+distribution with 6-D wrenches (eq. 15) and computed torque on eq. (9) in 6-D.
+
+Pose error (docs/conventions.md, "Spatial control"): ``e = [p - p_d; log(R R_d^T)]``,
+the rotation part a rotation vector in world axes (the log map: no singularity
+short of a half turn), rate error ``V - V_d``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.spatial_chain import SpatialState, SpatialSystem, _exp3, _log3
+
+__all__ = ["SE3BangBang", "SE3Reference", "SpatialComputedTorque", "spatial_least_squares",
+           "pose_error"]
+
+
+@dataclass(frozen=True)
+class SE3Reference:
+    """The desired payload motion at one time: pose ``(p, R)``, twist ``V`` (6,) and
+    its rate ``Vdot`` (6,), world axes."""
+
+    p: np.ndarray
+    R: np.ndarray
+    V: np.ndarray
+    Vdot: np.ndarray
+
+
+@dataclass(frozen=True)
+class SE3BangBang:
+    """Rest to rest from pose ``(p0, R0)`` to ``(p1, R1)`` in ``duration`` s: the
+    paper's profile (its acceleration constant for the first half, then its
+    opposite, paper notes item 11) on the straight line between the positions and
+    about the fixed axis of ``R0^T R1``: ``p = p0 + u (p1 - p0)``,
+    ``R = R0 exp(u [a]x)`` with ``a = log(R0^T R1)`` and ``u(t)`` from 0 to 1."""
+
+    p0: tuple
+    R0: tuple
+    p1: tuple
+    R1: tuple
+    duration: float
+    _a: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for k in ("p0", "p1"):
+            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3))
+        for k in ("R0", "R1"):
+            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3, 3))
+        if not self.duration > 0:
+            raise ValueError(f"duration must be > 0 (s), got {self.duration!r}")
+        object.__setattr__(self, "_a", _log3(self.R0.T @ self.R1))
+
+    def _u(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        s = min(max(t / T, 0.0), 1.0)
+        if t <= 0 or t >= T:
+            return (0.0 if t <= 0 else 1.0), 0.0, 0.0
+        if s < 0.5:
+            return 2 * s * s, 4 * s / T, 4 / T**2
+        return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
+
+    def __call__(self, t: float) -> SE3Reference:
+        u, ud, udd = self._u(float(t))
+        dp = self.p1 - self.p0
+        axis = self.R0 @ self._a  # the rotation axis in world axes (fixed)
+        return SE3Reference(self.p0 + u * dp, self.R0 @ _exp3(u * self._a),
+                            np.concatenate([ud * dp, ud * axis]),
+                            np.concatenate([udd * dp, udd * axis]))
+
+
+def pose_error(s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, np.ndarray]:
+    """``(e, edot)``: ``[p - p_d; log(R R_d^T)]`` and ``V - V_d`` (6,) each."""
+    return (np.concatenate([s.p - ref.p, _log3(s.R @ ref.R.T)]), s.V - ref.V)
+
+
+def spatial_least_squares(E: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The torques of least norm with ``E tau = w`` (eq. 15 with 6-D wrenches):
+    ``tau = E^T (E E^T)^-1 w``; ``E`` (6, N), ``w`` (6,)."""
+    return E.T @ np.linalg.solve(E @ E.T, w)
+
+
+@dataclass(frozen=True)
+class SpatialComputedTorque:
+    """Computed torque on eq. (9) in 6-D with the model's dynamics.
+
+    The commanded payload acceleration ``a = Vdot_d - K_d (V - V_d) - K_p e`` needs
+    the torques with ``sum_k A_k tau_k = w``, ``A_k = G_k^T Q_k J_k M_k^-1`` and
+    ``w = (M_e + sum_k G_k^T Q_k G_k) a + b_e - sum_k G_k^T Q_k (Jdot_k qd_k -
+    Gdot_k V - J_k M_k^-1 h_k)`` (`SpatialSystem.reduced_dynamics` solved for the
+    torques); `spatial_least_squares` picks the least-norm ones. Torques that
+    produce no payload acceleration (the null space of ``[A_1 ... A_K]``) hold each
+    arm near the posture ``q_ref``: ``M_k (-wq^2 (q_k - q_ref,k) - 2 wq qd_k)``, a
+    critically damped pull at ``wq`` rad/s in every joint (scaled by the arm's own
+    mass matrix, so the light wrist is not made stiff), so the self-motion of a
+    redundant arm does not drift.
+
+    Parameters
+    ----------
+    model : SpatialSystem
+    lam : float
+        Bandwidth (rad/s): ``K_p = lam^2``, ``K_d = 2 lam`` (critically damped).
+    q_ref : sequence of (n_k,) arrays, optional
+        Posture of each arm for the null-space term (default: no posture term).
+    """
+
+    model: SpatialSystem
+    lam: float = 5.0
+    q_ref: tuple | None = None
+    wq: float = 2.0
+
+    def wrench_map(self, s: SpatialState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(E (6, N), A_e (6, 6), w0 (6,))``: ``E tau = A_e Vdot + w0`` at state s,
+        with ``A_e = M_e + sum G^T Q G`` and ``w0 = b_e - sum G^T Q (drift)``."""
+        sysm = self.model
+        Me, be = sysm.payload_terms(s.R, s.V)
+        Ae = Me.copy()
+        w0 = be.copy()
+        cols = []
+        for k, arm in enumerate(sysm.arms):
+            q, qd = s.q[k], s.qd[k]
+            M = arm.mass_matrix(q)
+            h = arm.inverse_dynamics(q, qd, np.zeros(arm.n))
+            J = arm.jacobian(q)
+            G = sysm.grasp_jacobian(k, s.R)
+            MiJT = np.linalg.solve(M, J.T)
+            Q = np.linalg.inv(J @ MiJT)
+            rho = s.R @ sysm.payload.grasps[k][0]
+            w = s.V[3:]
+            gdot_v = np.concatenate([np.cross(w, np.cross(w, rho)), np.zeros(3)])
+            drift = arm.jacobian_dot_qd(q, qd) - gdot_v - J @ np.linalg.solve(M, h)
+            Ae += G.T @ Q @ G
+            w0 -= G.T @ Q @ drift
+            cols.append(G.T @ Q @ MiJT.T)  # A_k = G^T Q J M^-1
+        return np.hstack(cols), Ae, w0
+
+    def torques(self, t: float, s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, ...]:
+        """One arm's torques (n_k,) each, for the measured state ``s``."""
+        e, ed = pose_error(s, ref)
+        a = ref.Vdot - 2 * self.lam * ed - self.lam**2 * e
+        E, Ae, w0 = self.wrench_map(s)
+        tau = spatial_least_squares(E, Ae @ a + w0)
+        if self.q_ref is not None:
+            w = self.wq
+            posture = np.concatenate([
+                arm.mass_matrix(q) @ (-w * w * (q - qr) - 2 * w * qd)
+                for arm, q, qd, qr in zip(self.model.arms, s.q, s.qd, self.q_ref, strict=True)])
+            tau = tau + posture - spatial_least_squares(E, E @ posture)  # its null-space part
+        out, o = [], 0
+        for arm in self.model.arms:
+            out.append(tau[o:o + arm.n])
+            o += arm.n
+        return tuple(out)
