@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.spatial_chain import SpatialState, SpatialSystem, _exp3, _log3
+from ..model.spatial_chain import SpatialState, SpatialSystem, exp3, log3
 
 __all__ = ["SE3BangBang", "SE3Reference", "SpatialComputedTorque", "spatial_least_squares",
            "pose_error"]
@@ -51,7 +51,7 @@ class SE3BangBang:
             object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3, 3))
         if not self.duration > 0:
             raise ValueError(f"duration must be > 0 (s), got {self.duration!r}")
-        object.__setattr__(self, "_a", _log3(self.R0.T @ self.R1))
+        object.__setattr__(self, "_a", log3(self.R0.T @ self.R1))
 
     def _u(self, t: float) -> tuple[float, float, float]:
         T = self.duration
@@ -66,14 +66,14 @@ class SE3BangBang:
         u, ud, udd = self._u(float(t))
         dp = self.p1 - self.p0
         axis = self.R0 @ self._a  # the rotation axis in world axes (fixed)
-        return SE3Reference(self.p0 + u * dp, self.R0 @ _exp3(u * self._a),
+        return SE3Reference(self.p0 + u * dp, self.R0 @ exp3(u * self._a),
                             np.concatenate([ud * dp, ud * axis]),
                             np.concatenate([udd * dp, udd * axis]))
 
 
 def pose_error(s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, np.ndarray]:
     """``(e, edot)``: ``[p - p_d; log(R R_d^T)]`` and ``V - V_d`` (6,) each."""
-    return (np.concatenate([s.p - ref.p, _log3(s.R @ ref.R.T)]), s.V - ref.V)
+    return (np.concatenate([s.p - ref.p, log3(s.R @ ref.R.T)]), s.V - ref.V)
 
 
 def spatial_least_squares(E: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from ..errors import ParameterError, WorkspaceError
 from .spatial_arm import GRAVITY, SpatialArm
 
 __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "skew",
-           "rotation"]
+           "rotation", "exp3", "log3"]
 
 
 #: Iterations of the closed-chain inverse kinematics from one start, and the starts
@@ -52,7 +52,7 @@ def skew(a) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-def _exp3(w: np.ndarray) -> np.ndarray:
+def exp3(w: np.ndarray) -> np.ndarray:
     """The rotation ``exp([w]x)`` (Rodrigues)."""
     th = float(np.linalg.norm(w))
     K = skew(w)
@@ -61,7 +61,7 @@ def _exp3(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(th) / th * K + (1 - np.cos(th)) / th**2 * K @ K
 
 
-def _log3(R: np.ndarray) -> np.ndarray:
+def log3(R: np.ndarray) -> np.ndarray:
     """The rotation vector of ``R`` (its angle below pi)."""
     c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
     th = float(np.arccos(c))
@@ -77,7 +77,7 @@ def _solve_tool_pose(arm: SpatialArm, pt, Rt, seed, tol: float) -> tuple[np.ndar
     err = np.inf
     for _ in range(IK_ITERATIONS):
         Rq, pq = arm.tool_pose(q)
-        e = np.concatenate([pt - pq, _log3(Rt @ Rq.T)])
+        e = np.concatenate([pt - pq, log3(Rt @ Rq.T)])
         err = float(np.linalg.norm(e))
         if err < tol:
             break
@@ -272,7 +272,7 @@ class SpatialSystem:
         for k, arm in enumerate(self.arms):
             pt, Rt = self.grasp_pose(k, s.p, s.R)
             Rq, pq = arm.tool_pose(s.q[k])
-            out.append(np.concatenate([pq - pt, _log3(Rq @ Rt.T),
+            out.append(np.concatenate([pq - pt, log3(Rq @ Rt.T),
                                        arm.jacobian(s.q[k]) @ s.qd[k]
                                        - self.grasp_jacobian(k, s.R) @ s.V]))
         return np.array(out)
@@ -382,4 +382,4 @@ class SpatialSystem:
 
 def rotation(rx: float = 0.0, ry: float = 0.0, rz: float = 0.0) -> np.ndarray:
     """``exp([r]x)`` for a rotation vector ``r`` (rad)."""
-    return _exp3(np.array([rx, ry, rz], dtype=float))
+    return exp3(np.array([rx, ry, rz], dtype=float))
