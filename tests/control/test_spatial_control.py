@@ -42,7 +42,7 @@ def test_se3_bang_bang_is_consistent_and_rests_at_both_ends():
 def test_least_squares_distribution_makes_the_wrench_with_the_least_torque():
     system = two_arms()
     s = system.state(TRAJ(0.0).p, TRAJ(0.0).R)
-    E, _, _ = SpatialComputedTorque(system).wrench_map(s)
+    E, _, _ = system.torque_map(s)
     w = np.array([1.0, -2.0, 15.0, 0.3, 0.1, -0.2])
     tau = spatial_least_squares(E, w)
     assert np.allclose(E @ tau, w, atol=1e-10)

@@ -87,10 +87,8 @@ class SpatialComputedTorque:
     """Computed torque on eq. (9) in 6-D with the model's dynamics.
 
     The commanded payload acceleration ``a = Vdot_d - K_d (V - V_d) - K_p e`` needs
-    the torques with ``sum_k A_k tau_k = w``, ``A_k = G_k^T Q_k J_k M_k^-1`` and
-    ``w = (M_e + sum_k G_k^T Q_k G_k) a + b_e - sum_k G_k^T Q_k (Jdot_k qd_k -
-    Gdot_k V - J_k M_k^-1 h_k)`` (`SpatialSystem.reduced_dynamics` solved for the
-    torques); `spatial_least_squares` picks the least-norm ones. Torques that
+    the torques with ``E tau = A a + w0`` (`SpatialSystem.torque_map`: eq. 9 in 6-D
+    solved for the torques); `spatial_least_squares` picks the least-norm ones. Torques that
     produce no payload acceleration (the null space of ``[A_1 ... A_K]``) hold each
     arm near the posture ``q_ref``: ``M_k (-wq^2 (q_k - q_ref,k) - 2 wq qd_k)``, a
     critically damped pull at ``wq`` rad/s in every joint (scaled by the arm's own
@@ -111,42 +109,18 @@ class SpatialComputedTorque:
     q_ref: tuple | None = None
     wq: float = 2.0
 
-    def wrench_map(self, s: SpatialState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(E (6, N), A_e (6, 6), w0 (6,))``: ``E tau = A_e Vdot + w0`` at state s,
-        with ``A_e = M_e + sum G^T Q G`` and ``w0 = b_e - sum G^T Q (drift)``."""
-        sysm = self.model
-        Me, be = sysm.payload_terms(s.R, s.V)
-        Ae = Me.copy()
-        w0 = be.copy()
-        cols = []
-        for k, arm in enumerate(sysm.arms):
-            q, qd = s.q[k], s.qd[k]
-            M = arm.mass_matrix(q)
-            h = arm.inverse_dynamics(q, qd, np.zeros(arm.n))
-            J = arm.jacobian(q)
-            G = sysm.grasp_jacobian(k, s.R)
-            MiJT = np.linalg.solve(M, J.T)
-            Q = np.linalg.inv(J @ MiJT)
-            rho = s.R @ sysm.payload.grasps[k][0]
-            w = s.V[3:]
-            gdot_v = np.concatenate([np.cross(w, np.cross(w, rho)), np.zeros(3)])
-            drift = arm.jacobian_dot_qd(q, qd) - gdot_v - J @ np.linalg.solve(M, h)
-            Ae += G.T @ Q @ G
-            w0 -= G.T @ Q @ drift
-            cols.append(G.T @ Q @ MiJT.T)  # A_k = G^T Q J M^-1
-        return np.hstack(cols), Ae, w0
-
     def torques(self, t: float, s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, ...]:
         """One arm's torques (n_k,) each, for the measured state ``s``."""
         e, ed = pose_error(s, ref)
         a = ref.Vdot - 2 * self.lam * ed - self.lam**2 * e
-        E, Ae, w0 = self.wrench_map(s)
+        terms = self.model.arm_terms(s)
+        E, Ae, w0 = self.model.torque_map(s, terms)
         tau = spatial_least_squares(E, Ae @ a + w0)
         if self.q_ref is not None:
             w = self.wq
             posture = np.concatenate([
-                arm.mass_matrix(q) @ (-w * w * (q - qr) - 2 * w * qd)
-                for arm, q, qd, qr in zip(self.model.arms, s.q, s.qd, self.q_ref, strict=True)])
+                t.M @ (-w * w * (q - qr) - 2 * w * qd)
+                for t, q, qd, qr in zip(terms, s.q, s.qd, self.q_ref, strict=True)])
             tau = tau + posture - spatial_least_squares(E, E @ posture)  # its null-space part
         out, o = [], 0
         for arm in self.model.arms:

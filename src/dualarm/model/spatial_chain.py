@@ -31,14 +31,15 @@ compiled yet.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
 from .spatial_arm import GRAVITY, SpatialArm
 
-__all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "skew",
-           "rotation", "exp3", "log3"]
+__all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "ArmTerms",
+           "skew", "rotation", "exp3", "log3"]
 
 
 #: Iterations of the closed-chain inverse kinematics from one start, and the starts
@@ -154,6 +155,24 @@ class SpatialState:
     p: np.ndarray  # (3,) payload reference point (m)
     R: np.ndarray  # (3, 3) payload axes in the world
     V: np.ndarray  # (6,) payload twist [v; w] (world axes)
+
+
+class ArmTerms(NamedTuple):
+    """One arm's terms at a state (`SpatialSystem.arm_terms`): ``M`` (n, n), ``h = C qd
+    + g`` (n,), ``J`` (6, n), ``jdot_qd`` (6,), the grasp's ``gdot_v = Gdot V`` (6,),
+    ``G`` (6, 6), ``Q = (J M^-1 J^T)^-1`` (6, 6), ``MiJT = M^-1 J^T`` (n, 6) and
+    ``drift = Jdot qd - Gdot V - J M^-1 h`` (6,): the tool's acceleration mismatch
+    under zero torque."""
+
+    M: np.ndarray
+    h: np.ndarray
+    J: np.ndarray
+    jdot_qd: np.ndarray
+    gdot_v: np.ndarray
+    G: np.ndarray
+    Q: np.ndarray
+    MiJT: np.ndarray
+    drift: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -277,39 +296,58 @@ class SpatialSystem:
                                        - self.grasp_jacobian(k, s.R) @ s.V]))
         return np.array(out)
 
-    def _arm_terms(self, s: SpatialState, tau):
+    def arm_terms(self, s: SpatialState) -> tuple[ArmTerms, ...]:
+        """Every arm's terms at state ``s`` (`ArmTerms`), in arm order."""
+        out = []
         for k, arm in enumerate(self.arms):
             q, qd = s.q[k], s.qd[k]
             M = arm.mass_matrix(q)
             h = arm.inverse_dynamics(q, qd, np.zeros(arm.n))  # C qd + g
             J = arm.jacobian(q)
-            yield M, h, J, arm.jacobian_dot_qd(q, qd), np.asarray(tau[k], dtype=float)
+            MiJT = np.linalg.solve(M, J.T)
+            rho = s.R @ self.payload.grasps[k][0]
+            w = s.V[3:]
+            gdot_v = np.concatenate([np.cross(w, np.cross(w, rho)), np.zeros(3)])
+            jdot_qd = arm.jacobian_dot_qd(q, qd)
+            out.append(ArmTerms(M, h, J, jdot_qd, gdot_v, self.grasp_jacobian(k, s.R),
+                                np.linalg.inv(J @ MiJT), MiJT,
+                                jdot_qd - gdot_v - MiJT.T @ h))
+        return tuple(out)
 
-    def _gdot_v(self, k: int, s: SpatialState) -> np.ndarray:
-        rho = s.R @ self.payload.grasps[k][0]
-        w = s.V[3:]
-        return np.concatenate([np.cross(w, np.cross(w, rho)), np.zeros(3)])
-
-    def reduced_dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
-        """Eq. (9) in 6-D (module docstring); ``tau`` one array per arm."""
+    def torque_map(self, s: SpatialState, terms: tuple[ArmTerms, ...] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(E (6, N), A (6, 6), w0 (6,))`` with eq. (9) in 6-D written as
+        ``A Vdot_e + w0 = E tau``: ``A = M_e + sum_k G_k^T Q_k G_k``,
+        ``E = [A_1 ... A_K]`` with ``A_k = G_k^T Q_k J_k M_k^-1`` (how arm k's torques
+        reach the payload) and ``w0 = b_e - sum_k G_k^T Q_k drift_k``. ``terms``: this
+        state's `arm_terms`, if already computed."""
+        terms = self.arm_terms(s) if terms is None else terms
         Me, be = self.payload_terms(s.R, s.V)
         A = Me.copy()
-        rhs = -be
-        parts = []
-        for k, (M, h, J, jdqd, t) in enumerate(self._arm_terms(s, tau)):
-            G = self.grasp_jacobian(k, s.R)
-            MiJ = np.linalg.solve(M, J.T)
-            Q = np.linalg.inv(J @ MiJ)
-            free = J @ np.linalg.solve(M, t - h) + jdqd - self._gdot_v(k, s)
-            A += G.T @ Q @ G
-            rhs = rhs + G.T @ Q @ free
-            parts.append((M, h, J, t, G, Q, free))
-        Vdot = np.linalg.solve(A, rhs)
-        qdd, F = [], []
-        for M, h, J, t, G, Q, free in parts:
-            Fk = Q @ (free - G @ Vdot)
+        w0 = be.copy()
+        cols = []
+        for t in terms:
+            GQ = t.G.T @ t.Q
+            A += GQ @ t.G
+            w0 -= GQ @ t.drift
+            cols.append(GQ @ t.MiJT.T)
+        return np.hstack(cols), A, w0
+
+    def reduced_dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
+        """Eq. (9) in 6-D (module docstring, `torque_map`); ``tau`` one array per arm."""
+        terms = self.arm_terms(s)
+        E, A, w0 = self.torque_map(s, terms)
+        tau_all = np.concatenate([np.asarray(t, dtype=float) for t in tau])
+        Vdot = np.linalg.solve(A, E @ tau_all - w0)
+        qdd, F, o = [], [], 0
+        for t in terms:
+            n = t.M.shape[0]
+            tk = tau_all[o:o + n]
+            o += n
+            # eq. (7): F_k = Q_k (J_k M_k^-1 tau_k + drift_k - G_k Vdot); eq. (1) for qdd_k
+            Fk = t.Q @ (t.MiJT.T @ tk + t.drift - t.G @ Vdot)
             F.append(Fk)
-            qdd.append(np.linalg.solve(M, t - h - J.T @ Fk))
+            qdd.append(np.linalg.solve(t.M, tk - t.h - t.J.T @ Fk))
         return SpatialDynamics(Vdot, tuple(qdd), np.array(F))
 
     def constrained_dynamics(self, s: SpatialState, tau, gains=(0.0, 0.0)) -> SpatialDynamics:
@@ -327,8 +365,9 @@ class SpatialSystem:
         b[N:N + 6] = -be
         res = self.closure_residual(s) if any(gains) else None
         o = 0
-        for k, (M, h, J, jdqd, t) in enumerate(self._arm_terms(s, tau)):
-            G = self.grasp_jacobian(k, s.R)
+        for k, at in enumerate(self.arm_terms(s)):
+            M, h, J, G = at.M, at.h, at.J, at.G
+            t = np.asarray(tau[k], dtype=float)
             r = N + 6 + 6 * k
             A[o:o + n[k], o:o + n[k]] = M
             A[o:o + n[k], r:r + 6] = J.T  # the payload's wrench on the arm, -F_k
@@ -337,7 +376,7 @@ class SpatialSystem:
             # J_k qdd_k - G_k Vdot = Gdot_k V - Jdot_k qd_k (- stabilisation)
             A[r:r + 6, o:o + n[k]] = J
             A[r:r + 6, N:N + 6] = -G
-            b[r:r + 6] = self._gdot_v(k, s) - jdqd
+            b[r:r + 6] = at.gdot_v - at.jdot_qd
             if res is not None:
                 b[r:r + 6] -= gains[0] * res[k, 6:] + gains[1] * res[k, :6]
             o += n[k]
