@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
-from .spatial_arm import GRAVITY, SpatialArm
+from .spatial_arm import GRAVITY, SpatialArm, _pin
 
 __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "ArmTerms",
            "skew", "rotation", "exp3", "log3"]
@@ -54,22 +54,13 @@ def skew(a) -> np.ndarray:
 
 
 def exp3(w: np.ndarray) -> np.ndarray:
-    """The rotation ``exp([w]x)`` (Rodrigues)."""
-    th = float(np.linalg.norm(w))
-    K = skew(w)
-    if th < 1e-12:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(th) / th * K + (1 - np.cos(th)) / th**2 * K @ K
+    """The rotation ``exp([w]x)`` (Pinocchio's ``exp3``)."""
+    return np.array(_pin().exp3(np.asarray(w, dtype=float)))
 
 
 def log3(R: np.ndarray) -> np.ndarray:
-    """The rotation vector of ``R`` (its angle below pi)."""
-    c = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    th = float(np.arccos(c))
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if th < 1e-9:
-        return v / 2
-    return th / (2 * np.sin(th)) * v
+    """The rotation vector of ``R``, its angle in [0, pi] (Pinocchio's ``log3``)."""
+    return np.array(_pin().log3(np.asarray(R, dtype=float)))
 
 
 def _solve_tool_pose(arm: SpatialArm, pt, Rt, seed, tol: float) -> tuple[np.ndarray, float]:
