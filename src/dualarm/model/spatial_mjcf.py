@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from .spatial_arm import _pin
 from .spatial_chain import SpatialState, SpatialSystem
 
 __all__ = ["spatial_mjcf", "mujoco_state"]
@@ -31,25 +32,15 @@ def _vec(v) -> str:
     return " ".join(_f(x) for x in np.ravel(v))
 
 
+def _wxyz(R: np.ndarray) -> np.ndarray:
+    """``R`` as a unit quaternion ``(w, x, y, z)``, MuJoCo's order (Pinocchio's
+    conversion, whose coefficients are ``(x, y, z, w)``)."""
+    x, y, z, w = _pin().Quaternion(np.asarray(R, dtype=float)).coeffs()
+    return np.array([w, x, y, z])
+
+
 def _quat(R: np.ndarray) -> str:
-    """``R`` as MuJoCo's quaternion ``w x y z``."""
-    R = np.asarray(R, dtype=float)
-    w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2.0
-    if w > 1e-6:
-        x = (R[2, 1] - R[1, 2]) / (4 * w)
-        y = (R[0, 2] - R[2, 0]) / (4 * w)
-        z = (R[1, 0] - R[0, 1]) / (4 * w)
-    else:  # a half turn: from the largest diagonal entry
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        qi = np.sqrt(max(0.0, 1.0 + R[i, i] - R[j, j] - R[k, k])) / 2.0
-        q = np.zeros(4)
-        q[1 + i] = qi
-        q[1 + j] = (R[j, i] + R[i, j]) / (4 * qi)
-        q[1 + k] = (R[k, i] + R[i, k]) / (4 * qi)
-        q[0] = (R[k, j] - R[j, k]) / (4 * qi)
-        w, x, y, z = q
-    return _vec([w, x, y, z])
+    return _vec(_wxyz(R))
 
 
 def _inertial(mass: float, com, I) -> str:
@@ -112,7 +103,6 @@ def spatial_mjcf(system: SpatialSystem, *, timestep: float = 1e-4,
 
 def mujoco_state(system: SpatialSystem, s: SpatialState) -> tuple[np.ndarray, np.ndarray]:
     """``(qpos, qvel)`` of `spatial_mjcf`'s model at state ``s``."""
-    quat = np.array([float(v) for v in _quat(s.R).split()])
-    qpos = np.concatenate([*s.q, s.p, quat])
+    qpos = np.concatenate([*s.q, s.p, _wxyz(s.R)])
     qvel = np.concatenate([*s.qd, s.V[:3], s.R.T @ s.V[3:]])
     return qpos, qvel
