@@ -269,7 +269,6 @@ def _sweep(args) -> int:
     _say(args, f"sweep '{sweep.name}': {res.n_cases} cases ({counts}); ran {res.n_run} in "
                f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
     if not args.no_figures:
-        from .plotting import write_sweep_figure
         from .study.executors import figure_pool
         from .study.labels import labelled_axes
 
@@ -281,13 +280,7 @@ def _sweep(args) -> int:
         try:
             with (figure_pool(1) if two else contextlib.nullcontext(None)) as pool, \
                     _busy(args)("drawing the sweep figure"):
-                if manifest.get("combine") == "each":
-                    from .plotting.each import write_each_figures
-
-                    paths = write_each_figures(out / "figures", table, axes, pool=pool)
-                else:
-                    paths = write_sweep_figure(out / "figures" / "sweep", table, axes,
-                                               pool=pool)
+                paths = _default_sweep_figures(out, manifest, table, axes, pool)
             _say(args, f"figure{'s' if len(paths) > 2 else ''}: "
                        f"{', '.join(paths[:max(1, len(paths) // 2)])}")
         except DualarmError as exc:
@@ -297,6 +290,19 @@ def _sweep(args) -> int:
               f"message column of {out / swp.TABLE}", file=sys.stderr)
         return 1
     return 0
+
+
+def _default_sweep_figures(folder: Path, manifest: dict, table: dict, axes: list[dict],
+                           pool) -> list[str]:
+    """A sweep folder's default figures (PNGs first): a one-at-a-time sweep's one per
+    ratio, any other's `write_sweep_figure` in ``figures/sweep``."""
+    if manifest.get("combine") == "each":
+        from .plotting.each import write_each_figures
+
+        return write_each_figures(folder / "figures", table, axes, pool=pool)
+    from .plotting import write_sweep_figure
+
+    return write_sweep_figure(folder / "figures" / "sweep", table, axes, pool=pool)
 
 
 def _sweep_plot(args) -> int:
@@ -323,15 +329,13 @@ def _sweep_plot(args) -> int:
     table = swp.read_table(d / swp.TABLE)
     each = manifest.get("combine") == "each" and not (args.x or args.y or args.metric or where
                                                        or args.out)
+    axes = labelled_axes(manifest["axes"])
     with figure_pool(1) if (os.cpu_count() or 1) > 1 else contextlib.nullcontext(None) as pool:
         if each:  # one-at-a-time: its own figures, one per ratio
-            from .plotting.each import write_each_figures
-
-            paths = write_each_figures(d / "figures", table, labelled_axes(manifest["axes"]),
-                                       pool=pool)
+            paths = _default_sweep_figures(d, manifest, table, axes, pool)
         else:
-            paths = write_sweep_figure(stem, table, labelled_axes(manifest["axes"]), pool=pool,
-                                       x=args.x, y=args.y, metric=args.metric, where=where)
+            paths = write_sweep_figure(stem, table, axes, pool=pool, x=args.x, y=args.y,
+                                       metric=args.metric, where=where)
     print(f"wrote {', '.join(paths)}", file=sys.stderr)
     return 0
 

@@ -36,6 +36,7 @@ __all__ = [
     "write_study_figure",
     "plot_sweep",
     "write_sweep_figure",
+    "save_png_and_pdf",
     "animate",
 ]
 
@@ -584,17 +585,24 @@ def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *
     its workers draws the PDF while this process draws the PNG: each format
     takes about as long as the other (0.5-0.6 s for the mass-ratio sweep here).
     """
-    stem = Path(stem)
+    return [str(p) for p in save_png_and_pdf(Path(stem), plot_sweep, (table, axes), kw, pool)]
+
+
+def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tuple[Path, Path]:
+    """The figure ``plot(*args, **kw)`` saved as ``stem.png`` and ``stem.pdf``. With
+    ``pool`` a worker of it draws the PDF (``plot`` and its arguments must pickle:
+    a module-level function) while this process draws the PNG."""
     if pool is None:
-        return [str(p) for p in _save(plot_sweep(table, axes, **kw), stem)]
-    pdf = pool.apply_async(_sweep_format, (stem, table, axes, kw, "pdf"))
-    png = _sweep_format(stem, table, axes, kw, "png")
-    return [str(png), str(pdf.get())]
+        png, pdf = _save(plot(*args, **kw), stem)
+        return png, pdf
+    pdf_job = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf"))
+    png = _save_format(stem, plot, args, kw, "png")
+    return png, pdf_job.get()
 
 
-def _sweep_format(stem: Path, table: dict, axes: list[dict], kw: dict, ext: str) -> Path:
-    """`plot_sweep` saved in one format (a worker's share of `write_sweep_figure`)."""
-    return _save(plot_sweep(table, axes, **kw), stem, (ext,))[0]
+def _save_format(stem: Path, plot, args: tuple, kw: dict, ext: str) -> Path:
+    """``plot(*args, **kw)`` saved in one format (a worker's share of `save_png_and_pdf`)."""
+    return _save(plot(*args, **kw), stem, (ext,))[0]
 
 
 def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,

@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import DualarmError
-from . import ERROR_SCALE, STYLE, _save, ratio_label
+from . import ERROR_SCALE, STYLE, _save_format, ratio_label, save_png_and_pdf
 
 __all__ = ["plot_each", "write_each_figures"]
 
@@ -133,18 +133,13 @@ def write_each_figures(folder: str | os.PathLike, table: dict, axes: list[dict],
     PDFs (`dualarm.study.executors.figure_pool`)."""
     folder = Path(folder)
     ratios = sorted({float(r) for r in table["ratio"] if math.isfinite(r)})
-    pngs, pdfs = [], []
-    for r in ratios:
-        stem = folder / f"sweep-r{r:g}"
-        if pool is None:
-            png, pdf = _save(plot_each(table, axes, r), stem)
-            pngs.append(png)
-            pdfs.append(pdf)
-        else:
-            pdfs.append(pool.apply_async(_each_format, (stem, table, axes, r, "pdf")))
-            pngs.append(_each_format(stem, table, axes, r, "png"))
-    return [str(p) for p in pngs] + [str(p if pool is None else p.get()) for p in pdfs]
-
-
-def _each_format(stem: Path, table: dict, axes: list[dict], ratio: float, ext: str) -> Path:
-    return _save(plot_each(table, axes, ratio), stem, (ext,))[0]
+    if pool is None:
+        saved = [save_png_and_pdf(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {})
+                 for r in ratios]
+    else:  # every ratio's PDF queued on the pool first, then the PNGs drawn here
+        jobs = [pool.apply_async(_save_format, (folder / f"sweep-r{r:g}", plot_each,
+                                                (table, axes, r), {}, "pdf")) for r in ratios]
+        saved = [(_save_format(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {},
+                               "png"), job) for r, job in zip(ratios, jobs, strict=True)]
+        saved = [(png, job.get()) for png, job in saved]
+    return [str(png) for png, _ in saved] + [str(pdf) for _, pdf in saved]
