@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import json
 import math
 import os
 import warnings
@@ -133,14 +134,29 @@ def build_system(scn: Scenario | dict, ratio: float = 1.0) -> CooperativeSystem:
     return system
 
 
+#: Peak torques along the reference by plant, trajectory and seeds: the cases of one
+#: sweep point differ only in their controller, and each process computes a peak once
+#: (20 ms) instead of once per case and once more in the check.
+_REFERENCE_PEAKS: dict[tuple, np.ndarray] = {}
+
+
 def _limits_from_reference(sc: Scenario, system: CooperativeSystem) -> CooperativeSystem:
     """``system`` with torque limits at ``actuators.torque_limit_fraction`` of each
     joint's peak torque along the reference (`reference_torques`)."""
-    try:
-        peak = np.abs(reference_torques(system, build_trajectory(sc), seeds=_seeds(sc))).max(axis=0)
-    except DualarmError as exc:
-        raise ScenarioError("actuators.torque_limit_fraction", f"needs the torques along the "
-                            f"reference, which failed: {exc}") from None
+    Si, Sf = system.packed
+    key = (Si.tobytes(), Sf.tobytes(), json.dumps([sc.raw["trajectory"], _seeds(sc)],
+                                                  sort_keys=True, default=list))
+    peak = _REFERENCE_PEAKS.get(key)
+    if peak is None:
+        try:
+            tau = reference_torques(system, build_trajectory(sc), seeds=_seeds(sc))
+        except DualarmError as exc:
+            raise ScenarioError("actuators.torque_limit_fraction", f"needs the torques along "
+                                f"the reference, which failed: {exc}") from None
+        peak = np.abs(tau).max(axis=0)
+        if len(_REFERENCE_PEAKS) >= 256:
+            _REFERENCE_PEAKS.clear()
+        _REFERENCE_PEAKS[key] = peak
     limit = sc.torque_limit_fraction * peak
     if not np.all(limit > 0):
         j = int(np.argmin(limit))
