@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import DualarmError, ParameterError
 
-__all__ = ["SpatialArm", "ROBOTS", "GRAVITY", "NO_PINOCCHIO", "NO_ROBOTS"]
+__all__ = ["SpatialArm", "ROBOTS", "READY", "GRAVITY", "NO_PINOCCHIO", "NO_ROBOTS"]
 
 #: Gravity in the world frame (m/s^2), along -z.
 GRAVITY = (0.0, 0.0, -9.81)
@@ -59,6 +59,14 @@ ROBOTS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0", ()),
     "ur10": ("ur_description/urdf/ur10_robot.urdf", "tool0", ()),
     "xarm7": ("xarm_description/urdf/xarm7.urdf", "link7", ()),
+}
+#: The named robots' usual "ready" postures (rad): the first start of the closed-chain
+#: inverse kinematics (`SpatialSystem.state`), so that it finds the elbow-up branch.
+READY: dict[str, tuple[float, ...]] = {
+    "panda": (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
+    "ur5": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    "ur10": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    "xarm7": (0.0, -0.3, 0.0, 0.6, 0.0, 0.9, 0.0),
 }
 
 
@@ -94,11 +102,15 @@ class SpatialArm:
         The tool (grasp) frame's name in the model.
     name : str
         Used in messages.
+    ready : (n,) array_like, optional
+        A usual posture (rad), the first start of the closed-chain inverse
+        kinematics (default: every joint at 0.5 rad, within the limits).
     """
 
     model: Any = field(repr=False)
     tool: str
     name: str = "arm"
+    ready: tuple | None = None
     _data: Any = field(init=False, repr=False, compare=False)
     _tool_id: int = field(init=False, repr=False, compare=False)
 
@@ -115,6 +127,12 @@ class SpatialArm:
             raise ParameterError(f"arm '{self.name}': no frame '{self.tool}' in the model "
                                  f"(its last frames: {', '.join(known)})")
         object.__setattr__(self, "_tool_id", m.getFrameId(self.tool))
+        ready = np.full(m.nv, 0.5) if self.ready is None else np.asarray(self.ready, float)
+        if ready.shape != (m.nv,):
+            raise ParameterError(f"arm '{self.name}': ready needs {m.nv} joint angles, got "
+                                 f"{ready.size}")
+        object.__setattr__(self, "ready", np.clip(ready, m.lowerPositionLimit,
+                                                  m.upperPositionLimit))
         object.__setattr__(self, "_data", m.createData())
 
     # ------------------------------------------------------------------
@@ -123,8 +141,8 @@ class SpatialArm:
     @classmethod
     def from_urdf(cls, path: str | os.PathLike, *, tool: str | None = None, name: str = "arm",
                   base_position=(0.0, 0.0, 0.0), base_rotation=None, gravity=GRAVITY,
-                  lock: tuple[str, ...] = (), package_dirs: tuple[str, ...] = ()
-                  ) -> SpatialArm:
+                  lock: tuple[str, ...] = (), package_dirs: tuple[str, ...] = (),
+                  ready=None) -> SpatialArm:
         """An arm from a URDF file.
 
         Parameters
@@ -142,6 +160,8 @@ class SpatialArm:
             Joints held at their reference position (0), e.g. a gripper's fingers.
         package_dirs : sequence of str
             Where ``package://`` paths of the URDF resolve (meshes; not needed here).
+        ready : (n,) array_like, optional
+            A usual posture (the class docstring).
         """
         pin = _pin()
         p = Path(path)
@@ -163,7 +183,7 @@ class SpatialArm:
             ids = [model.getJointId(j) for j in lock]
             model = pin.buildReducedModel(model, ids, pin.neutral(model))
         return cls._placed(model, tool or model.frames[len(model.frames) - 1].name, name,
-                           base_position, base_rotation, gravity)
+                           base_position, base_rotation, gravity, ready)
 
     @classmethod
     def named(cls, robot: str, **kw) -> SpatialArm:
@@ -175,7 +195,8 @@ class SpatialArm:
         rel, tool, lock = ROBOTS[robot]
         path = _robot_data() / rel
         return cls.from_urdf(path, tool=kw.pop("tool", tool), lock=kw.pop("lock", lock),
-                             name=kw.pop("name", robot), **kw)
+                             name=kw.pop("name", robot), ready=kw.pop("ready", READY[robot]),
+                             **kw)
 
     @classmethod
     def generic(cls, n_joints: int = 7, *, name: str = "arm", base_position=(0.0, 0.0, 0.0),
@@ -217,7 +238,8 @@ class SpatialArm:
         return cls._placed(model, "tool", name, base_position, base_rotation, gravity)
 
     @classmethod
-    def _placed(cls, model, tool: str, name: str, base_position, base_rotation, gravity):
+    def _placed(cls, model, tool: str, name: str, base_position, base_rotation, gravity,
+                ready=None):
         pin = _pin()
         pos = np.asarray(base_position, dtype=float).reshape(-1)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
@@ -234,7 +256,7 @@ class SpatialArm:
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ParameterError(f"arm '{name}': gravity must be 3 finite numbers (m/s^2)")
         model.gravity = pin.Motion(g, np.zeros(3))
-        return cls(model, tool, name)
+        return cls(model, tool, name, ready)
 
     # ------------------------------------------------------------------
     # sizes and limits
@@ -304,6 +326,17 @@ class SpatialArm:
                                               pin.LOCAL_WORLD_ALIGNED)
         return np.concatenate([a.linear, a.angular])
 
+    def jacobian_dot(self, q, qd) -> np.ndarray:
+        """``Jdot (6, n)``, the time derivative of `jacobian` along ``qd``
+        (``Jdot qd`` = `jacobian_dot_qd`)."""
+        pin = _pin()
+        pin.computeJointJacobiansTimeVariation(self.model, self._data, self._q(q),
+                                               self._q(qd, "qd"))
+        pin.updateFramePlacements(self.model, self._data)
+        return np.array(pin.getFrameJacobianTimeVariation(self.model, self._data,
+                                                          self._tool_id,
+                                                          pin.LOCAL_WORLD_ALIGNED))
+
     # ------------------------------------------------------------------
     # dynamics: M(q) qdd + C(q, qd) qd + g(q) = tau
 
@@ -347,6 +380,20 @@ class SpatialArm:
         pin = _pin()
         return np.array(pin.computeJointTorqueRegressor(
             self.model, self._data, self._q(q), self._q(qd, "qd"), self._q(qdd, "qdd")))
+
+    def slotine_li_regressor(self, q, qd, qd_r, qdd_r) -> np.ndarray:
+        """``Y (n, 10 n)`` with ``Y p = M qdd_r + C(q, qd) qd_r + g`` for the
+        Christoffel ``C``, the one with ``C(q, x) y = C(q, y) x``: by polarisation of
+        the velocity terms ``c(x) = C(q, x) x`` of RNEA,
+        ``C(q, qd) qd_r = (c(qd + qd_r) - c(qd) - c(qd_r)) / 2`` (so ``dM/dt - 2 C``
+        is skew-symmetric, as Slotine-Li's proof needs)."""
+        q, zero = self._q(q), np.zeros(self.n)
+        qd, qd_r = self._q(qd, "qd"), self._q(qd_r, "qd_r")
+        Y0 = self.regressor(q, zero, zero)  # gravity
+        Y = self.regressor(q, zero, self._q(qdd_r, "qdd_r"))  # M qdd_r + g
+        Y += 0.5 * (self.regressor(q, qd + qd_r, zero) - self.regressor(q, qd, zero)
+                    - self.regressor(q, qd_r, zero) + Y0)
+        return Y
 
     def kinetic_energy(self, q, qd) -> float:
         """``qd^T M qd / 2`` (J)."""

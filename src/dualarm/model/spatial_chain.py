@@ -39,7 +39,7 @@ from ..errors import ParameterError, WorkspaceError
 from .spatial_arm import GRAVITY, SpatialArm, _pin
 
 __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "ArmTerms",
-           "skew", "rotation", "exp3", "log3"]
+           "skew", "rotation", "exp3", "log3", "log3_rate"]
 
 
 #: Iterations of the closed-chain inverse kinematics from one start, and the starts
@@ -61,6 +61,13 @@ def exp3(w: np.ndarray) -> np.ndarray:
 def log3(R: np.ndarray) -> np.ndarray:
     """The rotation vector of ``R``, its angle in [0, pi] (Pinocchio's ``log3``)."""
     return np.array(_pin().log3(np.asarray(R, dtype=float)))
+
+
+def log3_rate(R: np.ndarray) -> np.ndarray:
+    """``J_l^-1`` (3, 3) at ``R``: ``d log3(R)/dt = J_l^-1 w`` when ``dR/dt = [w]x R``
+    (SO(3)'s inverse left Jacobian, Pinocchio's ``Jlog3(R) R^T``)."""
+    R = np.asarray(R, dtype=float)
+    return np.array(_pin().Jlog3(R)) @ R.T
 
 
 def _solve_tool_pose(arm: SpatialArm, pt, Rt, seed, tol: float) -> tuple[np.ndarray, float]:
@@ -240,7 +247,7 @@ class SpatialSystem:
         Every arm's joints solve its tool pose = grasp pose by damped Gauss-Newton
         steps on the pose error (position, rotation vector), within the joint limits;
         a redundant arm's self-motion is pulled towards its seed. From ``seeds[k]``,
-        or, without seeds, from every joint bent by 0.5 rad and then up to
+        or, without seeds, from the arm's ``ready`` posture and then up to
         `IK_STARTS` - 1 starts drawn within the limits (a fixed random sequence, so
         the same pose gives the same branch). The rates are ``qd_k = J_k^+ G_k V``
         (the least-norm ones for a redundant arm).
@@ -255,7 +262,7 @@ class SpatialSystem:
                 starts = [np.asarray(seeds[k], dtype=float)]
             else:
                 rng = np.random.default_rng(0)
-                starts = [np.clip(np.full(arm.n, 0.5), arm.q_min, arm.q_max)] + [
+                starts = [arm.ready] + [
                     arm.random_configuration(rng) for _ in range(IK_STARTS - 1)]
             best = (np.inf, starts[0])
             for seed in starts:

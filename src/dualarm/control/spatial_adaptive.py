@@ -1,0 +1,283 @@
+"""The spatial adaptive controllers: the paper's reduced-order tracker in SE(3) and
+its full-order rival (docs/conventions.md, "Spatial adaptive control").
+
+Both use Slotine-Li's errors in SE(3) (`slotine_li_se3`: ``e``, ``s = V - V_r``,
+``V_r``, ``Vdot_r``) and the paper's form of eqs. (12)-(13): the damping is
+``lam`` times the estimated inertia, so the wrench and the adaptation both use
+the regressor at the acceleration ``a = Vdot_r - lam s``, and the Lyapunov
+function ``V = s^T M s / 2 + p~^T Gamma p~ / 2`` falls as ``-lam s^T M s``.
+
+* `SpatialReducedAdaptive` (eqs. 10-13 in 6-D): the whole chain modelled as one
+  rigid body with the payload's 10 parameters ``p^ = [m, m c, I_O]``
+  (`dualarm.model.spatial_regressor`), its gravity in the regressor; the arms'
+  own gravity compensated from their model, the commanded wrench turned into
+  torques by least squares (eqs. 11, 15 in 6-D) and a redundant arm's posture
+  held in the null space.
+* `SpatialFullAdaptive`: every arm link's 10 parameters (Pinocchio's) and the
+  payload's: joint-space Slotine-Li for each arm with the joint reference rates
+  that move its tool with the grasp, the payload's wrench shared between the
+  grasps by least squares.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.spatial_chain import SpatialState, SpatialSystem, skew
+from ..model.spatial_regressor import payload_regressor
+from .base import ControlOutput
+from .spatial import (
+    SE3Reference,
+    SpatialController,
+    posture_acceleration,
+    redundant_least_squares,
+    slotine_li_se3,
+    spatial_least_squares,
+)
+
+__all__ = ["SpatialReducedAdaptive", "SpatialFullAdaptive", "SPATIAL_GAMMA", "PARAMETER_NAMES",
+           "link_gamma", "LINK_GAMMA_SCALE"]
+
+#: The 10 rigid-body parameters' names (body axes; `SpatialPayload.parameters`).
+PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+#: The payload's adaptation gain (diagonal of Gamma; the law uses its inverse): ten
+#: times the paper's 1:1 values (section 5: 0.001 for the mass and the first
+#: moments, 0.005 for the inertia). In space gravity enters the regressor (9.81 in
+#: the mass column, absent in the paper's horizontal plane), and at the paper's
+#: values the estimates and the error oscillate fast enough (~200 rad/s) to make the
+#: closed loop stiff for an explicit integrator.
+SPATIAL_GAMMA = (0.01, 0.01, 0.01, 0.01, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05)
+#: The arm links' gain in `SpatialFullAdaptive`: `SPATIAL_GAMMA` times this. A wrist
+#: link's joint inertia is ~1e-3 of the payload's, and at the payload's gain its
+#: estimates and error oscillate ~30 times as fast.
+LINK_GAMMA_SCALE = 10.0
+
+
+def link_gamma(n_links: int, gamma=SPATIAL_GAMMA) -> np.ndarray:
+    """``gamma`` (10,) repeated for ``n_links`` links (10 n_links,)."""
+    return np.tile(np.asarray(gamma, dtype=float), n_links)
+
+
+def _positive(value, size: int, what: str) -> np.ndarray:
+    g = np.array(value, dtype=float).reshape(-1)
+    if g.shape != (size,) or not (np.all(np.isfinite(g)) and np.all(g > 0)):
+        raise ValueError(f"{what} must be {size} finite numbers > 0, got "
+                         f"{np.asarray(value).ravel().tolist()}")
+    return g
+
+
+def _estimate(value, default: np.ndarray, what: str) -> np.ndarray:
+    if value is None:
+        return default.copy()
+    p = np.array(value, dtype=float).reshape(-1)
+    if p.shape != default.shape or not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} must be {default.size} finite numbers, got {p.size}")
+    return p
+
+
+def _check_posture(model: SpatialSystem, q_ref) -> tuple | None:
+    if q_ref is None:
+        return None
+    q_ref = tuple(np.asarray(q, dtype=float).reshape(-1) for q in q_ref)
+    if [q.size for q in q_ref] != [a.n for a in model.arms]:
+        raise ValueError(f"q_ref needs one posture per arm with {[a.n for a in model.arms]} "
+                         "joints")
+    return q_ref
+
+
+@dataclass(frozen=True)
+class SpatialReducedAdaptive(SpatialController):
+    """The reduced-order adaptive tracker in SE(3) (module docstring).
+
+    ``f = Y_e(R, V, V_r, Vdot_r - lam s) p^`` (eq. 12 in 6-D: ``M^_e (Vdot_r - lam s)
+    + C^_e V_r + g^_e``), ``dp^/dt = -Gamma^-1 Y_e^T s`` (eq. 13), and the torques
+    ``tau = g(q) + E^+ f`` plus the null-space posture term, with ``E = [A_1 ...
+    A_K]`` of the model's arms (eq. 11 in 6-D, `SpatialSystem.torque_map`) and
+    ``E^+ f`` its least-norm solution (eq. 15). The arms' gravity ``g(q)`` cancels
+    the gravity part of eq. (9)'s drift, so the payload sees ``f`` less the arms'
+    reflected inertia and velocity terms, which the rigid-body model leaves out
+    (the paper's approximation).
+
+    Parameters
+    ----------
+    model : SpatialSystem
+        What the controller knows: the arms (exactly, as in the paper) and the
+        grasps. Its payload gives the default ``p_hat0``.
+    lam : float
+        Bandwidth (rad/s).
+    gamma : (10,) array_like
+        Diagonal of Gamma (default `SPATIAL_GAMMA`).
+    p_hat0 : (10,) array_like, optional
+        Initial estimate (default: the model payload's parameters).
+    adapt : bool
+        False holds ``p^`` at ``p_hat0``: the fixed-parameter baseline.
+    q_ref : sequence of (n_k,) arrays, optional
+        Posture of each arm held in the null space (`SpatialComputedTorque`).
+    wq : float
+        The posture term's bandwidth (rad/s).
+    """
+
+    model: SpatialSystem
+    lam: float = 5.0
+    gamma: tuple = SPATIAL_GAMMA
+    p_hat0: tuple | None = None
+    adapt: bool = True
+    q_ref: tuple | None = None
+    wq: float = 2.0
+    state_names: tuple[str, ...] = field(default=tuple(f"p_hat_{n}" for n in PARAMETER_NAMES),
+                                         init=False)
+
+    def __post_init__(self) -> None:
+        if not self.lam > 0:
+            raise ValueError(f"lam must be > 0 rad/s, got {self.lam!r}")
+        object.__setattr__(self, "gamma", _positive(self.gamma, 10, "gamma"))
+        object.__setattr__(self, "p_hat0", _estimate(self.p_hat0,
+                                                     self.model.payload.parameters(), "p_hat0"))
+        object.__setattr__(self, "q_ref", _check_posture(self.model, self.q_ref))
+
+    def initial_state(self) -> np.ndarray:
+        return self.p_hat0.copy()
+
+    def payload_estimate(self, c: np.ndarray) -> np.ndarray:
+        return np.asarray(c)[:10]
+
+    def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
+                ) -> ControlOutput:
+        err = slotine_li_se3(s, ref, self.lam)
+        Y = payload_regressor(s.R, s.V, err.V_r, err.Vdot_r - self.lam * err.s,
+                              self.model.gravity)
+        f = Y @ c
+        terms = self.model.arm_terms(s)
+        E, _, _ = self.model.torque_map(s, terms)
+        g_arms = np.concatenate([arm.gravity_torque(q)
+                                 for arm, q in zip(self.model.arms, s.q, strict=True)])
+        # the payload is meant to move at a = Vdot_r - lam s
+        tau = g_arms + redundant_least_squares(terms, E, f, err.Vdot_r - self.lam * err.s,
+                                               posture_acceleration(s, self.q_ref, self.wq),
+                                               g_arms)
+        c_dot = -(Y.T @ err.s) / self.gamma if self.adapt else np.zeros(10)
+        return ControlOutput(tau, c_dot, f, err.s)
+
+
+@dataclass(frozen=True)
+class SpatialFullAdaptive(SpatialController):
+    """The full-order adaptive tracker: every link's parameters and the payload's.
+
+    Arm k's joint reference rates move its tool with the grasp's reference twist
+    and pull its self-motion to the posture ``q_ref``:
+    ``qd_r = J^+ G V_r + N z`` with ``J^+ = J^T (J J^T)^-1``, ``N = I - J^+ J`` and
+    ``z = -wq (q - q_ref)`` (0 without ``q_ref``); ``qdd_r`` is their exact time
+    derivative (with ``Jdot`` and ``d(J^+)/dt``), and ``s_k = qd - qd_r``, so that
+    ``J_k s_k = G_k s_e`` on the closed chain. The torques are
+    ``tau_k = Y_k(q, qd, qd_r, qdd_r - lam s_k) p^_k + J_k^T W_k`` (Pinocchio's links'
+    regressor, `SpatialArm.slotine_li_regressor`) with the wrenches ``W_k`` of least
+    norm that make ``sum_k G_k^T W_k = Y_e(R, V, V_r, Vdot_r - lam s) p^_e``; the
+    grasp wrenches' work cancels between arms and payload, and
+    ``dp^_k/dt = -Gamma_k^-1 Y_k^T s_k``, ``dp^_e/dt = -Gamma_e^-1 Y_e^T s`` make the
+    Lyapunov function fall as ``-lam (s^T M_e s + sum_k s_k^T M_k s_k)``.
+
+    Parameters
+    ----------
+    model : SpatialSystem
+        Its arms' and payload's parameters give the default ``p_hat0``.
+    lam, q_ref, wq : as `SpatialReducedAdaptive`.
+    gamma : (10,) array_like
+        The payload's Gamma (default `SPATIAL_GAMMA`).
+    gamma_links : (10,) array_like, optional
+        Every link's Gamma (default `SPATIAL_GAMMA` times `LINK_GAMMA_SCALE`).
+    p_hat0 : array_like, optional
+        ``[p_1, ..., p_K, p_e]``: 10 per link of every arm, then the payload's 10.
+    adapt : bool
+    """
+
+    model: SpatialSystem
+    lam: float = 5.0
+    gamma: tuple = SPATIAL_GAMMA
+    p_hat0: tuple | None = None
+    adapt: bool = True
+    q_ref: tuple | None = None
+    wq: float = 2.0
+    gamma_links: tuple | None = None
+    state_names: tuple[str, ...] = field(default=(), init=False)
+    _gamma: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.lam > 0:
+            raise ValueError(f"lam must be > 0 rad/s, got {self.lam!r}")
+        g = _positive(self.gamma, 10, "gamma")
+        gl = _positive(np.asarray(SPATIAL_GAMMA) * LINK_GAMMA_SCALE if self.gamma_links is None
+                       else self.gamma_links, 10, "gamma_links")
+        object.__setattr__(self, "gamma", g)
+        object.__setattr__(self, "gamma_links", gl)
+        n_links = sum(a.n for a in self.model.arms)
+        object.__setattr__(self, "_gamma", np.concatenate([link_gamma(n_links, gl), g]))
+        default = np.concatenate([*(a.parameters() for a in self.model.arms),
+                                  self.model.payload.parameters()])
+        object.__setattr__(self, "p_hat0", _estimate(self.p_hat0, default, "p_hat0"))
+        object.__setattr__(self, "q_ref", _check_posture(self.model, self.q_ref))
+        names = [f"{a.name}.link{j + 1}.{n}" for a in self.model.arms for j in range(a.n)
+                 for n in PARAMETER_NAMES] + [f"p_hat_{n}" for n in PARAMETER_NAMES]
+        object.__setattr__(self, "state_names", tuple(names))
+
+    def initial_state(self) -> np.ndarray:
+        return self.p_hat0.copy()
+
+    def payload_estimate(self, c: np.ndarray) -> np.ndarray:
+        return np.asarray(c)[-10:]
+
+    def joint_references(self, s: SpatialState, err) -> tuple:
+        """Per arm ``(qd_r, qdd_r, s_k)`` (n_k,) each, for the Slotine-Li errors ``err``
+        (`slotine_li_se3`) at state ``s`` (class docstring)."""
+        w = s.V[3:]
+        out = []
+        for k, arm in enumerate(self.model.arms):
+            n = arm.n
+            q, qd = s.q[k], s.qd[k]
+            J, Jd = arm.jacobian(q), arm.jacobian_dot(q, qd)
+            G = self.model.grasp_jacobian(k, s.R)
+            rho = s.R @ self.model.payload.grasps[k][0]
+            Gd = np.zeros((6, 6))
+            Gd[:3, 3:] = -skew(np.cross(w, rho))
+            b = G @ err.V_r  # the grasp's reference twist, and its rate
+            b_dot = Gd @ err.V_r + G @ err.Vdot_r
+            S = np.linalg.inv(J @ J.T)
+            Jp = J.T @ S
+            N = np.eye(n) - Jp @ J
+            if self.q_ref is None:
+                z = z_dot = np.zeros(n)
+            else:
+                z, z_dot = -self.wq * (q - self.q_ref[k]), -self.wq * qd
+            Jp_dot = Jd.T @ S - Jp @ (Jd @ J.T + J @ Jd.T) @ S  # d(J^+)/dt
+            qd_r = Jp @ b + N @ z
+            qdd_r = Jp_dot @ (b - J @ z) + Jp @ (b_dot - Jd @ z) + N @ z_dot
+            out.append((qd_r, qdd_r, qd - qd_r))
+        return tuple(out)
+
+    def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
+                ) -> ControlOutput:
+        lam = self.lam
+        err = slotine_li_se3(s, ref, lam)
+        Ye = payload_regressor(s.R, s.V, err.V_r, err.Vdot_r - lam * err.s, self.model.gravity)
+        c = np.asarray(c)
+        f = Ye @ c[-10:]
+        K = len(self.model.arms)
+        Gt = np.hstack([self.model.grasp_jacobian(k, s.R).T for k in range(K)])
+        W = spatial_least_squares(Gt, f).reshape(K, 6)  # sum_k G_k^T W_k = f
+        taus, rates, o = [], [], 0
+        refs = self.joint_references(s, err)
+        for k, (arm, (qd_r, qdd_r, sk)) in enumerate(zip(self.model.arms, refs, strict=True)):
+            n = arm.n
+            Yk = arm.slotine_li_regressor(s.q[k], s.qd[k], qd_r, qdd_r - lam * sk)
+            taus.append(Yk @ c[o:o + 10 * n] + arm.jacobian(s.q[k]).T @ W[k])
+            rates.append(-(Yk.T @ sk))
+            o += 10 * n
+        rates.append(-(Ye.T @ err.s))
+        c_dot = np.concatenate(rates) / self._gamma if self.adapt else np.zeros(c.size)
+        return ControlOutput(np.concatenate(taus), c_dot, f, err.s)
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The diagonal of Gamma over the whole estimate (links, then the payload)."""
+        return self._gamma.copy()

@@ -1,0 +1,201 @@
+"""Closed-loop simulation of the spatial chain (docs/conventions.md, "Spatial
+simulation").
+
+The plant is `SpatialSystem.constrained_dynamics` (the KKT formulation) with
+Baumgarte stabilisation of the grasps, integrated with the controller's state by
+scipy's DOP853, piece by piece between the reference's breakpoints (where its
+acceleration jumps). The run stops at a guard, keeping every sample computed so
+far and saying why in `SpatialResult.status`: an arm's tool Jacobian nearly
+singular (smallest singular value below `SINGULAR_SIGMA`), a joint past its limit,
+or a non-finite state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..control.spatial import split_torques
+from ..errors import DualarmError
+from ..model.spatial_chain import SpatialState, SpatialSystem, log3
+
+__all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE"]
+
+#: The guard's threshold on each arm's smallest singular value of ``J`` (m or rad
+#: per rad of joint motion).
+SINGULAR_SIGMA = 1e-3
+#: Baumgarte gains ``(k_v, k_p)`` on each grasp's twist and pose error.
+BAUMGARTE = (20.0, 100.0)
+
+
+@dataclass(frozen=True)
+class SpatialResult:
+    """A spatial run's samples (S of them) and how it ended.
+
+    Attributes
+    ----------
+    t : (S,)
+    p : (S, 3), R : (S, 3, 3), V : (S, 6)
+        The payload's pose and twist.
+    p_d : (S, 3), R_d : (S, 3, 3)
+        The reference pose.
+    q, qd : tuple of (S, n_k)
+    tau : (S, N)
+        Every arm's torques, arm by arm (N m).
+    c : (S, m)
+        The controller's state (estimates).
+    wrench : (S, 6)
+        The controller's commanded payload wrench.
+    closure : (S,)
+        The largest grasp pose error (m or rad) at each sample.
+    status : str
+        ``"completed"`` or why the run stopped (arm, joint, time).
+    """
+
+    t: np.ndarray
+    p: np.ndarray
+    R: np.ndarray
+    V: np.ndarray
+    p_d: np.ndarray
+    R_d: np.ndarray
+    q: tuple
+    qd: tuple
+    tau: np.ndarray
+    c: np.ndarray
+    wrench: np.ndarray
+    closure: np.ndarray
+    status: str
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    def position_error(self) -> np.ndarray:
+        """``|p - p_d|`` (S,) (m)."""
+        return np.linalg.norm(self.p - self.p_d, axis=1)
+
+    def angle_error(self) -> np.ndarray:
+        """The angle of ``R R_d^T`` (S,) (rad)."""
+        return np.array([np.linalg.norm(log3(R @ Rd.T))
+                         for R, Rd in zip(self.R, self.R_d, strict=True)])
+
+    def rms_errors(self) -> tuple[float, float]:
+        """RMS position error (mm) and orientation error (mrad) over the samples."""
+        return (1e3 * float(np.sqrt(np.mean(self.position_error() ** 2))),
+                1e3 * float(np.sqrt(np.mean(self.angle_error() ** 2))))
+
+
+def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
+    for k, arm in enumerate(system.arms):
+        q = s.q[k]
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(s.qd[k]))):
+            return f"stopped at t = {t:.4g} s: arm '{arm.name}' has a non-finite state"
+        bad = np.flatnonzero((q < arm.q_min) | (q > arm.q_max))
+        if bad.size:
+            j = int(bad[0])
+            return (f"stopped at t = {t:.4g} s: arm '{arm.name}' joint "
+                    f"'{arm.joint_names[j]}' at {q[j]:.4g} rad is past its limits "
+                    f"[{arm.q_min[j]:.4g}, {arm.q_max[j]:.4g}]")
+        sigma = np.linalg.svd(arm.jacobian(q), compute_uv=False)[-1]
+        if sigma < SINGULAR_SIGMA:
+            return (f"stopped at t = {t:.4g} s: arm '{arm.name}' is singular (smallest "
+                    f"singular value of its Jacobian {sigma:.2g})")
+    return None
+
+
+def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float, *,
+                     s0: SpatialState | None = None, samples: int = 201, rtol: float = 1e-7,
+                     atol: float = 1e-9, gains=BAUMGARTE) -> SpatialResult:
+    """Run ``controller`` on ``plant`` along ``reference`` from 0 to ``t_final`` s.
+
+    Parameters
+    ----------
+    plant : SpatialSystem
+    controller : SpatialController
+    reference : callable
+        ``t -> SE3Reference``; its ``duration`` (if any) and half of it are
+        integrated across as breakpoints.
+    t_final : float
+    s0 : SpatialState, optional
+        Default: at rest on the reference's start (`SpatialSystem.state`).
+    samples : int
+        Samples at equal spacing, both ends included.
+    rtol, atol : float
+        DOP853's tolerances.
+    gains : (k_v, k_p)
+        Baumgarte gains (`BAUMGARTE`).
+    """
+    if not (t_final > 0 and np.isfinite(t_final)):
+        raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
+    if s0 is None:
+        r0 = reference(0.0)
+        s0 = plant.state(r0.p, r0.R)
+    n_plant = plant.pack(s0).size
+    y0 = np.concatenate([plant.pack(s0), controller.initial_state()])
+    times = np.linspace(0.0, t_final, samples)
+    T = getattr(reference, "duration", None)
+    cuts = sorted({0.0, t_final, *(b for b in ((T / 2, T) if T else ()) if 0 < b < t_final)})
+
+    def rhs(t, y):
+        s = plant.unpack(y[:n_plant])
+        out = controller.compute(t, s, y[n_plant:], reference(t))
+        taus = split_torques(plant, out.tau)
+        return np.concatenate([plant.derivative(y[:n_plant], taus, gains), out.c_dot])
+
+    rows, status = [], "completed"
+    y = y0
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        inside = times[(times >= a) & (times <= b)]
+        if rows and inside.size and inside[0] == rows[-1][0]:
+            inside = inside[1:]
+        t_eval = np.unique(np.concatenate([inside, [b]]))
+        try:
+            sol = solve_ivp(rhs, (a, b), y, method="DOP853", t_eval=t_eval, rtol=rtol,
+                            atol=atol)
+        except (np.linalg.LinAlgError, DualarmError) as exc:
+            status = f"stopped in [{a:.4g}, {b:.4g}] s: {exc}"
+            break
+        for i, t in enumerate(sol.t):
+            yi = sol.y[:, i]
+            why = _guard(plant, plant.unpack(yi[:n_plant]), float(t))
+            if why:
+                status = why
+                break
+            if t in inside or (t == b and b == t_final):
+                rows.append((float(t), yi))
+        if status != "completed":
+            break
+        if not sol.success:
+            status = f"stopped at t = {sol.t[-1]:.4g} s: the integrator failed ({sol.message})"
+            break
+        y = sol.y[:, -1]
+    return _result(plant, controller, reference, rows, n_plant, status)
+
+
+def _result(plant, controller, reference, rows, n_plant, status) -> SpatialResult:
+    K = len(plant.arms)
+    t = np.array([r[0] for r in rows])
+    states = [plant.unpack(r[1][:n_plant]) for r in rows]
+    cs = np.array([r[1][n_plant:] for r in rows]).reshape(len(rows), -1) if rows else (
+        np.zeros((0, controller.initial_state().size)))
+    refs = [reference(ti) for ti in t]
+    outs = [controller.compute(ti, s, c, r)
+            for ti, s, c, r in zip(t, states, cs, refs, strict=True)]
+    N = sum(a.n for a in plant.arms)
+    return SpatialResult(
+        t=t,
+        p=np.array([s.p for s in states]).reshape(-1, 3),
+        R=np.array([s.R for s in states]).reshape(-1, 3, 3),
+        V=np.array([s.V for s in states]).reshape(-1, 6),
+        p_d=np.array([r.p for r in refs]).reshape(-1, 3),
+        R_d=np.array([r.R for r in refs]).reshape(-1, 3, 3),
+        q=tuple(np.array([s.q[k] for s in states]).reshape(len(rows), -1) for k in range(K)),
+        qd=tuple(np.array([s.qd[k] for s in states]).reshape(len(rows), -1) for k in range(K)),
+        tau=np.array([o.tau for o in outs]).reshape(-1, N),
+        c=cs,
+        wrench=np.array([o.f_ec for o in outs]).reshape(-1, 6),
+        closure=np.array([np.abs(plant.closure_residual(s)[:, :6]).max() for s in states]),
+        status=status,
+    )
