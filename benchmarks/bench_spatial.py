@@ -1,22 +1,30 @@
 """Spatial closed chain, two 7-joint arms holding a box (issue: spatial cooperative
 manipulation): the cost of one reduced-dynamics evaluation (eq. 9 in 6-D), of one
-constrained (KKT) evaluation, of Pinocchio's own terms for one arm, and of a
-consistent state from a payload pose. Everything here is numpy over Pinocchio
-calls from Python; nothing is compiled yet.
+constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the same
+chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
+state from a payload pose, of one control step of each spatial controller, of one
+closed-loop right-hand side, and of 5-s closed-loop runs. Everything here is numpy
+over Pinocchio calls from Python; nothing is compiled yet.
 
-Run:  python benchmarks/bench_spatial.py
+Run:  python benchmarks/bench_spatial.py [--no-runs]
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import time
 import timeit
+import warnings
 
 import numpy as np
 
+from dualarm.control.spatial import SE3BangBang, SpatialComputedTorque
+from dualarm.control.spatial_adaptive import SpatialFullAdaptive, SpatialReducedAdaptive
 from dualarm.model.spatial_arm import SpatialArm
 from dualarm.model.spatial_chain import SpatialPayload, SpatialSystem, rotation
+from dualarm.model.spatial_pin import pinocchio_chain
+from dualarm.sim.spatial import simulate_spatial
 
 
 def per_call_us(f, n: int) -> float:
@@ -44,3 +52,40 @@ if __name__ == "__main__":
           f"{per_call_us(lambda: system.constrained_dynamics(s, tau), 300):7.1f} us")
     t_ik = per_call_us(lambda: system.state((0.5, 0.0, 0.5), rotation(0, 0, 0.2)), 20)
     print(f"consistent state from a payload pose (IK):     {t_ik / 1e3:7.2f} ms")
+    chain = pinocchio_chain(system)
+    t_pin = per_call_us(lambda: chain.dynamics(s, tau), 300)
+    print(f"Pinocchio constraintDynamics, same chain:      {t_pin:7.1f} us")
+    move = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
+                       rotation(0.1, -0.05, 0.0), 2.0)
+    s0 = system.state(move(0).p, move(0).R)
+    ctls = {"computed torque": SpatialComputedTorque(system, q_ref=s0.q),
+            "reduced adaptive": SpatialReducedAdaptive(system, q_ref=s0.q),
+            "reduced, arms compensated": SpatialReducedAdaptive(system, q_ref=s0.q,
+                                                                compensate="arms"),
+            "full adaptive": SpatialFullAdaptive(system, q_ref=s0.q)}
+    for name, ctl in ctls.items():
+        c0 = ctl.initial_state()
+        t_c = per_call_us(lambda ctl=ctl, c0=c0: ctl.compute(0.5, s0, c0, move(0.5)), 100)
+        print(f"control step, {name:26s} ({c0.size:3d} estimates): {t_c:7.1f} us")
+    y = system.pack(s0)
+    red = ctls["reduced adaptive"]
+    c0 = red.initial_state()
+
+    def rhs():
+        st = system.unpack(y)
+        out = red.compute(0.5, st, c0, move(0.5))
+        return system.derivative(y, (out.tau[:7], out.tau[7:]), (20.0, 100.0))
+
+    t_rhs = per_call_us(rhs, 100)
+    print(f"closed-loop right-hand side (reduced adaptive): {t_rhs:7.1f} us "
+          f"({t_rhs / t_pin:.1f} x constraintDynamics; target 3 x)")
+    if "--no-runs" not in sys.argv:
+        for name, ctl in ctls.items():
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                run = simulate_spatial(system, ctl, move, 5.0, s0=s0, samples=101)
+            dt = time.perf_counter() - t0
+            pos, ang = run.rms_errors()
+            print(f"5-s closed-loop run, {name:26s}: {dt:6.1f} s (target 1 s), "
+                  f"{pos:.3g} mm, {ang:.3g} mrad, {run.status}")

@@ -4,7 +4,7 @@ The arms' torques hold the box still: its weight split between the grasps by
 least squares (eq. 15 with 6-D wrenches), plus each arm's own gravity. Then the
 holding torques are scaled down to 90% and the chain is simulated for 0.5 s in
 the constrained formulation; the script prints how far the box sank and how well
-the grasps stayed closed. Needs Pinocchio: pip install "dualarm[spatial]".
+the grasps stayed closed.
 """
 
 import numpy as np

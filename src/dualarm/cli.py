@@ -53,6 +53,7 @@ EXAMPLES_RUN = """\
 examples:
   dualarm scenario show paper > my.toml && dualarm run my.toml
   dualarm run my.toml --out results/mine --set trajectory.duration=3
+  dualarm scenario show two-pandas > pandas.toml && dualarm run pandas.toml   # 3D
 
 The scenario fields, units and defaults are listed in docs/scenario.md.
 """
@@ -60,6 +61,7 @@ The scenario fields, units and defaults are listed in docs/scenario.md.
 EXAMPLES_SCENARIO = """\
 examples:
   dualarm scenario show paper            # the paper's scenario, commented TOML
+  dualarm scenario show two-pandas       # two Panda arms carry a box in 3D
   dualarm scenario check my.toml         # validate a file and every case's start
 """
 
@@ -135,7 +137,7 @@ def _parser() -> argparse.ArgumentParser:
     scs = sc.add_subparsers(dest="action", metavar="ACTION")
     show = scs.add_parser("show", help="print a built-in scenario as commented TOML",
                           formatter_class=fmt, epilog=EXAMPLES_SCENARIO)
-    show.add_argument("name", choices=["paper"])
+    show.add_argument("name", choices=["paper", "two-pandas", "two-generic"])
     chk = scs.add_parser("check", help="validate a scenario file", formatter_class=fmt,
                          epilog=EXAMPLES_SCENARIO)
     chk.add_argument("file", metavar="SCENARIO.toml")
@@ -386,6 +388,40 @@ def _default_out(args, name: str, what: str) -> Path:
     return Path("results") / safe
 
 
+def _spatial_file(path: str) -> bool:
+    """Whether a scenario file is a spatial one (it has an ``[[arms]]`` array); a file
+    that cannot be read or parsed is left to the planar loader's messages."""
+    import tomllib
+
+    from .study.spatial import is_spatial
+
+    try:
+        return is_spatial(tomllib.loads(Path(path).read_text(encoding="utf-8")))
+    except (OSError, ValueError):
+        return False
+
+
+def _spatial(args) -> int:
+    """``dualarm run`` on a spatial scenario (`dualarm.study.spatial`)."""
+    from .study.spatial import load_spatial, run_spatial
+
+    if args.dask:
+        raise DualarmError("--dask: spatial scenarios run on local processes only (for now)")
+    if args.jobs is not None and args.jobs < 1:
+        raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
+    spec = load_spatial(args.scenario, args.set)
+    out = Path(args.out) if args.out else _default_out(args, spec.name, "scenario")
+    t0 = time.perf_counter()
+    rows = run_spatial(spec, out, jobs=args.jobs, force=args.force,
+                       figures=not args.no_figures, quiet=args.quiet)
+    if not args.quiet:
+        print((out / "summary.md").read_text(encoding="utf-8"), end="")
+        print(f"wrote {out}/ (summary.csv, summary.md, runs/, "
+              f"{'' if args.no_figures else 'figures/, '}spatial.json) in "
+              f"{time.perf_counter() - t0:.1f} s")
+    return 0 if all(r["status"] == "completed" for r in rows) else 1
+
+
 def _study(args, scn: dict, default_name: str) -> int:
     from .sim.guard import RunStatus
     from .study import build, executors, runner
@@ -481,11 +517,27 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             from .study.scenario import load_scenario
 
+            if _spatial_file(args.scenario):
+                return _spatial(args)
             scn = load_scenario(args.scenario)
             return _study(args, scn, scn["scenario"]["name"])
         if args.command == "scenario":
             from .study.scenario import apply_set, load_scenario, paper_scenario, to_toml
 
+            if args.action == "show" and args.name != "paper":
+                from .study.spatial import SPATIAL_BUILTINS
+
+                sys.stdout.write(SPATIAL_BUILTINS[args.name])
+                return 0
+            if args.action == "check" and _spatial_file(args.file):
+                from .study.spatial import check_spatial, load_spatial
+
+                spec = load_spatial(args.file, args.set)
+                b = check_spatial(spec)
+                print(f"{args.file}: ok, spatial: {len(b.plant.arms)} arms "
+                      f"({', '.join(f'{a.name} {a.n} joints' for a in b.plant.arms)}), "
+                      f"controllers {', '.join(spec.data['controllers']['run'])}")
+                return 0
             if args.action == "show":
                 sys.stdout.write(to_toml(paper_scenario(), header=(
                     "The paper's experiment as a dualarm scenario (dualarm scenario show "

@@ -152,3 +152,37 @@ def test_a_run_that_must_stop_keeps_its_samples_and_says_why():
     assert "joint" in r.status or "singular" in r.status
     assert 0 < len(r.t) < 61 and r.p.shape == (len(r.t), 3)
     assert r.p[-1, 2] < r.p[0, 2]  # it fell
+
+
+def test_reduced_order_law_with_the_arms_compensated_leaves_the_payload_its_wrench():
+    """``compensate="arms"``: the payload obeys ``M_e Vdot + b_e = f + A_arms (a - Vdot)``
+    (eq. 9 with the arms' terms from the model), so at ``Vdot = a`` it feels ``f``."""
+    system = spatial_two_arms()
+    s = system.state((0.45, 0.0, 0.45), rotation(0, 0, 0.1), RNG.uniform(-0.2, 0.2, 6))
+    ctl = SpatialReducedAdaptive(system, q_ref=s.q, compensate="arms")
+    out = ctl.compute(0.3, s, ctl.initial_state(), TRAJ(0.3))
+    err = slotine_li_se3(s, TRAJ(0.3), ctl.lam)
+    a = err.Vdot_r - ctl.lam * err.s
+    d = system.reduced_dynamics(s, (out.tau[:7], out.tau[7:]))
+    Me, be = system.payload_terms(s.R, s.V)
+    A_arms = sum(t.G.T @ t.Q @ t.G for t in system.arm_terms(s))
+    assert np.allclose(Me @ d.Vdot + be, out.f_ec + A_arms @ (a - d.Vdot), atol=1e-8)
+    with pytest.raises(ValueError, match="compensate"):
+        SpatialReducedAdaptive(system, compensate="everything")
+
+
+def test_projection_holds_the_mass_and_inertia_at_their_floor():
+    system = spatial_two_arms()
+    s = system.state((0.45, 0.0, 0.45), rotation(0, 0, 0.1), RNG.uniform(-0.2, 0.2, 6))
+    free = SpatialReducedAdaptive(system)
+    held = SpatialReducedAdaptive(system, projection=True)
+    c = free.initial_state() * 0.1  # every estimate at the floor
+    n_held = 0
+    for t in np.linspace(0.05, 0.95, 10):
+        rate, kept = (x.compute(t, s, c, TRAJ(t)).c_dot for x in (free, held))
+        for i in (0, 4, 6, 9):  # m, Ixx, Iyy, Izz
+            assert kept[i] == (0.0 if rate[i] < 0 else rate[i])
+            n_held += rate[i] < 0
+        others = [1, 2, 3, 5, 7, 8]
+        assert np.array_equal(kept[others], rate[others])
+    assert n_held > 0

@@ -179,3 +179,36 @@ def test_mujoco_agrees_on_the_open_loop():
     mujoco.mju_quat2Mat(R, data.qpos[17:21])
     assert np.allclose(R.reshape(3, 3), end.R, atol=1e-6)
     assert np.allclose(data.qpos[:14], qpos[:14], atol=2e-6)
+
+
+@pytest.mark.parametrize("n_a, n_b", [(7, 7), (6, 7)])
+def test_pinocchio_constraint_dynamics_agrees_along_a_smooth_torque_profile(n_a, n_b):
+    """Pinocchio's own closed chain (one model, 6-D rigid constraints, its
+    ``constraintDynamics``) against ours at every sample of a run under smooth
+    torques."""
+    from scipy.integrate import solve_ivp
+
+    from dualarm.model.spatial_pin import pinocchio_chain
+
+    system = two_arms(n_a, n_b)
+    chain = pinocchio_chain(system)
+    s0 = system.state((0.5, 0.0, 0.5), rotation(0.1, -0.05, 0.2))
+    hold = [arm.gravity_torque(q) for arm, q in zip(system.arms, s0.q, strict=True)]
+
+    def tau(t):
+        return tuple(h * (0.8 + 0.1 * np.sin(3 * t + k)) for k, h in enumerate(hold))
+
+    sol = solve_ivp(lambda t, y: system.derivative(y, tau(t), gains=(20.0, 100.0)), (0, 0.3),
+                    system.pack(s0), method="DOP853", rtol=1e-9, atol=1e-11,
+                    t_eval=np.linspace(0, 0.3, 7))
+    assert sol.success
+    moved = 0.0
+    for t, y in zip(sol.t, sol.y.T, strict=True):
+        s = system.unpack(y)
+        ours, theirs = system.constrained_dynamics(s, tau(t)), chain.dynamics(s, tau(t))
+        scale = max(1.0, np.abs(ours.Vdot).max())
+        assert np.abs(ours.Vdot - theirs.Vdot).max() < 1e-9 * scale
+        for a, b in zip(ours.qdd, theirs.qdd, strict=True):
+            assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(a).max())
+        moved = max(moved, float(np.linalg.norm(s.p - s0.p)))
+    assert moved > 0.01  # the box moved: the states were not all the start

@@ -38,7 +38,7 @@ from .spatial import (
 )
 
 __all__ = ["SpatialReducedAdaptive", "SpatialFullAdaptive", "SPATIAL_GAMMA", "PARAMETER_NAMES",
-           "link_gamma", "LINK_GAMMA_SCALE"]
+           "link_gamma", "LINK_GAMMA_SCALE", "PROJECTION_FLOOR"]
 
 #: The 10 rigid-body parameters' names (body axes; `SpatialPayload.parameters`).
 PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
@@ -53,6 +53,12 @@ SPATIAL_GAMMA = (0.01, 0.01, 0.01, 0.01, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05)
 #: link's joint inertia is ~1e-3 of the payload's, and at the payload's gain its
 #: estimates and error oscillate ~30 times as fast.
 LINK_GAMMA_SCALE = 10.0
+
+
+#: The estimates `SpatialReducedAdaptive`'s projection keeps positive (m, Ixx, Iyy,
+#: Izz), and the fraction of their initial values they stay above.
+POSITIVE = np.array([0, 4, 6, 9])
+PROJECTION_FLOOR = 0.1
 
 
 def link_gamma(n_links: int, gamma=SPATIAL_GAMMA) -> np.ndarray:
@@ -117,6 +123,18 @@ class SpatialReducedAdaptive(SpatialController):
         Posture of each arm held in the null space (`SpatialComputedTorque`).
     wq : float
         The posture term's bandwidth (rad/s).
+    compensate : {"gravity", "arms"}
+        What of the arms the torques compensate from their model: ``"gravity"``
+        (the paper's reduced model, the default) or ``"arms"``, all of eq. (9)'s
+        arm terms, ``sum_k G_k^T Q_k (G_k a - drift_k)`` at the intended
+        acceleration ``a = Vdot_r - lam s`` (their reflected inertia, velocity
+        terms and gravity; beyond the paper), so that the 10 parameters are the
+        payload's alone.
+    projection : bool
+        Keep the estimated mass and principal inertia entries ``Ixx, Iyy, Izz`` at
+        least `PROJECTION_FLOOR` of their initial values: at that floor a rate that
+        would lower one further is set to zero (continuous-time projection, as the
+        planar `Adaptation`'s), so the model's inertia stays positive.
     """
 
     model: SpatialSystem
@@ -126,12 +144,16 @@ class SpatialReducedAdaptive(SpatialController):
     adapt: bool = True
     q_ref: tuple | None = None
     wq: float = 2.0
+    compensate: str = "gravity"
+    projection: bool = False
     state_names: tuple[str, ...] = field(default=tuple(f"p_hat_{n}" for n in PARAMETER_NAMES),
                                          init=False)
 
     def __post_init__(self) -> None:
         if not self.lam > 0:
             raise ValueError(f"lam must be > 0 rad/s, got {self.lam!r}")
+        if self.compensate not in ("gravity", "arms"):
+            raise ValueError(f"compensate must be 'gravity' or 'arms', got {self.compensate!r}")
         object.__setattr__(self, "gamma", _positive(self.gamma, 10, "gamma"))
         object.__setattr__(self, "p_hat0", _estimate(self.p_hat0,
                                                      self.model.payload.parameters(), "p_hat0"))
@@ -145,19 +167,28 @@ class SpatialReducedAdaptive(SpatialController):
 
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
+        c = np.asarray(c, dtype=float)
         err = slotine_li_se3(s, ref, self.lam)
         Y = payload_regressor(s.R, s.V, err.V_r, err.Vdot_r - self.lam * err.s,
                               self.model.gravity)
         f = Y @ c
         terms = self.model.arm_terms(s)
         E, _, _ = self.model.torque_map(s, terms)
-        g_arms = np.concatenate([arm.gravity_torque(q)
-                                 for arm, q in zip(self.model.arms, s.q, strict=True)])
-        # the payload is meant to move at a = Vdot_r - lam s
-        tau = g_arms + redundant_least_squares(terms, E, f, err.Vdot_r - self.lam * err.s,
-                                               posture_acceleration(s, self.q_ref, self.wq),
-                                               g_arms)
+        a = err.Vdot_r - self.lam * err.s  # where the payload is meant to accelerate
+        posture = posture_acceleration(s, self.q_ref, self.wq)
+        if self.compensate == "arms":
+            # eq. (9)'s arm terms from the model: sum G^T Q (G a - drift)
+            w = f + sum(t.G.T @ t.Q @ (t.G @ a - t.drift) for t in terms)
+            tau = redundant_least_squares(terms, E, w, a, posture)
+        else:
+            g_arms = np.concatenate([arm.gravity_torque(q)
+                                     for arm, q in zip(self.model.arms, s.q, strict=True)])
+            tau = g_arms + redundant_least_squares(terms, E, f, a, posture, g_arms)
         c_dot = -(Y.T @ err.s) / self.gamma if self.adapt else np.zeros(10)
+        if self.projection:
+            floor = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
+            held = (c[POSITIVE] <= floor) & (c_dot[POSITIVE] < 0)
+            c_dot[POSITIVE[held]] = 0.0
         return ControlOutput(tau, c_dot, f, err.s)
 
 

@@ -1,6 +1,6 @@
 """Spatial serial arms: a URDF file, a named robot, or a small arm built in code.
 
-The rigid-body algorithms are Pinocchio's (``pip install 'dualarm[spatial]'``;
+The rigid-body algorithms are Pinocchio's (a dependency of dualarm;
 Carpentier et al., "The Pinocchio C++ library", 2019): URDF parsing, the
 recursive Newton-Euler algorithm (RNEA), the composite-rigid-body algorithm
 (CRBA), the articulated-body algorithm (ABA), frame Jacobians and the joint-torque
@@ -44,8 +44,8 @@ __all__ = ["SpatialArm", "ROBOTS", "READY", "GRAVITY", "NO_PINOCCHIO", "NO_ROBOT
 
 #: Gravity in the world frame (m/s^2), along -z.
 GRAVITY = (0.0, 0.0, -9.81)
-NO_PINOCCHIO = ("spatial arms need Pinocchio, which is not installed: pip install "
-                "'dualarm[spatial]'")
+NO_PINOCCHIO = ("spatial arms need Pinocchio, which is not installed: pip install pin "
+                "(or reinstall dualarm)")
 NO_ROBOTS = ("named robots come from the example-robot-data package, which is not installed: "
              "pip install 'dualarm[robots]'")
 

@@ -140,9 +140,14 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
 
     def rhs(t, y):
         s = plant.unpack(y[:n_plant])
-        out = controller.compute(t, s, y[n_plant:], reference(t))
-        taus = split_torques(plant, out.tau)
-        return np.concatenate([plant.derivative(y[:n_plant], taus, gains), out.c_dot])
+        try:
+            out = controller.compute(t, s, y[n_plant:], reference(t))
+            taus = split_torques(plant, out.tau)
+            return np.concatenate([plant.derivative(y[:n_plant], taus, gains), out.c_dot])
+        except np.linalg.LinAlgError:
+            # a trial state the integrator will reject (a step too long): NaN makes it
+            # shrink the step; a state that is singular indeed stops at the guard
+            return np.full(y.size, np.nan)
 
     rows, status = [], "completed"
     y = y0

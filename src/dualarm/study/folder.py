@@ -33,7 +33,7 @@ LOCK_FILE = ".dualarm.lock"
 #: Where a rerun keeps the previous study until the new one is complete.
 PREVIOUS = ".previous"
 #: The manifest of each kind of results folder.
-MANIFESTS = {"study": "manifest.json", "sweep": "sweep.json"}
+MANIFESTS = {"study": "manifest.json", "sweep": "sweep.json", "spatial": "spatial.json"}
 
 #: Files a study writes (relative paths); only these may ever be removed.
 _STUDY_FILES = re.compile(
@@ -51,7 +51,7 @@ def safe_name(name: str, default: str) -> str:
 
 def check_folder(out: Path, kind: str, *, force: bool = False) -> None:
     """Refuse to write into ``out`` unless it is new, empty, or a dualarm results
-    folder of this ``kind`` ("study" or "sweep"); ``force`` writes anyway (and still
+    folder of this ``kind`` ("study", "sweep" or "spatial"); ``force`` writes anyway (and still
     removes only dualarm's own files)."""
     if force or not out.exists():
         return
@@ -60,12 +60,12 @@ def check_folder(out: Path, kind: str, *, force: bool = False) -> None:
     entries = {p.name for p in out.iterdir()}
     if not entries:
         return
-    other = next(k for k in MANIFESTS if k != kind)
-    if MANIFESTS[kind] in entries or (LOCK_FILE in entries and MANIFESTS[other] not in entries):
+    others = [k for k in MANIFESTS if k != kind and MANIFESTS[k] in entries]
+    if MANIFESTS[kind] in entries or (LOCK_FILE in entries and not others):
         return
     if kind == "study" and (out / PREVIOUS / MANIFESTS["study"]).is_file():
         return  # a rerun was cut off while it moved the previous study aside
-    what = (f"the results of a dualarm {other}" if MANIFESTS[other] in entries
+    what = (f"the results of a dualarm {others[0]}" if others
             else "files that are not dualarm results")
     raise DualarmError(f"{out}: not empty, and it holds {what}; choose another --out (or pass "
                        "--force to write there anyway: dualarm then touches only the files it "

@@ -1,0 +1,101 @@
+"""The spatial closed chain as one Pinocchio model with rigid 6-D constraints: an
+independent formulation for cross-checks and a cost reference (Pinocchio's
+``constraintDynamics``, Carpentier et al. 2019; its proximal solver of the KKT system).
+
+Every arm's joints (renamed ``<arm>/<joint>``) and a free-flyer joint carrying the
+payload's inertia sit in one model; each grasp is a ``CONTACT_6D``
+``RigidConstraintModel`` between the tool frame and the payload's grasp frame.
+Pinocchio's free-flyer velocity is the body twist in the payload's own axes at its
+reference point; `pinocchio_state` and `pinocchio_constrained_dynamics` convert
+to and from dualarm's world-axes twist (docs/conventions.md, "The spatial closed
+chain").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .spatial_arm import _pin
+from .spatial_chain import SpatialDynamics, SpatialState, SpatialSystem
+
+__all__ = ["PinocchioChain", "pinocchio_chain"]
+
+
+@dataclass(frozen=True, eq=False)
+class PinocchioChain:
+    """One Pinocchio model of a `SpatialSystem` (`pinocchio_chain`)."""
+
+    system: SpatialSystem
+    model: Any
+    data: Any
+    constraints: Any
+    constraint_data: Any
+    payload_joint: int
+
+    def configuration(self, s: SpatialState) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio's ``(q, v)`` of state ``s``: the joints, then the payload's
+        position and quaternion ``(x, y, z, w)``, its body twist."""
+        pin = _pin()
+        quat = pin.Quaternion(s.R)
+        quat.normalize()
+        q = np.concatenate([*s.q, s.p, quat.coeffs()])
+        v = np.concatenate([*s.qd, s.R.T @ s.V[:3], s.R.T @ s.V[3:]])
+        return q, v
+
+    def dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
+        """``constraintDynamics`` at ``s`` under the arms' torques ``tau`` (one array per
+        arm), as dualarm's `SpatialDynamics` (world axes; ``wrenches`` are not
+        converted and left empty)."""
+        pin = _pin()
+        q, v = self.configuration(s)
+        u = np.concatenate([*(np.asarray(t, dtype=float) for t in tau), np.zeros(6)])
+        a = pin.constraintDynamics(self.model, self.data, q, v, u, self.constraints,
+                                   self.constraint_data)
+        N = sum(arm.n for arm in self.system.arms)
+        vl, wl = v[N:N + 3], v[N + 3:]
+        al, alpha = a[N:N + 3], a[N + 3:]
+        # the body's spatial acceleration -> the reference point's classical one
+        Vdot = np.concatenate([s.R @ (al + np.cross(wl, vl)), s.R @ alpha])
+        qdd, o = [], 0
+        for arm in self.system.arms:
+            qdd.append(a[o:o + arm.n])
+            o += arm.n
+        return SpatialDynamics(Vdot, tuple(qdd), np.zeros((0, 6)))
+
+
+def pinocchio_chain(system: SpatialSystem) -> PinocchioChain:
+    """The chain as one Pinocchio model with a 6-D constraint per grasp."""
+    pin = _pin()
+    model = pin.Model()
+    tools = []
+    for arm in system.arms:
+        src = arm.model
+        ids = {0: 0}
+        for j in range(1, src.njoints):
+            jid = model.addJoint(ids[src.parents[j]], src.joints[j], src.jointPlacements[j],
+                                 f"{arm.name}/{src.names[j]}", src.effortLimit[[j - 1]],
+                                 src.velocityLimit[[j - 1]], src.lowerPositionLimit[[j - 1]],
+                                 src.upperPositionLimit[[j - 1]])
+            model.appendBodyToJoint(jid, src.inertias[j], pin.SE3.Identity())
+            ids[j] = jid
+        f = src.frames[src.getFrameId(arm.tool)]
+        tools.append((ids[f.parentJoint], f.placement))
+    P = system.payload
+    free = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "payload")
+    model.appendBodyToJoint(free, pin.Inertia(P.mass, np.asarray(P.com), np.asarray(P.inertia)),
+                            pin.SE3.Identity())
+    model.gravity = pin.Motion(np.asarray(system.gravity, dtype=float), np.zeros(3))
+    constraints = pin.StdVec_RigidConstraintModel()
+    for (jid, place), (r, Rg) in zip(tools, P.grasps, strict=True):
+        constraints.append(pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, jid,
+                                                    place, free, pin.SE3(Rg, r),
+                                                    pin.ReferenceFrame.LOCAL))
+    data = model.createData()
+    cdata = pin.StdVec_RigidConstraintData()
+    for c in constraints:
+        cdata.append(c.createData())
+    pin.initConstraintDynamics(model, data, constraints, cdata)
+    return PinocchioChain(system, model, data, constraints, cdata, free)

@@ -1,0 +1,689 @@
+"""Spatial scenarios: K arms from URDF (or built in code) carrying a payload in
+SE(3), as a TOML file (docs/spatial.md), and the run of
+every listed controller into a results folder.
+
+A scenario is spatial when its ``[[arms]]`` name a robot, a URDF or a generic
+arm (`is_spatial`). `parse_spatial` checks
+every field (one message with the key path), `check_spatial` builds the chain and
+its consistent start (closed-chain inverse kinematics) and refuses a payload the
+arms cannot hold within their torque limits; nothing is written before both have
+passed. `run_spatial` then runs the controllers (in parallel processes) and writes
+the folder:
+
+* ``spatial.json``: the manifest (scenario hash, each finished run's metrics);
+* ``runs/<controller>.csv``: every sample of one run;
+* ``summary.csv``, ``summary.md``, ``scenario.toml`` and
+  ``figures/spatial_errors.{png,pdf}``.
+
+Every file is written atomically and the manifest after each run, so a run cut
+off at any moment leaves a coherent folder, and a rerun of the same scenario
+keeps the runs already finished.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import tomllib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from ..errors import DualarmError
+from ..files import atomic_write
+from .folder import MANIFESTS, check_folder, own_files
+
+__all__ = ["SPATIAL_BUILTINS", "SPATIAL_CONTROLLERS", "is_spatial", "parse_spatial",
+           "check_spatial", "run_spatial", "SpatialSpec"]
+
+#: The controllers a spatial scenario may list (`dualarm.control.spatial_adaptive`).
+SPATIAL_CONTROLLERS = ("computed_torque", "fixed", "reduced", "reduced_projected",
+                       "reduced_arms", "full")
+
+_TWO_PANDAS = '''\
+# Two Franka Panda arms carry a 2-kg box (1 kg per arm, well within the Panda's 3-kg
+# rating) 10 cm sideways and 10 cm up while turning it 0.3 rad about z, in 2 s by
+# the paper's bang-bang profile, then hold it for 1 s. Every controller's model of
+# the box is half its mass and inertia (model.payload_error = -0.5); the arms are
+# known exactly. Needs: pip install "dualarm[robots]".
+# Run it with: dualarm run FILE.toml (every field: docs/spatial.md)
+[scenario]
+name = "two-pandas"
+gravity = [0.0, 0.0, -9.81]  # m/s^2, world frame, z up
+
+[[arms]]
+name = "left"
+robot = "panda"              # example-robot-data's Panda, its fingers locked
+base_position = [0.0, 0.5, 0.0]   # m
+base_rotation = [0.0, 0.0, 0.0]   # rotation vector (rad)
+
+[[arms]]
+name = "right"
+robot = "panda"
+base_position = [0.0, -0.5, 0.0]
+base_rotation = [0.0, 0.0, 0.0]
+
+[payload]
+mass = 2.0                   # kg
+com = [0.0, 0.0, 0.0]        # m, body frame
+box = [0.3, 0.3, 0.2]        # m: a solid box's inertia (or inertia = 3 x 3, kg m^2)
+grasps = [                   # one per arm: origin (m) and axes (rotation vector, rad)
+    { position = [0.0, 0.15, 0.0], rotation = [1.5707963267948966, 0.0, 0.0] },
+    { position = [0.0, -0.15, 0.0], rotation = [-1.5707963267948966, 0.0, 0.0] },
+]
+
+[model]
+payload_error = -0.5         # the controllers' payload: mass and inertia x (1 + this)
+
+[trajectory]
+kind = "bang_bang"           # the paper's profile between two poses
+start = { position = [0.5, 0.0, 0.4], rotation = [0.0, 0.0, 0.0] }
+end = { position = [0.5, 0.1, 0.5], rotation = [0.0, 0.0, 0.3] }
+duration = 2.0               # s
+
+[controllers]
+# computed_torque, fixed (the reduced model, not adapting), reduced (the paper's
+# reduced-order adaptive law in SE(3)), reduced_projected (its mass and inertia kept
+# positive), reduced_arms (the arms' reflected dynamics compensated from their
+# model), full (every link's 10 parameters and the payload's: 150 estimates)
+run = ["computed_torque", "fixed", "reduced", "reduced_projected", "reduced_arms", "full"]
+lam = 5.0                    # rad/s, the bandwidth
+wq = 2.0                     # rad/s, the redundant arms' posture
+
+[run]
+t_final = 3.0                # s
+samples = 301
+rtol = 1e-7
+'''
+
+_TWO_GENERIC = '''\
+# Two 7-joint arms defined in code (no URDF, no extra package beyond Pinocchio)
+# carry a 2-kg box 5 cm and turn it 0.1 rad in 1 s, then hold it for 1 s; the
+# controllers' model of the box is half its mass and inertia.
+# Run it with: dualarm run FILE.toml (every field: docs/spatial.md)
+[scenario]
+name = "two-generic"
+gravity = [0.0, 0.0, -9.81]
+
+[[arms]]
+name = "A"
+generic = 7                  # dualarm's small 7-joint arm (SpatialArm.generic)
+base_position = [0.0, 0.6, 0.0]
+
+[[arms]]
+name = "B"
+generic = 7
+base_position = [0.0, -0.6, 0.0]
+
+[payload]
+mass = 2.0
+com = [0.01, -0.02, 0.03]
+inertia = [[0.02, 0.0, 0.0], [0.0, 0.012, 0.0], [0.0, 0.0, 0.025]]
+grasps = [
+    { position = [0.0, 0.2, 0.0], rotation = [1.5707963267948966, 0.0, 0.0] },
+    { position = [0.0, -0.2, 0.0], rotation = [-1.5707963267948966, 0.0, 0.0] },
+]
+
+[model]
+payload_error = -0.5
+
+[trajectory]
+kind = "bang_bang"
+start = { position = [0.45, 0.0, 0.45], rotation = [0.0, 0.0, 0.1] }
+end = { position = [0.5, 0.05, 0.5], rotation = [0.1, -0.05, 0.0] }
+duration = 1.0
+
+[controllers]
+run = ["computed_torque", "fixed", "reduced", "full"]
+lam = 5.0
+wq = 2.0
+
+[run]
+t_final = 2.0
+samples = 41
+rtol = 1e-7
+'''
+
+#: Built-in spatial scenarios (``dualarm scenario show NAME``).
+SPATIAL_BUILTINS = {"two-pandas": _TWO_PANDAS, "two-generic": _TWO_GENERIC}
+
+_KEYS = {
+    "scenario": {"name", "description", "gravity"},
+    "arm": {"name", "robot", "urdf", "tool", "lock", "generic", "base_position",
+            "base_rotation", "ready"},
+    "payload": {"mass", "com", "inertia", "box", "grasps"},
+    "grasp": {"position", "rotation"},
+    "model": {"payload_error"},
+    "trajectory": {"kind", "start", "end", "duration"},
+    "pose": {"position", "rotation"},
+    "controllers": {"run", "lam", "wq"},
+    "run": {"t_final", "samples", "rtol"},
+}
+
+
+@dataclass(frozen=True)
+class SpatialSpec:
+    """A checked spatial scenario: the TOML's tables as plain data (`parse_spatial`)."""
+
+    data: dict
+    source: str
+
+    @property
+    def name(self) -> str:
+        return self.data["scenario"]["name"]
+
+    def digest(self) -> str:
+        """A hash of the scenario's content (what a rerun must match to resume)."""
+        text = json.dumps(self.data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def is_spatial(data: dict) -> bool:
+    """Whether a scenario's tables are a spatial scenario's: an ``[[arms]]`` array
+    whose arms name a ``robot``, a ``urdf`` or a ``generic`` arm (a planar scenario's
+    arms have ``links`` and ``base`` instead)."""
+    arms = data.get("arms")
+    return isinstance(arms, list) and any(
+        isinstance(a, dict) and bool({"robot", "urdf", "generic"} & set(a)) for a in arms)
+
+
+def _fail(source: str, key: str, what: str) -> DualarmError:
+    return DualarmError(f"{source}: {key}: {what}")
+
+
+def _vector(source, key, value, size, *, positive=False) -> list[float]:
+    try:
+        v = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise _fail(source, key, f"must be {size} numbers, got {value!r}") from None
+    if v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise _fail(source, key, f"must be {size} finite numbers, got {value!r}")
+    if positive and np.any(v <= 0):
+        raise _fail(source, key, f"must be > 0, got {value!r}")
+    return [float(x) for x in v]
+
+
+def _number(source, key, value, *, lo=None, integer=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise _fail(source, key, f"must be a finite number, got {value!r}")
+    if integer and int(value) != value:
+        raise _fail(source, key, f"must be a whole number, got {value!r}")
+    if lo is not None and not value > lo:
+        raise _fail(source, key, f"must be > {lo}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _table(source, key, value, kind) -> dict:
+    if not isinstance(value, dict):
+        raise _fail(source, key, f"must be a table, got {value!r}")
+    unknown = sorted(set(value) - _KEYS[kind])
+    if unknown:
+        raise _fail(source, f"{key}.{unknown[0]}" if key else unknown[0],
+                    f"unknown key (known: {', '.join(sorted(_KEYS[kind]))})")
+    return value
+
+
+def _pose(source, key, value) -> dict:
+    t = _table(source, key, value, "pose")
+    return {"position": _vector(source, f"{key}.position", t.get("position"), 3),
+            "rotation": _vector(source, f"{key}.rotation", t.get("rotation", [0, 0, 0]), 3)}
+
+
+def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
+    """Check a spatial scenario's tables; one `DualarmError` naming the key path."""
+    allowed = {"scenario", "arms", "payload", "model", "trajectory", "controllers", "run"}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise _fail(source, unknown[0], f"unknown table (known: {', '.join(sorted(allowed))})")
+    out: dict = {}
+    scn = _table(source, "scenario", data.get("scenario", {}), "scenario")
+    name = scn.get("name", "spatial")
+    if not isinstance(name, str) or not name.strip():
+        raise _fail(source, "scenario.name", f"must be a non-empty string, got {name!r}")
+    out["scenario"] = {"name": name,
+                       "gravity": _vector(source, "scenario.gravity",
+                                          scn.get("gravity", [0.0, 0.0, -9.81]), 3)}
+    arms = data["arms"]
+    if len(arms) < 1:
+        raise _fail(source, "arms", "needs at least one [[arms]] table")
+    out["arms"] = []
+    names = set()
+    for k, arm in enumerate(arms):
+        key = f"arms[{k}]"
+        a = _table(source, key, arm, "arm")
+        kinds = [x for x in ("robot", "urdf", "generic") if x in a]
+        if len(kinds) != 1:
+            raise _fail(source, key, "give exactly one of robot = \"panda\", urdf = \"PATH\" "
+                                     f"or generic = 7 (got {kinds or 'none'})")
+        entry = {"name": str(a.get("name", f"arm{k}")),
+                 "base_position": _vector(source, f"{key}.base_position",
+                                          a.get("base_position", [0, 0, 0]), 3),
+                 "base_rotation": _vector(source, f"{key}.base_rotation",
+                                          a.get("base_rotation", [0, 0, 0]), 3)}
+        if entry["name"] in names:
+            raise _fail(source, f"{key}.name", f"'{entry['name']}' names two arms")
+        names.add(entry["name"])
+        if "robot" in a:
+            from ..model.spatial_arm import ROBOTS
+
+            if a["robot"] not in ROBOTS:
+                raise _fail(source, f"{key}.robot", f"no robot '{a['robot']}' (known: "
+                            f"{', '.join(ROBOTS)}; or give urdf = \"PATH\")")
+            entry["robot"] = a["robot"]
+        elif "urdf" in a:
+            path = Path(str(a["urdf"]))
+            if not path.is_absolute() and source != "scenario":
+                path = Path(source).parent / path
+            if not path.is_file():
+                raise _fail(source, f"{key}.urdf", f"{path}: no such file")
+            entry["urdf"] = str(path)
+            if "tool" in a:
+                entry["tool"] = str(a["tool"])
+            entry["lock"] = [str(j) for j in a.get("lock", [])]
+        else:
+            if a["generic"] not in (6, 7) or isinstance(a["generic"], bool):
+                raise _fail(source, f"{key}.generic", f"must be 6 or 7 (joints), got "
+                                                      f"{a['generic']!r}")
+            entry["generic"] = int(a["generic"])
+        if "ready" in a:
+            entry["ready"] = [float(x) for x in a["ready"]]
+        out["arms"].append(entry)
+    pay = _table(source, "payload", data.get("payload"), "payload")
+    P = {"mass": _number(source, "payload.mass", pay.get("mass"), lo=0),
+         "com": _vector(source, "payload.com", pay.get("com", [0, 0, 0]), 3)}
+    if ("box" in pay) == ("inertia" in pay):
+        raise _fail(source, "payload", "give one of box = [a, b, c] (m) or inertia = 3 x 3 "
+                                       "(kg m^2)")
+    if "box" in pay:
+        a, b, c = _vector(source, "payload.box", pay["box"], 3, positive=True)
+        m = P["mass"]
+        P["inertia"] = np.diag([m * (b * b + c * c), m * (a * a + c * c),
+                                m * (a * a + b * b)]).tolist()
+        P["inertia"] = [[v / 12 for v in row] for row in P["inertia"]]
+    else:
+        P["inertia"] = [_vector(source, f"payload.inertia[{i}]", row, 3)
+                        for i, row in enumerate(_rows(source, pay["inertia"]))]
+    grasps = pay.get("grasps")
+    if not isinstance(grasps, list) or len(grasps) != len(arms):
+        raise _fail(source, "payload.grasps", f"needs one grasp per arm ({len(arms)}), got "
+                    f"{len(grasps) if isinstance(grasps, list) else grasps!r}")
+    P["grasps"] = []
+    for k, g in enumerate(grasps):
+        t = _table(source, f"payload.grasps[{k}]", g, "grasp")
+        P["grasps"].append({
+            "position": _vector(source, f"payload.grasps[{k}].position", t.get("position"), 3),
+            "rotation": _vector(source, f"payload.grasps[{k}].rotation",
+                                t.get("rotation", [0, 0, 0]), 3)})
+    out["payload"] = P
+    model = _table(source, "model", data.get("model", {}), "model")
+    err = _number(source, "model.payload_error", model.get("payload_error", 0.0))
+    if not err > -1:
+        raise _fail(source, "model.payload_error", f"must be > -1 (the model's mass stays "
+                                                    f"positive), got {err!r}")
+    out["model"] = {"payload_error": err}
+    traj = _table(source, "trajectory", data.get("trajectory"), "trajectory")
+    if traj.get("kind", "bang_bang") != "bang_bang":
+        raise _fail(source, "trajectory.kind", f"only \"bang_bang\" is built for spatial "
+                                               f"scenarios, got {traj.get('kind')!r}")
+    out["trajectory"] = {"kind": "bang_bang",
+                         "start": _pose(source, "trajectory.start", traj.get("start")),
+                         "end": _pose(source, "trajectory.end", traj.get("end")),
+                         "duration": _number(source, "trajectory.duration",
+                                             traj.get("duration"), lo=0)}
+    ctl = _table(source, "controllers", data.get("controllers", {}), "controllers")
+    run = ctl.get("run", ["computed_torque", "fixed", "reduced", "full"])
+    if not isinstance(run, list) or not run or len(set(run)) != len(run):
+        raise _fail(source, "controllers.run", "must be a list of distinct controller names")
+    for name in run:
+        if name not in SPATIAL_CONTROLLERS:
+            raise _fail(source, "controllers.run", f"no controller '{name}' (known: "
+                                                   f"{', '.join(SPATIAL_CONTROLLERS)})")
+    out["controllers"] = {"run": list(run),
+                          "lam": _number(source, "controllers.lam", ctl.get("lam", 5.0), lo=0),
+                          "wq": _number(source, "controllers.wq", ctl.get("wq", 2.0), lo=0)}
+    r = _table(source, "run", data.get("run", {}), "run")
+    out["run"] = {"t_final": _number(source, "run.t_final", r.get("t_final", 3.0), lo=0),
+                  "samples": _number(source, "run.samples", r.get("samples", 61), lo=1,
+                                     integer=True),
+                  "rtol": _number(source, "run.rtol", r.get("rtol", 1e-7), lo=0)}
+    return SpatialSpec(out, source)
+
+
+def _rows(source, value):
+    if not isinstance(value, list) or len(value) != 3:
+        raise _fail(source, "payload.inertia", f"must be 3 rows of 3 numbers, got {value!r}")
+    return value
+
+
+def load_spatial(path: str | os.PathLike, sets=()) -> SpatialSpec:
+    """A spatial scenario file, with ``--set KEY=VALUE`` overrides, checked."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DualarmError(f"{path}: cannot read it: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DualarmError(f"{path}: not valid TOML: {exc}") from None
+    return parse_spatial(apply_sets(data, sets, str(path)), str(path))
+
+
+def apply_sets(data: dict, sets, source: str) -> dict:
+    """``KEY=VALUE`` overrides (a TOML value; ``arms[1].robot="ur5"``) on a copy."""
+    data = copy.deepcopy(data)
+    for item in sets:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise DualarmError(f"--set {item!r}: write KEY=VALUE")
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        node = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            name, _, index = part.partition("[")
+            node = node.setdefault(name, {})
+            if index:
+                try:
+                    node = node[int(index.rstrip("]"))]
+                except (IndexError, ValueError, TypeError, KeyError):
+                    raise DualarmError(f"{source}: --set {key}: no {part}") from None
+        node[parts[-1]] = value
+    return data
+
+
+# ----------------------------------------------------------------------
+# building the chain
+
+
+def _rotation(r) -> np.ndarray:
+    from ..model.spatial_chain import rotation
+
+    return rotation(*r)
+
+
+def _arm(entry: dict, gravity):
+    from ..model.spatial_arm import SpatialArm
+
+    kw = {"name": entry["name"], "base_position": entry["base_position"],
+          "base_rotation": _rotation(entry["base_rotation"]), "gravity": gravity}
+    if "ready" in entry:
+        kw["ready"] = entry["ready"]
+    if "robot" in entry:
+        return SpatialArm.named(entry["robot"], **kw)
+    if "urdf" in entry:
+        return SpatialArm.from_urdf(entry["urdf"], tool=entry.get("tool"),
+                                    lock=tuple(entry.get("lock", ())), **kw)
+    kw.pop("ready", None)
+    return SpatialArm.generic(entry["generic"], **kw)
+
+
+def _payload(P: dict, scale: float = 1.0):
+    from ..model.spatial_chain import SpatialPayload
+
+    return SpatialPayload(P["mass"] * scale, P["com"], np.asarray(P["inertia"]) * scale,
+                          tuple((g["position"], _rotation(g["rotation"])) for g in P["grasps"]))
+
+
+@dataclass(frozen=True)
+class _Built:
+    plant: object
+    model: object
+    reference: object
+    start: object
+
+
+def build_spatial(spec: SpatialSpec) -> _Built:
+    """The plant, the controllers' model, the reference and the consistent start."""
+    from ..control.spatial import SE3BangBang
+    from ..model.spatial_chain import SpatialSystem
+
+    d = spec.data
+    g = d["scenario"]["gravity"]
+    arms = tuple(_arm(a, g) for a in d["arms"])
+    plant = SpatialSystem(arms, _payload(d["payload"]), g)
+    model = SpatialSystem(arms, _payload(d["payload"], 1 + d["model"]["payload_error"]), g)
+    t = d["trajectory"]
+    ref = SE3BangBang(t["start"]["position"], _rotation(t["start"]["rotation"]),
+                      t["end"]["position"], _rotation(t["end"]["rotation"]), t["duration"])
+    r0 = ref(0.0)
+    start = plant.state(r0.p, r0.R)
+    return _Built(plant, model, ref, start)
+
+
+def check_spatial(spec: SpatialSpec) -> _Built:
+    """`build_spatial`, and refuse a payload that the arms cannot hold still at the
+    start within their torque limits (the least-squares holding torques of eq. 15
+    with 6-D wrenches, the redundant arms' self-motion held too:
+    `redundant_least_squares`)."""
+    from ..control.spatial import redundant_least_squares
+
+    b = build_spatial(spec)
+    s = b.start
+    terms = b.plant.arm_terms(s)
+    E, _, w0 = b.plant.torque_map(s, terms)
+    # at rest, the payload and every self-motion held still
+    tau = redundant_least_squares(terms, E, w0, np.zeros(6), tuple(np.zeros(a.n)
+                                                                   for a in b.plant.arms))
+    o = 0
+    for arm in b.plant.arms:
+        t = tau[o:o + arm.n]
+        o += arm.n
+        over = np.abs(t) / arm.tau_max
+        j = int(np.argmax(over))
+        if over[j] > 1:
+            raise DualarmError(
+                f"{spec.source}: payload: holding the {spec.data['payload']['mass']:g}-kg "
+                f"payload still at the start takes {abs(t[j]):.3g} N m at arm '{arm.name}' "
+                f"joint '{arm.joint_names[j]}', past its limit of {arm.tau_max[j]:.3g} N m; "
+                "lighten the payload or move it closer to the bases")
+    return b
+
+
+def controller(name: str, b: _Built, spec: SpatialSpec):
+    """The spatial controller ``name`` (`SPATIAL_CONTROLLERS`) on the model."""
+    from ..control.spatial import SpatialComputedTorque
+    from ..control.spatial_adaptive import SpatialFullAdaptive, SpatialReducedAdaptive
+
+    c = spec.data["controllers"]
+    kw = {"lam": c["lam"], "wq": c["wq"], "q_ref": b.start.q}
+    if name == "computed_torque":
+        return SpatialComputedTorque(b.model, **kw)
+    if name == "full":
+        return SpatialFullAdaptive(b.model, **kw)
+    extra = {"fixed": {"adapt": False}, "reduced": {},
+             "reduced_projected": {"projection": True},
+             "reduced_arms": {"compensate": "arms"}}[name]
+    return SpatialReducedAdaptive(b.model, **kw, **extra)
+
+
+# ----------------------------------------------------------------------
+# running
+
+
+def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
+    """Run controller ``name``: its metrics and its samples as CSV text."""
+    import warnings
+
+    from ..model.spatial_chain import log3
+    from ..sim.spatial import simulate_spatial
+
+    b = build_spatial(spec)
+    ctl = controller(name, b, spec)
+    r = spec.data["run"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = simulate_spatial(b.plant, ctl, b.reference, r["t_final"], s0=b.start,
+                               samples=r["samples"], rtol=r["rtol"], atol=r["rtol"] * 1e-2)
+    e_pos, e_ang = res.position_error(), res.angle_error()
+    limit = np.concatenate([a.tau_max for a in b.plant.arms])
+    p_hat = (np.array([ctl.payload_estimate(c) for c in res.c]) if res.c.shape[1]
+             else np.zeros((len(res.t), 0)))
+    pos, ang = res.rms_errors() if len(res.t) else (math.nan, math.nan)
+    metrics = {
+        "controller": name, "estimates": int(ctl.initial_state().size), "status": res.status,
+        "t_end": float(res.t[-1]) if len(res.t) else 0.0,
+        "rms_position_mm": pos, "rms_angle_mrad": ang,
+        "max_position_mm": 1e3 * float(e_pos.max()) if len(res.t) else math.nan,
+        "max_angle_mrad": 1e3 * float(e_ang.max()) if len(res.t) else math.nan,
+        "peak_torque_fraction": float((np.abs(res.tau) / limit).max()) if len(res.t) else 0.0,
+        "mass_estimate_kg": float(p_hat[-1, 0]) if p_hat.size else math.nan,
+        "max_closure": float(res.closure.max()) if len(res.t) else 0.0,
+    }
+    cols = {"t": res.t}
+    for i, c in enumerate("xyz"):
+        cols[c] = res.p[:, i]
+        cols[f"{c}_d"] = res.p_d[:, i]
+    rv = np.array([log3(R) for R in res.R]).reshape(-1, 3)
+    rv_d = np.array([log3(R) for R in res.R_d]).reshape(-1, 3)
+    for i, c in enumerate("xyz"):
+        cols[f"r{c}"] = rv[:, i]
+        cols[f"r{c}_d"] = rv_d[:, i]
+    cols["e_pos"], cols["e_angle"], cols["closure"] = e_pos, e_ang, res.closure
+    from ..control.spatial_adaptive import PARAMETER_NAMES
+
+    for i, n in enumerate(PARAMETER_NAMES if p_hat.size else ()):
+        cols[f"p_hat_{n}"] = p_hat[:, i]
+    o = 0
+    for arm in b.plant.arms:
+        for j in range(arm.n):
+            cols[f"tau_{arm.name}_{j + 1}"] = res.tau[:, o + j]
+        o += arm.n
+    header = ",".join(cols)
+    rows = np.column_stack(list(cols.values())) if len(res.t) else np.zeros((0, len(cols)))
+    text = header + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n"
+    return name, metrics, text
+
+
+def _read_run(path: Path) -> dict:
+    with open(path, encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    cols = {h: data[:, i] for i, h in enumerate(header)} if data.size else {
+        h: np.zeros(0) for h in header}
+    out = {"t": cols["t"], "e_pos": cols["e_pos"], "e_angle": cols["e_angle"]}
+    if "p_hat_m" in cols:
+        from ..control.spatial_adaptive import PARAMETER_NAMES
+
+        out["p_hat"] = np.column_stack([cols[f"p_hat_{n}"] for n in PARAMETER_NAMES])
+    return out
+
+
+def _manifest(out: Path) -> dict:
+    try:
+        m = json.loads((out / MANIFESTS["spatial"]).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return m if isinstance(m, dict) and "dualarm_version" in m else {}
+
+
+def _write_manifest(out: Path, spec: SpatialSpec, runs: dict, complete: bool) -> None:
+    files = sorted({"scenario.toml", *(f"runs/{n}.csv" for n in runs)}
+                   | ({"summary.csv", "summary.md"} if complete else set()))
+    atomic_write(out / MANIFESTS["spatial"], json.dumps({
+        "dualarm_version": __version__, "kind": "spatial", "scenario": spec.name,
+        "scenario_hash": spec.digest(), "complete": complete, "runs": runs,
+        "files": files}, indent=1, default=float) + "\n")
+
+
+SUMMARY_COLUMNS = ("controller", "estimates", "status", "t_end", "rms_position_mm",
+                   "rms_angle_mrad", "max_position_mm", "max_angle_mrad",
+                   "peak_torque_fraction", "mass_estimate_kg", "max_closure")
+
+
+def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force: bool = False,
+                figures: bool = True, quiet: bool = False, text: str | None = None) -> list[dict]:
+    """Run every listed controller of ``spec`` into the folder ``out`` (module
+    docstring) and return the summary rows (`SUMMARY_COLUMNS`)."""
+    check_folder(out, "spatial", force=force)
+    b = check_spatial(spec)  # everything checked before the first file is written
+    names = spec.data["controllers"]["run"]
+    old = _manifest(out)
+    done: dict = {}
+    if old.get("scenario_hash") == spec.digest():
+        done = {n: m for n, m in old.get("runs", {}).items()
+                if n in names and (out / "runs" / f"{n}.csv").is_file()}
+    elif old:  # another scenario's results: its run files go (only dualarm's own)
+        for name in sorted(own_files(out, old.get("files", []))):
+            if name.startswith("runs/"):
+                (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "scenario.toml", text if text is not None else _to_toml(spec))
+    _write_manifest(out, spec, done, complete=False)
+    todo = [n for n in names if n not in done]
+    if not quiet:
+        kept = f" ({len(done)} kept from the last run)" if done else ""
+        print(f"{spec.name}: {len(names)} controller(s) on {len(b.plant.arms)} arms "
+              f"({', '.join(a.name for a in b.plant.arms)}){kept} -> {out}", flush=True)
+    workers = max(1, min(len(todo), jobs or os.cpu_count() or 1))
+    if todo:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_one, spec, n) for n in todo]
+            for fut in futures:
+                name, metrics, csv = fut.result()
+                atomic_write(out / "runs" / f"{name}.csv", csv)
+                done[name] = metrics
+                _write_manifest(out, spec, done, complete=False)
+                if not quiet:
+                    print(f"  {name:18s} {metrics['rms_position_mm']:9.3g} mm "
+                          f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}",
+                          flush=True)
+    rows = [done[n] for n in names]
+    _write_summary(out, rows)
+    if figures:
+        from ..plotting.spatial import write_spatial_figure
+
+        runs = {n: {**_read_run(out / "runs" / f"{n}.csv"),
+                    "stopped": done[n]["status"] != "completed"} for n in names}
+        write_spatial_figure(out / "figures" / "spatial_errors", runs,
+                             b.plant.payload.parameters(), spec.name)
+    _write_manifest(out, spec, done, complete=True)
+    return rows
+
+
+def _write_summary(out: Path, rows: list[dict]) -> None:
+    lines = [",".join(SUMMARY_COLUMNS)]
+    for r in rows:
+        lines.append(",".join(f'"{r[c]}"' if c == "status" else
+                              (f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c]))
+                              for c in SUMMARY_COLUMNS))
+    atomic_write(out / "summary.csv", "\n".join(lines) + "\n")
+    md = ["| controller | estimates | RMS position (mm) | RMS orientation (mrad) | "
+          "peak torque / limit | mass estimate (kg) | status |",
+          "|---|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        mass = "" if math.isnan(r["mass_estimate_kg"]) else f"{r['mass_estimate_kg']:.3g}"
+        md.append(f"| {r['controller']} | {r['estimates']} | {r['rms_position_mm']:.3g} | "
+                  f"{r['rms_angle_mrad']:.3g} | {r['peak_torque_fraction']:.2f} | {mass} | "
+                  f"{r['status']} |")
+    atomic_write(out / "summary.md", "\n".join(md) + "\n")
+
+
+def _to_toml(spec: SpatialSpec) -> str:
+    """The checked scenario as TOML (written into the results folder)."""
+    d = spec.data
+
+    def val(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+
+    lines = [f"# {spec.name}: the scenario as dualarm ran it", "[scenario]"]
+    lines += [f"{k} = {val(v)}" for k, v in d["scenario"].items()]
+    for a in d["arms"]:
+        lines += ["", "[[arms]]"] + [f"{k} = {val(v)}" for k, v in a.items()]
+    for table in ("payload", "model", "trajectory", "controllers", "run"):
+        lines += ["", f"[{table}]"] + [f"{k} = {val(v)}" for k, v in d[table].items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,156 @@
+"""Spatial scenarios end to end: the built-ins, `dualarm run` on a spatial file (the
+folder it writes, a rerun that keeps finished runs), and bad input that gets one
+clear line and writes nothing."""
+
+from __future__ import annotations
+
+import csv
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from dualarm import cli
+from dualarm.errors import DualarmError
+from dualarm.study.spatial import SPATIAL_BUILTINS, apply_sets, parse_spatial
+
+SHORT = ["--set", "run.t_final=0.3", "--set", "run.samples=7",
+         "--set", 'controllers.run=["computed_torque", "reduced", "full"]']
+
+
+def _data(name="two-generic"):
+    return tomllib.loads(SPATIAL_BUILTINS[name])
+
+
+@pytest.mark.parametrize("name", sorted(SPATIAL_BUILTINS))
+def test_builtins_parse(name):
+    spec = parse_spatial(_data(name), name)
+    assert spec.name == name and len(spec.data["arms"]) == 2
+    assert spec.digest() == parse_spatial(_data(name), name).digest()
+
+
+@pytest.mark.parametrize("sets, where", [
+    (["payload.colour=\"red\""], "payload.colour: unknown key"),
+    (["arms[0].robot=\"pandaa\""], "arms[0]: give exactly one of"),
+    (["payload.mass=-1"], "payload.mass: must be > 0"),
+    (["controllers.run=[\"reduced\", \"magic\"]"], "controllers.run: no controller 'magic'"),
+    (["trajectory.kind=\"quintic\""], "trajectory.kind: only \"bang_bang\""),
+    (["model.payload_error=-1.5"], "model.payload_error: must be > -1"),
+])
+def test_bad_fields_name_their_key_path(sets, where):
+    with pytest.raises(DualarmError) as exc:
+        parse_spatial(apply_sets(_data(), sets, "s.toml"), "s.toml")
+    assert where in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_unknown_robot_names_the_known_ones():
+    data = _data()
+    del data["arms"][0]["generic"]
+    data["arms"][0]["robot"] = "pandaa"
+    with pytest.raises(DualarmError, match=r"arms\[0\]\.robot: no robot 'pandaa' \(known: panda"):
+        parse_spatial(data, "s.toml")
+
+
+pin = pytest.importorskip("pinocchio")
+
+
+def _write(tmp_path, text=None, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text or SPATIAL_BUILTINS["two-generic"])
+    return path
+
+
+def test_run_writes_the_folder_and_a_rerun_keeps_finished_runs(tmp_path, capsys):
+    path = _write(tmp_path)
+    out = tmp_path / "res"
+    assert cli.main(["run", str(path), "--out", str(out), "--jobs", "2", *SHORT]) == 0
+    said = capsys.readouterr().out
+    assert "| reduced | 10 |" in said and "| full | 150 |" in said
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["controller"] for r in rows] == ["computed_torque", "reduced", "full"]
+    assert all(r["status"] == "completed" for r in rows)
+    assert all(float(r["rms_position_mm"]) < 50 for r in rows)
+    manifest = json.loads((out / "spatial.json").read_text())
+    assert manifest["complete"] is True and set(manifest["runs"]) == {r["controller"]
+                                                                      for r in rows}
+    for f in ("figures/spatial_errors.png", "figures/spatial_errors.pdf", "scenario.toml",
+              "summary.md", "runs/reduced.csv"):
+        assert (out / f).is_file(), f
+    header = (out / "runs" / "reduced.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["t", "x", "x_d"] and "p_hat_m" in header and "tau_A_1" in header
+    assert len((out / "runs" / "reduced.csv").read_text().splitlines()) == 8  # 7 samples
+    # the scenario the folder holds runs again as it is
+    again = tomllib.loads((out / "scenario.toml").read_text())
+    assert parse_spatial(again).digest() == parse_spatial(
+        apply_sets(_data(), SHORT[1::2], "s"), "s").digest()
+    # a run lost (a kill before it finished): the rerun runs it alone
+    before = (out / "runs" / "full.csv").read_text()
+    (out / "runs" / "reduced.csv").unlink()
+    assert cli.main(["run", str(path), "--out", str(out), *SHORT]) == 0
+    said = capsys.readouterr().out
+    assert "(2 kept from the last run)" in said
+    assert "  reduced " in said and "  full " not in said
+    assert (out / "runs" / "full.csv").read_text() == before
+    assert (out / "runs" / "reduced.csv").is_file()
+
+
+URDF_PRISMATIC = """<robot name="slider">
+  <link name="base"/><link name="l1"><inertial><mass value="1"/>
+  <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="slide" type="prismatic"><parent link="base"/><child link="l1"/>
+  <axis xyz="0 0 1"/><limit lower="0" upper="1" effort="10" velocity="1"/></joint>
+</robot>
+"""
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["arms"][0].update({"urdf": "nope.urdf"}) or d["arms"][0].pop("generic"),
+     "arms[0].urdf:"),
+    (lambda d: d["arms"][0].update({"urdf": "slider.urdf"}) or d["arms"][0].pop("generic"),
+     "joint 'slide'"),
+    (lambda d: d["trajectory"]["start"].update({"position": [3.0, 0.0, 0.4]}),
+     "does not reach grasp"),
+    (lambda d: d["payload"].update({"mass": 400.0}), "past its limit"),
+])
+def test_bad_input_gets_one_line_and_writes_nothing(tmp_path, capsys, change, message):
+    (tmp_path / "slider.urdf").write_text(URDF_PRISMATIC)
+    data = _data()
+    change(data)
+    path = tmp_path / "bad.toml"
+    path.write_text(_toml(data))
+    out = tmp_path / "res"
+    assert cli.main(["run", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dualarm: error:") and message in err[0], err
+    assert not out.exists()
+
+
+def _toml(d) -> str:
+    def val(v):
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
+        return repr(v)
+
+    out = []
+    for table, body in d.items():
+        if table == "arms":
+            for a in body:
+                out += ["[[arms]]"] + [f"{k} = {val(v)}" for k, v in a.items()]
+        else:
+            out += [f"[{table}]"] + [f"{k} = {val(v)}" for k, v in body.items()]
+    return "\n".join(out) + "\n"
+
+
+def test_scenario_show_and_check(tmp_path, capsys):
+    assert cli.main(["scenario", "show", "two-pandas"]) == 0
+    assert 'robot = "panda"' in capsys.readouterr().out
+    path = _write(tmp_path)
+    assert cli.main(["scenario", "check", str(path)]) == 0
+    said = capsys.readouterr().out
+    assert "ok, spatial: 2 arms (A 7 joints, B 7 joints)" in said
+    assert not Path(tmp_path / "results").exists()
