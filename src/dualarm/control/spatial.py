@@ -191,7 +191,8 @@ def redundant_least_squares(terms, E: np.ndarray, w: np.ndarray, Vdot: np.ndarra
 
 def spatial_least_squares(E: np.ndarray, w: np.ndarray) -> np.ndarray:
     """The torques of least norm with ``E tau = w`` (eq. 15 with 6-D wrenches):
-    ``tau = E^T (E E^T)^-1 w``; ``E`` (6, N), ``w`` (6,)."""
+    ``tau = E^T (E E^T)^-1 w``; ``E`` (6, N), ``w`` (6,) (or any ``E`` (m, N) of full
+    row rank, as `redundant_least_squares` stacks it)."""
     return E.T @ np.linalg.solve(E @ E.T, w)
 
 

@@ -269,6 +269,13 @@ def run_cases(scn: dict, cases: list[Case], backend: Backend, runs_dir: Path | N
     run = functools.partial(run_case, time_limit=case_timeout, stop=backend.stop,
                             csv=runs_dir is not None)
     stop = drive(backend, cases, lambda c: (run, (scn, c)), record, worker_failed, log)
+    if stop is not None and runs_dir is not None:
+        # a Ctrl-C that fell between a case's CSV and its record leaves the CSV without
+        # its outcome: remove it, so that the folder lists exactly the cases it holds
+        for c in cases:
+            path = Path(runs_dir) / f"{c.id}.csv"
+            if c not in outcomes and path.is_file() and not path.is_symlink():
+                path.unlink()
     return [outcomes[c] for c in cases if c in outcomes], stop
 
 
