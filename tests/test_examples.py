@@ -9,9 +9,13 @@ import sys
 import pytest
 
 EXAMPLES = sorted((pathlib.Path(__file__).parents[1] / "examples").glob("*.py"))
+#: Examples of half a minute or more (the two-Panda comparison).
+SLOW = {"two_pandas.py"}
 
 
-@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
+@pytest.mark.parametrize("script", [
+    pytest.param(p, id=p.name, marks=[pytest.mark.slow] if p.name in SLOW else [])
+    for p in EXAMPLES])
 def test_example_runs(script, tmp_path):
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                           text=True, timeout=600)

@@ -108,6 +108,7 @@ def test_computed_torque_holds_the_redundant_arms_self_motion_over_a_whole_run()
     assert all(np.abs(q[-1] - q0).max() < 0.6 for q, q0 in zip(r.q, s0.q, strict=True))
 
 
+@pytest.mark.slow
 def test_full_order_lyapunov_function_never_rises():
     system = spatial_two_arms()
     s0 = system.state(TRAJ(0).p, TRAJ(0).R)

@@ -61,6 +61,7 @@ def _write(tmp_path, text=None, name="s.toml"):
     return path
 
 
+@pytest.mark.slow
 def test_run_writes_the_folder_and_a_rerun_keeps_finished_runs(tmp_path, capsys):
     path = _write(tmp_path)
     out = tmp_path / "res"
