@@ -113,6 +113,8 @@ URDF_PRISMATIC = """<robot name="slider">
     (lambda d: d["trajectory"]["start"].update({"position": [3.0, 0.0, 0.4]}),
      "does not reach grasp"),
     (lambda d: d["payload"].update({"mass": 400.0}), "past its limit"),
+    (lambda d: d["trajectory"]["end"].update({"position": [1.5, 0.0, 0.45]}),
+     "trajectory: at t = "),
 ])
 def test_bad_input_gets_one_line_and_writes_nothing(tmp_path, capsys, change, message):
     (tmp_path / "slider.urdf").write_text(URDF_PRISMATIC)
@@ -155,3 +157,22 @@ def test_scenario_show_and_check(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "ok, spatial: 2 arms (A 7 joints, B 7 joints)" in said
     assert not Path(tmp_path / "results").exists()
+
+
+def test_a_path_the_pandas_cannot_hold_still_is_refused(tmp_path, capsys):
+    """With the bases 1 m apart the Pandas' wrists would need 1.2 times their limits
+    to hold the box at the end of the path (0.97 at its start)."""
+    from importlib import metadata
+
+    try:
+        metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed (pip install .[robots])")
+    data = _data("two-pandas")
+    data["arms"][0]["base_position"] = [0.0, 0.5, 0.0]
+    data["arms"][1]["base_position"] = [0.0, -0.5, 0.0]
+    path = tmp_path / "far.toml"
+    path.write_text(_toml(data))
+    assert cli.main(["scenario", "check", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "past its limit of 12 N m" in err[0] and "at t = " in err[0], err

@@ -60,13 +60,13 @@ gravity = [0.0, 0.0, -9.81]  # m/s^2, world frame, z up
 [[arms]]
 name = "left"
 robot = "panda"              # example-robot-data's Panda, its fingers locked
-base_position = [0.0, 0.5, 0.0]   # m
+base_position = [0.0, 0.4, 0.0]   # m
 base_rotation = [0.0, 0.0, 0.0]   # rotation vector (rad)
 
 [[arms]]
 name = "right"
 robot = "panda"
-base_position = [0.0, -0.5, 0.0]
+base_position = [0.0, -0.4, 0.0]
 base_rotation = [0.0, 0.0, 0.0]
 
 [payload]
@@ -457,32 +457,49 @@ def build_spatial(spec: SpatialSpec) -> _Built:
     return _Built(plant, model, ref, start)
 
 
+#: Poses of the reference (equally spaced in time, both ends) that `check_spatial`
+#: solves and holds still.
+CHECK_POSES = 5
+
+
 def check_spatial(spec: SpatialSpec) -> _Built:
-    """`build_spatial`, and refuse a payload that the arms cannot hold still at the
-    start within their torque limits (the least-squares holding torques of eq. 15
-    with 6-D wrenches, the redundant arms' self-motion held too:
-    `redundant_least_squares`)."""
+    """`build_spatial`, and refuse a reference the arms cannot follow standing still:
+    at `CHECK_POSES` poses along it (the start and the goal included) every arm must
+    reach its grasp (closed-chain inverse kinematics from the previous pose's
+    joints), and the torques that hold the payload still there (the least-squares
+    torques of eq. 15 with 6-D wrenches, the redundant arms' self-motion held too:
+    `redundant_least_squares`) must be within every joint's limit."""
     from ..control.spatial import redundant_least_squares
+    from ..errors import WorkspaceError
 
     b = build_spatial(spec)
     s = b.start
-    terms = b.plant.arm_terms(s)
-    E, _, w0 = b.plant.torque_map(s, terms)
-    # at rest, the payload and every self-motion held still
-    tau = redundant_least_squares(terms, E, w0, np.zeros(6), tuple(np.zeros(a.n)
-                                                                   for a in b.plant.arms))
-    o = 0
-    for arm in b.plant.arms:
-        t = tau[o:o + arm.n]
-        o += arm.n
-        over = np.abs(t) / arm.tau_max
-        j = int(np.argmax(over))
-        if over[j] > 1:
-            raise DualarmError(
-                f"{spec.source}: payload: holding the {spec.data['payload']['mass']:g}-kg "
-                f"payload still at the start takes {abs(t[j]):.3g} N m at arm '{arm.name}' "
-                f"joint '{arm.joint_names[j]}', past its limit of {arm.tau_max[j]:.3g} N m; "
-                "lighten the payload or move it closer to the bases")
+    T = spec.data["trajectory"]["duration"]
+    for t in np.linspace(0.0, T, CHECK_POSES):
+        if t > 0:
+            r = b.reference(t)
+            try:
+                s = b.plant.state(r.p, r.R, seeds=s.q)
+            except WorkspaceError as exc:
+                raise DualarmError(f"{spec.source}: trajectory: at t = {t:.3g} s of the "
+                                   f"reference, {exc}") from None
+        terms = b.plant.arm_terms(s)
+        E, _, w0 = b.plant.torque_map(s, terms)
+        tau = redundant_least_squares(terms, E, w0, np.zeros(6),
+                                      tuple(np.zeros(a.n) for a in b.plant.arms))
+        o = 0
+        for arm in b.plant.arms:
+            tk = tau[o:o + arm.n]
+            o += arm.n
+            over = np.abs(tk) / arm.tau_max
+            j = int(np.argmax(over))
+            if over[j] > 1:
+                raise DualarmError(
+                    f"{spec.source}: payload: holding the {spec.data['payload']['mass']:g}-kg "
+                    f"payload still at t = {t:.3g} s of the reference takes {abs(tk[j]):.3g} "
+                    f"N m at arm '{arm.name}' joint '{arm.joint_names[j]}', past its limit "
+                    f"of {arm.tau_max[j]:.3g} N m; lighten the payload or move the bases or "
+                    "the path")
     return b
 
 
