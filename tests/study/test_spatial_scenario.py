@@ -13,7 +13,7 @@ import pytest
 
 from dualarm import cli
 from dualarm.errors import DualarmError
-from dualarm.study.spatial import SPATIAL_BUILTINS, apply_sets, parse_spatial
+from dualarm.study.spatial import SPATIAL_BUILTINS, apply_sets, parse_spatial, spatial_toml
 
 SHORT = ["--set", "run.t_final=0.3", "--set", "run.samples=7",
          "--set", 'controllers.run=["computed_torque", "reduced", "full"]']
@@ -121,32 +121,12 @@ def test_bad_input_gets_one_line_and_writes_nothing(tmp_path, capsys, change, me
     data = _data()
     change(data)
     path = tmp_path / "bad.toml"
-    path.write_text(_toml(data))
+    path.write_text(spatial_toml(data))
     out = tmp_path / "res"
     assert cli.main(["run", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dualarm: error:") and message in err[0], err
     assert not out.exists()
-
-
-def _toml(d) -> str:
-    def val(v):
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
-        return repr(v)
-
-    out = []
-    for table, body in d.items():
-        if table == "arms":
-            for a in body:
-                out += ["[[arms]]"] + [f"{k} = {val(v)}" for k, v in a.items()]
-        else:
-            out += [f"[{table}]"] + [f"{k} = {val(v)}" for k, v in body.items()]
-    return "\n".join(out) + "\n"
 
 
 def test_scenario_show_and_check(tmp_path, capsys):
@@ -172,7 +152,7 @@ def test_a_path_the_pandas_cannot_hold_still_is_refused(tmp_path, capsys):
     data["arms"][0]["base_position"] = [0.0, 0.5, 0.0]
     data["arms"][1]["base_position"] = [0.0, -0.5, 0.0]
     path = tmp_path / "far.toml"
-    path.write_text(_toml(data))
+    path.write_text(spatial_toml(data))
     assert cli.main(["scenario", "check", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "past its limit of 12 N m" in err[0] and "at t = " in err[0], err

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..model.spatial_chain import SpatialState, SpatialSystem, skew
 from ..model.spatial_regressor import payload_regressor
+from .adaptive import check_lambda, positive_vector
 from .base import ControlOutput
 from .spatial import (
     SE3Reference,
@@ -64,14 +65,6 @@ PROJECTION_FLOOR = 0.1
 def link_gamma(n_links: int, gamma=SPATIAL_GAMMA) -> np.ndarray:
     """``gamma`` (10,) repeated for ``n_links`` links (10 n_links,)."""
     return np.tile(np.asarray(gamma, dtype=float), n_links)
-
-
-def _positive(value, size: int, what: str) -> np.ndarray:
-    g = np.array(value, dtype=float).reshape(-1)
-    if g.shape != (size,) or not (np.all(np.isfinite(g)) and np.all(g > 0)):
-        raise ValueError(f"{what} must be {size} finite numbers > 0, got "
-                         f"{np.asarray(value).ravel().tolist()}")
-    return g
 
 
 def _estimate(value, default: np.ndarray, what: str) -> np.ndarray:
@@ -150,11 +143,10 @@ class SpatialReducedAdaptive(SpatialController):
                                          init=False)
 
     def __post_init__(self) -> None:
-        if not self.lam > 0:
-            raise ValueError(f"lam must be > 0 rad/s, got {self.lam!r}")
+        object.__setattr__(self, "lam", check_lambda(self.lam))
         if self.compensate not in ("gravity", "arms"):
             raise ValueError(f"compensate must be 'gravity' or 'arms', got {self.compensate!r}")
-        object.__setattr__(self, "gamma", _positive(self.gamma, 10, "gamma"))
+        object.__setattr__(self, "gamma", positive_vector(self.gamma, 10, "gamma"))
         object.__setattr__(self, "p_hat0", _estimate(self.p_hat0,
                                                      self.model.payload.parameters(), "p_hat0"))
         object.__setattr__(self, "q_ref", _check_posture(self.model, self.q_ref))
@@ -235,11 +227,11 @@ class SpatialFullAdaptive(SpatialController):
     _gamma: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if not self.lam > 0:
-            raise ValueError(f"lam must be > 0 rad/s, got {self.lam!r}")
-        g = _positive(self.gamma, 10, "gamma")
-        gl = _positive(np.asarray(SPATIAL_GAMMA) * LINK_GAMMA_SCALE if self.gamma_links is None
-                       else self.gamma_links, 10, "gamma_links")
+        object.__setattr__(self, "lam", check_lambda(self.lam))
+        g = positive_vector(self.gamma, 10, "gamma")
+        gl = positive_vector(np.asarray(SPATIAL_GAMMA) * LINK_GAMMA_SCALE
+                             if self.gamma_links is None else self.gamma_links, 10,
+                             "gamma_links")
         object.__setattr__(self, "gamma", g)
         object.__setattr__(self, "gamma_links", gl)
         n_links = sum(a.n for a in self.model.arms)

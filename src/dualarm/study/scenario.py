@@ -427,6 +427,13 @@ def apply_set(scn: dict, assignment: str) -> dict:
     The value is read as a TOML value (``3``, ``1e-6``, ``[0.2, 1]``,
     ``"com"``, ``true``); a bare word is taken as a string (``com``).
     """
+    key, value = _set_value(assignment)
+    return with_value(scn, key, value)
+
+
+def _set_value(assignment: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` of ``--set`` as the key path and the value read as a TOML value
+    (a bare word as a string); `ScenarioError` for one that cannot be read."""
     if "=" not in assignment:
         raise ScenarioError("", f"--set needs KEY=VALUE, got {assignment!r}")
     key, _, text = assignment.partition("=")
@@ -438,7 +445,7 @@ def apply_set(scn: dict, assignment: str) -> dict:
         raise ScenarioError(key.strip(), str(exc)) from None
     except RecursionError:
         raise ScenarioError(key.strip(), "the value is nested too deeply") from None
-    return with_value(scn, key.strip(), value)
+    return key.strip(), value
 
 
 def with_value(scn: dict, key: str, value: Any) -> dict:

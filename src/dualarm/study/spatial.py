@@ -38,9 +38,10 @@ from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
 from .folder import MANIFESTS, check_folder, own_files
+from .scenario import _fmt, _set_value
 
 __all__ = ["SPATIAL_BUILTINS", "SPATIAL_CONTROLLERS", "is_spatial", "parse_spatial",
-           "check_spatial", "run_spatial", "SpatialSpec"]
+           "check_spatial", "run_spatial", "spatial_toml", "SpatialSpec"]
 
 #: The controllers a spatial scenario may list (`dualarm.control.spatial_adaptive`).
 SPATIAL_CONTROLLERS = ("computed_torque", "fixed", "reduced", "reduced_projected",
@@ -377,15 +378,9 @@ def apply_sets(data: dict, sets, source: str) -> dict:
     """``KEY=VALUE`` overrides (a TOML value; ``arms[1].robot="ur5"``) on a copy."""
     data = copy.deepcopy(data)
     for item in sets:
-        key, sep, text = item.partition("=")
-        if not sep:
-            raise DualarmError(f"--set {item!r}: write KEY=VALUE")
-        try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = text
+        key, value = _set_value(item)
         node = data
-        parts = key.strip().split(".")
+        parts = key.split(".")
         for part in parts[:-1]:
             name, _, index = part.partition("[")
             node = node.setdefault(name, {})
@@ -631,7 +626,8 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
             if name.startswith("runs/"):
                 (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "scenario.toml", text if text is not None else _to_toml(spec))
+    atomic_write(out / "scenario.toml", text if text is not None else spatial_toml(
+        spec.data, f"{spec.name}: the scenario as dualarm ran it"))
     _write_manifest(out, spec, done, complete=False)
     todo = [n for n in names if n not in done]
     if not quiet:
@@ -682,25 +678,13 @@ def _write_summary(out: Path, rows: list[dict]) -> None:
     atomic_write(out / "summary.md", "\n".join(md) + "\n")
 
 
-def _to_toml(spec: SpatialSpec) -> str:
-    """The checked scenario as TOML (written into the results folder)."""
-    d = spec.data
-
-    def val(v):
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {val(x)}" for k, x in v.items()) + " }"
-        return repr(v)
-
-    lines = [f"# {spec.name}: the scenario as dualarm ran it", "[scenario]"]
-    lines += [f"{k} = {val(v)}" for k, v in d["scenario"].items()]
-    for a in d["arms"]:
-        lines += ["", "[[arms]]"] + [f"{k} = {val(v)}" for k, v in a.items()]
+def spatial_toml(data: dict, title: str = "") -> str:
+    """A spatial scenario's tables (`SpatialSpec.data`) as TOML text, each value
+    written by tomlkit as the planar scenarios' are."""
+    lines = [f"# {title}"] if title else []
+    lines += ["[scenario]"] + [f"{k} = {_fmt(v)}" for k, v in data["scenario"].items()]
+    for a in data["arms"]:
+        lines += ["", "[[arms]]"] + [f"{k} = {_fmt(v)}" for k, v in a.items()]
     for table in ("payload", "model", "trajectory", "controllers", "run"):
-        lines += ["", f"[{table}]"] + [f"{k} = {val(v)}" for k, v in d[table].items()]
+        lines += ["", f"[{table}]"] + [f"{k} = {_fmt(v)}" for k, v in data[table].items()]
     return "\n".join(lines) + "\n"
