@@ -35,13 +35,52 @@ def test_builtins_parse(name):
     (["arms[0].robot=\"pandaa\""], "arms[0]: give exactly one of"),
     (["payload.mass=-1"], "payload.mass: must be > 0"),
     (["controllers.run=[\"reduced\", \"magic\"]"], "controllers.run: no controller 'magic'"),
-    (["trajectory.kind=\"quintic\""], "trajectory.kind: only \"bang_bang\""),
+    (["trajectory.kind=\"cubic\""], "trajectory.kind: must be \"bangbang\", \"quintic\""),
+    (["trajectory.kind=\"waypoints\""], "trajectory.duration: not a key of a waypoints"),
+    (["trajectory.shape=\"quintic\""], "trajectory.shape: not a key of a bangbang"),
     (["model.payload_error=-1.5"], "model.payload_error: must be > -1"),
 ])
 def test_bad_fields_name_their_key_path(sets, where):
     with pytest.raises(DualarmError) as exc:
         parse_spatial(apply_sets(_data(), sets, "s.toml"), "s.toml")
     assert where in str(exc.value) and "\n" not in str(exc.value)
+
+
+WAYPOINTS = {"kind": "waypoints", "times": [0.0, 0.5, 1.0], "poses": [
+    {"position": [0.45, 0.0, 0.45], "rotation": [0.0, 0.0, 0.1]},
+    {"position": [0.5, 0.05, 0.5]},
+    {"position": [0.45, 0.0, 0.45], "rotation": [0.0, 0.1, 0.0]}]}
+
+
+def test_waypoints_and_quintic_parse_into_their_references():
+    from dualarm.control.spatial_trajectory import SE3Move, SE3Waypoints
+    from dualarm.study.spatial import reference
+
+    data = _data()
+    data["trajectory"] = WAYPOINTS
+    t = parse_spatial(data, "s.toml").data["trajectory"]
+    assert t["shape"] == "quintic" and t["poses"][1]["rotation"] == [0, 0, 0]
+    ref = reference(t)
+    assert isinstance(ref, SE3Waypoints) and ref.t_final == 1.0
+    assert ref(0.5).p == pytest.approx([0.5, 0.05, 0.5])
+    data["trajectory"] = {**_data()["trajectory"], "kind": "quintic"}
+    assert isinstance(reference(parse_spatial(data, "s.toml").data["trajectory"]), SE3Move)
+    data["trajectory"]["kind"] = "bang_bang"  # the first spatial files' name for it
+    assert parse_spatial(data, "s.toml").data["trajectory"]["kind"] == "bangbang"
+
+
+@pytest.mark.parametrize("change, where", [
+    ({"times": [0.0, 1.0, 0.5]}, "trajectory.times: must be increasing"),
+    ({"times": [0.0, 1.0]}, "trajectory.times: must be 3 finite numbers"),
+    ({"poses": [{"position": [0, 0, 0]}]}, "trajectory.poses: must be a list of at least 2"),
+    ({"shape": "cubic"}, "trajectory.shape: must be \"quintic\" or"),
+])
+def test_bad_waypoints_name_their_key(change, where):
+    data = _data()
+    data["trajectory"] = {**WAYPOINTS, **change}
+    with pytest.raises(DualarmError) as exc:
+        parse_spatial(data, "s.toml")
+    assert where in str(exc.value)
 
 
 def test_unknown_robot_names_the_known_ones():

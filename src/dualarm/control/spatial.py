@@ -1,4 +1,4 @@
-"""Controlling the spatial closed chain: an SE(3) reference, the Slotine-Li errors
+"""Controlling the spatial closed chain: the Slotine-Li errors
 in SE(3), the least-squares torque distribution with 6-D wrenches (eq. 15),
 computed torque on eq. (9) in 6-D, and the interface of a spatial controller.
 
@@ -10,70 +10,18 @@ short of a half turn), rate error ``V - V_d``.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from ..model.spatial_chain import SpatialState, SpatialSystem, exp3, log3, log3_rate, skew
+from ..model.spatial_chain import SpatialState, SpatialSystem, log3, log3_rate, skew
 from .base import ControlOutput
+from .spatial_trajectory import SE3BangBang, SE3Reference
 
 __all__ = ["SE3BangBang", "SE3Reference", "SE3Errors", "SpatialController",
            "SpatialComputedTorque", "spatial_least_squares", "redundant_least_squares",
            "posture_acceleration", "pose_error", "slotine_li_se3", "split_torques"]
-
-
-@dataclass(frozen=True)
-class SE3Reference:
-    """The desired payload motion at one time: pose ``(p, R)``, twist ``V`` (6,) and
-    its rate ``Vdot`` (6,), world axes."""
-
-    p: np.ndarray
-    R: np.ndarray
-    V: np.ndarray
-    Vdot: np.ndarray
-
-
-@dataclass(frozen=True)
-class SE3BangBang:
-    """Rest to rest from pose ``(p0, R0)`` to ``(p1, R1)`` in ``duration`` s: the
-    paper's profile (its acceleration constant for the first half, then its
-    opposite, paper notes item 11) on the straight line between the positions and
-    about the fixed axis of ``R0^T R1``: ``p = p0 + u (p1 - p0)``,
-    ``R = R0 exp(u [a]x)`` with ``a = log(R0^T R1)`` and ``u(t)`` from 0 to 1."""
-
-    p0: tuple
-    R0: tuple
-    p1: tuple
-    R1: tuple
-    duration: float
-    _a: np.ndarray = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        for k in ("p0", "p1"):
-            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3))
-        for k in ("R0", "R1"):
-            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3, 3))
-        if not self.duration > 0:
-            raise ValueError(f"duration must be > 0 (s), got {self.duration!r}")
-        object.__setattr__(self, "_a", log3(self.R0.T @ self.R1))
-
-    def _u(self, t: float) -> tuple[float, float, float]:
-        T = self.duration
-        s = min(max(t / T, 0.0), 1.0)
-        if t <= 0 or t >= T:
-            return (0.0 if t <= 0 else 1.0), 0.0, 0.0
-        if s < 0.5:
-            return 2 * s * s, 4 * s / T, 4 / T**2
-        return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
-
-    def __call__(self, t: float) -> SE3Reference:
-        u, ud, udd = self._u(float(t))
-        dp = self.p1 - self.p0
-        axis = self.R0 @ self._a  # the rotation axis in world axes (fixed)
-        return SE3Reference(self.p0 + u * dp, self.R0 @ exp3(u * self._a),
-                            np.concatenate([ud * dp, ud * axis]),
-                            np.concatenate([udd * dp, udd * axis]))
 
 
 def pose_error(s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, np.ndarray]:

@@ -115,8 +115,9 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     plant : SpatialSystem
     controller : SpatialController
     reference : callable
-        ``t -> SE3Reference``; its ``duration`` (if any) and half of it are
-        integrated across as breakpoints.
+        ``t -> SE3Reference`` (`dualarm.control.spatial_trajectory`); its
+        ``breakpoints`` (if any: times where its acceleration jumps) end pieces
+        of the integration.
     t_final : float
     s0 : SpatialState, optional
         Default: at rest on the reference's start (`SpatialSystem.state`).
@@ -135,8 +136,8 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     n_plant = plant.pack(s0).size
     y0 = np.concatenate([plant.pack(s0), controller.initial_state()])
     times = np.linspace(0.0, t_final, samples)
-    T = getattr(reference, "duration", None)
-    cuts = sorted({0.0, t_final, *(b for b in ((T / 2, T) if T else ()) if 0 < b < t_final)})
+    cuts = sorted({0.0, t_final, *(float(b) for b in getattr(reference, "breakpoints", ())
+                                   if 0 < b < t_final)})
 
     def rhs(t, y):
         s = plant.unpack(y[:n_plant])

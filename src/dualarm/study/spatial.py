@@ -83,7 +83,7 @@ grasps = [                   # one per arm: origin (m) and axes (rotation vector
 payload_error = -0.5         # the controllers' payload: mass and inertia x (1 + this)
 
 [trajectory]
-kind = "bang_bang"           # the paper's profile between two poses
+kind = "bangbang"            # the paper's profile between two poses
 start = { position = [0.5, 0.0, 0.4], rotation = [0.0, 0.0, 0.0] }
 end = { position = [0.5, 0.1, 0.5], rotation = [0.0, 0.0, 0.3] }
 duration = 2.0               # s
@@ -135,7 +135,7 @@ grasps = [
 payload_error = -0.5
 
 [trajectory]
-kind = "bang_bang"
+kind = "bangbang"
 start = { position = [0.45, 0.0, 0.45], rotation = [0.0, 0.0, 0.1] }
 end = { position = [0.5, 0.05, 0.5], rotation = [0.1, -0.05, 0.0] }
 duration = 1.0
@@ -161,7 +161,7 @@ _KEYS = {
     "payload": {"mass", "com", "inertia", "box", "grasps"},
     "grasp": {"position", "rotation"},
     "model": {"payload_error"},
-    "trajectory": {"kind", "start", "end", "duration"},
+    "trajectory": {"kind", "start", "end", "duration", "poses", "times", "shape"},
     "pose": {"position", "rotation"},
     "controllers": {"run", "lam", "wq"},
     "run": {"t_final", "samples", "rtol"},
@@ -328,15 +328,7 @@ def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
         raise _fail(source, "model.payload_error", f"must be > -1 (the model's mass stays "
                                                     f"positive), got {err!r}")
     out["model"] = {"payload_error": err}
-    traj = _table(source, "trajectory", data.get("trajectory"), "trajectory")
-    if traj.get("kind", "bang_bang") != "bang_bang":
-        raise _fail(source, "trajectory.kind", f"only \"bang_bang\" is built for spatial "
-                                               f"scenarios, got {traj.get('kind')!r}")
-    out["trajectory"] = {"kind": "bang_bang",
-                         "start": _pose(source, "trajectory.start", traj.get("start")),
-                         "end": _pose(source, "trajectory.end", traj.get("end")),
-                         "duration": _number(source, "trajectory.duration",
-                                             traj.get("duration"), lo=0)}
+    out["trajectory"] = _trajectory(source, data.get("trajectory"))
     ctl = _table(source, "controllers", data.get("controllers", {}), "controllers")
     run = ctl.get("run", ["computed_torque", "fixed", "reduced", "full"])
     if not isinstance(run, list) or not run or len(set(run)) != len(run):
@@ -354,6 +346,52 @@ def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
                                      integer=True),
                   "rtol": _number(source, "run.rtol", r.get("rtol", 1e-7), lo=0)}
     return SpatialSpec(out, source)
+
+
+def _trajectory(source, value) -> dict:
+    traj = _table(source, "trajectory", value, "trajectory")
+    kind = {"bang_bang": "bangbang"}.get(traj.get("kind", "bangbang"), traj.get("kind"))
+    if kind not in ("bangbang", "quintic", "waypoints"):
+        raise _fail(source, "trajectory.kind", "must be \"bangbang\", \"quintic\" or "
+                                               f"\"waypoints\", got {traj.get('kind')!r}")
+    keys = {"start", "end", "duration"} if kind != "waypoints" else {"poses", "times", "shape"}
+    extra = sorted(set(traj) - keys - {"kind"})
+    if extra:
+        raise _fail(source, f"trajectory.{extra[0]}", f"not a key of a {kind} trajectory "
+                                                      f"(its keys: {', '.join(sorted(keys))})")
+    if kind != "waypoints":
+        return {"kind": kind, "start": _pose(source, "trajectory.start", traj.get("start")),
+                "end": _pose(source, "trajectory.end", traj.get("end")),
+                "duration": _number(source, "trajectory.duration", traj.get("duration"),
+                                    lo=0)}
+    poses = traj.get("poses")
+    if not isinstance(poses, list) or len(poses) < 2:
+        raise _fail(source, "trajectory.poses", "must be a list of at least 2 poses "
+                    f"{{ position = [...], rotation = [...] }}, got {poses!r}")
+    times = _vector(source, "trajectory.times", traj.get("times"), len(poses))
+    if times[0] < 0 or not all(b > a for a, b in zip(times, times[1:], strict=False)):
+        raise _fail(source, "trajectory.times", f"must be increasing times >= 0 (s), one "
+                                                f"per pose, got {traj.get('times')!r}")
+    shape = traj.get("shape", "quintic")
+    if shape not in ("quintic", "bangbang"):
+        raise _fail(source, "trajectory.shape", f"must be \"quintic\" or \"bangbang\", "
+                                                f"got {shape!r}")
+    return {"kind": kind, "poses": [_pose(source, f"trajectory.poses[{i}]", p)
+                                    for i, p in enumerate(poses)],
+            "times": times, "shape": shape}
+
+
+def reference(traj: dict):
+    """The SE(3) reference of a parsed ``trajectory`` table
+    (`dualarm.control.spatial_trajectory`)."""
+    from ..control.spatial_trajectory import SE3Move, SE3Waypoints
+
+    if traj["kind"] == "waypoints":
+        return SE3Waypoints(tuple((p["position"], _rotation(p["rotation"]))
+                                  for p in traj["poses"]), traj["times"], traj["shape"])
+    return SE3Move(traj["start"]["position"], _rotation(traj["start"]["rotation"]),
+                   traj["end"]["position"], _rotation(traj["end"]["rotation"]),
+                   traj["duration"], traj["kind"])
 
 
 def _rows(source, value):
@@ -436,7 +474,6 @@ class _Built:
 
 def build_spatial(spec: SpatialSpec) -> _Built:
     """The plant, the controllers' model, the reference and the consistent start."""
-    from ..control.spatial import SE3BangBang
     from ..model.spatial_chain import SpatialSystem
 
     d = spec.data
@@ -444,9 +481,7 @@ def build_spatial(spec: SpatialSpec) -> _Built:
     arms = tuple(_arm(a, g) for a in d["arms"])
     plant = SpatialSystem(arms, _payload(d["payload"]), g)
     model = SpatialSystem(arms, _payload(d["payload"], 1 + d["model"]["payload_error"]), g)
-    t = d["trajectory"]
-    ref = SE3BangBang(t["start"]["position"], _rotation(t["start"]["rotation"]),
-                      t["end"]["position"], _rotation(t["end"]["rotation"]), t["duration"])
+    ref = reference(d["trajectory"])
     r0 = ref(0.0)
     start = plant.state(r0.p, r0.R)
     return _Built(plant, model, ref, start)
@@ -459,7 +494,8 @@ CHECK_POSES = 5
 
 def check_spatial(spec: SpatialSpec) -> _Built:
     """`build_spatial`, and refuse a reference the arms cannot follow standing still:
-    at `CHECK_POSES` poses along it (the start and the goal included) every arm must
+    at `CHECK_POSES` poses along it (the start and the goal included) and at every
+    waypoint, every arm must
     reach its grasp (closed-chain inverse kinematics from the previous pose's
     joints), and the torques that hold the payload still there (the least-squares
     torques of eq. 15 with 6-D wrenches, the redundant arms' self-motion held too:
@@ -469,8 +505,9 @@ def check_spatial(spec: SpatialSpec) -> _Built:
 
     b = build_spatial(spec)
     s = b.start
-    T = spec.data["trajectory"]["duration"]
-    for t in np.linspace(0.0, T, CHECK_POSES):
+    T = b.reference.t_final
+    times = set(np.linspace(0.0, T, CHECK_POSES)) | set(spec.data["trajectory"].get("times", ()))
+    for t in sorted(times):
         if t > 0:
             r = b.reference(t)
             try:

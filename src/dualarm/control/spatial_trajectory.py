@@ -1,0 +1,179 @@
+"""Desired payload motions in SE(3): rest-to-rest moves between two poses (the
+paper's bang-bang profile or minimum jerk) and rest-to-rest pieces through
+waypoints, the spatial counterparts of `dualarm.control.trajectory`'s
+`BangBang`, `Quintic` and `Waypoints` (docs/conventions.md, "Spatial control").
+
+Every move runs on the straight line between the positions and about the fixed
+axis of ``R_0^T R_1``: ``p = p_0 + u (p_1 - p_0)``, ``R = R_0 exp(u [a]x)`` with
+``a = log(R_0^T R_1)`` and the profile ``u(t)`` rising from 0 to 1 at rest at both
+ends. So the twist is ``V = du/dt [p_1 - p_0; R_0 a]`` (world axes: ``R_0 a`` is
+the rotation axis, fixed in the world) and ``Vdot = d2u/dt2`` times the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.spatial_chain import exp3, log3
+
+__all__ = ["SE3Reference", "SE3Move", "SE3BangBang", "SE3Quintic", "SE3Waypoints",
+           "SHAPES"]
+
+#: The rest-to-rest profiles ``u(t)`` of a move.
+SHAPES = ("bangbang", "quintic")
+
+
+@dataclass(frozen=True)
+class SE3Reference:
+    """The desired payload motion at one time: pose ``(p, R)``, twist ``V`` (6,) and
+    its rate ``Vdot`` (6,), world axes."""
+
+    p: np.ndarray
+    R: np.ndarray
+    V: np.ndarray
+    Vdot: np.ndarray
+
+
+def profile(shape: str, t: float, T: float) -> tuple[float, float, float]:
+    """``(u, du/dt, d2u/dt2)`` of a rest-to-rest profile of duration ``T`` at ``t``
+    (0 before the start, 1 after the end).
+
+    ``"bangbang"``: the paper's constant acceleration ``4/T^2`` for ``T/2``, then its
+    opposite (paper notes item 11); ``"quintic"``: minimum jerk,
+    ``u = 10 s^3 - 15 s^4 + 6 s^5`` with ``s = t/T``."""
+    if t <= 0 or t >= T:
+        return (0.0 if t <= 0 else 1.0), 0.0, 0.0
+    s = t / T
+    if shape == "quintic":
+        return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
+                60 * s * (1 - s) * (1 - 2 * s) / T**2)
+    if s < 0.5:
+        return 2 * s * s, 4 * s / T, 4 / T**2
+    return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
+
+
+@dataclass(frozen=True)
+class SE3Move:
+    """Rest to rest from pose ``(p0, R0)`` to ``(p1, R1)`` in ``duration`` s from
+    ``t0`` (module docstring), at rest on ``(p0, R0)`` before and on ``(p1, R1)``
+    after.
+
+    Parameters
+    ----------
+    p0, p1 : (3,) positions (m); R0, R1 : (3, 3) rotation matrices
+    duration : float
+        s, > 0.
+    shape : {"bangbang", "quintic"}
+        The profile (`profile`).
+    t0 : float
+        The start time (s).
+    """
+
+    p0: tuple
+    R0: tuple
+    p1: tuple
+    R1: tuple
+    duration: float
+    shape: str = "bangbang"
+    t0: float = 0.0
+    _a: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for k in ("p0", "p1"):
+            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3))
+        for k in ("R0", "R1"):
+            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3, 3))
+        if not self.duration > 0:
+            raise ValueError(f"duration must be > 0 (s), got {self.duration!r}")
+        if self.shape not in SHAPES:
+            raise ValueError(f"shape must be one of {SHAPES}, got {self.shape!r}")
+        object.__setattr__(self, "_a", log3(self.R0.T @ self.R1))
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """Times where the reference acceleration may jump (s): the start, the end
+        and, for the bang-bang profile, the middle."""
+        T = self.duration
+        mid = (self.t0 + T / 2,) if self.shape == "bangbang" else ()
+        return (self.t0, *mid, self.t0 + T)
+
+    @property
+    def t_final(self) -> float:
+        """The end of the motion (s)."""
+        return self.t0 + self.duration
+
+    def __call__(self, t: float) -> SE3Reference:
+        u, ud, udd = profile(self.shape, float(t) - self.t0, self.duration)
+        dp = self.p1 - self.p0
+        axis = self.R0 @ self._a  # the rotation axis in world axes (fixed)
+        return SE3Reference(self.p0 + u * dp, self.R0 @ exp3(u * self._a),
+                            np.concatenate([ud * dp, ud * axis]),
+                            np.concatenate([udd * dp, udd * axis]))
+
+
+@dataclass(frozen=True)
+class SE3BangBang(SE3Move):
+    """`SE3Move` with the paper's bang-bang profile (its acceleration constant for
+    the first half, then its opposite, paper notes item 11)."""
+
+    shape: str = "bangbang"
+
+
+@dataclass(frozen=True)
+class SE3Quintic(SE3Move):
+    """`SE3Move` with the minimum-jerk profile ``u = 10 s^3 - 15 s^4 + 6 s^5``."""
+
+    shape: str = "quintic"
+
+
+@dataclass(frozen=True)
+class SE3Waypoints:
+    """Rest-to-rest moves (`SE3Move`) through a sequence of poses: the payload stops
+    at each one.
+
+    Parameters
+    ----------
+    poses : sequence of ``(p (3,), R (3, 3))``
+        P >= 2 waypoints.
+    times : sequence of P floats
+        Increasing arrival times (s); ``times[0]`` is the start (the payload rests on
+        the first pose before it).
+    shape : {"quintic", "bangbang"}
+        The profile of every move.
+    """
+
+    poses: tuple
+    times: tuple
+    shape: str = "quintic"
+    moves: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        poses = tuple((np.asarray(p, dtype=float).reshape(3),
+                       np.asarray(R, dtype=float).reshape(3, 3)) for p, R in self.poses)
+        times = np.asarray(self.times, dtype=float).reshape(-1)
+        if len(poses) < 2:
+            raise ValueError(f"waypoints need at least 2 poses, got {len(poses)}")
+        if times.shape != (len(poses),) or not np.all(np.diff(times) > 0):
+            raise ValueError(f"waypoint times must be {len(poses)} increasing times (s), "
+                             f"got {self.times!r}")
+        object.__setattr__(self, "poses", poses)
+        object.__setattr__(self, "times", tuple(float(t) for t in times))
+        object.__setattr__(self, "moves", tuple(
+            SE3Move(*poses[i], *poses[i + 1], times[i + 1] - times[i], self.shape, times[i])
+            for i in range(len(poses) - 1)))
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        """Times where the reference acceleration may jump (s)."""
+        return tuple(sorted({b for m in self.moves for b in m.breakpoints}))
+
+    @property
+    def t_final(self) -> float:
+        """The arrival at the last pose (s)."""
+        return self.times[-1]
+
+    def __call__(self, t: float) -> SE3Reference:
+        i = int(np.searchsorted(self.times, float(t), side="right")) - 1
+        return self.moves[min(max(i, 0), len(self.moves) - 1)](t)
