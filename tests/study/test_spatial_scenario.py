@@ -39,6 +39,7 @@ def test_builtins_parse(name):
     (["trajectory.kind=\"waypoints\""], "trajectory.duration: not a key of a waypoints"),
     (["trajectory.shape=\"quintic\""], "trajectory.shape: not a key of a bangbang"),
     (["model.payload_error=-1.5"], "model.payload_error: must be > -1"),
+    (["controllers.squeeze=\"hard\""], "controllers.squeeze: must be a finite number"),
 ])
 def test_bad_fields_name_their_key_path(sets, where):
     with pytest.raises(DualarmError) as exc:
@@ -133,6 +134,31 @@ def test_run_writes_the_folder_and_a_rerun_keeps_finished_runs(tmp_path, capsys)
     assert "  reduced " in said and "  full " not in said
     assert (out / "runs" / "full.csv").read_text() == before
     assert (out / "runs" / "reduced.csv").is_file()
+
+
+def test_the_internal_wrench_rule_from_a_scenario(tmp_path, capsys):
+    """``controllers.squeeze`` switches the torque split to the internal-wrench rule:
+    the run reports the plant's internal wrench at every grasp, and the rule keeps it
+    near the target where least squares twists the box by several N m."""
+    path = _write(tmp_path)
+    quick = ["--set", "run.t_final=0.2", "--set", "run.samples=5",
+             "--set", 'controllers.run=["computed_torque"]']
+    peaks = {}
+    for squeeze in (None, 0.0, 10.0):
+        out = tmp_path / f"res{squeeze}"
+        extra = [] if squeeze is None else ["--set", f"controllers.squeeze={squeeze}"]
+        assert cli.main(["run", str(path), "--out", str(out), *quick, *extra]) == 0
+        row = next(csv.DictReader(open(out / "summary.csv")))
+        peaks[squeeze] = (float(row["max_internal_force_N"]),
+                          float(row["max_internal_moment_Nm"]))
+        header = (out / "runs" / "computed_torque.csv").read_text().splitlines()[0]
+        assert "int_A_fx" in header and "int_B_mz" in header
+    capsys.readouterr()
+    assert peaks[None][1] > 5  # least squares: opposed moments at the grasps
+    # the model's payload is half the plant's: the rule's target is met to what that
+    # error leaves
+    assert peaks[0.0][0] < 1 and peaks[0.0][1] < 1
+    assert peaks[10.0][0] == pytest.approx(10, abs=1) and peaks[10.0][1] < 1
 
 
 URDF_PRISMATIC = """<robot name="slider">

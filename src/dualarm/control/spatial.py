@@ -17,6 +17,7 @@ import numpy as np
 
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3, log3_rate, skew
 from .base import ControlOutput
+from .spatial_internal import internal_target
 from .spatial_trajectory import SE3BangBang, SE3Reference
 
 __all__ = ["SE3BangBang", "SE3Reference", "SE3Errors", "SpatialController",
@@ -104,10 +105,13 @@ def posture_acceleration(s: SpatialState, q_ref, wq: float) -> tuple[np.ndarray,
 
 
 def redundant_least_squares(terms, E: np.ndarray, w: np.ndarray, Vdot: np.ndarray,
-                            qdd_self, tau0: np.ndarray | None = None) -> np.ndarray:
+                            qdd_self, tau0: np.ndarray | None = None, internal=None
+                            ) -> np.ndarray:
     """Eq. (15) with 6-D wrenches for arms that may be redundant: the torques ``tau``
     (N,) of least norm with ``E tau = w`` and, for every arm with more than six
-    joints, its self-motion acceleration equal to ``qdd_self[k]``'s.
+    joints, its self-motion acceleration equal to ``qdd_self[k]``'s; with
+    ``internal = (B, F_I)`` (`dualarm.control.spatial_internal.internal_target`)
+    also the grasp wrenches' internal part equal to ``F_I``'s (K, 6).
 
     With the payload at ``Vdot``, arm k's joints accelerate as
     ``qdd_k = P_k (tau_k + tau0_k) + r_k`` (eqs. 1 and 7), ``P_k = M^-1 - M^-1 J^T Q J
@@ -117,9 +121,30 @@ def redundant_least_squares(terms, E: np.ndarray, w: np.ndarray, Vdot: np.ndarra
     ``Z_k P_k tau_k = Z_k (qdd_self,k - r_k - P_k tau0_k)``. ``tau0`` (N,) is a part of
     the torques already fixed (the arms' gravity compensation, say); without a
     redundant arm this is `spatial_least_squares`. ``terms``: `SpatialSystem.arm_terms`.
+
+    The internal rows: arm k's grasp wrench on the payload is
+    ``F_k = Q_k (J_k M_k^-1 (tau_k + tau0_k) + drift_k - G_k Vdot)`` (eq. 7), so
+    ``B F = B F_I`` is linear in ``tau``. With them and the self-motion rows the
+    torques are unique (``6 + 6 (K - 1) + sum_k (n_k - 6) = N`` rows): the
+    internal-wrench rule in 6-D, not a least-norm choice.
     """
     N = E.shape[1]
     rows, rhs, o = [E], [w], 0
+    if internal is not None:
+        B, F_I = internal
+        row = np.zeros((B.shape[0], N))
+        F0 = []
+        for k, t in enumerate(terms):
+            n = t.M.shape[0]
+            row[:, o:o + n] = B[:, 6 * k:6 * k + 6] @ t.Q @ t.MiJT.T
+            c = t.drift - t.G @ Vdot
+            if tau0 is not None:
+                c = c + t.MiJT.T @ tau0[o:o + n]
+            F0.append(t.Q @ c)
+            o += n
+        rows.append(row)
+        rhs.append(B @ (np.asarray(F_I, dtype=float).ravel() - np.concatenate(F0)))
+        o = 0
     for k, t in enumerate(terms):
         n = t.M.shape[0]
         if n > 6:
@@ -165,12 +190,18 @@ class SpatialComputedTorque(SpatialController):
         Posture of each arm for the self-motion (default: the self-motion damped).
     wq : float
         The posture's bandwidth (rad/s).
+    squeeze : float, optional
+        None (the default): the torques of least norm (eq. 15). A number: the
+        internal-wrench rule instead, the grasp wrenches' internal part regulated to
+        this squeeze (N, two arms; 0, any number of arms: no internal wrench;
+        `dualarm.control.spatial_internal`).
     """
 
     model: SpatialSystem
     lam: float = 5.0
     q_ref: tuple | None = None
     wq: float = 2.0
+    squeeze: float | None = None
 
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
@@ -180,7 +211,8 @@ class SpatialComputedTorque(SpatialController):
         E, Ae, w0 = self.model.torque_map(s, terms)
         f = Ae @ a + w0
         tau = redundant_least_squares(terms, E, f, a,
-                                      posture_acceleration(s, self.q_ref, self.wq))
+                                      posture_acceleration(s, self.q_ref, self.wq),
+                                      internal=internal_target(self.model, s, self.squeeze))
         return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)
 
     def torques(self, t: float, s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, ...]:

@@ -37,6 +37,12 @@ from .spatial import (
     slotine_li_se3,
     spatial_least_squares,
 )
+from .spatial_internal import (
+    grasp_transpose,
+    internal_target,
+    motion_wrenches,
+    squeeze_wrench,
+)
 
 __all__ = ["SpatialReducedAdaptive", "SpatialFullAdaptive", "SPATIAL_GAMMA", "PARAMETER_NAMES",
            "link_gamma", "LINK_GAMMA_SCALE", "PROJECTION_FLOOR"]
@@ -128,6 +134,10 @@ class SpatialReducedAdaptive(SpatialController):
         least `PROJECTION_FLOOR` of their initial values: at that floor a rate that
         would lower one further is set to zero (continuous-time projection, as the
         planar `Adaptation`'s), so the model's inertia stays positive.
+    squeeze : float, optional
+        None: the least-norm torques (eq. 15); a number: the internal-wrench rule,
+        the model's grasp wrenches' internal part regulated to this squeeze (N;
+        `SpatialComputedTorque`).
     """
 
     model: SpatialSystem
@@ -139,6 +149,7 @@ class SpatialReducedAdaptive(SpatialController):
     wq: float = 2.0
     compensate: str = "gravity"
     projection: bool = False
+    squeeze: float | None = None
     state_names: tuple[str, ...] = field(default=tuple(f"p_hat_{n}" for n in PARAMETER_NAMES),
                                          init=False)
 
@@ -168,14 +179,16 @@ class SpatialReducedAdaptive(SpatialController):
         E, _, _ = self.model.torque_map(s, terms)
         a = err.Vdot_r - self.lam * err.s  # where the payload is meant to accelerate
         posture = posture_acceleration(s, self.q_ref, self.wq)
+        internal = internal_target(self.model, s, self.squeeze)
         if self.compensate == "arms":
             # eq. (9)'s arm terms from the model: sum G^T Q (G a - drift)
             w = f + sum(t.G.T @ t.Q @ (t.G @ a - t.drift) for t in terms)
-            tau = redundant_least_squares(terms, E, w, a, posture)
+            tau = redundant_least_squares(terms, E, w, a, posture, internal=internal)
         else:
             g_arms = np.concatenate([arm.gravity_torque(q)
                                      for arm, q in zip(self.model.arms, s.q, strict=True)])
-            tau = g_arms + redundant_least_squares(terms, E, f, a, posture, g_arms)
+            tau = g_arms + redundant_least_squares(terms, E, f, a, posture, g_arms,
+                                                   internal=internal)
         c_dot = -(Y.T @ err.s) / self.gamma if self.adapt else np.zeros(10)
         if self.projection:
             floor = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
@@ -213,6 +226,9 @@ class SpatialFullAdaptive(SpatialController):
     p_hat0 : array_like, optional
         ``[p_1, ..., p_K, p_e]``: 10 per link of every arm, then the payload's 10.
     adapt : bool
+    squeeze : float, optional
+        None: the wrenches ``W_k`` of least norm; a number: ``W`` with no internal
+        part but this squeeze (N; `dualarm.control.spatial_internal`).
     """
 
     model: SpatialSystem
@@ -223,6 +239,7 @@ class SpatialFullAdaptive(SpatialController):
     q_ref: tuple | None = None
     wq: float = 2.0
     gamma_links: tuple | None = None
+    squeeze: float | None = None
     state_names: tuple[str, ...] = field(default=(), init=False)
     _gamma: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -286,8 +303,11 @@ class SpatialFullAdaptive(SpatialController):
         c = np.asarray(c)
         f = Ye @ c[-10:]
         K = len(self.model.arms)
-        Gt = np.hstack([self.model.grasp_jacobian(k, s.R).T for k in range(K)])
-        W = spatial_least_squares(Gt, f).reshape(K, 6)  # sum_k G_k^T W_k = f
+        Gt = grasp_transpose(self.model, s)
+        if self.squeeze is None:
+            W = spatial_least_squares(Gt, f).reshape(K, 6)  # sum_k G_k^T W_k = f
+        else:
+            W = motion_wrenches(self.model, s, f) + squeeze_wrench(self.model, s, self.squeeze)
         taus, rates, o = [], [], 0
         refs = self.joint_references(s, err)
         for k, (arm, (qd_r, qdd_r, sk)) in enumerate(zip(self.model.arms, refs, strict=True)):

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..control.spatial import split_torques
+from ..control.spatial_internal import internal_wrench
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
 
@@ -50,6 +51,10 @@ class SpatialResult:
         The controller's commanded payload wrench.
     closure : (S,)
         The largest grasp pose error (m or rad) at each sample.
+    wrenches : (S, K, 6)
+        Each arm's grasp wrench on the payload in the plant (force, moment; world
+        axes), and ``internal`` (S, K, 6) its internal part
+        (`dualarm.control.spatial_internal.internal_wrench`).
     status : str
         ``"completed"`` or why the run stopped (arm, joint, time).
     """
@@ -67,6 +72,8 @@ class SpatialResult:
     wrench: np.ndarray
     closure: np.ndarray
     status: str
+    wrenches: np.ndarray | None = None
+    internal: np.ndarray | None = None
 
     @property
     def completed(self) -> bool:
@@ -177,10 +184,10 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             status = f"stopped at t = {sol.t[-1]:.4g} s: the integrator failed ({sol.message})"
             break
         y = sol.y[:, -1]
-    return _result(plant, controller, reference, rows, n_plant, status)
+    return _result(plant, controller, reference, rows, n_plant, status, gains)
 
 
-def _result(plant, controller, reference, rows, n_plant, status) -> SpatialResult:
+def _result(plant, controller, reference, rows, n_plant, status, gains) -> SpatialResult:
     K = len(plant.arms)
     t = np.array([r[0] for r in rows])
     states = [plant.unpack(r[1][:n_plant]) for r in rows]
@@ -190,6 +197,10 @@ def _result(plant, controller, reference, rows, n_plant, status) -> SpatialResul
     outs = [controller.compute(ti, s, c, r)
             for ti, s, c, r in zip(t, states, cs, refs, strict=True)]
     N = sum(a.n for a in plant.arms)
+    F = np.array([plant.constrained_dynamics(s, split_torques(plant, o.tau), gains).wrenches
+                  for s, o in zip(states, outs, strict=True)]).reshape(-1, K, 6)
+    internal = np.array([internal_wrench(plant, s, f)
+                         for s, f in zip(states, F, strict=True)]).reshape(-1, K, 6)
     return SpatialResult(
         t=t,
         p=np.array([s.p for s in states]).reshape(-1, 3),
@@ -204,4 +215,6 @@ def _result(plant, controller, reference, rows, n_plant, status) -> SpatialResul
         wrench=np.array([o.f_ec for o in outs]).reshape(-1, 6),
         closure=np.array([np.abs(plant.closure_residual(s)[:, :6]).max() for s in states]),
         status=status,
+        wrenches=F,
+        internal=internal,
     )

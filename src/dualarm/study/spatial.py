@@ -163,7 +163,7 @@ _KEYS = {
     "model": {"payload_error"},
     "trajectory": {"kind", "start", "end", "duration", "poses", "times", "shape"},
     "pose": {"position", "rotation"},
-    "controllers": {"run", "lam", "wq"},
+    "controllers": {"run", "lam", "wq", "squeeze"},
     "run": {"t_final", "samples", "rtol"},
 }
 
@@ -340,6 +340,13 @@ def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
     out["controllers"] = {"run": list(run),
                           "lam": _number(source, "controllers.lam", ctl.get("lam", 5.0), lo=0),
                           "wq": _number(source, "controllers.wq", ctl.get("wq", 2.0), lo=0)}
+    if "squeeze" in ctl:
+        sq = _number(source, "controllers.squeeze", ctl["squeeze"])
+        if sq != 0 and len(arms) != 2:
+            raise _fail(source, "controllers.squeeze", f"a squeeze needs two arms, the "
+                        f"scenario has {len(arms)}; give 0 (no internal wrench) or leave "
+                        "it out (least squares)")
+        out["controllers"]["squeeze"] = sq
     r = _table(source, "run", data.get("run", {}), "run")
     out["run"] = {"t_final": _number(source, "run.t_final", r.get("t_final", 3.0), lo=0),
                   "samples": _number(source, "run.samples", r.get("samples", 61), lo=1,
@@ -541,7 +548,7 @@ def controller(name: str, b: _Built, spec: SpatialSpec):
     from ..control.spatial_adaptive import SpatialFullAdaptive, SpatialReducedAdaptive
 
     c = spec.data["controllers"]
-    kw = {"lam": c["lam"], "wq": c["wq"], "q_ref": b.start.q}
+    kw = {"lam": c["lam"], "wq": c["wq"], "q_ref": b.start.q, "squeeze": c.get("squeeze")}
     if name == "computed_torque":
         return SpatialComputedTorque(b.model, **kw)
     if name == "full":
@@ -584,6 +591,8 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
         "peak_torque_fraction": float((np.abs(res.tau) / limit).max()) if len(res.t) else 0.0,
         "mass_estimate_kg": float(p_hat[-1, 0]) if p_hat.size else math.nan,
         "max_closure": float(res.closure.max()) if len(res.t) else 0.0,
+        "max_internal_force_N": _peak(res.internal, slice(0, 3)),
+        "max_internal_moment_Nm": _peak(res.internal, slice(3, 6)),
     }
     cols = {"t": res.t}
     for i, c in enumerate("xyz"):
@@ -595,6 +604,9 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
         cols[f"r{c}"] = rv[:, i]
         cols[f"r{c}_d"] = rv_d[:, i]
     cols["e_pos"], cols["e_angle"], cols["closure"] = e_pos, e_ang, res.closure
+    for k, arm in enumerate(b.plant.arms):  # the internal wrench at each grasp
+        for i, c in enumerate(("fx", "fy", "fz", "mx", "my", "mz")):
+            cols[f"int_{arm.name}_{c}"] = res.internal[:, k, i]
     from ..control.spatial_adaptive import PARAMETER_NAMES
 
     for i, n in enumerate(PARAMETER_NAMES if p_hat.size else ()):
@@ -608,6 +620,12 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
     rows = np.column_stack(list(cols.values())) if len(res.t) else np.zeros((0, len(cols)))
     text = header + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n"
     return name, metrics, text
+
+
+def _peak(internal: np.ndarray, part: slice) -> float:
+    """The largest norm of the force (or moment) ``part`` of any grasp's internal
+    wrench over a run (N or N m)."""
+    return float(np.linalg.norm(internal[:, :, part], axis=2).max()) if internal.size else 0.0
 
 
 def _read_run(path: Path) -> dict:
@@ -643,7 +661,8 @@ def _write_manifest(out: Path, spec: SpatialSpec, runs: dict, complete: bool) ->
 
 SUMMARY_COLUMNS = ("controller", "estimates", "status", "t_end", "rms_position_mm",
                    "rms_angle_mrad", "max_position_mm", "max_angle_mrad",
-                   "peak_torque_fraction", "mass_estimate_kg", "max_closure")
+                   "peak_torque_fraction", "mass_estimate_kg", "max_closure",
+                   "max_internal_force_N", "max_internal_moment_Nm")
 
 
 def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force: bool = False,
@@ -700,18 +719,19 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
 def _write_summary(out: Path, rows: list[dict]) -> None:
     lines = [",".join(SUMMARY_COLUMNS)]
     for r in rows:
-        lines.append(",".join(f'"{r[c]}"' if c == "status" else
-                              (f"{r[c]:.6g}" if isinstance(r[c], float) else str(r[c]))
+        v = {c: r.get(c, math.nan) for c in SUMMARY_COLUMNS}  # a kept run may lack new ones
+        lines.append(",".join(f'"{v[c]}"' if c == "status" else
+                              (f"{v[c]:.6g}" if isinstance(v[c], float) else str(v[c]))
                               for c in SUMMARY_COLUMNS))
     atomic_write(out / "summary.csv", "\n".join(lines) + "\n")
     md = ["| controller | estimates | RMS position (mm) | RMS orientation (mrad) | "
-          "peak torque / limit | mass estimate (kg) | status |",
-          "|---|---:|---:|---:|---:|---:|---|"]
+          "peak torque / limit | peak internal force (N) | mass estimate (kg) | status |",
+          "|---|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         mass = "" if math.isnan(r["mass_estimate_kg"]) else f"{r['mass_estimate_kg']:.3g}"
         md.append(f"| {r['controller']} | {r['estimates']} | {r['rms_position_mm']:.3g} | "
-                  f"{r['rms_angle_mrad']:.3g} | {r['peak_torque_fraction']:.2f} | {mass} | "
-                  f"{r['status']} |")
+                  f"{r['rms_angle_mrad']:.3g} | {r['peak_torque_fraction']:.2f} | "
+                  f"{r.get('max_internal_force_N', math.nan):.3g} | {mass} | {r['status']} |")
     atomic_write(out / "summary.md", "\n".join(md) + "\n")
 
 
