@@ -44,7 +44,8 @@ class SpatialResult:
         The reference pose.
     q, qd : tuple of (S, n_k)
     tau : (S, N)
-        Every arm's torques, arm by arm (N m).
+        Every arm's torques, arm by arm (N m), as applied; ``tau_cmd`` (S, N) as the
+        controller commanded them (they differ where `simulate_spatial` saturates).
     c : (S, m)
         The controller's state (estimates).
     wrench : (S, 6)
@@ -74,6 +75,7 @@ class SpatialResult:
     status: str
     wrenches: np.ndarray | None = None
     internal: np.ndarray | None = None
+    tau_cmd: np.ndarray | None = None
 
     @property
     def completed(self) -> bool:
@@ -114,7 +116,8 @@ def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
 
 def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float, *,
                      s0: SpatialState | None = None, samples: int = 201, rtol: float = 1e-7,
-                     atol: float = 1e-9, gains=BAUMGARTE) -> SpatialResult:
+                     atol: float = 1e-9, gains=BAUMGARTE, saturate: bool = False
+                     ) -> SpatialResult:
     """Run ``controller`` on ``plant`` along ``reference`` from 0 to ``t_final`` s.
 
     Parameters
@@ -134,6 +137,10 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         DOP853's tolerances.
     gains : (k_v, k_p)
         Baumgarte gains (`BAUMGARTE`).
+    saturate : bool
+        Clip every joint's torque to its limit (``SpatialArm.tau_max``) before the
+        plant, as the robot's drives would; `SpatialResult.tau` holds the torques
+        applied, ``tau_cmd`` the controller's.
     """
     if not (t_final > 0 and np.isfinite(t_final)):
         raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
@@ -143,6 +150,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     n_plant = plant.pack(s0).size
     y0 = np.concatenate([plant.pack(s0), controller.initial_state()])
     times = np.linspace(0.0, t_final, samples)
+    limit = np.concatenate([a.tau_max for a in plant.arms]) if saturate else None
     cuts = sorted({0.0, t_final, *(float(b) for b in getattr(reference, "breakpoints", ())
                                    if 0 < b < t_final)})
 
@@ -150,7 +158,8 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         s = plant.unpack(y[:n_plant])
         try:
             out = controller.compute(t, s, y[n_plant:], reference(t))
-            taus = split_torques(plant, out.tau)
+            tau = out.tau if limit is None else np.clip(out.tau, -limit, limit)
+            taus = split_torques(plant, tau)
             return np.concatenate([plant.derivative(y[:n_plant], taus, gains), out.c_dot])
         except np.linalg.LinAlgError:
             # a trial state the integrator will reject (a step too long): NaN makes it
@@ -184,10 +193,11 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             status = f"stopped at t = {sol.t[-1]:.4g} s: the integrator failed ({sol.message})"
             break
         y = sol.y[:, -1]
-    return _result(plant, controller, reference, rows, n_plant, status, gains)
+    return _result(plant, controller, reference, rows, n_plant, status, gains, limit)
 
 
-def _result(plant, controller, reference, rows, n_plant, status, gains) -> SpatialResult:
+def _result(plant, controller, reference, rows, n_plant, status, gains, limit
+            ) -> SpatialResult:
     K = len(plant.arms)
     t = np.array([r[0] for r in rows])
     states = [plant.unpack(r[1][:n_plant]) for r in rows]
@@ -197,8 +207,10 @@ def _result(plant, controller, reference, rows, n_plant, status, gains) -> Spati
     outs = [controller.compute(ti, s, c, r)
             for ti, s, c, r in zip(t, states, cs, refs, strict=True)]
     N = sum(a.n for a in plant.arms)
-    F = np.array([plant.constrained_dynamics(s, split_torques(plant, o.tau), gains).wrenches
-                  for s, o in zip(states, outs, strict=True)]).reshape(-1, K, 6)
+    tau_cmd = np.array([o.tau for o in outs]).reshape(-1, N)
+    tau = tau_cmd if limit is None else np.clip(tau_cmd, -limit, limit)
+    F = np.array([plant.constrained_dynamics(s, split_torques(plant, t), gains).wrenches
+                  for s, t in zip(states, tau, strict=True)]).reshape(-1, K, 6)
     internal = np.array([internal_wrench(plant, s, f)
                          for s, f in zip(states, F, strict=True)]).reshape(-1, K, 6)
     return SpatialResult(
@@ -210,11 +222,12 @@ def _result(plant, controller, reference, rows, n_plant, status, gains) -> Spati
         R_d=np.array([r.R for r in refs]).reshape(-1, 3, 3),
         q=tuple(np.array([s.q[k] for s in states]).reshape(len(rows), -1) for k in range(K)),
         qd=tuple(np.array([s.qd[k] for s in states]).reshape(len(rows), -1) for k in range(K)),
-        tau=np.array([o.tau for o in outs]).reshape(-1, N),
+        tau=tau,
         c=cs,
         wrench=np.array([o.f_ec for o in outs]).reshape(-1, 6),
         closure=np.array([np.abs(plant.closure_residual(s)[:, :6]).max() for s in states]),
         status=status,
         wrenches=F,
         internal=internal,
+        tau_cmd=tau_cmd,
     )

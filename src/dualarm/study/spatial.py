@@ -164,7 +164,7 @@ _KEYS = {
     "trajectory": {"kind", "start", "end", "duration", "poses", "times", "shape"},
     "pose": {"position", "rotation"},
     "controllers": {"run", "lam", "wq", "squeeze"},
-    "run": {"t_final", "samples", "rtol"},
+    "run": {"t_final", "samples", "rtol", "saturate"},
 }
 
 
@@ -352,6 +352,10 @@ def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
                   "samples": _number(source, "run.samples", r.get("samples", 61), lo=1,
                                      integer=True),
                   "rtol": _number(source, "run.rtol", r.get("rtol", 1e-7), lo=0)}
+    if "saturate" in r:
+        if not isinstance(r["saturate"], bool):
+            raise _fail(source, "run.saturate", f"must be true or false, got {r['saturate']!r}")
+        out["run"]["saturate"] = r["saturate"]
     return SpatialSpec(out, source)
 
 
@@ -576,7 +580,8 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = simulate_spatial(b.plant, ctl, b.reference, r["t_final"], s0=b.start,
-                               samples=r["samples"], rtol=r["rtol"], atol=r["rtol"] * 1e-2)
+                               samples=r["samples"], rtol=r["rtol"], atol=r["rtol"] * 1e-2,
+                               saturate=r.get("saturate", False))
     e_pos, e_ang = res.position_error(), res.angle_error()
     limit = np.concatenate([a.tau_max for a in b.plant.arms])
     p_hat = (np.array([ctl.payload_estimate(c) for c in res.c]) if res.c.shape[1]
@@ -588,7 +593,8 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
         "rms_position_mm": pos, "rms_angle_mrad": ang,
         "max_position_mm": 1e3 * float(e_pos.max()) if len(res.t) else math.nan,
         "max_angle_mrad": 1e3 * float(e_ang.max()) if len(res.t) else math.nan,
-        "peak_torque_fraction": float((np.abs(res.tau) / limit).max()) if len(res.t) else 0.0,
+        "peak_torque_fraction": (float((np.abs(res.tau_cmd) / limit).max()) if len(res.t)
+                                 else 0.0),
         "mass_estimate_kg": float(p_hat[-1, 0]) if p_hat.size else math.nan,
         "max_closure": float(res.closure.max()) if len(res.t) else 0.0,
         "max_internal_force_N": _peak(res.internal, slice(0, 3)),

@@ -1,0 +1,60 @@
+"""The spatial closed-loop simulator (`dualarm.sim.spatial`): torque saturation, and
+the guard that stops a run keeping its samples."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+
+from conftest import spatial_two_arms as two_arms  # noqa: E402
+
+from dualarm.control.base import ControlOutput  # noqa: E402
+from dualarm.control.spatial import SE3BangBang, SpatialController  # noqa: E402
+from dualarm.model.spatial_chain import rotation  # noqa: E402
+from dualarm.sim.spatial import simulate_spatial  # noqa: E402
+
+REF = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
+                  rotation(0.1, -0.05, 0.0), 1.0)
+
+
+@dataclass(frozen=True)
+class Constant(SpatialController):
+    """Torques ``scale * tau_max * sign`` whatever the state."""
+
+    tau: np.ndarray
+
+    def compute(self, t, s, c, ref):
+        return ControlOutput(self.tau, np.zeros(0), np.zeros(6), np.zeros(6))
+
+
+@pytest.fixture(scope="module")
+def system():
+    return two_arms(7, 7)
+
+
+def test_saturation_applies_the_limits_and_keeps_the_command(system):
+    limit = np.concatenate([a.tau_max for a in system.arms])
+    sign = np.where(np.arange(limit.size) % 2, 1.0, -1.0)
+    big = simulate_spatial(system, Constant(3 * limit * sign), REF, 0.02, samples=3,
+                           saturate=True)
+    held = simulate_spatial(system, Constant(limit * sign), REF, 0.02, samples=3)
+    assert np.allclose(big.tau, limit * sign) and np.allclose(big.tau_cmd, 3 * limit * sign)
+    # saturated: the run is the run under the limits themselves
+    assert np.allclose(big.p, held.p, atol=1e-12) and np.allclose(big.V, held.V, atol=1e-10)
+    loose = simulate_spatial(system, Constant(3 * limit * sign), REF, 0.02, samples=3)
+    assert np.abs(loose.V - held.V).max() > 1e-3
+    assert np.allclose(loose.tau, loose.tau_cmd)
+
+
+def test_a_run_past_a_joint_limit_stops_and_keeps_its_samples(system):
+    limit = np.concatenate([a.tau_max for a in system.arms])
+    res = simulate_spatial(system, Constant(0.5 * limit), REF, 2.0, samples=201)
+    assert not res.completed and "past its limits" in res.status
+    assert "arm '" in res.status and "joint '" in res.status
+    assert 0 < res.t[-1] < 2.0 and len(res.t) == res.tau.shape[0] == res.p.shape[0]
+    k = 0 if "arm 'A'" in res.status else 1
+    assert np.all(res.q[k] >= system.arms[k].q_min) and np.all(res.q[k] <= system.arms[k].q_max)
