@@ -91,6 +91,7 @@ EXAMPLES_ANIMATE = """\
 examples:
   dualarm animate results/paper/runs/r1_adaptive.csv
   dualarm animate run.csv --out run.gif --fps 25 --speed 0.5
+  dualarm animate results/two-pandas/runs/reduced_arms.csv   # a spatial run, in 3-D
 """
 
 
@@ -180,7 +181,9 @@ def _parser() -> argparse.ArgumentParser:
     an = sub.add_parser("animate", formatter_class=fmt, epilog=EXAMPLES_ANIMATE,
                         help="animate a run CSV as a GIF",
                         description="Animate a run: arms and payload moving, the desired "
-                                    "payload pose ghosted.")
+                                    "payload pose ghosted. A spatial run's CSV (from "
+                                    "runs/ of a spatial results folder) is drawn in 3-D, "
+                                    "its arms from the folder's scenario.toml.")
     an.add_argument("csv", metavar="RUN.csv")
     an.add_argument("--out", metavar="FILE.gif", help="output (default: RUN.gif)")
     an.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
@@ -487,8 +490,16 @@ def _animate(args) -> int:
         raise DualarmError(f"{src}: no such file")
     if not (args.fps > 0 and args.speed > 0):
         raise DualarmError("--fps and --speed must be > 0")
-    res = ClosedLoopResult.from_csv(src)
     out = Path(args.out) if args.out else src.with_suffix(".gif")
+    from .study.spatial import animate_spatial_run, is_spatial_run, run_scenario
+
+    if is_spatial_run(src):
+        run_scenario(src)  # the arms come from the folder's scenario: there must be one
+        with _busy(args)(f"writing {out}"):
+            animate_spatial_run(src, out, fps=args.fps, speed=args.speed)
+        print(f"wrote {out}", file=sys.stderr)
+        return 0
+    res = ClosedLoopResult.from_csv(src)
     with _busy(args)(f"writing {out}"):
         animate(res, out, fps=args.fps, speed=args.speed)
     print(f"wrote {out}", file=sys.stderr)

@@ -9,6 +9,7 @@ import json
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dualarm import cli
@@ -159,6 +160,34 @@ def test_the_internal_wrench_rule_from_a_scenario(tmp_path, capsys):
     # error leaves
     assert peaks[0.0][0] < 1 and peaks[0.0][1] < 1
     assert peaks[10.0][0] == pytest.approx(10, abs=1) and peaks[10.0][1] < 1
+
+
+def test_animate_a_spatial_run(tmp_path, capsys):
+    from PIL import Image
+
+    path = _write(tmp_path)
+    out = tmp_path / "res"
+    assert cli.main(["run", str(path), "--out", str(out), "--set", "run.t_final=0.2",
+                     "--set", "run.samples=5", "--set",
+                     'controllers.run=["computed_torque"]']) == 0
+    csv_path = out / "runs" / "computed_torque.csv"
+    assert "q_A_1" in csv_path.read_text().splitlines()[0]
+    assert cli.main(["animate", str(csv_path), "--fps", "20"]) == 0
+    gif = csv_path.with_suffix(".gif")
+    with Image.open(gif) as im:
+        assert im.n_frames == 5
+        rgb = np.asarray(im.convert("RGB"), dtype=float)
+    # the box is drawn (its orange faces), and the arms (blue and green)
+    orange = (rgb[..., 0] > 200) & (rgb[..., 1] > 120) & (rgb[..., 1] < 200) & (rgb[..., 2] < 150)
+    blue = (rgb[..., 2] > 150) & (rgb[..., 0] < 80)
+    assert orange.sum() > 500 and blue.sum() > 100
+    # a CSV outside a results folder: one line
+    alone = tmp_path / "alone.csv"
+    alone.write_text(csv_path.read_text())
+    capsys.readouterr()
+    assert cli.main(["animate", str(alone)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "scenario.toml" in err[0] and not alone.with_suffix(".gif").exists()
 
 
 URDF_PRISMATIC = """<robot name="slider">

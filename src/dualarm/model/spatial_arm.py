@@ -310,6 +310,15 @@ class SpatialArm:
         M = self._data.oMf[self._tool_id]
         return np.array(M.rotation), np.array(M.translation)
 
+    def joint_points(self, q) -> np.ndarray:
+        """The base's origin, every joint's origin and the tool's, in the world
+        (n + 2, 3): the arm as a stick figure (for drawing)."""
+        pin = _pin()
+        pin.framesForwardKinematics(self.model, self._data, self._q(q))
+        base = self.model.frames[0].placement.translation  # the base pose (`_placed`)
+        joints = [self._data.oMi[j].translation for j in range(1, self.model.njoints)]
+        return np.array([base, *joints, self._data.oMf[self._tool_id].translation])
+
     def jacobian(self, q) -> np.ndarray:
         """``J (6, n)``: the tool frame's twist ``[v; w] = J qd`` in world axes."""
         pin = _pin()

@@ -621,14 +621,11 @@ def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
     speed : float
         Playback speed relative to real time.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import FuncAnimation
 
     if result.t.size == 0:
         raise ValueError("the run has no samples to animate")
-    step = max(1, int(round(speed / fps / max(np.median(np.diff(result.t)), 1e-9))))
-    frames = list(range(0, result.t.size, step))
-    if frames[-1] != result.t.size - 1:
-        frames.append(result.t.size - 1)
+    frames = animation_frames(result.t, fps, speed)
     geo, q = _needs(result, "geometry", "q")
     every = np.vstack([arm_points(geo, k, q[i, result.arm_slice(k)])
                        for i in frames for k in range(len(result.arm_names))])
@@ -660,7 +657,25 @@ def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
         ax.set_title(f"t = {result.t[i]:.2f} s   ({result.status.code})", fontsize=10)
         return []
 
-    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    return save_gif(FuncAnimation(fig, draw, frames=frames, blit=False), path, fps)
+
+
+def animation_frames(t: np.ndarray, fps: int, speed: float) -> list[int]:
+    """The sample indices a GIF at ``fps`` frames per second and ``speed`` times real
+    time shows of samples at times ``t`` (S,): every k-th, and the last."""
+    step = max(1, int(round(speed / fps / max(np.median(np.diff(t)) if t.size > 1 else 1.0,
+                                               1e-9))))
+    frames = list(range(0, t.size, step))
+    if frames[-1] != t.size - 1:
+        frames.append(t.size - 1)
+    return frames
+
+
+def save_gif(anim, path: str | os.PathLike, fps: int) -> Path:
+    """Write a matplotlib animation as a GIF, atomically (a temporary file in the
+    same folder, then renamed)."""
+    from matplotlib.animation import PillowWriter
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)

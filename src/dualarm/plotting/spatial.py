@@ -1,7 +1,9 @@
 """Figures of spatial runs (`dualarm.sim.spatial`): the payload's tracking errors
 (position ``|p - p_d|`` in mm, orientation ``|log(R R_d^T)|`` in mrad) of every
-controller, and the adaptive controllers' estimates of the payload's mass and its
-inertia about the vertical axis against the true values."""
+controller, the adaptive controllers' estimates of the payload's mass and its
+inertia about the vertical axis against the true values, and a 3-D animation of
+one run (`animate_spatial`: the arms as stick figures, the box and where it
+should be)."""
 
 from __future__ import annotations
 
@@ -10,9 +12,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import ERROR_SCALE, save_png_and_pdf
+from . import ERROR_SCALE, animation_frames, save_gif, save_png_and_pdf
 
-__all__ = ["plot_spatial", "write_spatial_figure", "SPATIAL_STYLE"]
+__all__ = ["plot_spatial", "write_spatial_figure", "SPATIAL_STYLE", "animate_spatial",
+           "box_sides"]
 
 #: Line style and legend label of each spatial controller.
 SPATIAL_STYLE = {
@@ -75,3 +78,89 @@ def write_spatial_figure(stem: Path, runs: dict, truth: np.ndarray, title: str =
                          ) -> tuple[Path, Path]:
     """`plot_spatial` saved as ``stem.png`` and ``stem.pdf`` (atomically)."""
     return save_png_and_pdf(Path(stem), plot_spatial, (runs, np.asarray(truth), title), {})
+
+
+def box_sides(mass: float, inertia) -> np.ndarray:
+    """The sides (3,) (m) of the solid box with this mass and (body-axes) inertia's
+    diagonal about its c.m.: ``a^2 = 6 (I_yy + I_zz - I_xx) / m`` and so on (the box
+    drawn for a payload given by its inertia)."""
+    Ixx, Iyy, Izz = np.diag(np.asarray(inertia, dtype=float))
+    sq = 6 / mass * np.array([Iyy + Izz - Ixx, Ixx + Izz - Iyy, Ixx + Iyy - Izz])
+    return np.sqrt(np.maximum(sq, 1e-6))
+
+
+_CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
+_EDGES = ((0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5),
+          (2, 6), (3, 7))
+
+
+def _corners(p, R, sides, com) -> np.ndarray:
+    return p + (np.asarray(com) + _CORNERS * sides) @ np.asarray(R).T
+
+
+def animate_spatial(arms, run: dict, path, *, sides, com=(0.0, 0.0, 0.0), fps: int = 20,
+                    speed: float = 1.0, title: str = "") -> Path:
+    """Write a GIF of a spatial run: every arm as a stick figure through its joints
+    (`SpatialArm.joint_points`), the payload as a box, the reference pose as a dashed
+    box, and the paths of the payload's reference point (so far, and desired whole).
+
+    Parameters
+    ----------
+    arms : sequence of SpatialArm
+    run : dict
+        ``t`` (S,), ``p``, ``p_d`` (S, 3), ``R``, ``R_d`` (S, 3, 3), ``q`` (a (S, n_k)
+        array per arm), ``status`` (str).
+    path : path-like
+        The ``.gif`` (written atomically).
+    sides : (3,) array_like
+        The box's sides (m, body axes; `box_sides`), centred on ``com`` (body frame).
+    fps, speed : the frames per second, and the playback speed against real time.
+    """
+    from matplotlib.animation import FuncAnimation
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    t = np.asarray(run["t"])
+    if t.size == 0:
+        raise ValueError("the run has no samples to animate")
+    frames = animation_frames(t, fps, speed)
+    sides = np.asarray(sides, dtype=float)
+    sticks = [[arm.joint_points(q[i]) for i in frames]
+              for arm, q in zip(arms, run["q"], strict=True)]
+    every = np.vstack([np.vstack(a) for a in sticks]
+                      + [_corners(run["p"][i], run["R"][i], sides, com) for i in frames])
+    lo, hi = every.min(axis=0) - 0.05, every.max(axis=0) + 0.05
+    fig = Figure(figsize=(6.4, 5.4), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    colours = [("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:pink")[k % 5]
+               for k in range(len(arms))]  # no orange: the box's
+
+    def draw(j):
+        i = frames[j]
+        ax.clear()
+        ax.plot(*np.asarray(run["p_d"]).T, color="0.5", lw=1, ls="--", label="desired path")
+        ax.plot(*np.asarray(run["p"])[:i + 1].T, color="k", lw=1, label="payload path")
+        for arm, stick, c in zip(arms, sticks, colours, strict=True):
+            pts = stick[j]
+            ax.plot(*pts.T, "-o", color=c, lw=3, ms=3, label=f"arm {arm.name}")
+        box = _corners(run["p"][i], run["R"][i], sides, com)
+        ax.add_collection3d(Poly3DCollection([box[list(f)] for f in _FACES], alpha=0.35,
+                                             facecolor="tab:orange", edgecolor="k", lw=0.5))
+        want = _corners(run["p_d"][i], run["R_d"][i], sides, com)
+        for a, b in _EDGES:
+            ax.plot(*want[[a, b]].T, color="0.35", lw=0.8, ls=":")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+        ax.view_init(elev=22, azim=-120)
+        ax.legend(loc="upper left", fontsize=7, frameon=False)
+        ax.set_title(f"{title}  t = {t[i]:.2f} s" + ("" if run.get("status", "completed")
+                                                     == "completed" else "  (stopped)"),
+                     fontsize=9)
+        return []
+
+    return save_gif(FuncAnimation(fig, draw, frames=range(len(frames)), blit=False), path, fps)

@@ -39,120 +39,15 @@ from ..errors import DualarmError
 from ..files import atomic_write
 from .folder import MANIFESTS, check_folder, own_files
 from .scenario import _fmt, _set_value
+from .spatial_builtins import SPATIAL_BUILTINS
 
 __all__ = ["SPATIAL_BUILTINS", "SPATIAL_CONTROLLERS", "is_spatial", "parse_spatial",
-           "check_spatial", "run_spatial", "spatial_toml", "SpatialSpec"]
+           "check_spatial", "run_spatial", "spatial_toml", "SpatialSpec", "is_spatial_run",
+           "animate_spatial_run", "run_scenario"]
 
 #: The controllers a spatial scenario may list (`dualarm.control.spatial_adaptive`).
 SPATIAL_CONTROLLERS = ("computed_torque", "fixed", "reduced", "reduced_projected",
                        "reduced_arms", "full")
-
-_TWO_PANDAS = '''\
-# Two Franka Panda arms carry a 2-kg box (1 kg per arm, well within the Panda's 3-kg
-# rating) 10 cm sideways and 10 cm up while turning it 0.3 rad about z, in 2 s by
-# the paper's bang-bang profile, then hold it for 1 s. Every controller's model of
-# the box is half its mass and inertia (model.payload_error = -0.5); the arms are
-# known exactly. Needs: pip install "dualarm[robots]".
-# Run it with: dualarm run FILE.toml (every field: docs/spatial.md)
-[scenario]
-name = "two-pandas"
-gravity = [0.0, 0.0, -9.81]  # m/s^2, world frame, z up
-
-[[arms]]
-name = "left"
-robot = "panda"              # example-robot-data's Panda, its fingers locked
-base_position = [0.0, 0.4, 0.0]   # m
-base_rotation = [0.0, 0.0, 0.0]   # rotation vector (rad)
-
-[[arms]]
-name = "right"
-robot = "panda"
-base_position = [0.0, -0.4, 0.0]
-base_rotation = [0.0, 0.0, 0.0]
-
-[payload]
-mass = 2.0                   # kg
-com = [0.0, 0.0, 0.0]        # m, body frame
-box = [0.3, 0.3, 0.2]        # m: a solid box's inertia (or inertia = 3 x 3, kg m^2)
-grasps = [                   # one per arm: origin (m) and axes (rotation vector, rad)
-    { position = [0.0, 0.15, 0.0], rotation = [1.5707963267948966, 0.0, 0.0] },
-    { position = [0.0, -0.15, 0.0], rotation = [-1.5707963267948966, 0.0, 0.0] },
-]
-
-[model]
-payload_error = -0.5         # the controllers' payload: mass and inertia x (1 + this)
-
-[trajectory]
-kind = "bangbang"            # the paper's profile between two poses
-start = { position = [0.5, 0.0, 0.4], rotation = [0.0, 0.0, 0.0] }
-end = { position = [0.5, 0.1, 0.5], rotation = [0.0, 0.0, 0.3] }
-duration = 2.0               # s
-
-[controllers]
-# computed_torque, fixed (the reduced model, not adapting), reduced (the paper's
-# reduced-order adaptive law in SE(3)), reduced_projected (its mass and inertia kept
-# positive), reduced_arms (the arms' reflected dynamics compensated from their
-# model), full (every link's 10 parameters and the payload's: 150 estimates)
-run = ["computed_torque", "fixed", "reduced", "reduced_projected", "reduced_arms", "full"]
-lam = 5.0                    # rad/s, the bandwidth
-wq = 2.0                     # rad/s, the redundant arms' posture
-
-[run]
-t_final = 3.0                # s
-samples = 301
-rtol = 1e-7
-'''
-
-_TWO_GENERIC = '''\
-# Two 7-joint arms defined in code (no URDF, no extra package beyond Pinocchio)
-# carry a 2-kg box 5 cm and turn it 0.1 rad in 1 s, then hold it for 1 s; the
-# controllers' model of the box is half its mass and inertia.
-# Run it with: dualarm run FILE.toml (every field: docs/spatial.md)
-[scenario]
-name = "two-generic"
-gravity = [0.0, 0.0, -9.81]
-
-[[arms]]
-name = "A"
-generic = 7                  # dualarm's small 7-joint arm (SpatialArm.generic)
-base_position = [0.0, 0.6, 0.0]
-
-[[arms]]
-name = "B"
-generic = 7
-base_position = [0.0, -0.6, 0.0]
-
-[payload]
-mass = 2.0
-com = [0.01, -0.02, 0.03]
-inertia = [[0.02, 0.0, 0.0], [0.0, 0.012, 0.0], [0.0, 0.0, 0.025]]
-grasps = [
-    { position = [0.0, 0.2, 0.0], rotation = [1.5707963267948966, 0.0, 0.0] },
-    { position = [0.0, -0.2, 0.0], rotation = [-1.5707963267948966, 0.0, 0.0] },
-]
-
-[model]
-payload_error = -0.5
-
-[trajectory]
-kind = "bangbang"
-start = { position = [0.45, 0.0, 0.45], rotation = [0.0, 0.0, 0.1] }
-end = { position = [0.5, 0.05, 0.5], rotation = [0.1, -0.05, 0.0] }
-duration = 1.0
-
-[controllers]
-run = ["computed_torque", "fixed", "reduced", "full"]
-lam = 5.0
-wq = 2.0
-
-[run]
-t_final = 2.0
-samples = 41
-rtol = 1e-7
-'''
-
-#: Built-in spatial scenarios (``dualarm scenario show NAME``).
-SPATIAL_BUILTINS = {"two-pandas": _TWO_PANDAS, "two-generic": _TWO_GENERIC}
 
 _KEYS = {
     "scenario": {"name", "description", "gravity"},
@@ -618,9 +513,11 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
     for i, n in enumerate(PARAMETER_NAMES if p_hat.size else ()):
         cols[f"p_hat_{n}"] = p_hat[:, i]
     o = 0
-    for arm in b.plant.arms:
+    for k, arm in enumerate(b.plant.arms):
         for j in range(arm.n):
             cols[f"tau_{arm.name}_{j + 1}"] = res.tau[:, o + j]
+        for j in range(arm.n):
+            cols[f"q_{arm.name}_{j + 1}"] = res.q[k][:, j]
         o += arm.n
     header = ",".join(cols)
     rows = np.column_stack(list(cols.values())) if len(res.t) else np.zeros((0, len(cols)))
@@ -646,6 +543,69 @@ def _read_run(path: Path) -> dict:
 
         out["p_hat"] = np.column_stack([cols[f"p_hat_{n}"] for n in PARAMETER_NAMES])
     return out
+
+
+def is_spatial_run(path: str | os.PathLike) -> bool:
+    """Whether a CSV file is a spatial run's (``runs/<controller>.csv`` of
+    `run_spatial`): its header has the orientation error ``e_angle``."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return "e_angle" in fh.readline().strip().split(",")
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def run_scenario(path: str | os.PathLike) -> Path:
+    """The ``scenario.toml`` of the results folder holding the run CSV ``path``
+    (``<folder>/runs/<controller>.csv``); a `DualarmError` if there is none."""
+    path = Path(path)
+    scenario = path.parent.parent / "scenario.toml"
+    if not scenario.is_file():
+        raise DualarmError(f"{path}: no {scenario} beside its runs/ folder: animate a run "
+                           "CSV inside the folder `dualarm run` wrote")
+    return scenario
+
+
+def animate_spatial_run(path: str | os.PathLike, out: str | os.PathLike, *, fps: int = 20,
+                        speed: float = 1.0) -> Path:
+    """A GIF of one spatial run (`dualarm.plotting.spatial.animate_spatial`) from its
+    ``runs/<controller>.csv``; the arms and the payload's box come from the
+    ``scenario.toml`` of the same results folder."""
+    from ..model.spatial_chain import exp3
+    from ..plotting.spatial import animate_spatial, box_sides
+
+    path = Path(path)
+    spec = load_spatial(run_scenario(path))
+    g = spec.data["scenario"]["gravity"]
+    arms = tuple(_arm(a, g) for a in spec.data["arms"])
+    with open(path, encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if not data.size:
+        raise DualarmError(f"{path}: the run has no samples to animate")
+    col = {h: data[:, i] for i, h in enumerate(header)}
+    try:
+        q = [np.column_stack([col[f"q_{a.name}_{j + 1}"] for j in range(a.n)]) for a in arms]
+    except KeyError as exc:
+        raise DualarmError(f"{path}: no joint column {exc} (a run written before dualarm "
+                           f"{__version__}?): run the scenario again") from None
+
+    def pose(suffix):
+        p = np.column_stack([col[c + suffix] for c in "xyz"])
+        R = np.array([exp3(np.array(r)) for r in zip(*(col[f"r{c}{suffix}"] for c in "xyz"),
+                                                     strict=True)])
+        return p, R
+
+    (p, R), (p_d, R_d) = pose(""), pose("_d")
+    manifest = _manifest(path.parent.parent)
+    status = manifest.get("runs", {}).get(path.stem, {}).get("status", "completed")
+    P = spec.data["payload"]
+    run = {"t": col["t"], "p": p, "R": R, "p_d": p_d, "R_d": R_d, "q": q, "status": status}
+    # the box of the payload's inertia, stretched to span the grasp points
+    reach = 2 * np.abs(np.array([g["position"] for g in P["grasps"]]) - P["com"]).max(axis=0)
+    sides = np.maximum(box_sides(P["mass"], P["inertia"]), reach)
+    return animate_spatial(arms, run, out, sides=sides, com=P["com"], fps=fps, speed=speed,
+                           title=f"{spec.name}: {path.stem}")
 
 
 def _manifest(out: Path) -> dict:
