@@ -17,7 +17,11 @@ from dualarm.errors import DualarmError
 from dualarm.study.spatial import SPATIAL_BUILTINS, apply_sets, parse_spatial, spatial_toml
 
 SHORT = ["--set", "run.t_final=0.3", "--set", "run.samples=7",
-         "--set", 'controllers.run=["computed_torque", "reduced", "full"]']
+         "--set", 'controllers.run=["computed_torque", "reduced", "full"]',
+         "--set", "cases.ratios=[0.2, 5.0]"]
+#: One ratio, one short run (the tests of one feature of a run).
+QUICK = ["--set", "run.t_final=0.2", "--set", "run.samples=5",
+         "--set", 'controllers.run=["computed_torque"]', "--set", "cases.ratios=[1.0]"]
 
 
 def _data(name="two-generic"):
@@ -33,6 +37,10 @@ def test_builtins_parse(name):
 
 @pytest.mark.parametrize("sets, where", [
     (["payload.colour=\"red\""], "payload.colour: unknown key"),
+    (["cases.ratios=[1.0, 1.0]"], "cases.ratios: lists a ratio twice"),
+    (["cases.ratios=[1.0, -2.0]"], "cases.ratios[1]: must be > 0"),
+    (["cases.ratios=[]"], "cases.ratios: must be a list of payload scales"),
+    (["cases.scale=2"], "cases.scale: unknown key"),
     (["arms[0].robot=\"pandaa\""], "arms[0]: give exactly one of"),
     (["payload.mass=-1"], "payload.mass: must be > 0"),
     (["controllers.run=[\"reduced\", \"magic\"]"], "controllers.run: no controller 'magic'"),
@@ -108,33 +116,37 @@ def test_run_writes_the_folder_and_a_rerun_keeps_finished_runs(tmp_path, capsys)
     out = tmp_path / "res"
     assert cli.main(["run", str(path), "--out", str(out), "--jobs", "2", *SHORT]) == 0
     said = capsys.readouterr().out
-    assert "| reduced | 10 |" in said and "| full | 150 |" in said
+    assert "| reduced | 0.2 | 10 |" in said and "| full | 5 | 150 |" in said
     rows = list(csv.DictReader(open(out / "summary.csv")))
-    assert [r["controller"] for r in rows] == ["computed_torque", "reduced", "full"]
+    assert [(r["controller"], r["ratio"]) for r in rows] == [
+        (c, r) for r in ("0.2", "5") for c in ("computed_torque", "reduced", "full")]
     assert all(r["status"] == "completed" for r in rows)
     assert all(float(r["rms_position_mm"]) < 50 for r in rows)
     manifest = json.loads((out / "spatial.json").read_text())
-    assert manifest["complete"] is True and set(manifest["runs"]) == {r["controller"]
-                                                                      for r in rows}
-    for f in ("figures/spatial_errors.png", "figures/spatial_errors.pdf", "scenario.toml",
-              "summary.md", "runs/reduced.csv"):
+    assert manifest["complete"] is True and set(manifest["runs"]) == {
+        f"{r['controller']}_r{r['ratio']}" for r in rows}
+    for f in ("figures/spatial_errors_r0.2.png", "figures/spatial_errors_r5.pdf",
+              "scenario.toml", "summary.md", "runs/reduced_r5.csv"):
         assert (out / f).is_file(), f
-    header = (out / "runs" / "reduced.csv").read_text().splitlines()[0].split(",")
+    header = (out / "runs" / "reduced_r5.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["t", "x", "x_d"] and "p_hat_m" in header and "tau_A_1" in header
-    assert len((out / "runs" / "reduced.csv").read_text().splitlines()) == 8  # 7 samples
+    assert len((out / "runs" / "reduced_r5.csv").read_text().splitlines()) == 8  # 7 samples
+    # the payload at 5:1 is 25 times that at 1:5: the estimates start there
+    m = {r["ratio"]: float(r["mass_estimate_kg"]) for r in rows if r["controller"] == "full"}
+    assert m["5"] > 10 * m["0.2"]
     # the scenario the folder holds runs again as it is
     again = tomllib.loads((out / "scenario.toml").read_text())
     assert parse_spatial(again).digest() == parse_spatial(
         apply_sets(_data(), SHORT[1::2], "s"), "s").digest()
     # a run lost (a kill before it finished): the rerun runs it alone
-    before = (out / "runs" / "full.csv").read_text()
-    (out / "runs" / "reduced.csv").unlink()
+    before = (out / "runs" / "full_r5.csv").read_text()
+    (out / "runs" / "reduced_r5.csv").unlink()
     assert cli.main(["run", str(path), "--out", str(out), *SHORT]) == 0
     said = capsys.readouterr().out
-    assert "(2 kept from the last run)" in said
-    assert "  reduced " in said and "  full " not in said
-    assert (out / "runs" / "full.csv").read_text() == before
-    assert (out / "runs" / "reduced.csv").is_file()
+    assert "(5 kept from the last run)" in said
+    assert "  reduced_r5 " in said and "  full_r5 " not in said
+    assert (out / "runs" / "full_r5.csv").read_text() == before
+    assert (out / "runs" / "reduced_r5.csv").is_file()
 
 
 def test_the_internal_wrench_rule_from_a_scenario(tmp_path, capsys):
@@ -142,17 +154,15 @@ def test_the_internal_wrench_rule_from_a_scenario(tmp_path, capsys):
     the run reports the plant's internal wrench at every grasp, and the rule keeps it
     near the target where least squares twists the box by several N m."""
     path = _write(tmp_path)
-    quick = ["--set", "run.t_final=0.2", "--set", "run.samples=5",
-             "--set", 'controllers.run=["computed_torque"]']
     peaks = {}
     for squeeze in (None, 0.0, 10.0):
         out = tmp_path / f"res{squeeze}"
         extra = [] if squeeze is None else ["--set", f"controllers.squeeze={squeeze}"]
-        assert cli.main(["run", str(path), "--out", str(out), *quick, *extra]) == 0
+        assert cli.main(["run", str(path), "--out", str(out), *QUICK, *extra]) == 0
         row = next(csv.DictReader(open(out / "summary.csv")))
         peaks[squeeze] = (float(row["max_internal_force_N"]),
                           float(row["max_internal_moment_Nm"]))
-        header = (out / "runs" / "computed_torque.csv").read_text().splitlines()[0]
+        header = (out / "runs" / "computed_torque_r1.csv").read_text().splitlines()[0]
         assert "int_A_fx" in header and "int_B_mz" in header
     capsys.readouterr()
     assert peaks[None][1] > 5  # least squares: opposed moments at the grasps
@@ -167,10 +177,8 @@ def test_animate_a_spatial_run(tmp_path, capsys):
 
     path = _write(tmp_path)
     out = tmp_path / "res"
-    assert cli.main(["run", str(path), "--out", str(out), "--set", "run.t_final=0.2",
-                     "--set", "run.samples=5", "--set",
-                     'controllers.run=["computed_torque"]']) == 0
-    csv_path = out / "runs" / "computed_torque.csv"
+    assert cli.main(["run", str(path), "--out", str(out), *QUICK]) == 0
+    csv_path = out / "runs" / "computed_torque_r1.csv"
     assert "q_A_1" in csv_path.read_text().splitlines()[0]
     assert cli.main(["animate", str(csv_path), "--fps", "20"]) == 0
     gif = csv_path.with_suffix(".gif")
@@ -207,6 +215,7 @@ URDF_PRISMATIC = """<robot name="slider">
     (lambda d: d["trajectory"]["start"].update({"position": [3.0, 0.0, 0.4]}),
      "does not reach grasp"),
     (lambda d: d["payload"].update({"mass": 400.0}), "past its limit"),
+    (lambda d: d["cases"].update({"ratios": [1.0, 100.0]}), "60-kg payload (ratio 100) still"),
     (lambda d: d["trajectory"]["end"].update({"position": [1.5, 0.0, 0.45]}),
      "trajectory: at t = "),
 ])

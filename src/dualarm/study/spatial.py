@@ -1,9 +1,9 @@
 """Spatial scenarios: K arms from URDF (or built in code) carrying a payload in
-SE(3), as a TOML file (docs/spatial.md), and the run of
-every listed controller into a results folder.
+SE(3), as a TOML file (docs/spatial.md), and the run of every listed controller
+(at every payload ratio of ``[cases]``) into a results folder.
 
 A scenario is spatial when its ``[[arms]]`` name a robot, a URDF or a generic
-arm (`is_spatial`). `parse_spatial` checks
+arm (`is_spatial`). `parse_spatial` (`dualarm.study.spatial_spec`) checks
 every field (one message with the key path), `check_spatial` builds the chain and
 its consistent start (closed-chain inverse kinematics) and refuses a payload the
 arms cannot hold within their torque limits; nothing is written before both have
@@ -11,9 +11,10 @@ passed. `run_spatial` then runs the controllers (in parallel processes) and writ
 the folder:
 
 * ``spatial.json``: the manifest (scenario hash, each finished run's metrics);
-* ``runs/<controller>.csv``: every sample of one run;
+* ``runs/<run id>.csv``: every sample of one run (`runs_of`: the controller's
+  name, or ``<controller>_r<ratio>``);
 * ``summary.csv``, ``summary.md``, ``scenario.toml`` and
-  ``figures/spatial_errors.{png,pdf}``.
+  ``figures/spatial_errors.{png,pdf}`` (one ``spatial_errors_r<ratio>`` per ratio).
 
 Every file is written atomically and the manifest after each run, so a run cut
 off at any moment leaves a coherent folder, and a rerun of the same scenario
@@ -22,12 +23,9 @@ keeps the runs already finished.
 
 from __future__ import annotations
 
-import copy
-import hashlib
 import json
 import math
 import os
-import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,253 +36,22 @@ from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
 from .folder import MANIFESTS, check_folder, own_files
-from .scenario import _fmt, _set_value
 from .spatial_builtins import SPATIAL_BUILTINS
+from .spatial_spec import (
+    SPATIAL_CONTROLLERS,
+    SpatialSpec,
+    apply_sets,
+    is_spatial,
+    load_spatial,
+    parse_spatial,
+    runs_of,
+    spatial_toml,
+)
 
 __all__ = ["SPATIAL_BUILTINS", "SPATIAL_CONTROLLERS", "is_spatial", "parse_spatial",
-           "check_spatial", "run_spatial", "spatial_toml", "SpatialSpec", "is_spatial_run",
-           "animate_spatial_run", "run_scenario"]
-
-#: The controllers a spatial scenario may list (`dualarm.control.spatial_adaptive`).
-SPATIAL_CONTROLLERS = ("computed_torque", "fixed", "reduced", "reduced_projected",
-                       "reduced_arms", "full")
-
-_KEYS = {
-    "scenario": {"name", "description", "gravity"},
-    "arm": {"name", "robot", "urdf", "tool", "lock", "generic", "base_position",
-            "base_rotation", "ready"},
-    "payload": {"mass", "com", "inertia", "box", "grasps"},
-    "grasp": {"position", "rotation"},
-    "model": {"payload_error"},
-    "trajectory": {"kind", "start", "end", "duration", "poses", "times", "shape"},
-    "pose": {"position", "rotation"},
-    "controllers": {"run", "lam", "wq", "squeeze"},
-    "run": {"t_final", "samples", "rtol", "saturate"},
-}
-
-
-@dataclass(frozen=True)
-class SpatialSpec:
-    """A checked spatial scenario: the TOML's tables as plain data (`parse_spatial`)."""
-
-    data: dict
-    source: str
-
-    @property
-    def name(self) -> str:
-        return self.data["scenario"]["name"]
-
-    def digest(self) -> str:
-        """A hash of the scenario's content (what a rerun must match to resume)."""
-        text = json.dumps(self.data, sort_keys=True, default=str)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def is_spatial(data: dict) -> bool:
-    """Whether a scenario's tables are a spatial scenario's: an ``[[arms]]`` array
-    whose arms name a ``robot``, a ``urdf`` or a ``generic`` arm (a planar scenario's
-    arms have ``links`` and ``base`` instead)."""
-    arms = data.get("arms")
-    return isinstance(arms, list) and any(
-        isinstance(a, dict) and bool({"robot", "urdf", "generic"} & set(a)) for a in arms)
-
-
-def _fail(source: str, key: str, what: str) -> DualarmError:
-    return DualarmError(f"{source}: {key}: {what}")
-
-
-def _vector(source, key, value, size, *, positive=False) -> list[float]:
-    try:
-        v = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise _fail(source, key, f"must be {size} numbers, got {value!r}") from None
-    if v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise _fail(source, key, f"must be {size} finite numbers, got {value!r}")
-    if positive and np.any(v <= 0):
-        raise _fail(source, key, f"must be > 0, got {value!r}")
-    return [float(x) for x in v]
-
-
-def _number(source, key, value, *, lo=None, integer=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(source, key, f"must be a finite number, got {value!r}")
-    if integer and int(value) != value:
-        raise _fail(source, key, f"must be a whole number, got {value!r}")
-    if lo is not None and not value > lo:
-        raise _fail(source, key, f"must be > {lo}, got {value!r}")
-    return int(value) if integer else float(value)
-
-
-def _table(source, key, value, kind) -> dict:
-    if not isinstance(value, dict):
-        raise _fail(source, key, f"must be a table, got {value!r}")
-    unknown = sorted(set(value) - _KEYS[kind])
-    if unknown:
-        raise _fail(source, f"{key}.{unknown[0]}" if key else unknown[0],
-                    f"unknown key (known: {', '.join(sorted(_KEYS[kind]))})")
-    return value
-
-
-def _pose(source, key, value) -> dict:
-    t = _table(source, key, value, "pose")
-    return {"position": _vector(source, f"{key}.position", t.get("position"), 3),
-            "rotation": _vector(source, f"{key}.rotation", t.get("rotation", [0, 0, 0]), 3)}
-
-
-def parse_spatial(data: dict, source: str = "scenario") -> SpatialSpec:
-    """Check a spatial scenario's tables; one `DualarmError` naming the key path."""
-    allowed = {"scenario", "arms", "payload", "model", "trajectory", "controllers", "run"}
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise _fail(source, unknown[0], f"unknown table (known: {', '.join(sorted(allowed))})")
-    out: dict = {}
-    scn = _table(source, "scenario", data.get("scenario", {}), "scenario")
-    name = scn.get("name", "spatial")
-    if not isinstance(name, str) or not name.strip():
-        raise _fail(source, "scenario.name", f"must be a non-empty string, got {name!r}")
-    out["scenario"] = {"name": name,
-                       "gravity": _vector(source, "scenario.gravity",
-                                          scn.get("gravity", [0.0, 0.0, -9.81]), 3)}
-    arms = data["arms"]
-    if len(arms) < 1:
-        raise _fail(source, "arms", "needs at least one [[arms]] table")
-    out["arms"] = []
-    names = set()
-    for k, arm in enumerate(arms):
-        key = f"arms[{k}]"
-        a = _table(source, key, arm, "arm")
-        kinds = [x for x in ("robot", "urdf", "generic") if x in a]
-        if len(kinds) != 1:
-            raise _fail(source, key, "give exactly one of robot = \"panda\", urdf = \"PATH\" "
-                                     f"or generic = 7 (got {kinds or 'none'})")
-        entry = {"name": str(a.get("name", f"arm{k}")),
-                 "base_position": _vector(source, f"{key}.base_position",
-                                          a.get("base_position", [0, 0, 0]), 3),
-                 "base_rotation": _vector(source, f"{key}.base_rotation",
-                                          a.get("base_rotation", [0, 0, 0]), 3)}
-        if entry["name"] in names:
-            raise _fail(source, f"{key}.name", f"'{entry['name']}' names two arms")
-        names.add(entry["name"])
-        if "robot" in a:
-            from ..model.spatial_arm import ROBOTS
-
-            if a["robot"] not in ROBOTS:
-                raise _fail(source, f"{key}.robot", f"no robot '{a['robot']}' (known: "
-                            f"{', '.join(ROBOTS)}; or give urdf = \"PATH\")")
-            entry["robot"] = a["robot"]
-        elif "urdf" in a:
-            path = Path(str(a["urdf"]))
-            if not path.is_absolute() and source != "scenario":
-                path = Path(source).parent / path
-            if not path.is_file():
-                raise _fail(source, f"{key}.urdf", f"{path}: no such file")
-            entry["urdf"] = str(path)
-            if "tool" in a:
-                entry["tool"] = str(a["tool"])
-            entry["lock"] = [str(j) for j in a.get("lock", [])]
-        else:
-            if a["generic"] not in (6, 7) or isinstance(a["generic"], bool):
-                raise _fail(source, f"{key}.generic", f"must be 6 or 7 (joints), got "
-                                                      f"{a['generic']!r}")
-            entry["generic"] = int(a["generic"])
-        if "ready" in a:
-            entry["ready"] = [float(x) for x in a["ready"]]
-        out["arms"].append(entry)
-    pay = _table(source, "payload", data.get("payload"), "payload")
-    P = {"mass": _number(source, "payload.mass", pay.get("mass"), lo=0),
-         "com": _vector(source, "payload.com", pay.get("com", [0, 0, 0]), 3)}
-    if ("box" in pay) == ("inertia" in pay):
-        raise _fail(source, "payload", "give one of box = [a, b, c] (m) or inertia = 3 x 3 "
-                                       "(kg m^2)")
-    if "box" in pay:
-        a, b, c = _vector(source, "payload.box", pay["box"], 3, positive=True)
-        m = P["mass"]
-        P["inertia"] = np.diag([m * (b * b + c * c), m * (a * a + c * c),
-                                m * (a * a + b * b)]).tolist()
-        P["inertia"] = [[v / 12 for v in row] for row in P["inertia"]]
-    else:
-        P["inertia"] = [_vector(source, f"payload.inertia[{i}]", row, 3)
-                        for i, row in enumerate(_rows(source, pay["inertia"]))]
-    grasps = pay.get("grasps")
-    if not isinstance(grasps, list) or len(grasps) != len(arms):
-        raise _fail(source, "payload.grasps", f"needs one grasp per arm ({len(arms)}), got "
-                    f"{len(grasps) if isinstance(grasps, list) else grasps!r}")
-    P["grasps"] = []
-    for k, g in enumerate(grasps):
-        t = _table(source, f"payload.grasps[{k}]", g, "grasp")
-        P["grasps"].append({
-            "position": _vector(source, f"payload.grasps[{k}].position", t.get("position"), 3),
-            "rotation": _vector(source, f"payload.grasps[{k}].rotation",
-                                t.get("rotation", [0, 0, 0]), 3)})
-    out["payload"] = P
-    model = _table(source, "model", data.get("model", {}), "model")
-    err = _number(source, "model.payload_error", model.get("payload_error", 0.0))
-    if not err > -1:
-        raise _fail(source, "model.payload_error", f"must be > -1 (the model's mass stays "
-                                                    f"positive), got {err!r}")
-    out["model"] = {"payload_error": err}
-    out["trajectory"] = _trajectory(source, data.get("trajectory"))
-    ctl = _table(source, "controllers", data.get("controllers", {}), "controllers")
-    run = ctl.get("run", ["computed_torque", "fixed", "reduced", "full"])
-    if not isinstance(run, list) or not run or len(set(run)) != len(run):
-        raise _fail(source, "controllers.run", "must be a list of distinct controller names")
-    for name in run:
-        if name not in SPATIAL_CONTROLLERS:
-            raise _fail(source, "controllers.run", f"no controller '{name}' (known: "
-                                                   f"{', '.join(SPATIAL_CONTROLLERS)})")
-    out["controllers"] = {"run": list(run),
-                          "lam": _number(source, "controllers.lam", ctl.get("lam", 5.0), lo=0),
-                          "wq": _number(source, "controllers.wq", ctl.get("wq", 2.0), lo=0)}
-    if "squeeze" in ctl:
-        sq = _number(source, "controllers.squeeze", ctl["squeeze"])
-        if sq != 0 and len(arms) != 2:
-            raise _fail(source, "controllers.squeeze", f"a squeeze needs two arms, the "
-                        f"scenario has {len(arms)}; give 0 (no internal wrench) or leave "
-                        "it out (least squares)")
-        out["controllers"]["squeeze"] = sq
-    r = _table(source, "run", data.get("run", {}), "run")
-    out["run"] = {"t_final": _number(source, "run.t_final", r.get("t_final", 3.0), lo=0),
-                  "samples": _number(source, "run.samples", r.get("samples", 61), lo=1,
-                                     integer=True),
-                  "rtol": _number(source, "run.rtol", r.get("rtol", 1e-7), lo=0)}
-    if "saturate" in r:
-        if not isinstance(r["saturate"], bool):
-            raise _fail(source, "run.saturate", f"must be true or false, got {r['saturate']!r}")
-        out["run"]["saturate"] = r["saturate"]
-    return SpatialSpec(out, source)
-
-
-def _trajectory(source, value) -> dict:
-    traj = _table(source, "trajectory", value, "trajectory")
-    kind = {"bang_bang": "bangbang"}.get(traj.get("kind", "bangbang"), traj.get("kind"))
-    if kind not in ("bangbang", "quintic", "waypoints"):
-        raise _fail(source, "trajectory.kind", "must be \"bangbang\", \"quintic\" or "
-                                               f"\"waypoints\", got {traj.get('kind')!r}")
-    keys = {"start", "end", "duration"} if kind != "waypoints" else {"poses", "times", "shape"}
-    extra = sorted(set(traj) - keys - {"kind"})
-    if extra:
-        raise _fail(source, f"trajectory.{extra[0]}", f"not a key of a {kind} trajectory "
-                                                      f"(its keys: {', '.join(sorted(keys))})")
-    if kind != "waypoints":
-        return {"kind": kind, "start": _pose(source, "trajectory.start", traj.get("start")),
-                "end": _pose(source, "trajectory.end", traj.get("end")),
-                "duration": _number(source, "trajectory.duration", traj.get("duration"),
-                                    lo=0)}
-    poses = traj.get("poses")
-    if not isinstance(poses, list) or len(poses) < 2:
-        raise _fail(source, "trajectory.poses", "must be a list of at least 2 poses "
-                    f"{{ position = [...], rotation = [...] }}, got {poses!r}")
-    times = _vector(source, "trajectory.times", traj.get("times"), len(poses))
-    if times[0] < 0 or not all(b > a for a, b in zip(times, times[1:], strict=False)):
-        raise _fail(source, "trajectory.times", f"must be increasing times >= 0 (s), one "
-                                                f"per pose, got {traj.get('times')!r}")
-    shape = traj.get("shape", "quintic")
-    if shape not in ("quintic", "bangbang"):
-        raise _fail(source, "trajectory.shape", f"must be \"quintic\" or \"bangbang\", "
-                                                f"got {shape!r}")
-    return {"kind": kind, "poses": [_pose(source, f"trajectory.poses[{i}]", p)
-                                    for i, p in enumerate(poses)],
-            "times": times, "shape": shape}
+           "load_spatial", "apply_sets", "runs_of", "check_spatial", "run_spatial",
+           "spatial_toml", "SpatialSpec", "is_spatial_run", "animate_spatial_run",
+           "run_scenario", "reference"]
 
 
 def reference(traj: dict):
@@ -298,43 +65,6 @@ def reference(traj: dict):
     return SE3Move(traj["start"]["position"], _rotation(traj["start"]["rotation"]),
                    traj["end"]["position"], _rotation(traj["end"]["rotation"]),
                    traj["duration"], traj["kind"])
-
-
-def _rows(source, value):
-    if not isinstance(value, list) or len(value) != 3:
-        raise _fail(source, "payload.inertia", f"must be 3 rows of 3 numbers, got {value!r}")
-    return value
-
-
-def load_spatial(path: str | os.PathLike, sets=()) -> SpatialSpec:
-    """A spatial scenario file, with ``--set KEY=VALUE`` overrides, checked."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DualarmError(f"{path}: cannot read it: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise DualarmError(f"{path}: not valid TOML: {exc}") from None
-    return parse_spatial(apply_sets(data, sets, str(path)), str(path))
-
-
-def apply_sets(data: dict, sets, source: str) -> dict:
-    """``KEY=VALUE`` overrides (a TOML value; ``arms[1].robot="ur5"``) on a copy."""
-    data = copy.deepcopy(data)
-    for item in sets:
-        key, value = _set_value(item)
-        node = data
-        parts = key.split(".")
-        for part in parts[:-1]:
-            name, _, index = part.partition("[")
-            node = node.setdefault(name, {})
-            if index:
-                try:
-                    node = node[int(index.rstrip("]"))]
-                except (IndexError, ValueError, TypeError, KeyError):
-                    raise DualarmError(f"{source}: --set {key}: no {part}") from None
-        node[parts[-1]] = value
-    return data
 
 
 # ----------------------------------------------------------------------
@@ -378,15 +108,17 @@ class _Built:
     start: object
 
 
-def build_spatial(spec: SpatialSpec) -> _Built:
-    """The plant, the controllers' model, the reference and the consistent start."""
+def build_spatial(spec: SpatialSpec, ratio: float = 1.0) -> _Built:
+    """The plant, the controllers' model, the reference and the consistent start,
+    with the payload's mass and inertia times ``ratio`` (paper notes item 9)."""
     from ..model.spatial_chain import SpatialSystem
 
     d = spec.data
     g = d["scenario"]["gravity"]
     arms = tuple(_arm(a, g) for a in d["arms"])
-    plant = SpatialSystem(arms, _payload(d["payload"]), g)
-    model = SpatialSystem(arms, _payload(d["payload"], 1 + d["model"]["payload_error"]), g)
+    plant = SpatialSystem(arms, _payload(d["payload"], ratio), g)
+    model = SpatialSystem(arms, _payload(d["payload"],
+                                         ratio * (1 + d["model"]["payload_error"])), g)
     ref = reference(d["trajectory"])
     r0 = ref(0.0)
     start = plant.state(r0.p, r0.R)
@@ -405,14 +137,17 @@ def check_spatial(spec: SpatialSpec) -> _Built:
     reach its grasp (closed-chain inverse kinematics from the previous pose's
     joints), and the torques that hold the payload still there (the least-squares
     torques of eq. 15 with 6-D wrenches, the redundant arms' self-motion held too:
-    `redundant_least_squares`) must be within every joint's limit."""
+    `redundant_least_squares`) must be within every joint's limit, at every
+    ratio of ``cases.ratios``. Returns the build at the payload as given."""
     from ..control.spatial import redundant_least_squares
     from ..errors import WorkspaceError
+    from ..model.spatial_chain import SpatialSystem
 
     b = build_spatial(spec)
     s = b.start
     T = b.reference.t_final
     times = set(np.linspace(0.0, T, CHECK_POSES)) | set(spec.data["trajectory"].get("times", ()))
+    poses = []
     for t in sorted(times):
         if t > 0:
             r = b.reference(t)
@@ -421,23 +156,30 @@ def check_spatial(spec: SpatialSpec) -> _Built:
             except WorkspaceError as exc:
                 raise DualarmError(f"{spec.source}: trajectory: at t = {t:.3g} s of the "
                                    f"reference, {exc}") from None
-        terms = b.plant.arm_terms(s)
-        E, _, w0 = b.plant.torque_map(s, terms)
-        tau = redundant_least_squares(terms, E, w0, np.zeros(6),
-                                      tuple(np.zeros(a.n) for a in b.plant.arms))
-        o = 0
-        for arm in b.plant.arms:
-            tk = tau[o:o + arm.n]
-            o += arm.n
-            over = np.abs(tk) / arm.tau_max
-            j = int(np.argmax(over))
-            if over[j] > 1:
-                raise DualarmError(
-                    f"{spec.source}: payload: holding the {spec.data['payload']['mass']:g}-kg "
-                    f"payload still at t = {t:.3g} s of the reference takes {abs(tk[j]):.3g} "
-                    f"N m at arm '{arm.name}' joint '{arm.joint_names[j]}', past its limit "
-                    f"of {arm.tau_max[j]:.3g} N m; lighten the payload or move the bases or "
-                    "the path")
+        poses.append((t, s))
+    for ratio in sorted({r for _, _, r in runs_of(spec)}):
+        plant = SpatialSystem(b.plant.arms, _payload(spec.data["payload"], ratio),
+                              b.plant.gravity)
+        mass = f"{ratio * spec.data['payload']['mass']:g}-kg payload" + (
+            f" (ratio {ratio:g})" if "cases" in spec.data else "")
+        for t, s in poses:
+            terms = plant.arm_terms(s)
+            E, _, w0 = plant.torque_map(s, terms)
+            tau = redundant_least_squares(terms, E, w0, np.zeros(6),
+                                          tuple(np.zeros(a.n) for a in plant.arms))
+            o = 0
+            for arm in plant.arms:
+                tk = tau[o:o + arm.n]
+                o += arm.n
+                over = np.abs(tk) / arm.tau_max
+                j = int(np.argmax(over))
+                if over[j] > 1:
+                    raise DualarmError(
+                        f"{spec.source}: payload: holding the {mass} still at t = {t:.3g} s "
+                        f"of the reference takes {abs(tk[j]):.3g} N m at arm '{arm.name}' "
+                        f"joint '{arm.joint_names[j]}', past its limit of "
+                        f"{arm.tau_max[j]:.3g} N m; lighten the payload or move the bases "
+                        "or the path")
     return b
 
 
@@ -462,14 +204,15 @@ def controller(name: str, b: _Built, spec: SpatialSpec):
 # running
 
 
-def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
-    """Run controller ``name``: its metrics and its samples as CSV text."""
+def _one(spec: SpatialSpec, run_id: str, name: str, ratio: float) -> tuple[str, dict, str]:
+    """Run controller ``name`` at payload ``ratio``: its metrics and its samples as
+    CSV text."""
     import warnings
 
     from ..model.spatial_chain import log3
     from ..sim.spatial import simulate_spatial
 
-    b = build_spatial(spec)
+    b = build_spatial(spec, ratio)
     ctl = controller(name, b, spec)
     r = spec.data["run"]
     with warnings.catch_warnings():
@@ -483,7 +226,8 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
              else np.zeros((len(res.t), 0)))
     pos, ang = res.rms_errors() if len(res.t) else (math.nan, math.nan)
     metrics = {
-        "controller": name, "estimates": int(ctl.initial_state().size), "status": res.status,
+        "controller": name, "ratio": ratio, "estimates": int(ctl.initial_state().size),
+        "status": res.status,
         "t_end": float(res.t[-1]) if len(res.t) else 0.0,
         "rms_position_mm": pos, "rms_angle_mrad": ang,
         "max_position_mm": 1e3 * float(e_pos.max()) if len(res.t) else math.nan,
@@ -522,7 +266,7 @@ def _one(spec: SpatialSpec, name: str) -> tuple[str, dict, str]:
     header = ",".join(cols)
     rows = np.column_stack(list(cols.values())) if len(res.t) else np.zeros((0, len(cols)))
     text = header + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n"
-    return name, metrics, text
+    return run_id, metrics, text
 
 
 def _peak(internal: np.ndarray, part: slice) -> float:
@@ -625,7 +369,7 @@ def _write_manifest(out: Path, spec: SpatialSpec, runs: dict, complete: bool) ->
         "files": files}, indent=1, default=float) + "\n")
 
 
-SUMMARY_COLUMNS = ("controller", "estimates", "status", "t_end", "rms_position_mm",
+SUMMARY_COLUMNS = ("controller", "ratio", "estimates", "status", "t_end", "rms_position_mm",
                    "rms_angle_mrad", "max_position_mm", "max_angle_mrad",
                    "peak_torque_fraction", "mass_estimate_kg", "max_closure",
                    "max_internal_force_N", "max_internal_moment_Nm")
@@ -637,7 +381,8 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
     docstring) and return the summary rows (`SUMMARY_COLUMNS`)."""
     check_folder(out, "spatial", force=force)
     b = check_spatial(spec)  # everything checked before the first file is written
-    names = spec.data["controllers"]["run"]
+    runs = runs_of(spec)
+    names = [i for i, _, _ in runs]
     old = _manifest(out)
     done: dict = {}
     if old.get("scenario_hash") == spec.digest():
@@ -651,15 +396,18 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
     atomic_write(out / "scenario.toml", text if text is not None else spatial_toml(
         spec.data, f"{spec.name}: the scenario as dualarm ran it"))
     _write_manifest(out, spec, done, complete=False)
-    todo = [n for n in names if n not in done]
+    todo = [r for r in runs if r[0] not in done]
     if not quiet:
         kept = f" ({len(done)} kept from the last run)" if done else ""
-        print(f"{spec.name}: {len(names)} controller(s) on {len(b.plant.arms)} arms "
+        n_ctl = len(spec.data["controllers"]["run"])
+        at = (f" at {len(spec.data['cases']['ratios'])} payload ratio(s)"
+              if "cases" in spec.data else "")
+        print(f"{spec.name}: {n_ctl} controller(s){at} on {len(b.plant.arms)} arms "
               f"({', '.join(a.name for a in b.plant.arms)}){kept} -> {out}", flush=True)
     workers = max(1, min(len(todo), jobs or os.cpu_count() or 1))
     if todo:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_one, spec, n) for n in todo]
+            futures = [pool.submit(_one, spec, *r) for r in todo]
             for fut in futures:
                 name, metrics, csv = fut.result()
                 atomic_write(out / "runs" / f"{name}.csv", csv)
@@ -670,19 +418,24 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
                           f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}",
                           flush=True)
     rows = [done[n] for n in names]
-    _write_summary(out, rows)
+    _write_summary(out, rows, "cases" in spec.data)
     if figures:
         from ..plotting.spatial import write_spatial_figure
 
-        runs = {n: {**_read_run(out / "runs" / f"{n}.csv"),
-                    "stopped": done[n]["status"] != "completed"} for n in names}
-        write_spatial_figure(out / "figures" / "spatial_errors", runs,
-                             b.plant.payload.parameters(), spec.name)
+        for ratio in dict.fromkeys(r for _, _, r in runs):  # one figure per ratio
+            these = {ctl: {**_read_run(out / "runs" / f"{i}.csv"),
+                           "stopped": done[i]["status"] != "completed"}
+                     for i, ctl, r in runs if r == ratio}
+            cases = "cases" in spec.data
+            stem = f"spatial_errors_r{ratio:g}" if cases else "spatial_errors"
+            write_spatial_figure(out / "figures" / stem, these,
+                                 _payload(spec.data["payload"], ratio).parameters(),
+                                 f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
     _write_manifest(out, spec, done, complete=True)
     return rows
 
 
-def _write_summary(out: Path, rows: list[dict]) -> None:
+def _write_summary(out: Path, rows: list[dict], ratios: bool = False) -> None:
     lines = [",".join(SUMMARY_COLUMNS)]
     for r in rows:
         v = {c: r.get(c, math.nan) for c in SUMMARY_COLUMNS}  # a kept run may lack new ones
@@ -690,24 +443,14 @@ def _write_summary(out: Path, rows: list[dict]) -> None:
                               (f"{v[c]:.6g}" if isinstance(v[c], float) else str(v[c]))
                               for c in SUMMARY_COLUMNS))
     atomic_write(out / "summary.csv", "\n".join(lines) + "\n")
-    md = ["| controller | estimates | RMS position (mm) | RMS orientation (mrad) | "
-          "peak torque / limit | peak internal force (N) | mass estimate (kg) | status |",
-          "|---|---:|---:|---:|---:|---:|---:|---|"]
+    md = ["| controller | " + ("ratio | " if ratios else "") + "estimates | RMS position "
+          "(mm) | RMS orientation (mrad) | peak torque / limit | peak internal force (N) | "
+          "mass estimate (kg) | status |",
+          "|---|" + ("---:|" if ratios else "") + "---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         mass = "" if math.isnan(r["mass_estimate_kg"]) else f"{r['mass_estimate_kg']:.3g}"
-        md.append(f"| {r['controller']} | {r['estimates']} | {r['rms_position_mm']:.3g} | "
+        ratio = f" {r.get('ratio', 1.0):g} |" if ratios else ""
+        md.append(f"| {r['controller']} |{ratio} {r['estimates']} | {r['rms_position_mm']:.3g} | "
                   f"{r['rms_angle_mrad']:.3g} | {r['peak_torque_fraction']:.2f} | "
                   f"{r.get('max_internal_force_N', math.nan):.3g} | {mass} | {r['status']} |")
     atomic_write(out / "summary.md", "\n".join(md) + "\n")
-
-
-def spatial_toml(data: dict, title: str = "") -> str:
-    """A spatial scenario's tables (`SpatialSpec.data`) as TOML text, each value
-    written by tomlkit as the planar scenarios' are."""
-    lines = [f"# {title}"] if title else []
-    lines += ["[scenario]"] + [f"{k} = {_fmt(v)}" for k, v in data["scenario"].items()]
-    for a in data["arms"]:
-        lines += ["", "[[arms]]"] + [f"{k} = {_fmt(v)}" for k, v in a.items()]
-    for table in ("payload", "model", "trajectory", "controllers", "run"):
-        lines += ["", f"[{table}]"] + [f"{k} = {_fmt(v)}" for k, v in data[table].items()]
-    return "\n".join(lines) + "\n"

@@ -61,7 +61,8 @@ rtol = 1e-7
 
 _TWO_GENERIC = '''\
 # Two 7-joint arms defined in code (no URDF, no extra package beyond Pinocchio)
-# carry a 2-kg box 5 cm and turn it 0.1 rad in 1 s, then hold it for 1 s; the
+# carry a box 5 cm and turn it 0.1 rad in 1 s, then hold it for 1 s, at the
+# paper's three payload ratios (1:5, 1:1, 5:1: a 0.12-, 0.6- and 3-kg box); the
 # controllers' model of the box is half its mass and inertia.
 # Run it with: dualarm run FILE.toml (every field: docs/spatial.md)
 [scenario]
@@ -79,9 +80,9 @@ generic = 7
 base_position = [0.0, -0.6, 0.0]
 
 [payload]
-mass = 2.0
+mass = 0.6                   # kg at ratio 1; at 5:1 (3 kg) holding it takes 0.95 of a wrist's limit
 com = [0.01, -0.02, 0.03]
-inertia = [[0.02, 0.0, 0.0], [0.0, 0.012, 0.0], [0.0, 0.0, 0.025]]
+inertia = [[0.006, 0.0, 0.0], [0.0, 0.0036, 0.0], [0.0, 0.0, 0.0075]]
 grasps = [
     { position = [0.0, 0.2, 0.0], rotation = [1.5707963267948966, 0.0, 0.0] },
     { position = [0.0, -0.2, 0.0], rotation = [-1.5707963267948966, 0.0, 0.0] },
@@ -97,7 +98,7 @@ end = { position = [0.5, 0.05, 0.5], rotation = [0.1, -0.05, 0.0] }
 duration = 1.0
 
 [controllers]
-run = ["computed_torque", "fixed", "reduced", "full"]
+run = ["computed_torque", "fixed", "reduced", "reduced_arms", "full"]
 lam = 5.0
 wq = 2.0
 
@@ -105,6 +106,9 @@ wq = 2.0
 t_final = 2.0
 samples = 41
 rtol = 1e-7
+
+[cases]
+ratios = [0.2, 1.0, 5.0]     # the payload's mass and inertia times each (paper notes item 9)
 '''
 
 #: Built-in spatial scenarios (``dualarm scenario show NAME``).
