@@ -3,8 +3,10 @@ manipulation): the cost of one reduced-dynamics evaluation (eq. 9 in 6-D), of on
 constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the same
 chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
-closed-loop right-hand side, and of 5-s closed-loop runs. Everything here is numpy
-over Pinocchio calls from Python; nothing is compiled yet.
+closed-loop right-hand side (with the simulator's plant, Pinocchio's
+``constraintDynamics``, and with dualarm's KKT formulation), and of 5-s
+closed-loop runs. The controllers are numpy over Pinocchio calls from Python;
+nothing of dualarm's is compiled yet.
 
 Run:  python benchmarks/bench_spatial.py [--no-runs]
 """
@@ -71,14 +73,19 @@ if __name__ == "__main__":
     red = ctls["reduced adaptive"]
     c0 = red.initial_state()
 
-    def rhs():
+    plant = pinocchio_chain(system, (20.0, 100.0))  # simulate_spatial's default plant
+
+    def rhs(derivative):
         st = system.unpack(y)
         out = red.compute(0.5, st, c0, move(0.5))
-        return system.derivative(y, (out.tau[:7], out.tau[7:]), (20.0, 100.0))
+        return derivative(y, (out.tau[:7], out.tau[7:]))
 
-    t_rhs = per_call_us(rhs, 100)
-    print(f"closed-loop right-hand side (reduced adaptive): {t_rhs:7.1f} us "
+    t_rhs = per_call_us(lambda: rhs(plant.derivative), 100)
+    print(f"closed-loop right-hand side (reduced adaptive, Pinocchio plant): {t_rhs:7.1f} us "
           f"({t_rhs / t_pin:.1f} x constraintDynamics; target 3 x)")
+    t_kkt = per_call_us(lambda: rhs(lambda y, tau: system.derivative(y, tau, (20.0, 100.0))),
+                        100)
+    print(f"closed-loop right-hand side (reduced adaptive, KKT plant):       {t_kkt:7.1f} us")
     if "--no-runs" not in sys.argv:
         for name, ctl in ctls.items():
             t0 = time.perf_counter()

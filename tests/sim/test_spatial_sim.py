@@ -58,3 +58,21 @@ def test_a_run_past_a_joint_limit_stops_and_keeps_its_samples(system):
     assert 0 < res.t[-1] < 2.0 and len(res.t) == res.tau.shape[0] == res.p.shape[0]
     k = 0 if "arm 'A'" in res.status else 1
     assert np.all(res.q[k] >= system.arms[k].q_min) and np.all(res.q[k] <= system.arms[k].q_max)
+
+
+def test_the_two_plants_give_the_same_run(system):
+    """The simulator's default plant (Pinocchio's constraintDynamics) and dualarm's
+    KKT formulation, under the same controller from the same start."""
+    from dualarm.control.spatial import SpatialComputedTorque
+
+    s0 = system.state(REF(0).p, rotation(0.02, 0.0, 0.0) @ REF(0).R)
+    ctl = SpatialComputedTorque(system, q_ref=s0.q)
+    runs = [simulate_spatial(system, ctl, REF, 0.3, s0=s0, samples=7, rtol=1e-10,
+                             atol=1e-12, engine=e) for e in ("pinocchio", "dualarm")]
+    assert all(r.completed for r in runs)
+    assert np.abs(runs[0].p - runs[1].p).max() < 1e-9
+    assert np.abs(runs[0].V - runs[1].V).max() < 1e-8
+    # it tracks: computed torque's critically damped error (1 + lam t) e^(-lam t)
+    assert runs[0].angle_error()[-1] == pytest.approx(0.02 * 2.5 * np.exp(-1.5), rel=1e-3)
+    with pytest.raises(ValueError, match="engine must be"):
+        simulate_spatial(system, ctl, REF, 0.1, engine="bullet")

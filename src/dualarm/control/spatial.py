@@ -148,7 +148,7 @@ def redundant_least_squares(terms, E: np.ndarray, w: np.ndarray, Vdot: np.ndarra
     for k, t in enumerate(terms):
         n = t.M.shape[0]
         if n > 6:
-            Minv = np.linalg.inv(t.M)
+            Minv = t.Minv
             P = Minv - t.MiJT @ t.Q @ t.MiJT.T
             r = -Minv @ t.h - t.MiJT @ (t.Q @ (t.drift - t.G @ Vdot))
             if tau0 is not None:

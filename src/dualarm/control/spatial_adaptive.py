@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..model.so3 import cross
 from ..model.spatial_chain import SpatialState, SpatialSystem, skew
 from ..model.spatial_regressor import payload_regressor
 from .adaptive import check_lambda, positive_vector
@@ -279,7 +280,7 @@ class SpatialFullAdaptive(SpatialController):
             G = self.model.grasp_jacobian(k, s.R)
             rho = s.R @ self.model.payload.grasps[k][0]
             Gd = np.zeros((6, 6))
-            Gd[:3, 3:] = -skew(np.cross(w, rho))
+            Gd[:3, 3:] = -skew(cross(w, rho))
             b = G @ err.V_r  # the grasp's reference twist, and its rate
             b_dot = Gd @ err.V_r + G @ err.Vdot_r
             S = np.linalg.inv(J @ J.T)

@@ -29,6 +29,7 @@ a prismatic joint (a gripper's fingers) can be locked at a position
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import math
 import os
@@ -70,7 +71,9 @@ READY: dict[str, tuple[float, ...]] = {
 }
 
 
+@functools.cache
 def _pin():
+    """The pinocchio module (imported once; `DualarmError` without it)."""
     if importlib.util.find_spec("pinocchio") is None:
         raise DualarmError(NO_PINOCCHIO)
     import pinocchio
@@ -113,6 +116,7 @@ class SpatialArm:
     ready: tuple | None = None
     _data: Any = field(init=False, repr=False, compare=False)
     _tool_id: int = field(init=False, repr=False, compare=False)
+    _low: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -134,6 +138,7 @@ class SpatialArm:
         object.__setattr__(self, "ready", np.clip(ready, m.lowerPositionLimit,
                                                   m.upperPositionLimit))
         object.__setattr__(self, "_data", m.createData())
+        object.__setattr__(self, "_low", np.tril_indices(m.nv, -1))
 
     # ------------------------------------------------------------------
     # construction
@@ -353,7 +358,9 @@ class SpatialArm:
         """``M(q)`` (n, n), symmetric positive definite (CRBA)."""
         pin = _pin()
         M = np.array(pin.crba(self.model, self._data, self._q(q)))
-        return np.triu(M) + np.triu(M, 1).T
+        low = self._low  # CRBA fills the upper triangle only
+        M[low] = M.T[low]
+        return M
 
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """``C(q, qd)`` (n, n) with ``dM/dt - 2 C`` skew-symmetric (Pinocchio's

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
+from .so3 import cross, skew
 from .spatial_arm import GRAVITY, SpatialArm, _pin
 
 __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "ArmTerms",
@@ -46,11 +47,6 @@ __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics",
 #: it tries without seeds (`SpatialSystem.state`).
 IK_ITERATIONS = 300
 IK_STARTS = 20
-
-
-def skew(a) -> np.ndarray:
-    """``[a]x`` (3, 3): ``skew(a) @ b = a x b``."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
 def exp3(w: np.ndarray) -> np.ndarray:
@@ -160,7 +156,7 @@ class ArmTerms(NamedTuple):
     + g`` (n,), ``J`` (6, n), ``jdot_qd`` (6,), the grasp's ``gdot_v = Gdot V`` (6,),
     ``G`` (6, 6), ``Q = (J M^-1 J^T)^-1`` (6, 6), ``MiJT = M^-1 J^T`` (n, 6) and
     ``drift = Jdot qd - Gdot V - J M^-1 h`` (6,): the tool's acceleration mismatch
-    under zero torque."""
+    under zero torque; and ``Minv = M^-1`` (n, n)."""
 
     M: np.ndarray
     h: np.ndarray
@@ -171,6 +167,7 @@ class ArmTerms(NamedTuple):
     Q: np.ndarray
     MiJT: np.ndarray
     drift: np.ndarray
+    Minv: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -236,8 +233,8 @@ class SpatialSystem:
         M[3:, 3:] = IO
         w = V[3:]
         g = np.asarray(self.gravity, dtype=float)
-        b = np.concatenate([m * np.cross(w, np.cross(w, c)) - m * g,
-                            np.cross(w, IO @ w) - np.cross(c, m * g)])
+        b = np.concatenate([m * cross(w, cross(w, c)) - m * g,
+                            cross(w, IO @ w) - cross(c, m * g)])
         return M, b
 
     # ------------------------------------------------------------------
@@ -302,14 +299,15 @@ class SpatialSystem:
             M = arm.mass_matrix(q)
             h = arm.inverse_dynamics(q, qd, np.zeros(arm.n))  # C qd + g
             J = arm.jacobian(q)
-            MiJT = np.linalg.solve(M, J.T)
+            Minv = np.linalg.inv(M)
+            MiJT = Minv @ J.T
             rho = s.R @ self.payload.grasps[k][0]
             w = s.V[3:]
-            gdot_v = np.concatenate([np.cross(w, np.cross(w, rho)), np.zeros(3)])
+            gdot_v = np.concatenate([cross(w, cross(w, rho)), np.zeros(3)])
             jdot_qd = arm.jacobian_dot_qd(q, qd)
             out.append(ArmTerms(M, h, J, jdot_qd, gdot_v, self.grasp_jacobian(k, s.R),
                                 np.linalg.inv(J @ MiJT), MiJT,
-                                jdot_qd - gdot_v - MiJT.T @ h))
+                                jdot_qd - gdot_v - MiJT.T @ h, Minv))
         return tuple(out)
 
     def torque_map(self, s: SpatialState, terms: tuple[ArmTerms, ...] | None = None
@@ -345,7 +343,7 @@ class SpatialSystem:
             # eq. (7): F_k = Q_k (J_k M_k^-1 tau_k + drift_k - G_k Vdot); eq. (1) for qdd_k
             Fk = t.Q @ (t.MiJT.T @ tk + t.drift - t.G @ Vdot)
             F.append(Fk)
-            qdd.append(np.linalg.solve(t.M, tk - t.h - t.J.T @ Fk))
+            qdd.append(t.Minv @ (tk - t.h - t.J.T @ Fk))
         return SpatialDynamics(Vdot, tuple(qdd), np.array(F))
 
     def constrained_dynamics(self, s: SpatialState, tau, gains=(0.0, 0.0)) -> SpatialDynamics:

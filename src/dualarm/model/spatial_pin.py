@@ -1,6 +1,7 @@
 """The spatial closed chain as one Pinocchio model with rigid 6-D constraints: an
-independent formulation for cross-checks and a cost reference (Pinocchio's
-``constraintDynamics``, Carpentier et al. 2019; its proximal solver of the KKT system).
+independent formulation for cross-checks, a cost reference, and the spatial
+simulator's default plant (Pinocchio's ``constraintDynamics``, Carpentier et al.
+2019; its proximal solver of the KKT system).
 
 Every arm's joints (renamed ``<arm>/<joint>``) and a free-flyer joint carrying the
 payload's inertia sit in one model; each grasp is a ``CONTACT_6D``
@@ -18,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .so3 import cross, skew
 from .spatial_arm import _pin
 from .spatial_chain import SpatialDynamics, SpatialState, SpatialSystem
 
@@ -58,7 +60,7 @@ class PinocchioChain:
         vl, wl = v[N:N + 3], v[N + 3:]
         al, alpha = a[N:N + 3], a[N + 3:]
         # the body's spatial acceleration -> the reference point's classical one
-        Vdot = np.concatenate([s.R @ (al + np.cross(wl, vl)), s.R @ alpha])
+        Vdot = np.concatenate([s.R @ (al + cross(wl, vl)), s.R @ alpha])
         qdd, o = [], 0
         for arm in self.system.arms:
             qdd.append(a[o:o + arm.n])
@@ -66,8 +68,19 @@ class PinocchioChain:
         return SpatialDynamics(Vdot, tuple(qdd), np.zeros((0, 6)))
 
 
-def pinocchio_chain(system: SpatialSystem) -> PinocchioChain:
-    """The chain as one Pinocchio model with a 6-D constraint per grasp."""
+    def derivative(self, y: np.ndarray, tau) -> np.ndarray:
+        """``dy/dt`` of `SpatialSystem.pack`'s vector under ``tau`` (one array per arm):
+        the same layout as `SpatialSystem.derivative`, the accelerations from
+        ``constraintDynamics`` (its Baumgarte gains from `pinocchio_chain`)."""
+        s = self.system.unpack(y)
+        d = self.dynamics(s, tau)
+        return np.concatenate([*s.qd, *d.qdd, s.V[:3], (skew(s.V[3:]) @ s.R).ravel(), d.Vdot])
+
+
+def pinocchio_chain(system: SpatialSystem, baumgarte=(0.0, 0.0)) -> PinocchioChain:
+    """The chain as one Pinocchio model with a 6-D constraint per grasp;
+    ``baumgarte = (k_v, k_p)``: Pinocchio's correction of each grasp's velocity and
+    pose error (for integrating `PinocchioChain.derivative`)."""
     pin = _pin()
     model = pin.Model()
     tools = []
@@ -90,9 +103,12 @@ def pinocchio_chain(system: SpatialSystem) -> PinocchioChain:
     model.gravity = pin.Motion(np.asarray(system.gravity, dtype=float), np.zeros(3))
     constraints = pin.StdVec_RigidConstraintModel()
     for (jid, place), (r, Rg) in zip(tools, P.grasps, strict=True):
-        constraints.append(pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, jid,
-                                                    place, free, pin.SE3(Rg, r),
-                                                    pin.ReferenceFrame.LOCAL))
+        cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, jid, place, free,
+                                      pin.SE3(Rg, r), pin.ReferenceFrame.LOCAL)
+        bp = cm.m_baumgarte_parameters
+        bp.Kd, bp.Kp = float(baumgarte[0]), float(baumgarte[1])
+        cm.setBaumgarteCorrectorParameters(bp)
+        constraints.append(cm)
     data = model.createData()
     cdata = pin.StdVec_RigidConstraintData()
     for c in constraints:

@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .so3 import cross
+from .so3 import skew as _skew
+
 __all__ = ["payload_regressor", "payload_mass_matrix", "payload_coriolis", "payload_gravity",
            "inertia_matrix"]
-
-
-def _skew(a) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
 def _inertia_columns(x) -> np.ndarray:
@@ -63,11 +62,11 @@ def payload_coriolis(p, R, V) -> np.ndarray:
     """``C_e(R, V)`` (6, 6) (module docstring): ``dM_e/dt - 2 C_e`` skew."""
     m, h, I = _world(p, R)
     v, w = V[:3], V[3:]
-    Sw, Sh, Swh = _skew(w), _skew(h), _skew(np.cross(w, h))
+    Sw, Sh, Swh = _skew(w), _skew(h), _skew(cross(w, h))
     C = np.zeros((6, 6))
     C[:3, 3:] = -0.5 * (Swh + Sw @ Sh)
     C[3:, :3] = 0.5 * (Swh + Sh @ Sw)
-    C[3:, 3:] = 0.5 * (Sw @ I - I @ Sw - _skew(I @ w) - _skew(np.cross(v, h)))
+    C[3:, 3:] = 0.5 * (Sw @ I - I @ Sw - _skew(I @ w) - _skew(cross(v, h)))
     return C
 
 
@@ -75,7 +74,7 @@ def payload_gravity(p, R, gravity) -> np.ndarray:
     """``g_e = [-m g; -h x g]`` (6,): the wrench that holds the payload against gravity."""
     m, h, _ = _world(p, R)
     g = np.asarray(gravity, dtype=float)
-    return np.concatenate([-m * g, -np.cross(h, g)])
+    return np.concatenate([-m * g, -cross(h, g)])
 
 
 def payload_regressor(R, V, V_r, a, gravity) -> np.ndarray:
@@ -98,10 +97,10 @@ def payload_regressor(R, V, V_r, a, gravity) -> np.ndarray:
     Y = np.zeros((6, 10))  # body axes first
     Y[:3, 0] = av - g
     Y[:3, 1:4] = _skew(aw) + 0.5 * (Swr @ Sw + Sw @ Swr)
-    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_skew(vr) @ Sw + _skew(np.cross(w, vr)))
+    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_skew(vr) @ Sw + _skew(cross(w, vr)))
                   + 0.5 * Swr @ Sv + _skew(g))
     Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (Sw @ _inertia_columns(wr)
-                 - _inertia_columns(np.cross(w, wr)) + Swr @ _inertia_columns(w)))
+                 - _inertia_columns(cross(w, wr)) + Swr @ _inertia_columns(w)))
     Y[:3] = R @ Y[:3]
     Y[3:] = R @ Y[3:]
     return Y

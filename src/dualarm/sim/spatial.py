@@ -1,8 +1,10 @@
 """Closed-loop simulation of the spatial chain (docs/conventions.md, "Spatial
 simulation").
 
-The plant is `SpatialSystem.constrained_dynamics` (the KKT formulation) with
-Baumgarte stabilisation of the grasps, integrated with the controller's state by
+The plant is Pinocchio's ``constraintDynamics`` on the chain as one model
+(`dualarm.model.spatial_pin`; or, with ``engine="dualarm"``,
+`SpatialSystem.constrained_dynamics`, the KKT formulation) with Baumgarte
+stabilisation of the grasps, integrated with the controller's state by
 scipy's DOP853, piece by piece between the reference's breakpoints (where its
 acceleration jumps). The run stops at a guard, keeping every sample computed so
 far and saying why in `SpatialResult.status`: an arm's tool Jacobian nearly
@@ -116,8 +118,8 @@ def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
 
 def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float, *,
                      s0: SpatialState | None = None, samples: int = 201, rtol: float = 1e-7,
-                     atol: float = 1e-9, gains=BAUMGARTE, saturate: bool = False
-                     ) -> SpatialResult:
+                     atol: float = 1e-9, gains=BAUMGARTE, saturate: bool = False,
+                     engine: str = "pinocchio") -> SpatialResult:
     """Run ``controller`` on ``plant`` along ``reference`` from 0 to ``t_final`` s.
 
     Parameters
@@ -141,6 +143,11 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         Clip every joint's torque to its limit (``SpatialArm.tau_max``) before the
         plant, as the robot's drives would; `SpatialResult.tau` holds the torques
         applied, ``tau_cmd`` the controller's.
+    engine : {"pinocchio", "dualarm"}
+        The plant's accelerations: Pinocchio's ``constraintDynamics`` on the chain
+        as one model (`dualarm.model.spatial_pin`, compiled: ~7 times faster) or
+        dualarm's KKT formulation (`SpatialSystem.constrained_dynamics`); they agree
+        to 1e-9, each with Baumgarte terms ``gains`` on the grasps' errors.
     """
     if not (t_final > 0 and np.isfinite(t_final)):
         raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
@@ -150,6 +157,18 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     n_plant = plant.pack(s0).size
     y0 = np.concatenate([plant.pack(s0), controller.initial_state()])
     times = np.linspace(0.0, t_final, samples)
+    if engine == "pinocchio":
+        from ..model.spatial_pin import pinocchio_chain
+
+        chain = pinocchio_chain(plant, gains)
+
+        def accelerations(y, taus):
+            return chain.derivative(y, taus)
+    elif engine == "dualarm":
+        def accelerations(y, taus):
+            return plant.derivative(y, taus, gains)
+    else:
+        raise ValueError(f"engine must be 'pinocchio' or 'dualarm', got {engine!r}")
     limit = np.concatenate([a.tau_max for a in plant.arms]) if saturate else None
     cuts = sorted({0.0, t_final, *(float(b) for b in getattr(reference, "breakpoints", ())
                                    if 0 < b < t_final)})
@@ -160,7 +179,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             out = controller.compute(t, s, y[n_plant:], reference(t))
             tau = out.tau if limit is None else np.clip(out.tau, -limit, limit)
             taus = split_torques(plant, tau)
-            return np.concatenate([plant.derivative(y[:n_plant], taus, gains), out.c_dot])
+            return np.concatenate([accelerations(y[:n_plant], taus), out.c_dot])
         except np.linalg.LinAlgError:
             # a trial state the integrator will reject (a step too long): NaN makes it
             # shrink the step; a state that is singular indeed stops at the guard
