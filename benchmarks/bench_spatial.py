@@ -4,11 +4,11 @@ constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the s
 chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
 closed-loop right-hand side (with the simulator's plant, Pinocchio's
-``constraintDynamics``, and with dualarm's KKT formulation), and of 5-s
-closed-loop runs. The controllers are numpy over Pinocchio calls from Python;
-nothing of dualarm's is compiled yet.
+``constraintDynamics``, and with dualarm's KKT formulation), of 5-s closed-loop
+runs, and a 3-D study's throughput. The controllers are numpy over Pinocchio
+calls from Python; nothing of dualarm's is compiled yet.
 
-Run:  python benchmarks/bench_spatial.py [--no-runs]
+Run:  python benchmarks/bench_spatial.py [--no-runs]   (--no-runs: no closed-loop runs or study)
 """
 
 from __future__ import annotations
@@ -96,3 +96,21 @@ if __name__ == "__main__":
             pos, ang = run.rms_errors()
             print(f"5-s closed-loop run, {name:26s}: {dt:6.1f} s (target 1 s), "
                   f"{pos:.3g} mm, {ang:.3g} mrad, {run.status}")
+        # a 3-D study's throughput: two-generic at the paper's three payload ratios
+        # (1:5, 1:1, 5:1) with computed torque and the full-order law, 1 s each, on
+        # every core (dualarm run's process pool)
+        import tempfile
+        import tomllib
+        from pathlib import Path
+
+        from dualarm.study.spatial import SPATIAL_BUILTINS, apply_sets, parse_spatial, run_spatial
+
+        sets = ['controllers.run=["computed_torque", "full"]', "run.t_final=1.0"]
+        spec = parse_spatial(apply_sets(tomllib.loads(SPATIAL_BUILTINS["two-generic"]), sets,
+                                        "two-generic"), "two-generic")
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            rows = run_spatial(spec, Path(tmp) / "study", figures=False, quiet=True)
+            dt = time.perf_counter() - t0
+        print(f"3-D study, {len(rows)} runs of 1 s (two-generic, 3 ratios x 2 controllers): "
+              f"{dt:5.1f} s on {os.cpu_count()} cores, {len(rows) / dt * 60:.1f} runs a minute")

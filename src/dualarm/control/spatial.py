@@ -1,6 +1,8 @@
-"""Controlling the spatial closed chain: the Slotine-Li errors
-in SE(3), the least-squares torque distribution with 6-D wrenches (eq. 15),
-computed torque on eq. (9) in 6-D, and the interface of a spatial controller.
+"""Controlling the spatial closed chain: the Slotine-Li errors in SE(3), the
+least-squares torque distribution with 6-D wrenches (eq. 15, with the redundant
+arms' self-motion and optionally the internal-wrench rule), computed torque on
+eq. (9) in 6-D, and the interface of a spatial controller. The references are in
+`dualarm.control.spatial_trajectory`.
 
 Pose error (docs/conventions.md, "Spatial control"): ``e = [p - p_d; log(R R_d^T)]``,
 the rotation part a rotation vector in world axes (the log map: no singularity
