@@ -220,9 +220,12 @@ def _sweep_aux_parser(action: str) -> argparse.ArgumentParser:
 
 def _sweep(args) -> int:
     from .study import sweep as swp
+    from .study.spatial_sweep import is_spatial_sweep
 
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.file and is_spatial_sweep(args.file):
+        return _spatial_sweep(args)
     if args.max_cases < 1:
         raise DualarmError(f"--max-cases must be >= 1, got {args.max_cases}")
     sweep = swp.builtin_sweep(args.builtin) if args.builtin else swp.load_sweep(
@@ -402,6 +405,36 @@ def _spatial_file(path: str) -> bool:
         return is_spatial(tomllib.loads(Path(path).read_text(encoding="utf-8")))
     except (OSError, ValueError):
         return False
+
+
+def _spatial_sweep(args) -> int:
+    """``dualarm sweep`` on a sweep of a spatial scenario (`dualarm.study.spatial_sweep`)."""
+    from .study.spatial_sweep import load_spatial_sweep, run_spatial_sweep
+
+    for flag, given in (("--dask", args.dask), ("--case", args.case),
+                        ("--keep-runs", args.keep_runs), ("--retry-errors", args.retry_errors),
+                        ("--case-timeout", args.case_timeout is not None)):
+        if given:
+            raise DualarmError(f"{flag}: not for a sweep of a spatial scenario (its points "
+                               "run as `dualarm run` runs them, each run's samples kept)")
+    sweep = load_spatial_sweep(args.file)
+    out = Path(args.out) if args.out else _default_out(args, sweep.name, "sweep")
+    if args.check:
+        from .study.spatial import check_spatial
+
+        for spec in sweep.specs:
+            check_spatial(spec)
+        n = sum(len(spec.data["controllers"]["run"]) * len(spec.data.get("cases", {}).get(
+            "ratios", [1.0])) for spec in sweep.specs)
+        print(f"{args.file}: ok, spatial: {len(sweep.specs)} point(s), {n} run(s)")
+        return 0
+    t0 = time.perf_counter()
+    rows = run_spatial_sweep(sweep, out, jobs=args.jobs, force=args.force, quiet=args.quiet)
+    if not args.quiet:
+        print((out / "sweep.md").read_text(encoding="utf-8"), end="")
+        print(f"wrote {out}/ (sweep.csv, sweep.md, points/, spatial_sweep.json) in "
+              f"{time.perf_counter() - t0:.1f} s")
+    return 0 if all(r["status"] == "completed" for r in rows) else 1
 
 
 def _spatial(args) -> int:

@@ -33,7 +33,8 @@ LOCK_FILE = ".dualarm.lock"
 #: Where a rerun keeps the previous study until the new one is complete.
 PREVIOUS = ".previous"
 #: The manifest of each kind of results folder.
-MANIFESTS = {"study": "manifest.json", "sweep": "sweep.json", "spatial": "spatial.json"}
+MANIFESTS = {"study": "manifest.json", "sweep": "sweep.json", "spatial": "spatial.json",
+             "spatial_sweep": "spatial_sweep.json"}
 
 #: Files a study writes (relative paths); only these may ever be removed.
 _STUDY_FILES = re.compile(
