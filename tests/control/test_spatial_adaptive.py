@@ -5,6 +5,8 @@ guard."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -187,3 +189,40 @@ def test_projection_holds_the_mass_and_inertia_at_their_floor():
         others = [1, 2, 3, 5, 7, 8]
         assert np.array_equal(kept[others], rate[others])
     assert n_held > 0
+
+
+def test_the_consistent_projection_keeps_a_rigid_body():
+    """Near the bound on the pseudo-inertia's smallest eigenvalue g, the rate that
+    would lower g loses that part, along Gamma^-1 n: all of it at or past the bound,
+    half of it at 1.5 times the bound; from twice the bound in, the rate is the law's."""
+    from dualarm.model.spatial_regressor import PSEUDO_INERTIA_BASIS, pseudo_inertia
+
+    system = spatial_two_arms()
+    rng = np.random.default_rng(11)
+    free = SpatialReducedAdaptive(system)
+    held = SpatialReducedAdaptive(system, projection="consistent")
+    p0 = free.initial_state()
+    bound = 0.1 * np.linalg.eigvalsh(pseudo_inertia(p0))[0]
+    n_cut = 0
+    for scale, V0 in itertools.product((1.0, 0.15, 0.08, 0.05),
+                                       rng.uniform(-0.3, 0.3, (4, 6))):
+        # g = 10, 1.5, 0.8, 0.5 times the bound (g is linear in the estimate)
+        s = system.state((0.45, 0.0, 0.45), rotation(0, 0, 0.1), V0)
+        c = p0 * scale
+        beta = min(max(2 - np.linalg.eigvalsh(pseudo_inertia(c))[0] / bound, 0), 1)
+        for t in np.linspace(0.05, 0.95, 4):
+            rate, kept = (x.compute(t, s, c, TRAJ(t)).c_dot for x in (free, held))
+            w, V = np.linalg.eigh(pseudo_inertia(c))
+            n = np.einsum("i,kij,j->k", V[:, 0], PSEUDO_INERTIA_BASIS, V[:, 0])
+            if beta == 0 or n @ rate >= 0:
+                assert np.array_equal(kept, rate)
+            else:
+                n_cut += 1
+                assert n @ kept == pytest.approx((1 - beta) * (n @ rate),
+                                                 abs=1e-12 * np.abs(rate).max())
+                step = rate - kept
+                gn = n / held.gamma
+                assert np.allclose(step, (step @ gn) / (gn @ gn) * gn)
+    assert n_cut > 0
+    with pytest.raises(ValueError, match="projection must be"):
+        SpatialReducedAdaptive(system, projection="lmi")

@@ -78,3 +78,33 @@ def test_arm_slotine_li_regressor_and_jacobian_derivative(n):
         Jd = (arm.jacobian(q + h * qd) - arm.jacobian(q - h * qd)) / (2 * h)
         assert np.allclose(arm.jacobian_dot(q, qd), Jd, atol=1e-7)
         assert np.allclose(arm.jacobian_dot(q, qd) @ qd, arm.jacobian_dot_qd(q, qd), atol=1e-12)
+
+
+def _body(rng, m=None):
+    """A random rigid body's 10 parameters about a body-frame origin off its c.m."""
+    from dualarm.model.so3 import skew
+
+    m = rng.uniform(0.5, 3.0) if m is None else m
+    c = rng.normal(size=3) * 0.1
+    d = rng.uniform(0.01, 0.1, size=3)  # principal second moments: a real body's
+    Rb = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    Ic = Rb @ np.diag([d[1] + d[2], d[0] + d[2], d[0] + d[1]]) @ Rb.T
+    IO = Ic - m * skew(c) @ skew(c)
+    return np.array([m, *(m * c), IO[0, 0], IO[0, 1], IO[1, 1], IO[0, 2], IO[1, 2], IO[2, 2]])
+
+
+def test_the_pseudo_inertia_tells_rigid_bodies():
+    from dualarm.model.spatial_regressor import PSEUDO_INERTIA_BASIS, pseudo_inertia
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        p = _body(rng)
+        J = pseudo_inertia(p)
+        assert np.allclose(J, J.T) and np.linalg.eigvalsh(J)[0] > 0
+        assert np.allclose(J, np.einsum("i,ijk->jk", p, PSEUDO_INERTIA_BASIS))
+    p = _body(rng)
+    assert np.linalg.eigvalsh(pseudo_inertia(p * [-1, 1, 1, 1, 1, 1, 1, 1, 1, 1]))[0] < 0
+    # principal moments that break the triangle inequality (Ixx > Iyy + Izz): no body
+    bad = np.array([1.0, 0, 0, 0, 0.5, 0, 0.2, 0, 0, 0.2])
+    assert np.linalg.eigvalsh(pseudo_inertia(bad))[0] < 0
+    assert np.linalg.eigvalsh(pseudo_inertia(bad * [1, 1, 1, 1, 0.3, 1, 1, 1, 1, 1]))[0] > 0

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..model.so3 import cross
 from ..model.spatial_chain import SpatialState, SpatialSystem, skew
-from ..model.spatial_regressor import payload_regressor
+from ..model.spatial_regressor import PSEUDO_INERTIA_BASIS, payload_regressor, pseudo_inertia
 from .adaptive import check_lambda, positive_vector
 from .base import ControlOutput
 from .spatial import (
@@ -130,11 +130,17 @@ class SpatialReducedAdaptive(SpatialController):
         acceleration ``a = Vdot_r - lam s`` (their reflected inertia, velocity
         terms and gravity; beyond the paper), so that the 10 parameters are the
         payload's alone.
-    projection : bool
-        Keep the estimated mass and principal inertia entries ``Ixx, Iyy, Izz`` at
-        least `PROJECTION_FLOOR` of their initial values: at that floor a rate that
-        would lower one further is set to zero (continuous-time projection, as the
-        planar `Adaptation`'s), so the model's inertia stays positive.
+    projection : {False, True, "floor", "consistent"}
+        ``True`` or ``"floor"``: keep the estimated mass and principal inertia
+        entries ``Ixx, Iyy, Izz`` at least `PROJECTION_FLOOR` of their initial
+        values: at that floor a rate that would lower one further is set to zero
+        (continuous-time projection, as the planar `Adaptation`'s), so the model's
+        inertia stays positive. ``"consistent"``: keep the estimate a rigid body,
+        the smallest eigenvalue of its pseudo-inertia matrix
+        (`dualarm.model.spatial_regressor.pseudo_inertia`) at least
+        `PROJECTION_FLOOR` of its initial one: at that bound the part of the rate
+        that would lower it is removed in Gamma's metric (the projection onto a
+        convex set that keeps the Lyapunov function's decrease).
     squeeze : float, optional
         None: the least-norm torques (eq. 15); a number: the internal-wrench rule,
         the model's grasp wrenches' internal part regulated to this squeeze (N;
@@ -149,10 +155,11 @@ class SpatialReducedAdaptive(SpatialController):
     q_ref: tuple | None = None
     wq: float = 2.0
     compensate: str = "gravity"
-    projection: bool = False
+    projection: bool | str = False
     squeeze: float | None = None
     state_names: tuple[str, ...] = field(default=tuple(f"p_hat_{n}" for n in PARAMETER_NAMES),
                                          init=False)
+    _bound: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -162,12 +169,43 @@ class SpatialReducedAdaptive(SpatialController):
         object.__setattr__(self, "p_hat0", _estimate(self.p_hat0,
                                                      self.model.payload.parameters(), "p_hat0"))
         object.__setattr__(self, "q_ref", _check_posture(self.model, self.q_ref))
+        kind = {False: None, True: "floor", "floor": "floor", "consistent": "consistent"}.get(
+            self.projection, "bad")
+        if kind == "bad":
+            raise ValueError(f"projection must be False, True, 'floor' or 'consistent', got "
+                             f"{self.projection!r}")
+        object.__setattr__(self, "projection", kind or False)
+        lam0 = float(np.linalg.eigvalsh(pseudo_inertia(self.p_hat0))[0])
+        if kind == "consistent" and not lam0 > 0:
+            raise ValueError(f"projection='consistent' needs a rigid body's p_hat0 (its "
+                             f"pseudo-inertia's smallest eigenvalue is {lam0:.3g})")
+        object.__setattr__(self, "_bound", PROJECTION_FLOOR * lam0)
 
     def initial_state(self) -> np.ndarray:
         return self.p_hat0.copy()
 
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[:10]
+
+    def _consistent(self, c: np.ndarray, c_dot: np.ndarray) -> np.ndarray:
+        """The rate with the part that would take ``c`` out of the rigid bodies
+        removed near the bound (class docstring): with ``g(p)`` the pseudo-inertia's
+        smallest eigenvalue and ``n = dg/dp`` (``v^T B_i v``, ``v`` its eigenvector),
+        where ``n . c_dot < 0``:
+        ``c_dot - beta (n . c_dot) / (n^T Gamma^-1 n) Gamma^-1 n``, ``beta`` rising
+        from 0 at ``g = 2 bound`` to 1 at ``g = bound`` (a smooth projection, Pomet
+        and Praly 1992: continuous in ``c``, which the integrator needs)."""
+        w, V = np.linalg.eigh(pseudo_inertia(c))
+        beta = min(max((2 * self._bound - w[0]) / self._bound, 0.0), 1.0)
+        if beta == 0:
+            return c_dot
+        v = V[:, 0]
+        n = np.einsum("i,kij,j->k", v, PSEUDO_INERTIA_BASIS, v)
+        rate = n @ c_dot
+        if rate >= 0:
+            return c_dot
+        gn = n / self.gamma  # Gamma^-1 n
+        return c_dot - beta * rate / (n @ gn) * gn
 
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
@@ -191,7 +229,9 @@ class SpatialReducedAdaptive(SpatialController):
             tau = g_arms + redundant_least_squares(terms, E, f, a, posture, g_arms,
                                                    internal=internal)
         c_dot = -(Y.T @ err.s) / self.gamma if self.adapt else np.zeros(10)
-        if self.projection:
+        if self.projection == "consistent":
+            c_dot = self._consistent(c, c_dot)
+        elif self.projection:
             floor = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
             held = (c[POSITIVE] <= floor) & (c_dot[POSITIVE] < 0)
             c_dot[POSITIVE[held]] = 0.0

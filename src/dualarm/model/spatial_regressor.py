@@ -27,7 +27,7 @@ from .so3 import cross
 from .so3 import skew as _skew
 
 __all__ = ["payload_regressor", "payload_mass_matrix", "payload_coriolis", "payload_gravity",
-           "inertia_matrix"]
+           "inertia_matrix", "pseudo_inertia", "PSEUDO_INERTIA_BASIS"]
 
 
 def _inertia_columns(x) -> np.ndarray:
@@ -104,3 +104,23 @@ def payload_regressor(R, V, V_r, a, gravity) -> np.ndarray:
     Y[:3] = R @ Y[:3]
     Y[3:] = R @ Y[3:]
     return Y
+
+
+def pseudo_inertia(p) -> np.ndarray:
+    """The pseudo-inertia matrix (4, 4) of the parameters ``p`` (10,):
+    ``[[tr(I) / 2 * 1 - I, h], [h^T, m]]`` with ``h = m c`` and ``I`` the inertia about
+    the body frame's origin (Wensing, Kim and Slotine, IEEE RA-L 2017). ``p`` is a
+    rigid body's (a positive mass with a positive-definite inertia about its c.m.
+    that meets the triangle inequalities) exactly when this matrix is positive
+    definite; it is linear in ``p``: ``sum_i p_i PSEUDO_INERTIA_BASIS[i]``."""
+    p = np.asarray(p, dtype=float)
+    I = inertia_matrix(p)
+    J = np.empty((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = p[1:4]
+    J[3, 3] = p[0]
+    return J
+
+
+#: ``d pseudo_inertia(p) / d p_i`` (10, 4, 4): the pseudo-inertia is linear in ``p``.
+PSEUDO_INERTIA_BASIS = np.array([pseudo_inertia(e) for e in np.eye(10)])

@@ -23,6 +23,8 @@ SPATIAL_STYLE = {
     "fixed": {"color": "tab:red", "ls": "--", "label": "fixed parameters"},
     "reduced": {"color": "tab:blue", "ls": "-", "label": "reduced-order adaptive"},
     "reduced_projected": {"color": "tab:cyan", "ls": "-.", "label": "reduced, projected"},
+    "reduced_consistent": {"color": "tab:olive", "ls": "-.",
+                           "label": "reduced, a rigid body kept"},
     "reduced_arms": {"color": "tab:purple", "ls": "-", "label": "reduced, arms compensated"},
     "full": {"color": "tab:green", "ls": "-", "label": "full-order adaptive"},
 }

@@ -195,7 +195,8 @@ def controller(name: str, b: _Built, spec: SpatialSpec):
     if name == "full":
         return SpatialFullAdaptive(b.model, **kw)
     extra = {"fixed": {"adapt": False}, "reduced": {},
-             "reduced_projected": {"projection": True},
+             "reduced_projected": {"projection": "floor"},
+             "reduced_consistent": {"projection": "consistent"},
              "reduced_arms": {"compensate": "arms"}}[name]
     return SpatialReducedAdaptive(b.model, **kw, **extra)
 

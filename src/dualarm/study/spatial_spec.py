@@ -24,7 +24,7 @@ __all__ = ["SPATIAL_CONTROLLERS", "SpatialSpec", "is_spatial", "parse_spatial", 
 
 #: The controllers a spatial scenario may list (`dualarm.control.spatial_adaptive`).
 SPATIAL_CONTROLLERS = ("computed_torque", "fixed", "reduced", "reduced_projected",
-                       "reduced_arms", "full")
+                       "reduced_consistent", "reduced_arms", "full")
 
 _KEYS = {
     "scenario": {"name", "description", "gravity"},
