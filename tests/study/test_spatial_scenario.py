@@ -72,6 +72,9 @@ def test_waypoints_and_quintic_parse_into_their_references():
     assert t["shape"] == "quintic" and t["poses"][1]["rotation"] == [0, 0, 0]
     ref = reference(t)
     assert isinstance(ref, SE3Waypoints) and ref.t_final == 1.0
+    spec = parse_spatial(data, "s.toml")  # written back as TOML, it reads the same
+    assert parse_spatial(tomllib.loads(spatial_toml(spec.data)), "again").digest() == \
+        spec.digest()
     assert ref(0.5).p == pytest.approx([0.5, 0.05, 0.5])
     data["trajectory"] = {**_data()["trajectory"], "kind": "quintic"}
     assert isinstance(reference(parse_spatial(data, "s.toml").data["trajectory"]), SE3Move)

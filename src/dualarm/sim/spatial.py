@@ -163,7 +163,10 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         chain = pinocchio_chain(plant, gains)
 
         def accelerations(y, taus):
-            return chain.derivative(y, taus)
+            try:
+                return chain.derivative(y, taus)
+            except RuntimeError:  # Pinocchio's factorisation of a singular trial state
+                return np.full(y.size, np.nan)
     elif engine == "dualarm":
         def accelerations(y, taus):
             return plant.derivative(y, taus, gains)
