@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .spatial_arm import _pin
+from .spatial_pin import weld_constraints
 from .system import CooperativeSystem, CoopState
 
 __all__ = ["PlanarPinocchioChain", "planar_pinocchio_chain"]
@@ -123,20 +124,10 @@ def planar_pinocchio_chain(system: CooperativeSystem, gravity=(0.0, 0.0, -9.81),
                                             np.diag([abs(izz) + 1e-3, abs(izz) + 1e-3, izz])),
                             pin.SE3.Identity())
     model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
-    constraints = pin.StdVec_RigidConstraintModel()
+    welds = []
     for (jid, tip), g in zip(tips, P.grasps, strict=True):
         gx, gy, alpha = g.as_array()
-        cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, jid, tip, rz,
-                                      pin.SE3(_rz(alpha), np.array([gx, gy, 0.0])),
-                                      pin.ReferenceFrame.LOCAL)
-        bp = cm.m_baumgarte_parameters
-        bp.Kd, bp.Kp = float(baumgarte[0]), float(baumgarte[1])
-        cm.setBaumgarteCorrectorParameters(bp)
-        constraints.append(cm)
-    data = model.createData()
-    cdata = pin.StdVec_RigidConstraintData()
-    for c in constraints:
-        cdata.append(c.createData())
-    pin.initConstraintDynamics(model, data, constraints, cdata)
+        welds.append((jid, tip, rz, pin.SE3(_rz(alpha), np.array([gx, gy, 0.0]))))
+    data, constraints, cdata = weld_constraints(model, welds, baumgarte)
     settings = pin.ProximalSettings(accuracy, mu, 200)
     return PlanarPinocchioChain(system, model, data, constraints, cdata, settings)

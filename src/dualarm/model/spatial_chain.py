@@ -411,7 +411,11 @@ class SpatialSystem:
     def derivative(self, y: np.ndarray, tau, gains=(0.0, 0.0)) -> np.ndarray:
         """``dy/dt`` of `pack`'s vector under ``tau`` (the constrained formulation)."""
         s = self.unpack(y)
-        d = self.constrained_dynamics(s, tau, gains)
+        return self.rate(s, self.constrained_dynamics(s, tau, gains))
+
+    def rate(self, s: SpatialState, d: SpatialDynamics) -> np.ndarray:
+        """``dy/dt`` of `pack`'s vector at state ``s`` with accelerations ``d``:
+        ``[qd, qdd, v, dR/dt = [w]x R, Vdot]``."""
         return np.concatenate([*s.qd, *d.qdd, s.V[:3], (skew(s.V[3:]) @ s.R).ravel(), d.Vdot])
 
 

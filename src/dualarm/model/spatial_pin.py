@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from .so3 import cross, skew
+from .so3 import cross
 from .spatial_arm import _pin
 from .spatial_chain import SpatialDynamics, SpatialState, SpatialSystem
 
-__all__ = ["PinocchioChain", "pinocchio_chain"]
+__all__ = ["PinocchioChain", "pinocchio_chain", "weld_constraints"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,8 +73,7 @@ class PinocchioChain:
         the same layout as `SpatialSystem.derivative`, the accelerations from
         ``constraintDynamics`` (its Baumgarte gains from `pinocchio_chain`)."""
         s = self.system.unpack(y)
-        d = self.dynamics(s, tau)
-        return np.concatenate([*s.qd, *d.qdd, s.V[:3], (skew(s.V[3:]) @ s.R).ravel(), d.Vdot])
+        return self.system.rate(s, self.dynamics(s, tau))
 
 
 def pinocchio_chain(system: SpatialSystem, baumgarte=(0.0, 0.0)) -> PinocchioChain:
@@ -101,10 +100,21 @@ def pinocchio_chain(system: SpatialSystem, baumgarte=(0.0, 0.0)) -> PinocchioCha
     model.appendBodyToJoint(free, pin.Inertia(P.mass, np.asarray(P.com), np.asarray(P.inertia)),
                             pin.SE3.Identity())
     model.gravity = pin.Motion(np.asarray(system.gravity, dtype=float), np.zeros(3))
+    welds = [(jid, place, free, pin.SE3(Rg, r))
+             for (jid, place), (r, Rg) in zip(tools, P.grasps, strict=True)]
+    data, constraints, cdata = weld_constraints(model, welds, baumgarte)
+    return PinocchioChain(system, model, data, constraints, cdata, free)
+
+
+def weld_constraints(model, welds, baumgarte=(0.0, 0.0)) -> tuple[Any, Any, Any]:
+    """``(data, constraints, constraint_data)`` of ``model`` with a ``CONTACT_6D``
+    constraint (local frames) per ``(joint1, placement1, joint2, placement2)`` of
+    ``welds``, Baumgarte gains ``(k_v, k_p)``, ready for ``constraintDynamics``."""
+    pin = _pin()
     constraints = pin.StdVec_RigidConstraintModel()
-    for (jid, place), (r, Rg) in zip(tools, P.grasps, strict=True):
-        cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, jid, place, free,
-                                      pin.SE3(Rg, r), pin.ReferenceFrame.LOCAL)
+    for j1, place1, j2, place2 in welds:
+        cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, j1, place1, j2,
+                                      place2, pin.ReferenceFrame.LOCAL)
         bp = cm.m_baumgarte_parameters
         bp.Kd, bp.Kp = float(baumgarte[0]), float(baumgarte[1])
         cm.setBaumgarteCorrectorParameters(bp)
@@ -114,4 +124,4 @@ def pinocchio_chain(system: SpatialSystem, baumgarte=(0.0, 0.0)) -> PinocchioCha
     for c in constraints:
         cdata.append(c.createData())
     pin.initConstraintDynamics(model, data, constraints, cdata)
-    return PinocchioChain(system, model, data, constraints, cdata, free)
+    return data, constraints, cdata
