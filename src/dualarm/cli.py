@@ -420,12 +420,11 @@ def _spatial_sweep(args) -> int:
     sweep = load_spatial_sweep(args.file)
     out = Path(args.out) if args.out else _default_out(args, sweep.name, "sweep")
     if args.check:
-        from .study.spatial import check_spatial
+        from .study.spatial import check_spatial, runs_of
 
         for spec in sweep.specs:
             check_spatial(spec)
-        n = sum(len(spec.data["controllers"]["run"]) * len(spec.data.get("cases", {}).get(
-            "ratios", [1.0])) for spec in sweep.specs)
+        n = sum(len(runs_of(spec)) for spec in sweep.specs)
         print(f"{args.file}: ok, spatial: {len(sweep.specs)} point(s), {n} run(s)")
         return 0
     t0 = time.perf_counter()

@@ -156,14 +156,13 @@ def check_spatial(spec: SpatialSpec) -> _Built:
             except WorkspaceError as exc:
                 raise DualarmError(f"{spec.source}: trajectory: at t = {t:.3g} s of the "
                                    f"reference, {exc}") from None
-        poses.append((t, s))
+        poses.append((t, s, b.plant.arm_terms(s)))  # the arms' terms: the same at any ratio
     for ratio in sorted({r for _, _, r in runs_of(spec)}):
         plant = SpatialSystem(b.plant.arms, _payload(spec.data["payload"], ratio),
                               b.plant.gravity)
         mass = f"{ratio * spec.data['payload']['mass']:g}-kg payload" + (
             f" (ratio {ratio:g})" if "cases" in spec.data else "")
-        for t, s in poses:
-            terms = plant.arm_terms(s)
+        for t, s, terms in poses:
             E, _, w0 = plant.torque_map(s, terms)
             tau = redundant_least_squares(terms, E, w0, np.zeros(6),
                                           tuple(np.zeros(a.n) for a in plant.arms))
@@ -276,12 +275,17 @@ def _peak(internal: np.ndarray, part: slice) -> float:
     return float(np.linalg.norm(internal[:, :, part], axis=2).max()) if internal.size else 0.0
 
 
-def _read_run(path: Path) -> dict:
+def _columns(path: Path) -> dict:
+    """A run CSV's columns by name (each (S,); empty for a run without samples)."""
     with open(path, encoding="utf-8") as fh:
         header = fh.readline().strip().split(",")
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    cols = {h: data[:, i] for i, h in enumerate(header)} if data.size else {
+    return {h: data[:, i] for i, h in enumerate(header)} if data.size else {
         h: np.zeros(0) for h in header}
+
+
+def _read_run(path: Path) -> dict:
+    cols = _columns(path)
     out = {"t": cols["t"], "e_pos": cols["e_pos"], "e_angle": cols["e_angle"]}
     if "p_hat_m" in cols:
         from ..control.spatial_adaptive import PARAMETER_NAMES
@@ -323,12 +327,9 @@ def animate_spatial_run(path: str | os.PathLike, out: str | os.PathLike, *, fps:
     spec = load_spatial(run_scenario(path))
     g = spec.data["scenario"]["gravity"]
     arms = tuple(_arm(a, g) for a in spec.data["arms"])
-    with open(path, encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    if not data.size:
+    col = _columns(path)
+    if not col["t"].size:
         raise DualarmError(f"{path}: the run has no samples to animate")
-    col = {h: data[:, i] for i, h in enumerate(header)}
     try:
         q = [np.column_stack([col[f"q_{a.name}_{j + 1}"] for j in range(a.n)]) for a in arms]
     except KeyError as exc:
@@ -377,11 +378,14 @@ SUMMARY_COLUMNS = ("controller", "ratio", "estimates", "status", "t_end", "rms_p
 
 
 def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force: bool = False,
-                figures: bool = True, quiet: bool = False, text: str | None = None) -> list[dict]:
+                figures: bool = True, quiet: bool = False, text: str | None = None,
+                checked: _Built | None = None) -> list[dict]:
     """Run every listed controller of ``spec`` into the folder ``out`` (module
-    docstring) and return the summary rows (`SUMMARY_COLUMNS`)."""
+    docstring) and return the summary rows (`SUMMARY_COLUMNS`). ``checked``: this
+    scenario's `check_spatial`, if the caller has already run it."""
     check_folder(out, "spatial", force=force)
-    b = check_spatial(spec)  # everything checked before the first file is written
+    # everything checked before the first file is written
+    b = check_spatial(spec) if checked is None else checked
     runs = runs_of(spec)
     names = [i for i, _, _ in runs]
     old = _manifest(out)

@@ -35,17 +35,13 @@ from ..errors import DualarmError
 from ..files import atomic_write
 from .folder import MANIFESTS, check_folder
 from .scenario import _fmt
-from .spatial import SUMMARY_COLUMNS, run_spatial
-from .spatial_spec import SpatialSpec, apply_sets, is_spatial, parse_spatial
+from .spatial import SUMMARY_COLUMNS, check_spatial, run_spatial
+from .spatial_spec import SpatialSpec, _fail, apply_sets, is_spatial, parse_spatial
 
 __all__ = ["SpatialSweep", "is_spatial_sweep", "load_spatial_sweep", "run_spatial_sweep"]
 
 _SWEEP_KEYS = {"name", "description", "base", "combine", "set"}
 _AXIS_KEYS = {"key", "values", "range"}
-
-
-def _fail(source: str, where: str, what: str) -> DualarmError:
-    return DualarmError(f"{source}: {where}: {what}")
 
 
 @dataclass(frozen=True)
@@ -187,11 +183,9 @@ def run_spatial_sweep(sweep: SpatialSweep, out: Path, *, jobs: int | None = None
                       force: bool = False, quiet: bool = False) -> list[dict]:
     """Run every point of ``sweep`` into ``out`` (module docstring); returns the rows
     of ``sweep.csv``."""
-    from .spatial import check_spatial
-
     check_folder(out, "spatial_sweep", force=force)
-    for spec in sweep.specs:  # every point checked before the first file is written
-        check_spatial(spec)
+    # every point checked before the first file is written
+    checked = [check_spatial(spec) for spec in sweep.specs]
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "sweep.toml", sweep.text)
     done: dict[int, list[dict]] = {}
@@ -202,7 +196,7 @@ def run_spatial_sweep(sweep: SpatialSweep, out: Path, *, jobs: int | None = None
                               for k, v in zip(sweep.keys, sweep.points[i], strict=True))
             print(f"point {i + 1} of {len(sweep.specs)}: {label}", flush=True)
         rows = run_spatial(spec, out / "points" / f"p{i}", jobs=jobs, figures=False,
-                           quiet=True)
+                           quiet=True, checked=checked[i])
         done[i] = rows
         _write(out, sweep, done)
     return _rows(sweep, done)
