@@ -14,6 +14,7 @@ import datetime as _dt
 import importlib.util
 import itertools
 import json
+import logging
 import multiprocessing
 import os
 import signal
@@ -313,10 +314,14 @@ def _kill_children() -> None:
         child.join(timeout=5)
 
 
+def _quiet_distributed() -> None:
+    """Log only distributed's critical messages in this (worker) process: it is
+    shutting down."""
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+
 def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]) -> Backend:
     try:
-        import logging
-
         from distributed import Client, LocalCluster
     except ImportError:
         raise DualarmError(NO_DASK) from None
@@ -341,9 +346,22 @@ def _dask_backend(address: str, jobs: int, log, warm_up: Callable[[dict], float]
                                "check the address (tcp://HOST:8786) or use --dask local") from None
 
     def close():
-        client.close()
-        if cluster is not None:
+        if cluster is None:
+            client.close()
+            return
+        # a LocalCluster's workers are ours and write to this process's stderr: as it
+        # shuts down, a worker's heartbeat can meet a closed scheduler and log a
+        # traceback of nothing wrong, so the shutdown is quiet (here and in them)
+        with contextlib.suppress(Exception):
+            client.run(_quiet_distributed)
+        main_log = logging.getLogger("distributed")
+        level = main_log.level
+        main_log.setLevel(logging.CRITICAL)
+        try:
+            client.close()
             cluster.close()
+        finally:
+            main_log.setLevel(level)
 
     slots = sum(client.nthreads().values())
     if slots == 0:
