@@ -12,7 +12,7 @@ short of a half turn), rate error ``V - V_d``.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -20,6 +20,13 @@ import numpy as np
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3, log3_rate, skew
 from .base import ControlOutput
 from .spatial_internal import internal_target
+from .spatial_kernels import (
+    StepConstants,
+    arm_arrays,
+    computed_torque_step,
+    contiguous,
+    step_constants,
+)
 from .spatial_trajectory import SE3BangBang, SE3Reference
 
 __all__ = ["SE3BangBang", "SE3Reference", "SE3Errors", "SpatialController",
@@ -197,6 +204,10 @@ class SpatialComputedTorque(SpatialController):
         internal-wrench rule instead, the grasp wrenches' internal part regulated to
         this squeeze (N, two arms; 0, any number of arms: no internal wrench;
         `dualarm.control.spatial_internal`).
+    compiled : bool
+        True (the default): without ``squeeze``, the step after Pinocchio's arm
+        terms runs compiled (`dualarm.control.spatial_kernels`); False, or with
+        ``squeeze``: numpy, the reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem
@@ -204,10 +215,22 @@ class SpatialComputedTorque(SpatialController):
     q_ref: tuple | None = None
     wq: float = 2.0
     squeeze: float | None = None
+    compiled: bool = True
+    _k: StepConstants = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_k", step_constants(self.model, self.q_ref))
 
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
         e, ed = pose_error(s, ref)
+        if self.compiled and self.squeeze is None:
+            k = self._k
+            tau, f = computed_torque_step(
+                *arm_arrays(self.model, s, k.ns), k.ns, k.grasp_r, k.q_ref, k.has_ref,
+                float(self.wq), k.mass, k.com, k.inertia, k.gravity, contiguous(s.R),
+                contiguous(s.V), e, ed, contiguous(ref.Vdot), float(self.lam))
+            return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)
         a = ref.Vdot - 2 * self.lam * ed - self.lam**2 * e
         terms = self.model.arm_terms(s)
         E, Ae, w0 = self.model.torque_map(s, terms)

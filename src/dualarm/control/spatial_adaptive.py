@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.so3 import cross
-from ..model.spatial_chain import SpatialState, SpatialSystem, skew
+from ..model.spatial_chain import SpatialState, SpatialSystem, log3_and_jacobian, skew
 from ..model.spatial_regressor import PSEUDO_INERTIA_BASIS, payload_regressor, pseudo_inertia
 from .adaptive import check_lambda, positive_vector
 from .base import ControlOutput
@@ -43,6 +43,15 @@ from .spatial_internal import (
     internal_target,
     motion_wrenches,
     squeeze_wrench,
+)
+from .spatial_kernels import (
+    MODE_ARMS,
+    MODE_GRAVITY,
+    StepConstants,
+    arm_arrays,
+    contiguous,
+    reduced_adaptive_step,
+    step_constants,
 )
 
 __all__ = ["SpatialReducedAdaptive", "SpatialFullAdaptive", "SPATIAL_GAMMA", "PARAMETER_NAMES",
@@ -145,6 +154,10 @@ class SpatialReducedAdaptive(SpatialController):
         None: the least-norm torques (eq. 15); a number: the internal-wrench rule,
         the model's grasp wrenches' internal part regulated to this squeeze (N;
         `SpatialComputedTorque`).
+    compiled : bool
+        True (the default): without ``squeeze``, the step after Pinocchio's arm
+        terms runs compiled (`dualarm.control.spatial_kernels`); False, or with
+        ``squeeze``: numpy, the reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem
@@ -157,9 +170,11 @@ class SpatialReducedAdaptive(SpatialController):
     compensate: str = "gravity"
     projection: bool | str = False
     squeeze: float | None = None
+    compiled: bool = True
     state_names: tuple[str, ...] = field(default=tuple(f"p_hat_{n}" for n in PARAMETER_NAMES),
                                          init=False)
     _bound: float = field(init=False, repr=False, compare=False)
+    _k: StepConstants = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -180,6 +195,7 @@ class SpatialReducedAdaptive(SpatialController):
             raise ValueError(f"projection='consistent' needs a rigid body's p_hat0 (its "
                              f"pseudo-inertia's smallest eigenvalue is {lam0:.3g})")
         object.__setattr__(self, "_bound", PROJECTION_FLOOR * lam0)
+        object.__setattr__(self, "_k", step_constants(self.model, self.q_ref))
 
     def initial_state(self) -> np.ndarray:
         return self.p_hat0.copy()
@@ -210,6 +226,37 @@ class SpatialReducedAdaptive(SpatialController):
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
         c = np.asarray(c, dtype=float)
+        if self.compiled and self.squeeze is None:
+            out = self._compiled_step(s, c, ref)
+        else:
+            out = self._numpy_step(s, c, ref)
+        c_dot = out.c_dot
+        if self.projection == "consistent":
+            c_dot = self._consistent(c, c_dot)
+        elif self.projection:
+            floor = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
+            held = (c[POSITIVE] <= floor) & (c_dot[POSITIVE] < 0)
+            c_dot[POSITIVE[held]] = 0.0
+        return ControlOutput(out.tau, c_dot, out.f_ec, out.s)
+
+    def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
+                       ) -> ControlOutput:
+        """`compute`'s law (before any projection) in one compiled call after
+        Pinocchio's arm terms (`dualarm.control.spatial_kernels`)."""
+        k = self._k
+        R, cont = contiguous(s.R), contiguous
+        E = R @ ref.R.T
+        eR, Jlog = log3_and_jacobian(E)
+        tau, c_dot, f, sv = reduced_adaptive_step(
+            *arm_arrays(self.model, s, k.ns), k.ns, k.grasp_r, k.q_ref, k.has_ref,
+            float(self.wq), k.mass, k.com, k.inertia, k.gravity, cont(s.p), R, cont(s.V),
+            cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, float(self.lam), cont(c),
+            self.gamma, bool(self.adapt),
+            MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY)
+        return ControlOutput(tau, c_dot, f, sv)
+
+    def _numpy_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference) -> ControlOutput:
+        """`compute`'s law (before any projection) in numpy: the reference form."""
         err = slotine_li_se3(s, ref, self.lam)
         Y = payload_regressor(s.R, s.V, err.V_r, err.Vdot_r - self.lam * err.s,
                               self.model.gravity)
@@ -229,12 +276,6 @@ class SpatialReducedAdaptive(SpatialController):
             tau = g_arms + redundant_least_squares(terms, E, f, a, posture, g_arms,
                                                    internal=internal)
         c_dot = -(Y.T @ err.s) / self.gamma if self.adapt else np.zeros(10)
-        if self.projection == "consistent":
-            c_dot = self._consistent(c, c_dot)
-        elif self.projection:
-            floor = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
-            held = (c[POSITIVE] <= floor) & (c_dot[POSITIVE] < 0)
-            c_dot[POSITIVE[held]] = 0.0
         return ControlOutput(tau, c_dot, f, err.s)
 
 

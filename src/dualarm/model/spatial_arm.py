@@ -33,6 +33,7 @@ import functools
 import importlib.util
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,9 @@ READY: dict[str, tuple[float, ...]] = {
 @functools.cache
 def _pin():
     """The pinocchio module (imported once; `DualarmError` without it)."""
+    pinocchio = sys.modules.get("pinocchio")
+    if pinocchio is not None:  # the common case: every arm call asks (1 us saved)
+        return pinocchio
     if importlib.util.find_spec("pinocchio") is None:
         raise DualarmError(NO_PINOCCHIO)
     import pinocchio
@@ -361,6 +365,33 @@ class SpatialArm:
         low = self._low  # CRBA fills the upper triangle only
         M[low] = M.T[low]
         return M
+
+    def control_terms(self, q, qd, out=None) -> tuple[np.ndarray, ...]:
+        """``(M, h, g, J, jdq)`` at ``(q, qd)`` in two Pinocchio passes: `mass_matrix`
+        ``(n, n)``, ``h = C qd + g`` (n,), `gravity_torque` ``g`` (n,), `jacobian`
+        ``J`` (6, n) and `jacobian_dot_qd` (6,); the same numbers (to rounding) as
+        those five calls, in about a third of their time (what a spatial control
+        step asks of each arm). ``out``: five arrays of those shapes to fill (and
+        return) instead of new ones; ``q`` and ``qd`` are then taken as they are,
+        float arrays of ``n`` entries."""
+        pin = _pin()
+        m, d = self.model, self._data
+        if out is None:
+            q, qd = self._q(q), self._q(qd, "qd")
+            out = (np.empty((self.n, self.n)), np.empty(self.n), np.empty(self.n),
+                   np.empty((6, self.n)), np.empty(6))
+        M, h, g, J, jdq = out
+        pin.computeAllTerms(m, d, q, qd)  # CRBA, non-linear effects, gravity, J's
+        M[...] = d.M
+        low = self._low  # CRBA fills the upper triangle only
+        M[low] = M.T[low]
+        h[...] = d.nle
+        g[...] = d.g
+        J[...] = pin.getFrameJacobian(m, d, self._tool_id, pin.LOCAL_WORLD_ALIGNED)
+        pin.forwardKinematics(m, d, q, qd, np.zeros(self.n))
+        jdq[...] = pin.getFrameClassicalAcceleration(m, d, self._tool_id,
+                                                     pin.LOCAL_WORLD_ALIGNED).vector
+        return out
 
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """``C(q, qd)`` (n, n) with ``dM/dt - 2 C`` skew-symmetric (Pinocchio's

@@ -40,7 +40,7 @@ from .so3 import cross, skew
 from .spatial_arm import GRAVITY, SpatialArm, _pin
 
 __all__ = ["SpatialPayload", "SpatialSystem", "SpatialState", "SpatialDynamics", "ArmTerms",
-           "skew", "rotation", "exp3", "log3", "log3_rate"]
+           "skew", "rotation", "exp3", "log3", "log3_rate", "log3_and_jacobian"]
 
 
 #: Iterations of the closed-chain inverse kinematics from one start, and the starts
@@ -64,6 +64,14 @@ def log3_rate(R: np.ndarray) -> np.ndarray:
     (SO(3)'s inverse left Jacobian, Pinocchio's ``Jlog3(R) R^T``)."""
     R = np.asarray(R, dtype=float)
     return np.array(_pin().Jlog3(R)) @ R.T
+
+
+def log3_and_jacobian(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`log3` of ``R`` (3,) and Pinocchio's ``Jlog3(R)`` (3, 3) (so that `log3_rate`
+    is ``Jlog3(R) R^T``)."""
+    pin = _pin()
+    R = np.asarray(R, dtype=float)
+    return np.array(pin.log3(R)), np.array(pin.Jlog3(R))
 
 
 def _solve_tool_pose(arm: SpatialArm, pt, Rt, seed, tol: float) -> tuple[np.ndarray, float]:

@@ -19,7 +19,8 @@ __all__ = ["build"]
 def build(log=print) -> float:
     """Compile every kernel that `dualarm reproduce` and the built-in sweeps use,
     with the argument types they use (the paper's scenario: its check, a short
-    closed-loop run with full outputs, and a tracking-only run); returns seconds."""
+    closed-loop run with full outputs, and a tracking-only run), and the spatial
+    controllers' steps; returns seconds."""
     from .build import Case, check_scenario
     from .runner import run_case, warm_up
     from .scenario import paper_scenario
@@ -30,6 +31,9 @@ def build(log=print) -> float:
     warm_up(scn)
     short = dict(scn, cases={**scn["cases"], "t_final": 0.02})
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
+    from ..control import spatial_kernels
+
+    spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 30 s)
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
     return took

@@ -1,0 +1,341 @@
+"""Compiled steps of the spatial controllers: what follows Pinocchio in one control
+step of `SpatialComputedTorque` and `SpatialReducedAdaptive` (least-squares
+distribution, no internal-wrench rule), over arrays the arms' Pinocchio calls
+filled (`SpatialArm.control_terms`).
+
+The numpy forms (`dualarm.control.spatial`, `dualarm.model.spatial_chain`,
+`dualarm.model.spatial_regressor`) are the reference: these kernels compute the same
+equations in the same order of terms, and the tests hold them to each other. Per
+arm ``k`` (``n_k`` joints; arrays padded to the largest ``n``):
+
+* ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5 in 6-D), ``G_k``, the drift
+  ``Jdot_k qd_k - Gdot_k V - J_k M_k^-1 h_k`` and the torque map
+  ``A Vdot + w0 = E tau`` (eq. 9 in 6-D, `SpatialSystem.torque_map`);
+* eq. (15) with 6-D wrenches and, for a redundant arm, its self-motion rows
+  (`dualarm.control.spatial.redundant_least_squares`);
+* Slotine-Li's errors in SE(3) (erratum 5, `slotine_li_se3`) and the payload's
+  10-parameter regressor (eq. 10 in 6-D, `payload_regressor`), with
+  ``dp^/dt = -Gamma^-1 Y^T s`` (eq. 14).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..model.jit import kernel
+
+__all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "StepConstants", "step_constants",
+           "arm_arrays", "contiguous", "distribute", "payload_regressor",
+           "reduced_adaptive_step", "computed_torque_step", "warm_up"]
+
+#: What the payload rows of eq. (15) ask (`distribute`): computed torque's
+#: ``E tau = A a + w0``; the reduced law with the arms' terms from the model,
+#: ``E tau = f + sum_k G_k^T Q_k (G_k a - drift_k)``; the reduced law with the arms'
+#: gravity compensated, ``tau = g + tau'`` with ``E tau' = f``.
+MODE_CT = 0
+MODE_ARMS = 1
+MODE_GRAVITY = 2
+
+
+@kernel
+def _skew(x):
+    S = np.zeros((3, 3))
+    S[0, 1] = -x[2]
+    S[0, 2] = x[1]
+    S[1, 0] = x[2]
+    S[1, 2] = -x[0]
+    S[2, 0] = -x[1]
+    S[2, 1] = x[0]
+    return S
+
+
+@kernel
+def _cross(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+@kernel
+def _inertia_columns(x):
+    """``L(x)`` (3, 6) with ``I x = L(x) [Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``."""
+    L = np.zeros((3, 6))
+    L[0, 0] = x[0]
+    L[0, 1] = x[1]
+    L[0, 3] = x[2]
+    L[1, 1] = x[0]
+    L[1, 2] = x[1]
+    L[1, 4] = x[2]
+    L[2, 3] = x[0]
+    L[2, 4] = x[1]
+    L[2, 5] = x[2]
+    return L
+
+
+@kernel
+def payload_regressor(R, V, V_r, a, gravity):
+    """``Y (6, 10)`` with ``Y p = M_e a + C_e(R, V) V_r + g_e`` (eq. 10 in 6-D; the
+    numpy form is `dualarm.model.spatial_regressor.payload_regressor`)."""
+    Rt = np.ascontiguousarray(R.T)
+    v, w = Rt @ V[:3], Rt @ V[3:]
+    vr, wr = Rt @ V_r[:3], Rt @ V_r[3:]
+    av, aw = Rt @ a[:3], Rt @ a[3:]
+    g = Rt @ gravity
+    Sw, Swr, Sv = _skew(w), _skew(wr), _skew(v)
+    Y = np.zeros((6, 10))  # body axes first
+    Y[:3, 0] = av - g
+    Y[:3, 1:4] = _skew(aw) + 0.5 * (Swr @ Sw + Sw @ Swr)
+    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_skew(vr) @ Sw + _skew(_cross(w, vr)))
+                  + 0.5 * Swr @ Sv + _skew(g))
+    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (Sw @ _inertia_columns(wr)
+                 - _inertia_columns(_cross(w, wr)) + Swr @ _inertia_columns(w)))
+    out = np.empty((6, 10))
+    out[:3] = R @ np.ascontiguousarray(Y[:3])
+    out[3:] = R @ np.ascontiguousarray(Y[3:])
+    return out
+
+
+@kernel
+def _null_basis(J):
+    """An orthonormal basis (rows, (n - 6, n)) of ``J``'s null space, ``J`` (6, n)
+    of full row rank: the columns of the projector ``N = I - J^T (J J^T)^-1 J`` by
+    Gram-Schmidt with pivoting (the largest remaining column first; ``N`` has rank
+    ``n - 6``). Any basis gives the same self-motion rows' solution set (only its
+    span enters), so this stands for numpy's SVD rows of the reference form at a
+    fraction of the cost."""
+    n = J.shape[1]
+    JT = np.ascontiguousarray(J.T)
+    Nm = np.eye(n) - JT @ np.linalg.inv(J @ JT) @ J
+    Z = np.zeros((n - 6, n))
+    for i in range(n - 6):
+        best, jb = -1.0, 0
+        for j in range(n):  # the column with most left after the vectors so far
+            nn = 0.0
+            for r in range(n):
+                nn += Nm[r, j] * Nm[r, j]
+            if nn > best:
+                best, jb = nn, j
+        v = Nm[:, jb] / np.sqrt(best)
+        Z[i] = v
+        for j in range(n):  # remove v from every column
+            d = 0.0
+            for r in range(n):
+                d += v[r] * Nm[r, j]
+            for r in range(n):
+                Nm[r, j] -= d * v[r]
+    return Z
+
+
+@kernel
+def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass, com,
+               inertia, gravity, R, V, a, f, mode):
+    """Every arm's torques (N,) for the payload acceleration ``a`` (6,), and the
+    payload rows' wrench ``w`` (6,) (`MODE_CT`, `MODE_ARMS`, `MODE_GRAVITY`).
+
+    ``Ms`` (K, n, n), ``hs``, ``gs`` (K, n) (``C qd + g`` and ``g``), ``Js`` (K, 6, n),
+    ``jdqs`` (K, 6), ``qs``, ``qds`` (K, n) (`arm_arrays`), ``ns`` (K,) joints per
+    arm, ``grasp_r`` (K, 3) the grasp origins in the payload's frame, ``q_ref``
+    (K, n) the posture (``has_ref`` False: the self-motion damped only), ``wq``
+    the posture's bandwidth (rad/s); the payload's ``mass``, ``com`` (3,),
+    ``inertia`` (3, 3, about its c.m., body axes), ``gravity`` (3,), pose ``R``
+    and twist ``V``; ``f`` (6,) the law's wrench
+    (unused by `MODE_CT`)."""
+    K = ns.shape[0]
+    N = 0
+    extra = 0
+    for k in range(K):
+        N += ns[k]
+        extra += max(ns[k] - 6, 0)
+    w_ang = V[3:].copy()
+    # the payload about its reference point, world axes (SpatialSystem.payload_terms)
+    c = R @ com
+    Ic = R @ inertia @ np.ascontiguousarray(R.T)
+    Sc = _skew(c)
+    IO = Ic - mass * (Sc @ Sc)
+    A = np.zeros((6, 6))
+    for i in range(3):
+        A[i, i] = mass
+    A[:3, 3:] = -mass * Sc
+    A[3:, :3] = mass * Sc
+    A[3:, 3:] = IO
+    w0 = np.empty(6)
+    w0[:3] = mass * _cross(w_ang, _cross(w_ang, c)) - mass * gravity
+    w0[3:] = _cross(w_ang, IO @ w_ang) - _cross(c, mass * gravity)
+    rows = np.zeros((6 + extra, N))
+    rhs = np.zeros(6 + extra)
+    wsum = np.zeros(6)
+    o = 0
+    ri = 6
+    for k in range(K):
+        n = ns[k]
+        M = np.ascontiguousarray(Ms[k, :n, :n])
+        J = np.ascontiguousarray(Js[k, :, :n])
+        h = hs[k, :n].copy()
+        Minv = np.linalg.inv(M)
+        MiJT = Minv @ np.ascontiguousarray(J.T)  # (n, 6)
+        JMi = np.ascontiguousarray(MiJT.T)  # J M^-1 (6, n)
+        Q = np.linalg.inv(J @ MiJT)  # eq. (5) in 6-D
+        rho = R @ grasp_r[k]
+        drift = jdqs[k].copy()  # Jdot qd - Gdot V - J M^-1 h
+        drift[:3] -= _cross(w_ang, _cross(w_ang, rho))
+        drift -= JMi @ h
+        G = np.eye(6)
+        G[:3, 3:] = -_skew(rho)
+        GQ = np.ascontiguousarray(G.T) @ Q
+        A += GQ @ G
+        w0 -= GQ @ drift
+        rows[:6, o:o + n] = GQ @ JMi
+        Ga = G @ a
+        wsum += GQ @ (Ga - drift)
+        if n > 6:  # the self-motion rows of a redundant arm
+            P = Minv - MiJT @ Q @ JMi
+            r = -(Minv @ h) - MiJT @ (Q @ (drift - Ga))
+            if mode == MODE_GRAVITY:
+                r += P @ gs[k, :n]
+            if has_ref:
+                qdd = -wq * wq * (qs[k, :n] - q_ref[k, :n]) - 2 * wq * qds[k, :n]
+            else:
+                qdd = -2 * wq * qds[k, :n]
+            Z = _null_basis(J)
+            rows[ri:ri + n - 6, o:o + n] = Z @ P
+            rhs[ri:ri + n - 6] = Z @ (qdd - r)
+            ri += n - 6
+        o += n
+    if mode == MODE_CT:
+        w = A @ a + w0
+    elif mode == MODE_ARMS:
+        w = f + wsum
+    else:
+        w = f.copy()
+    rhs[:6] = w
+    tau = np.ascontiguousarray(rows.T) @ np.linalg.solve(rows @ np.ascontiguousarray(rows.T),
+                                                         rhs)
+    if mode == MODE_GRAVITY:
+        o = 0
+        for k in range(K):
+            tau[o:o + ns[k]] += gs[k, :ns[k]]
+            o += ns[k]
+    return tau, w
+
+
+@kernel
+def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
+    """Erratum 5's errors in SE(3) (`dualarm.control.spatial.slotine_li_se3`):
+    ``(e, s, V_r, Vdot_r)``; ``E = R R_d^T``, ``eR = log E`` and ``Jlog`` Pinocchio's
+    ``Jlog3(E)`` (so ``J_l^-1 = Jlog E^T``)."""
+    wd = E @ V_d[3:]
+    wE = V[3:] - wd
+    eR_dot = (Jlog @ np.ascontiguousarray(E.T)) @ wE
+    ep = p - p_d
+    V_r = np.empty(6)
+    V_r[:3] = V_d[:3] - lam * ep
+    V_r[3:] = wd - lam * eR
+    Vdot_r = np.empty(6)
+    Vdot_r[:3] = Vdot_d[:3] - lam * (V[:3] - V_d[:3])
+    Vdot_r[3:] = _skew(wE) @ wd + E @ Vdot_d[3:] - lam * eR_dot
+    e = np.empty(6)
+    e[:3] = ep
+    e[3:] = eR
+    return e, V - V_r, V_r, Vdot_r
+
+
+@kernel
+def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
+                          mass, com, inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR,
+                          Jlog, lam, c_hat, gamma, adapt, mode):
+    """One step of `SpatialReducedAdaptive` (least squares): ``(tau (N,), c_dot (10,),
+    f (6,), s (6,))``. ``mass, com, inertia`` are the model's payload (for the
+    torque map's arm terms; the law's payload is the estimate ``c_hat``)."""
+    _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
+    a = Vdot_r - lam * s  # where the payload is meant to accelerate
+    Y = payload_regressor(R, V, V_r, a, gravity)
+    f = Y @ c_hat
+    tau, _ = distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
+                        mass, com, inertia, gravity, R, V, a, f, mode)
+    c_dot = np.zeros(10)
+    if adapt:
+        c_dot = -(np.ascontiguousarray(Y.T) @ s) / gamma  # eq. (14)
+    return tau, c_dot, f, s
+
+
+@kernel
+def computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
+                         mass, com, inertia, gravity, R, V, e, ed, Vdot_d, lam):
+    """One step of `SpatialComputedTorque` (least squares): ``(tau (N,), f (6,))``
+    with ``a = Vdot_d - 2 lam (V - V_d) - lam^2 e`` and ``f = A a + w0``."""
+    a = Vdot_d - 2 * lam * ed - lam * lam * e
+    return distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass,
+                      com, inertia, gravity, R, V, a, a, MODE_CT)
+
+
+class StepConstants(NamedTuple):
+    """What a compiled step takes of the model and the posture (`step_constants`):
+    ``ns`` (K,) joints per arm, ``grasp_r`` (K, 3), ``q_ref`` (K, n) padded (zeros
+    and ``has_ref`` False without one), the model payload's ``mass``, ``com`` (3,),
+    ``inertia`` (3, 3) and ``gravity`` (3,)."""
+
+    ns: np.ndarray
+    grasp_r: np.ndarray
+    q_ref: np.ndarray
+    has_ref: bool
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    gravity: np.ndarray
+
+
+def contiguous(x) -> np.ndarray:
+    """``x`` as a C-contiguous float array (a view of a state vector may not be one),
+    so that the compiled steps are compiled for one array layout only."""
+    return np.ascontiguousarray(x, dtype=float)
+
+
+def step_constants(model, q_ref) -> StepConstants:
+    """`StepConstants` of a `SpatialSystem` and a posture (per arm (n_k,), or None)."""
+    ns = np.array([a.n for a in model.arms], dtype=np.int64)
+    ref = np.zeros((ns.size, int(ns.max())))
+    if q_ref is not None:
+        for k, qk in enumerate(q_ref):
+            ref[k, :ns[k]] = qk
+    pl = model.payload
+    return StepConstants(ns, np.array([r for r, _ in pl.grasps], dtype=float), ref,
+                         q_ref is not None, float(pl.mass), np.array(pl.com, dtype=float),
+                         np.array(pl.inertia, dtype=float),
+                         np.array(model.gravity, dtype=float))
+
+
+def arm_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every arm's Pinocchio terms at state ``s`` (`SpatialArm.control_terms`),
+    stacked and padded to the largest arm: ``(Ms, hs, gs, Js, jdqs, qs, qds)``."""
+    K, n = ns.size, model.arms[0].n if ns.size == 1 else int(ns.max())
+    Ms, Js = np.zeros((K, n, n)), np.zeros((K, 6, n))
+    hs, gs, qs, qds = np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, n))
+    jdqs = np.empty((K, 6))
+    for k, arm in enumerate(model.arms):
+        m = arm.n
+        q, qd = np.asarray(s.q[k], dtype=float), np.asarray(s.qd[k], dtype=float)
+        if q.shape != (m,) or qd.shape != (m,):
+            raise ValueError(f"arm '{arm.name}': q and qd must have {m} entries each")
+        arm.control_terms(q, qd, (Ms[k, :m, :m], hs[k, :m], gs[k, :m], Js[k, :, :m],
+                                  jdqs[k]))
+        qs[k, :m], qds[k, :m] = q, qd
+    return Ms, hs, gs, Js, jdqs, qs, qds
+
+
+def warm_up() -> None:
+    """Compile (or load) both steps for the argument types the controllers pass, on
+    made-up arrays of two 7-joint arms (no Pinocchio needed: the package's build
+    calls this, `dualarm.study.kernel_cache`)."""
+    K, n = 2, 7
+    rng = np.random.default_rng(0)
+    Ms = np.stack([np.eye(n)] * K)
+    Js = rng.standard_normal((K, 6, n))
+    z, e3, e6 = np.zeros((K, n)), np.zeros(3), np.zeros(6)
+    common = (Ms, z.copy(), z.copy(), Js, np.zeros((K, 6)), z.copy(), z.copy(),
+              np.full(K, n, dtype=np.int64), np.zeros((K, 3)), z.copy(), True, 2.0, 1.0,
+              e3.copy(), np.eye(3), np.array([0.0, 0.0, -9.81]))
+    reduced_adaptive_step(*common, e3.copy(), np.eye(3), e6.copy(), e3.copy(), e6.copy(),
+                          e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0, np.ones(10),
+                          np.ones(10), True, MODE_GRAVITY)
+    computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0)

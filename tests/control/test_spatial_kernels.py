@@ -1,0 +1,109 @@
+"""The compiled spatial control steps against their numpy reference form: computed
+torque and the reduced-order law (both compensations, with and without a posture,
+adaptation on and off), on two 7-joint arms, a 6- and a 7-joint arm (padded
+arrays) and two 6-joint arms; the arm's batched Pinocchio terms against the single
+calls; the null-space basis."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+
+from conftest import spatial_two_arms as two_arms  # noqa: E402
+
+from dualarm.control.spatial import SE3BangBang, SpatialComputedTorque  # noqa: E402
+from dualarm.control.spatial_adaptive import SpatialReducedAdaptive  # noqa: E402
+from dualarm.control.spatial_kernels import _null_basis  # noqa: E402
+from dualarm.model.spatial_chain import rotation  # noqa: E402
+
+TRAJ = SE3BangBang((0.5, 0.0, 0.5), rotation(0, 0, 0.2), (0.6, 0.1, 0.6),
+                   rotation(0.2, -0.1, -0.1), 1.0)
+
+
+def _states(system, n=3):
+    """Consistent states along the reference, then with the joint rates and the
+    payload's pose disturbed (the laws are functions of any state)."""
+    rng = np.random.default_rng(7)
+    s0 = system.state(TRAJ(0.0).p, TRAJ(0.0).R)
+    out = []
+    for i in range(n):
+        t = 0.1 + 0.2 * i
+        s = system.state(TRAJ(t).p, TRAJ(t).R, TRAJ(t).V + 0.05 * rng.standard_normal(6),
+                         seeds=s0.q)
+        out.append((t, dataclasses.replace(
+            s, qd=tuple(qd + 0.1 * rng.standard_normal(qd.size) for qd in s.qd),
+            p=s.p + 0.01 * rng.standard_normal(3))))
+    return s0, out
+
+
+def _close(a, b, what):
+    scale = max(float(np.abs(b).max()), 1e-12)
+    assert np.abs(np.asarray(a) - b).max() <= 1e-11 * scale, what
+
+
+@pytest.mark.parametrize("joints", [(7, 7), (6, 7), (6, 6)])
+def test_compiled_steps_equal_the_numpy_reference(joints):
+    system = two_arms(*joints)
+    s0, states = _states(system)
+    p_hat = system.payload.parameters() * 1.3 + 0.01
+    ctls = [SpatialComputedTorque(system, q_ref=s0.q), SpatialComputedTorque(system, lam=3),
+            SpatialReducedAdaptive(system, q_ref=s0.q),
+            SpatialReducedAdaptive(system, q_ref=s0.q, compensate="arms"),
+            SpatialReducedAdaptive(system, wq=3, adapt=False)]
+    for ctl in ctls:
+        ref_ctl = dataclasses.replace(ctl, compiled=False)
+        assert ctl.compiled and not ref_ctl.compiled
+        c = p_hat if ctl.state_names else np.zeros(0)
+        for t, s in states:
+            got, want = ctl.compute(t, s, c, TRAJ(t)), ref_ctl.compute(t, s, c, TRAJ(t))
+            what = f"{type(ctl).__name__} {joints} t={t}"
+            _close(got.tau, want.tau, what + " tau")
+            _close(got.f_ec, want.f_ec, what + " f")
+            _close(got.s, want.s, what + " s")
+            if c.size:
+                _close(got.c_dot, want.c_dot, what + " c_dot")
+            else:
+                assert got.c_dot.shape == (0,)
+
+
+def test_the_internal_wrench_rule_and_the_projections_keep_their_numpy_form():
+    system = two_arms()
+    s0, states = _states(system, 1)
+    t, s = states[0]
+    for ctl in (SpatialComputedTorque(system, q_ref=s0.q, squeeze=5.0),
+                SpatialReducedAdaptive(system, q_ref=s0.q, squeeze=0.0),
+                SpatialReducedAdaptive(system, q_ref=s0.q, projection="floor")):
+        c = ctl.initial_state() * 0.2 if ctl.state_names else np.zeros(0)
+        got = ctl.compute(t, s, c, TRAJ(t))
+        want = dataclasses.replace(ctl, compiled=False).compute(t, s, c, TRAJ(t))
+        _close(got.tau, want.tau, f"{ctl!r:.40} tau")
+        if c.size:
+            _close(got.c_dot, want.c_dot, "c_dot")
+
+
+def test_arm_control_terms_are_the_single_pinocchio_calls():
+    system = two_arms()
+    arm = system.arms[0]
+    rng = np.random.default_rng(3)
+    q, qd = arm.random_configuration(rng), rng.standard_normal(arm.n)
+    M, h, g, J, jdq = arm.control_terms(q, qd)
+    assert np.allclose(M, arm.mass_matrix(q), atol=1e-13, rtol=0)
+    assert np.allclose(h, arm.inverse_dynamics(q, qd, np.zeros(arm.n)), atol=1e-12, rtol=0)
+    assert np.allclose(g, arm.gravity_torque(q), atol=1e-12, rtol=0)
+    assert np.allclose(J, arm.jacobian(q), atol=1e-14, rtol=0)
+    assert np.allclose(jdq, arm.jacobian_dot_qd(q, qd), atol=1e-12, rtol=0)
+    with pytest.raises(ValueError, match="arm 'A': qd must have 7 entries"):
+        arm.control_terms(q, qd[:3])
+
+
+@pytest.mark.parametrize("n", [7, 8, 9])
+def test_null_basis_is_orthonormal_and_spans_the_jacobians_null_space(n):
+    J = np.random.default_rng(n).standard_normal((6, n))
+    Z = _null_basis(J)
+    assert Z.shape == (n - 6, n)
+    assert np.allclose(Z @ Z.T, np.eye(n - 6), atol=1e-13)
+    assert np.abs(J @ Z.T).max() < 1e-13
