@@ -5,8 +5,10 @@ chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
 closed-loop right-hand side (with the simulator's plant, Pinocchio's
 ``constraintDynamics``, and with dualarm's KKT formulation), of 5-s closed-loop
-runs, and a 3-D study's throughput. The controllers are numpy over Pinocchio
-calls from Python; nothing of dualarm's is compiled yet.
+runs, and a 3-D study's throughput. Computed torque and the reduced-order law run
+a compiled step after Pinocchio's arm terms (`dualarm.control.spatial_kernels`);
+the full-order law and the integration loop are numpy and scipy over Pinocchio
+calls from Python.
 
 Run:  python benchmarks/bench_spatial.py [--no-runs]   (--no-runs: no closed-loop runs or study)
 """
@@ -55,8 +57,16 @@ if __name__ == "__main__":
     t_ik = per_call_us(lambda: system.state((0.5, 0.0, 0.5), rotation(0, 0, 0.2)), 20)
     print(f"consistent state from a payload pose (IK):     {t_ik / 1e3:7.2f} ms")
     chain = pinocchio_chain(system)
+    import pinocchio as pin
+
+    q_pin, v_pin = chain.configuration(s)
+    u_pin = np.concatenate([*tau, np.zeros(6)])
+    t_raw = per_call_us(lambda: pin.constraintDynamics(
+        chain.model, chain.data, q_pin, v_pin, u_pin, chain.constraints,
+        chain.constraint_data), 2000)
     t_pin = per_call_us(lambda: chain.dynamics(s, tau), 300)
-    print(f"Pinocchio constraintDynamics, same chain:      {t_pin:7.1f} us")
+    print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us")
+    print(f"  with dualarm's conversions (PinocchioChain.dynamics):   {t_pin:7.1f} us")
     move = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
                        rotation(0.1, -0.05, 0.0), 2.0)
     s0 = system.state(move(0).p, move(0).R)
@@ -82,7 +92,8 @@ if __name__ == "__main__":
 
     t_rhs = per_call_us(lambda: rhs(plant.derivative), 100)
     print(f"closed-loop right-hand side (reduced adaptive, Pinocchio plant): {t_rhs:7.1f} us "
-          f"({t_rhs / t_pin:.1f} x constraintDynamics; target 3 x)")
+          f"({t_rhs / t_raw:.1f} x the constraintDynamics call, {t_rhs / t_pin:.1f} x with "
+          "the conversions; target 3 x)")
     t_kkt = per_call_us(lambda: rhs(lambda y, tau: system.derivative(y, tau, (20.0, 100.0))),
                         100)
     print(f"closed-loop right-hand side (reduced adaptive, KKT plant):       {t_kkt:7.1f} us")

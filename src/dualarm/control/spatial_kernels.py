@@ -77,23 +77,144 @@ def _inertia_columns(x):
 def payload_regressor(R, V, V_r, a, gravity):
     """``Y (6, 10)`` with ``Y p = M_e a + C_e(R, V) V_r + g_e`` (eq. 10 in 6-D; the
     numpy form is `dualarm.model.spatial_regressor.payload_regressor`)."""
-    Rt = np.ascontiguousarray(R.T)
-    v, w = Rt @ V[:3], Rt @ V[3:]
-    vr, wr = Rt @ V_r[:3], Rt @ V_r[3:]
-    av, aw = Rt @ a[:3], Rt @ a[3:]
-    g = Rt @ gravity
+    v, w = _mtv(R, V[:3]), _mtv(R, V[3:])
+    vr, wr = _mtv(R, V_r[:3]), _mtv(R, V_r[3:])
+    av, aw = _mtv(R, a[:3]), _mtv(R, a[3:])
+    g = _mtv(R, gravity)
     Sw, Swr, Sv = _skew(w), _skew(wr), _skew(v)
     Y = np.zeros((6, 10))  # body axes first
     Y[:3, 0] = av - g
-    Y[:3, 1:4] = _skew(aw) + 0.5 * (Swr @ Sw + Sw @ Swr)
-    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_skew(vr) @ Sw + _skew(_cross(w, vr)))
-                  + 0.5 * Swr @ Sv + _skew(g))
-    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (Sw @ _inertia_columns(wr)
-                 - _inertia_columns(_cross(w, wr)) + Swr @ _inertia_columns(w)))
+    Y[:3, 1:4] = _skew(aw) + 0.5 * (_mm(Swr, Sw) + _mm(Sw, Swr))
+    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_mm(_skew(vr), Sw) + _skew(_cross(w, vr)))
+                  + 0.5 * _mm(Swr, Sv) + _skew(g))
+    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (_mm(Sw, _inertia_columns(wr))
+                 - _inertia_columns(_cross(w, wr)) + _mm(Swr, _inertia_columns(w))))
     out = np.empty((6, 10))
-    out[:3] = R @ np.ascontiguousarray(Y[:3])
-    out[3:] = R @ np.ascontiguousarray(Y[3:])
+    out[:3] = _mm(R, Y[:3])
+    out[3:] = _mm(R, Y[3:])
     return out
+
+
+@kernel
+def _mm(A, B):
+    """``A @ B`` by loops: at these sizes (3 to 14) cheaper than a BLAS call."""
+    m, l, n = A.shape[0], A.shape[1], B.shape[1]
+    C = np.zeros((m, n))
+    for i in range(m):
+        for k in range(l):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(n):
+                    C[i, j] += a * B[k, j]
+    return C
+
+
+@kernel
+def _mtm(A, B):
+    """``A.T @ B`` by loops."""
+    l, m, n = A.shape[0], A.shape[1], B.shape[1]
+    C = np.zeros((m, n))
+    for k in range(l):
+        for i in range(m):
+            a = A[k, i]
+            if a != 0.0:
+                for j in range(n):
+                    C[i, j] += a * B[k, j]
+    return C
+
+
+@kernel
+def _mmt(A, B):
+    """``A @ B.T`` by loops."""
+    m, l, n = A.shape[0], A.shape[1], B.shape[0]
+    C = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            acc = 0.0
+            for k in range(l):
+                acc += A[i, k] * B[j, k]
+            C[i, j] = acc
+    return C
+
+
+@kernel
+def _mv(A, x):
+    """``A @ x`` by loops."""
+    m, l = A.shape
+    y = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for k in range(l):
+            acc += A[i, k] * x[k]
+        y[i] = acc
+    return y
+
+
+@kernel
+def _mtv(A, x):
+    """``A.T @ x`` by loops."""
+    l, m = A.shape
+    y = np.zeros(m)
+    for k in range(l):
+        xk = x[k]
+        for i in range(m):
+            y[i] += A[k, i] * xk
+    return y
+
+
+@kernel
+def _upper_sym(A):
+    """The symmetric matrix of ``A``'s upper triangle."""
+    n = A.shape[0]
+    S = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            S[i, j] = S[j, i] = A[i, j]
+    return S
+
+
+@kernel
+def _cholesky(A):
+    """The lower Cholesky factor of a symmetric positive-definite ``A`` (a non-finite
+    one where ``A`` is not: the simulator's guard then stops the run)."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    return L
+
+
+@kernel
+def _cho_solve(L, B):
+    """``A^-1 B`` for ``B`` (n, m), ``L`` `_cholesky`'s factor of ``A``."""
+    n, m = B.shape
+    X = B.copy()
+    for c in range(m):
+        for i in range(n):  # L y = b
+            acc = X[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):  # L^T x = y
+            acc = X[i, c]
+            for k in range(i + 1, n):
+                acc -= L[k, i] * X[k, c]
+            X[i, c] = acc / L[i, i]
+    return X
+
+
+@kernel
+def _spd_inv(A):
+    """``A^-1`` of a symmetric positive-definite ``A`` (Cholesky)."""
+    return _cho_solve(_cholesky(A), np.eye(A.shape[0]))
 
 
 @kernel
@@ -105,8 +226,7 @@ def _null_basis(J):
     span enters), so this stands for numpy's SVD rows of the reference form at a
     fraction of the cost."""
     n = J.shape[1]
-    JT = np.ascontiguousarray(J.T)
-    Nm = np.eye(n) - JT @ np.linalg.inv(J @ JT) @ J
+    Nm = np.eye(n) - _mtm(J, _cho_solve(_cholesky(_mmt(J, J)), J))
     Z = np.zeros((n - 6, n))
     for i in range(n - 6):
         best, jb = -1.0, 0
@@ -133,7 +253,8 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     """Every arm's torques (N,) for the payload acceleration ``a`` (6,), and the
     payload rows' wrench ``w`` (6,) (`MODE_CT`, `MODE_ARMS`, `MODE_GRAVITY`).
 
-    ``Ms`` (K, n, n), ``hs``, ``gs`` (K, n) (``C qd + g`` and ``g``), ``Js`` (K, 6, n),
+    ``Ms`` (K, n, n) (the mass matrices' upper triangles are read), ``hs``, ``gs``
+    (K, n) (``C qd + g`` and ``g``), ``Js`` (K, 6, n),
     ``jdqs`` (K, 6), ``qs``, ``qds`` (K, n) (`arm_arrays`), ``ns`` (K,) joints per
     arm, ``grasp_r`` (K, 3) the grasp origins in the payload's frame, ``q_ref``
     (K, n) the posture (``has_ref`` False: the self-motion damped only), ``wq``
@@ -149,10 +270,10 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         extra += max(ns[k] - 6, 0)
     w_ang = V[3:].copy()
     # the payload about its reference point, world axes (SpatialSystem.payload_terms)
-    c = R @ com
-    Ic = R @ inertia @ np.ascontiguousarray(R.T)
+    c = _mv(R, com)
+    Ic = _mmt(_mm(R, inertia), R)
     Sc = _skew(c)
-    IO = Ic - mass * (Sc @ Sc)
+    IO = Ic - mass * _mm(Sc, Sc)
     A = np.zeros((6, 6))
     for i in range(3):
         A[i, i] = mass
@@ -161,7 +282,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     A[3:, 3:] = IO
     w0 = np.empty(6)
     w0[:3] = mass * _cross(w_ang, _cross(w_ang, c)) - mass * gravity
-    w0[3:] = _cross(w_ang, IO @ w_ang) - _cross(c, mass * gravity)
+    w0[3:] = _cross(w_ang, _mv(IO, w_ang)) - _cross(c, mass * gravity)
     rows = np.zeros((6 + extra, N))
     rhs = np.zeros(6 + extra)
     wsum = np.zeros(6)
@@ -169,48 +290,47 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     ri = 6
     for k in range(K):
         n = ns[k]
-        M = np.ascontiguousarray(Ms[k, :n, :n])
-        J = np.ascontiguousarray(Js[k, :, :n])
-        h = hs[k, :n].copy()
-        Minv = np.linalg.inv(M)
-        MiJT = Minv @ np.ascontiguousarray(J.T)  # (n, 6)
-        JMi = np.ascontiguousarray(MiJT.T)  # J M^-1 (6, n)
-        Q = np.linalg.inv(J @ MiJT)  # eq. (5) in 6-D
-        rho = R @ grasp_r[k]
+        M = _upper_sym(Ms[k, :n, :n])  # CRBA's upper triangle (arm_arrays)
+        J = Js[k, :, :n]
+        h = hs[k, :n]
+        Minv = _spd_inv(M)
+        JMi = _mm(J, Minv)  # J M^-1 (6, n); M^-1 J^T is its transpose
+        Q = _spd_inv(_mmt(JMi, J))  # eq. (5) in 6-D
+        rho = _mv(R, grasp_r[k])
         drift = jdqs[k].copy()  # Jdot qd - Gdot V - J M^-1 h
         drift[:3] -= _cross(w_ang, _cross(w_ang, rho))
-        drift -= JMi @ h
+        drift -= _mv(JMi, h)
         G = np.eye(6)
         G[:3, 3:] = -_skew(rho)
-        GQ = np.ascontiguousarray(G.T) @ Q
-        A += GQ @ G
-        w0 -= GQ @ drift
-        rows[:6, o:o + n] = GQ @ JMi
-        Ga = G @ a
-        wsum += GQ @ (Ga - drift)
+        GQ = _mtm(G, Q)
+        A += _mm(GQ, G)
+        w0 -= _mv(GQ, drift)
+        rows[:6, o:o + n] = _mm(GQ, JMi)
+        Ga = _mv(G, a)
+        wsum += _mv(GQ, Ga - drift)
         if n > 6:  # the self-motion rows of a redundant arm
-            P = Minv - MiJT @ Q @ JMi
-            r = -(Minv @ h) - MiJT @ (Q @ (drift - Ga))
+            P = Minv - _mtm(JMi, _mm(Q, JMi))
+            r = -_mv(Minv, h) - _mtv(JMi, _mv(Q, drift - Ga))
             if mode == MODE_GRAVITY:
-                r += P @ gs[k, :n]
+                r += _mv(P, gs[k, :n])
             if has_ref:
                 qdd = -wq * wq * (qs[k, :n] - q_ref[k, :n]) - 2 * wq * qds[k, :n]
             else:
                 qdd = -2 * wq * qds[k, :n]
             Z = _null_basis(J)
-            rows[ri:ri + n - 6, o:o + n] = Z @ P
-            rhs[ri:ri + n - 6] = Z @ (qdd - r)
+            rows[ri:ri + n - 6, o:o + n] = _mm(Z, P)
+            rhs[ri:ri + n - 6] = _mv(Z, qdd - r)
             ri += n - 6
         o += n
     if mode == MODE_CT:
-        w = A @ a + w0
+        w = _mv(A, a) + w0
     elif mode == MODE_ARMS:
         w = f + wsum
     else:
         w = f.copy()
     rhs[:6] = w
-    tau = np.ascontiguousarray(rows.T) @ np.linalg.solve(rows @ np.ascontiguousarray(rows.T),
-                                                         rhs)
+    L = _cholesky(_mmt(rows, rows))
+    tau = _mtv(rows, _cho_solve(L, rhs.reshape(-1, 1))[:, 0])
     if mode == MODE_GRAVITY:
         o = 0
         for k in range(K):
@@ -224,16 +344,16 @@ def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
     """Erratum 5's errors in SE(3) (`dualarm.control.spatial.slotine_li_se3`):
     ``(e, s, V_r, Vdot_r)``; ``E = R R_d^T``, ``eR = log E`` and ``Jlog`` Pinocchio's
     ``Jlog3(E)`` (so ``J_l^-1 = Jlog E^T``)."""
-    wd = E @ V_d[3:]
+    wd = _mv(E, V_d[3:])
     wE = V[3:] - wd
-    eR_dot = (Jlog @ np.ascontiguousarray(E.T)) @ wE
+    eR_dot = _mv(_mmt(Jlog, E), wE)
     ep = p - p_d
     V_r = np.empty(6)
     V_r[:3] = V_d[:3] - lam * ep
     V_r[3:] = wd - lam * eR
     Vdot_r = np.empty(6)
     Vdot_r[:3] = Vdot_d[:3] - lam * (V[:3] - V_d[:3])
-    Vdot_r[3:] = _skew(wE) @ wd + E @ Vdot_d[3:] - lam * eR_dot
+    Vdot_r[3:] = _mv(_skew(wE), wd) + _mv(E, Vdot_d[3:]) - lam * eR_dot
     e = np.empty(6)
     e[:3] = ep
     e[3:] = eR
@@ -250,12 +370,12 @@ def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has
     _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
     a = Vdot_r - lam * s  # where the payload is meant to accelerate
     Y = payload_regressor(R, V, V_r, a, gravity)
-    f = Y @ c_hat
+    f = _mv(Y, c_hat)
     tau, _ = distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
                         mass, com, inertia, gravity, R, V, a, f, mode)
     c_dot = np.zeros(10)
     if adapt:
-        c_dot = -(np.ascontiguousarray(Y.T) @ s) / gamma  # eq. (14)
+        c_dot = -_mtv(Y, s) / gamma  # eq. (14)
     return tau, c_dot, f, s
 
 

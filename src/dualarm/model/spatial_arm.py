@@ -121,6 +121,7 @@ class SpatialArm:
     _data: Any = field(init=False, repr=False, compare=False)
     _tool_id: int = field(init=False, repr=False, compare=False)
     _low: tuple = field(init=False, repr=False, compare=False)
+    _zeros: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -143,6 +144,8 @@ class SpatialArm:
                                                   m.upperPositionLimit))
         object.__setattr__(self, "_data", m.createData())
         object.__setattr__(self, "_low", np.tril_indices(m.nv, -1))
+        object.__setattr__(self, "_zeros", np.zeros(m.nv))  # qdd = 0 (read only)
+        self._zeros.flags.writeable = False
 
     # ------------------------------------------------------------------
     # construction
@@ -371,24 +374,30 @@ class SpatialArm:
         ``(n, n)``, ``h = C qd + g`` (n,), `gravity_torque` ``g`` (n,), `jacobian`
         ``J`` (6, n) and `jacobian_dot_qd` (6,); the same numbers (to rounding) as
         those five calls, in about a third of their time (what a spatial control
-        step asks of each arm). ``out``: five arrays of those shapes to fill (and
-        return) instead of new ones; ``q`` and ``qd`` are then taken as they are,
-        float arrays of ``n`` entries."""
+        step asks of each arm).
+
+        ``out``: five arrays of those shapes to fill (and return) instead of new
+        ones, for a compiled step (`dualarm.control.spatial_kernels.arm_arrays`):
+        ``q`` and ``qd`` are then taken as they are (float arrays of ``n``
+        entries), and ``M``'s upper triangle is filled, as CRBA fills it (the rest
+        is left as it was)."""
         pin = _pin()
         m, d = self.model, self._data
-        if out is None:
+        full = out is None
+        if full:
             q, qd = self._q(q), self._q(qd, "qd")
             out = (np.empty((self.n, self.n)), np.empty(self.n), np.empty(self.n),
                    np.empty((6, self.n)), np.empty(6))
         M, h, g, J, jdq = out
         pin.computeAllTerms(m, d, q, qd)  # CRBA, non-linear effects, gravity, J's
         M[...] = d.M
-        low = self._low  # CRBA fills the upper triangle only
-        M[low] = M.T[low]
+        if full:
+            low = self._low  # CRBA fills the upper triangle only
+            M[low] = M.T[low]
         h[...] = d.nle
         g[...] = d.g
         J[...] = pin.getFrameJacobian(m, d, self._tool_id, pin.LOCAL_WORLD_ALIGNED)
-        pin.forwardKinematics(m, d, q, qd, np.zeros(self.n))
+        pin.forwardKinematics(m, d, q, qd, self._zeros)
         jdq[...] = pin.getFrameClassicalAcceleration(m, d, self._tool_id,
                                                      pin.LOCAL_WORLD_ALIGNED).vector
         return out

@@ -14,7 +14,7 @@ chain").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -36,6 +36,14 @@ class PinocchioChain:
     constraints: Any
     constraint_data: Any
     payload_joint: int
+    _slices: tuple = field(init=False, repr=False)  # every arm's joints in q, v and a
+
+    def __post_init__(self) -> None:
+        out, o = [], 0
+        for arm in self.system.arms:
+            out.append(slice(o, o + arm.n))
+            o += arm.n
+        object.__setattr__(self, "_slices", tuple(out))
 
     def configuration(self, s: SpatialState) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio's ``(q, v)`` of state ``s``: the joints, then the payload's
@@ -44,7 +52,8 @@ class PinocchioChain:
         quat = pin.Quaternion(s.R)
         quat.normalize()
         q = np.concatenate([*s.q, s.p, quat.coeffs()])
-        v = np.concatenate([*s.qd, s.R.T @ s.V[:3], s.R.T @ s.V[3:]])
+        # [R^T v; R^T w] as the rows of V (2, 3) times R
+        v = np.concatenate([*s.qd, (np.reshape(s.V, (2, 3)) @ s.R).ravel()])
         return q, v
 
     def dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
@@ -53,20 +62,16 @@ class PinocchioChain:
         converted and left empty)."""
         pin = _pin()
         q, v = self.configuration(s)
-        u = np.concatenate([*(np.asarray(t, dtype=float) for t in tau), np.zeros(6)])
+        u = np.concatenate([*tau, np.zeros(6)]).astype(float, copy=False)
         a = pin.constraintDynamics(self.model, self.data, q, v, u, self.constraints,
                                    self.constraint_data)
-        N = sum(arm.n for arm in self.system.arms)
-        vl, wl = v[N:N + 3], v[N + 3:]
-        al, alpha = a[N:N + 3], a[N + 3:]
-        # the body's spatial acceleration -> the reference point's classical one
-        Vdot = np.concatenate([s.R @ (al + cross(wl, vl)), s.R @ alpha])
-        qdd, o = [], 0
-        for arm in self.system.arms:
-            qdd.append(a[o:o + arm.n])
-            o += arm.n
-        return SpatialDynamics(Vdot, tuple(qdd), np.zeros((0, 6)))
-
+        N = self._slices[-1].stop
+        # the body's spatial acceleration -> the reference point's classical one:
+        # [R (a_l + w_l x v_l); R alpha]
+        acc = np.reshape(a[N:], (2, 3)).copy()
+        acc[0] += cross(v[N + 3:], v[N:N + 3])
+        Vdot = (acc @ s.R.T).ravel()
+        return SpatialDynamics(Vdot, tuple(a[sl] for sl in self._slices), np.zeros((0, 6)))
 
     def derivative(self, y: np.ndarray, tau) -> np.ndarray:
         """``dy/dt`` of `SpatialSystem.pack`'s vector under ``tau`` (one array per arm):
