@@ -35,6 +35,29 @@ def per_call_us(f, n: int) -> float:
     return min(timeit.repeat(f, number=n, repeat=5)) / n * 1e6
 
 
+def pandas_steps() -> None:
+    """One control step of each of two-pandas' controllers at its start (the README's
+    table; needs example-robot-data, `pip install .[robots]`)."""
+    import tomllib
+    from importlib import metadata
+
+    try:
+        metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        print("two-pandas control steps: skipped (example-robot-data is not installed)")
+        return
+    from dualarm.study.spatial import SPATIAL_BUILTINS, build_spatial, controller, parse_spatial
+
+    spec = parse_spatial(tomllib.loads(SPATIAL_BUILTINS["two-pandas"]), "two-pandas")
+    b = build_spatial(spec)
+    r = b.reference(0.5)
+    for name in spec.data["controllers"]["run"]:
+        ctl = controller(name, b, spec)
+        c0 = ctl.initial_state()
+        t_c = per_call_us(lambda ctl=ctl, c0=c0: ctl.compute(0.5, b.start, c0, r), 100)
+        print(f"two-pandas control step, {name:19s}: {t_c:7.1f} us")
+
+
 if __name__ == "__main__":
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores")
     a = SpatialArm.generic(7, name="A", base_position=(0, 0.6, 0))
@@ -59,13 +82,27 @@ if __name__ == "__main__":
     chain = pinocchio_chain(system)
     import pinocchio as pin
 
-    q_pin, v_pin = chain.configuration(s)
-    u_pin = np.concatenate([*tau, np.zeros(6)])
-    t_raw = per_call_us(lambda: pin.constraintDynamics(
-        chain.model, chain.data, q_pin, v_pin, u_pin, chain.constraints,
-        chain.constraint_data), 2000)
+    # the call alone, at 20 states in turn along a move (at one state repeated, its
+    # solver starts from that state's solution and takes a quarter of the time)
+    path = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
+                       rotation(0.1, -0.05, 0.0), 2.0)  # the runs' move below
+    seq, prev = [], None
+    for t in np.linspace(0.1, 1.9, 20):
+        prev = system.state(path(t).p, path(t).R, path(t).V,
+                            seeds=None if prev is None else prev.q)
+        seq.append((*chain.configuration(prev), np.concatenate([*tau, np.zeros(6)])))
+
+    def raw_calls():
+        for q_pin, v_pin, u_pin in seq:
+            pin.constraintDynamics(chain.model, chain.data, q_pin, v_pin, u_pin,
+                                   chain.constraints, chain.constraint_data)
+
+    t_raw = per_call_us(raw_calls, 100) / len(seq)
+    t_same = per_call_us(lambda: pin.constraintDynamics(
+        chain.model, chain.data, *seq[0], chain.constraints, chain.constraint_data), 2000)
     t_pin = per_call_us(lambda: chain.dynamics(s, tau), 300)
-    print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us")
+    print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us "
+          f"(at one state repeated: {t_same:.1f} us)")
     print(f"  with dualarm's conversions (PinocchioChain.dynamics):   {t_pin:7.1f} us")
     move = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
                        rotation(0.1, -0.05, 0.0), 2.0)
@@ -79,6 +116,7 @@ if __name__ == "__main__":
         c0 = ctl.initial_state()
         t_c = per_call_us(lambda ctl=ctl, c0=c0: ctl.compute(0.5, s0, c0, move(0.5)), 100)
         print(f"control step, {name:26s} ({c0.size:3d} estimates): {t_c:7.1f} us")
+    pandas_steps()
     y = system.pack(s0)
     red = ctls["reduced adaptive"]
     c0 = red.initial_state()
