@@ -49,7 +49,7 @@ GRAVITY = (0.0, 0.0, -9.81)
 NO_PINOCCHIO = ("spatial arms need Pinocchio, which is not installed: pip install pin "
                 "(or reinstall dualarm)")
 NO_ROBOTS = ("named robots come from the example-robot-data package, which is not installed: "
-             "pip install 'dualarm[robots]'")
+             "pip install 'dualarm[robots]' (in a source checkout: pip install '.[robots]')")
 
 #: Pinocchio's revolute joint models (one angle each, bounded).
 REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -443,13 +443,18 @@ class SpatialArm:
         the velocity terms ``c(x) = C(q, x) x`` of RNEA,
         ``C(q, qd) qd_r = (c(qd + qd_r) - c(qd) - c(qd_r)) / 2`` (so ``dM/dt - 2 C``
         is skew-symmetric, as Slotine-Li's proof needs)."""
-        q, zero = self._q(q), np.zeros(self.n)
-        qd, qd_r = self._q(qd, "qd"), self._q(qd_r, "qd_r")
-        Y0 = self.regressor(q, zero, zero)  # gravity
-        Y = self.regressor(q, zero, self._q(qdd_r, "qdd_r"))  # M qdd_r + g
-        Y += 0.5 * (self.regressor(q, qd + qd_r, zero) - self.regressor(q, qd, zero)
-                    - self.regressor(q, qd_r, zero) + Y0)
-        return Y
+        pin = _pin()
+        q, zero = self._q(q), self._zeros
+        qd, qd_r, qdd_r = self._q(qd, "qd"), self._q(qd_r, "qd_r"), self._q(qdd_r, "qdd_r")
+        m, d = self.model, self._data
+
+        def Y(v, a):  # Pinocchio's regressor, the arguments checked once above
+            return pin.computeJointTorqueRegressor(m, d, q, v, a).copy()
+
+        Y0 = Y(zero, zero)  # gravity
+        out = Y(zero, qdd_r)  # M qdd_r + g
+        out += 0.5 * (Y(qd + qd_r, zero) - Y(qd, zero) - Y(qd_r, zero) + Y0)
+        return out
 
     def kinetic_energy(self, q, qd) -> float:
         """``qd^T M qd / 2`` (J)."""

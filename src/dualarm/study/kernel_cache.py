@@ -5,8 +5,9 @@
 cache files beside the kernels' sources (``__pycache__/*.nbi``, ``*.nbc``) and
 they ship in the wheel. numba keys a cached kernel by the sha256 of its source
 file, its own version, the Python version and the CPU, so the installed package
-loads them instead of compiling (about 30 s) as long as those match; if one does
-not (another numba at run time, another CPU), numba compiles as before.
+loads them instead of compiling (about 30 s, and 30 s more for the spatial
+controllers' steps) as long as those match; if one does not (another numba at run
+time, another CPU), numba compiles as before.
 """
 
 from __future__ import annotations
