@@ -107,3 +107,10 @@ def test_null_basis_is_orthonormal_and_spans_the_jacobians_null_space(n):
     assert Z.shape == (n - 6, n)
     assert np.allclose(Z @ Z.T, np.eye(n - 6), atol=1e-13)
     assert np.abs(J @ Z.T).max() < 1e-13
+
+
+def test_a_posture_of_the_wrong_size_is_refused_at_construction():
+    system = two_arms()
+    with pytest.raises(ValueError, match=r"q_ref must give one posture per arm of \[7, 7\] "
+                                         r"joints, got \[7, 3\]"):
+        SpatialComputedTorque(system, q_ref=(np.zeros(7), np.zeros(3)))

@@ -416,8 +416,12 @@ def step_constants(model, q_ref) -> StepConstants:
     ns = np.array([a.n for a in model.arms], dtype=np.int64)
     ref = np.zeros((ns.size, int(ns.max())))
     if q_ref is not None:
+        sizes = [np.size(qk) for qk in q_ref]
+        if sizes != ns.tolist():
+            raise ValueError(f"q_ref must give one posture per arm of {ns.tolist()} joints, "
+                             f"got {sizes}")
         for k, qk in enumerate(q_ref):
-            ref[k, :ns[k]] = qk
+            ref[k, :ns[k]] = np.asarray(qk, dtype=float).reshape(-1)
     pl = model.payload
     return StepConstants(ns, np.array([r for r, _ in pl.grasps], dtype=float), ref,
                          q_ref is not None, float(pl.mass), np.array(pl.com, dtype=float),
