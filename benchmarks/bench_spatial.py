@@ -5,10 +5,9 @@ chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
 closed-loop right-hand side (with the simulator's plant, Pinocchio's
 ``constraintDynamics``, and with dualarm's KKT formulation), of 5-s closed-loop
-runs, and a 3-D study's throughput. Computed torque and the reduced-order law run
-a compiled step after Pinocchio's arm terms (`dualarm.control.spatial_kernels`);
-the full-order law and the integration loop are numpy and scipy over Pinocchio
-calls from Python.
+runs, and a 3-D study's throughput. The controllers run compiled steps between
+Pinocchio's calls (`dualarm.control.spatial_kernels`); the integration loop is
+scipy's, over Pinocchio calls from Python.
 
 Run:  python benchmarks/bench_spatial.py [--no-runs]   (--no-runs: no closed-loop runs or study)
 """

@@ -1,8 +1,8 @@
 """The compiled spatial control steps against their numpy reference form: computed
-torque and the reduced-order law (both compensations, with and without a posture,
-adaptation on and off), on two 7-joint arms, a 6- and a 7-joint arm (padded
-arrays) and two 6-joint arms; the arm's batched Pinocchio terms against the single
-calls; the null-space basis."""
+torque, the reduced-order law (both compensations, with and without a posture,
+adaptation on and off) and the full-order law, on two 7-joint arms, a 6- and a
+7-joint arm (padded arrays) and two 6-joint arms; the arm's batched Pinocchio terms
+against the single calls; the null-space basis."""
 
 from __future__ import annotations
 
@@ -16,7 +16,10 @@ pytest.importorskip("pinocchio")
 from conftest import spatial_two_arms as two_arms  # noqa: E402
 
 from dualarm.control.spatial import SE3BangBang, SpatialComputedTorque  # noqa: E402
-from dualarm.control.spatial_adaptive import SpatialReducedAdaptive  # noqa: E402
+from dualarm.control.spatial_adaptive import (  # noqa: E402
+    SpatialFullAdaptive,
+    SpatialReducedAdaptive,
+)
 from dualarm.control.spatial_kernels import _null_basis  # noqa: E402
 from dualarm.model.spatial_chain import rotation  # noqa: E402
 
@@ -53,11 +56,16 @@ def test_compiled_steps_equal_the_numpy_reference(joints):
     ctls = [SpatialComputedTorque(system, q_ref=s0.q), SpatialComputedTorque(system, lam=3),
             SpatialReducedAdaptive(system, q_ref=s0.q),
             SpatialReducedAdaptive(system, q_ref=s0.q, compensate="arms"),
-            SpatialReducedAdaptive(system, wq=3, adapt=False)]
+            SpatialReducedAdaptive(system, wq=3, adapt=False),
+            SpatialFullAdaptive(system, q_ref=s0.q), SpatialFullAdaptive(system, lam=4)]
     for ctl in ctls:
         ref_ctl = dataclasses.replace(ctl, compiled=False)
         assert ctl.compiled and not ref_ctl.compiled
-        c = p_hat if ctl.state_names else np.zeros(0)
+        c = np.zeros(0)
+        if isinstance(ctl, SpatialFullAdaptive):
+            c = ctl.initial_state() * 1.2 + 0.001
+        elif ctl.state_names:
+            c = p_hat
         for t, s in states:
             got, want = ctl.compute(t, s, c, TRAJ(t)), ref_ctl.compute(t, s, c, TRAJ(t))
             what = f"{type(ctl).__name__} {joints} t={t}"
@@ -98,6 +106,9 @@ def test_arm_control_terms_are_the_single_pinocchio_calls():
     assert np.allclose(jdq, arm.jacobian_dot_qd(q, qd), atol=1e-12, rtol=0)
     with pytest.raises(ValueError, match="arm 'A': qd must have 7 entries"):
         arm.control_terms(q, qd[:3])
+    J2, Jd = arm.jacobians(q, qd)
+    assert np.allclose(J2, arm.jacobian(q), atol=1e-14, rtol=0)
+    assert np.allclose(Jd, arm.jacobian_dot(q, qd), atol=1e-14, rtol=0)
 
 
 @pytest.mark.parametrize("n", [7, 8, 9])

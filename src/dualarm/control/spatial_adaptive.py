@@ -50,6 +50,7 @@ from .spatial_kernels import (
     StepConstants,
     arm_arrays,
     contiguous,
+    full_references,
     reduced_adaptive_step,
     step_constants,
 )
@@ -311,6 +312,11 @@ class SpatialFullAdaptive(SpatialController):
     squeeze : float, optional
         None: the wrenches ``W_k`` of least norm; a number: ``W`` with no internal
         part but this squeeze (N; `dualarm.control.spatial_internal`).
+    compiled : bool
+        True (the default): without ``squeeze``, the joint references and the grasp
+        wrenches come from one compiled call between Pinocchio's Jacobians and its
+        links' regressors (`dualarm.control.spatial_kernels.full_references`);
+        False, or with ``squeeze``: numpy, the reference form.
     """
 
     model: SpatialSystem
@@ -322,8 +328,10 @@ class SpatialFullAdaptive(SpatialController):
     wq: float = 2.0
     gamma_links: tuple | None = None
     squeeze: float | None = None
+    compiled: bool = True
     state_names: tuple[str, ...] = field(default=(), init=False)
     _gamma: np.ndarray = field(init=False, repr=False, compare=False)
+    _k: StepConstants = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -342,6 +350,7 @@ class SpatialFullAdaptive(SpatialController):
         names = [f"{a.name}.link{j + 1}.{n}" for a in self.model.arms for j in range(a.n)
                  for n in PARAMETER_NAMES] + [f"p_hat_{n}" for n in PARAMETER_NAMES]
         object.__setattr__(self, "state_names", tuple(names))
+        object.__setattr__(self, "_k", step_constants(self.model, self.q_ref))
 
     def initial_state(self) -> np.ndarray:
         return self.p_hat0.copy()
@@ -379,6 +388,8 @@ class SpatialFullAdaptive(SpatialController):
 
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
+        if self.compiled and self.squeeze is None:
+            return self._compiled_step(s, np.asarray(c, dtype=float), ref)
         lam = self.lam
         err = slotine_li_se3(s, ref, lam)
         Ye = payload_regressor(s.R, s.V, err.V_r, err.Vdot_r - lam * err.s, self.model.gravity)
@@ -401,6 +412,41 @@ class SpatialFullAdaptive(SpatialController):
         rates.append(-(Ye.T @ err.s))
         c_dot = np.concatenate(rates) / self._gamma if self.adapt else np.zeros(c.size)
         return ControlOutput(np.concatenate(taus), c_dot, f, err.s)
+
+    def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
+                       ) -> ControlOutput:
+        """`compute` with the joint references and the grasp wrenches from one compiled
+        call (`dualarm.control.spatial_kernels.full_references`) between Pinocchio's
+        Jacobians and its links' regressors."""
+        k, cont, lam = self._k, contiguous, float(self.lam)
+        K, n = k.ns.size, int(k.ns.max())
+        Js, Jds = np.zeros((K, 6, n)), np.zeros((K, 6, n))
+        qs, qds = np.zeros((K, n)), np.zeros((K, n))
+        for i, arm in enumerate(self.model.arms):
+            m = arm.n
+            q, qd = cont(s.q[i]), cont(s.qd[i])
+            if q.shape != (m,) or qd.shape != (m,):
+                raise ValueError(f"arm '{arm.name}': q and qd must have {m} entries each")
+            arm.jacobians(q, qd, (Js[i, :, :m], Jds[i, :, :m]))
+            qs[i, :m], qds[i, :m] = q, qd
+        R = cont(s.R)
+        E = R @ ref.R.T
+        eR, Jlog = log3_and_jacobian(E)
+        sv, f, Ye, W, qd_r, qdd_r, s_k = full_references(
+            Js, Jds, qs, qds, k.ns, k.grasp_r, k.q_ref, k.has_ref, float(self.wq), cont(s.p),
+            R, cont(s.V), cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, lam,
+            k.gravity, cont(c[-10:]))
+        taus, rates, o = [], [], 0
+        for i, arm in enumerate(self.model.arms):
+            m = arm.n
+            Yk = arm.slotine_li_regressor(qs[i, :m], qds[i, :m], qd_r[i, :m],
+                                          qdd_r[i, :m] - lam * s_k[i, :m])
+            taus.append(Yk @ c[o:o + 10 * m] + Js[i, :, :m].T @ W[i])
+            rates.append(-(Yk.T @ s_k[i, :m]))
+            o += 10 * m
+        rates.append(-(Ye.T @ sv))
+        c_dot = np.concatenate(rates) / self._gamma if self.adapt else np.zeros(c.size)
+        return ControlOutput(np.concatenate(taus), c_dot, f, sv)
 
     @property
     def gains(self) -> np.ndarray:

@@ -28,7 +28,7 @@ from ..model.jit import kernel
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "StepConstants", "step_constants",
            "arm_arrays", "contiguous", "distribute", "payload_regressor",
-           "reduced_adaptive_step", "computed_torque_step", "warm_up"]
+           "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
 #: What the payload rows of eq. (15) ask (`distribute`): computed torque's
 #: ``E tau = A a + w0``; the reduced law with the arms' terms from the model,
@@ -389,6 +389,61 @@ def computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_
                       com, inertia, gravity, R, V, a, a, MODE_CT)
 
 
+@kernel
+def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, p_d, V_d,
+                    Vdot_d, E, eR, Jlog, lam, gravity, c_e):
+    """What `SpatialFullAdaptive` needs before the links' regressors: Slotine-Li's
+    ``s`` (6,), the payload's regressor ``Y_e`` (6, 10) at ``a = Vdot_r - lam s`` and
+    its wrench ``f = Y_e c_e`` (6,), the least-norm grasp wrenches ``W`` (K, 6) with
+    ``sum_k G_k^T W_k = f``, and every arm's joint reference rates ``qd_r``, their
+    derivative ``qdd_r`` and ``s_k = qd - qd_r`` (K, n each; the numpy form is
+    `SpatialFullAdaptive.joint_references`). ``Js``, ``Jds`` (K, 6, n): the tools'
+    Jacobians and their rates (`SpatialArm.jacobians`)."""
+    K = ns.shape[0]
+    nmax = Js.shape[2]
+    _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
+    Ye = payload_regressor(R, V, V_r, Vdot_r - lam * s, gravity)
+    f = _mv(Ye, c_e)
+    w = V[3:].copy()
+    Gt = np.zeros((6, 6 * K))  # [G_1^T ... G_K^T]
+    for k in range(K):
+        rho = _mv(R, grasp_r[k])
+        for i in range(6):
+            Gt[i, 6 * k + i] = 1.0
+        Gt[3:, 6 * k:6 * k + 3] = _skew(rho)  # (-[rho]x)^T
+    lam_f = _cho_solve(_cholesky(_mmt(Gt, Gt)), f.reshape(-1, 1))[:, 0]
+    W = _mtv(Gt, lam_f).reshape(K, 6)
+    qd_r = np.zeros((K, nmax))
+    qdd_r = np.zeros((K, nmax))
+    s_k = np.zeros((K, nmax))
+    for k in range(K):
+        n = ns[k]
+        J = Js[k, :, :n]
+        Jd = Jds[k, :, :n]
+        q, qd = qs[k, :n], qds[k, :n]
+        rho = _mv(R, grasp_r[k])
+        G = np.eye(6)
+        G[:3, 3:] = -_skew(rho)
+        Gd = np.zeros((6, 6))
+        Gd[:3, 3:] = -_skew(_cross(w, rho))
+        b = _mv(G, V_r)  # the grasp's reference twist, and its rate
+        b_dot = _mv(Gd, V_r) + _mv(G, Vdot_r)
+        S = _spd_inv(_mmt(J, J))
+        Jp = _mtm(J, S)  # J^T (J J^T)^-1 (n, 6)
+        N = np.eye(n) - _mm(Jp, J)
+        if has_ref:
+            z = -wq * (q - q_ref[k, :n])
+        else:
+            z = np.zeros(n)
+        z_dot = -wq * qd if has_ref else np.zeros(n)
+        Jp_dot = _mtm(Jd, S) - _mm(_mm(Jp, _mmt(Jd, J) + _mmt(J, Jd)), S)  # d(J^+)/dt
+        qd_r[k, :n] = _mv(Jp, b) + _mv(N, z)
+        qdd_r[k, :n] = (_mv(Jp_dot, b - _mv(J, z)) + _mv(Jp, b_dot - _mv(Jd, z))
+                        + _mv(N, z_dot))
+        s_k[k, :n] = qd - qd_r[k, :n]
+    return s, f, Ye, W, qd_r, qdd_r, s_k
+
+
 class StepConstants(NamedTuple):
     """What a compiled step takes of the model and the posture (`step_constants`):
     ``ns`` (K,) joints per arm, ``grasp_r`` (K, 3), ``q_ref`` (K, n) padded (zeros
@@ -463,3 +518,7 @@ def warm_up() -> None:
                           e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0, np.ones(10),
                           np.ones(10), True, MODE_GRAVITY)
     computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0)
+    full_references(Js, Js.copy(), z.copy(), z.copy(), np.full(K, n, dtype=np.int64),
+                    np.zeros((K, 3)), z.copy(), True, 2.0, e3.copy(), np.eye(3), e6.copy(),
+                    e3.copy(), e6.copy(), e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0,
+                    np.array([0.0, 0.0, -9.81]), np.ones(10))

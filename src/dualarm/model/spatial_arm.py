@@ -402,6 +402,23 @@ class SpatialArm:
                                                      pin.LOCAL_WORLD_ALIGNED).vector
         return out
 
+    def jacobians(self, q, qd, out=None) -> tuple[np.ndarray, np.ndarray]:
+        """`jacobian` and `jacobian_dot` (6, n) each, from one Pinocchio pass
+        (``computeJointJacobiansTimeVariation``). ``out``: two arrays to fill and
+        return, ``q`` and ``qd`` then taken as they are (`control_terms`)."""
+        pin = _pin()
+        m, d = self.model, self._data
+        if out is None:
+            q, qd = self._q(q), self._q(qd, "qd")
+            out = (np.empty((6, self.n)), np.empty((6, self.n)))
+        J, Jd = out
+        pin.computeJointJacobiansTimeVariation(m, d, q, qd)
+        pin.updateFramePlacements(m, d)
+        J[...] = pin.getFrameJacobian(m, d, self._tool_id, pin.LOCAL_WORLD_ALIGNED)
+        Jd[...] = pin.getFrameJacobianTimeVariation(m, d, self._tool_id,
+                                                    pin.LOCAL_WORLD_ALIGNED)
+        return out
+
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """``C(q, qd)`` (n, n) with ``dM/dt - 2 C`` skew-symmetric (Pinocchio's
         Christoffel-consistent factorisation)."""
