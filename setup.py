@@ -4,7 +4,7 @@ Everything else is in pyproject.toml. After the sources are copied, the kernels
 a study uses are compiled once in the build environment (numba writes its cache
 beside them) so that the first ``dualarm reproduce`` after ``pip install .``
 loads them instead of compiling for about 30 s, and the first spatial run
-(computed torque or the reduced-order law) another 30 s
+(its controllers' compiled steps) another 40 s
 (``dualarm.study.kernel_cache``). Set ``DUALARM_NO_KERNEL_CACHE=1`` to skip it.
 A failure here only costs that first-run compile: the build goes on.
 """
@@ -33,7 +33,7 @@ class BuildPyWithKernels(build_py):
         proc = subprocess.run([sys.executable, "-c", code, lib], env=env)
         if proc.returncode != 0:
             print("dualarm: the kernels were not compiled at build time; the first run "
-                  "compiles them (about 30 s; a spatial run's, 30 s more)", file=sys.stderr)
+                  "compiles them (about 30 s; a spatial run's, 40 s more)", file=sys.stderr)
 
 
 setup(cmdclass={"build_py": BuildPyWithKernels})

@@ -503,7 +503,7 @@ def arm_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, ...]:
 
 
 def warm_up() -> None:
-    """Compile (or load) both steps for the argument types the controllers pass, on
+    """Compile (or load) the three steps for the argument types the controllers pass, on
     made-up arrays of two 7-joint arms (no Pinocchio needed: the package's build
     calls this, `dualarm.study.kernel_cache`)."""
     K, n = 2, 7

@@ -5,7 +5,7 @@
 cache files beside the kernels' sources (``__pycache__/*.nbi``, ``*.nbc``) and
 they ship in the wheel. numba keys a cached kernel by the sha256 of its source
 file, its own version, the Python version and the CPU, so the installed package
-loads them instead of compiling (about 30 s, and 30 s more for the spatial
+loads them instead of compiling (about 30 s, and 40 s more for the spatial
 controllers' steps) as long as those match; if one does not (another numba at run
 time, another CPU), numba compiles as before.
 """
@@ -34,7 +34,7 @@ def build(log=print) -> float:
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
     from ..control import spatial_kernels
 
-    spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 30 s)
+    spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 40 s)
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
     return took
