@@ -210,5 +210,22 @@ def test_pinocchio_constraint_dynamics_agrees_along_a_smooth_torque_profile(n_a,
         assert np.abs(ours.Vdot - theirs.Vdot).max() < 1e-9 * scale
         for a, b in zip(ours.qdd, theirs.qdd, strict=True):
             assert np.abs(a - b).max() < 1e-8 * max(1.0, np.abs(a).max())
+        # the plant's compiled conversions (derivative) against their numpy form
+        d = chain.derivative(y, tau(t))
+        assert np.abs(d - system.rate(s, theirs)).max() < 1e-12 * max(1.0, np.abs(d).max())
         moved = max(moved, float(np.linalg.norm(s.p - s0.p)))
     assert moved > 0.01  # the box moved: the states were not all the start
+
+
+def test_the_compiled_quaternion_is_pinocchios_in_every_branch():
+    import pinocchio as pin
+
+    from dualarm.model.spatial_pin import _quaternion
+
+    # a trace > 0, and each diagonal entry the largest with a negative trace
+    for R in (rotation(0.1, -0.2, 0.3), rotation(3.0, 0, 0), rotation(0, 3.0, 0),
+              rotation(0, 0, 3.0), rotation(2.0, 2.0, 0.5)):
+        want = pin.Quaternion(R)
+        want.normalize()
+        got = _quaternion(np.ascontiguousarray(R))
+        assert np.allclose(got, want.coeffs(), atol=1e-15, rtol=0)

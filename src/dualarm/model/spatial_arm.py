@@ -122,6 +122,7 @@ class SpatialArm:
     _tool_id: int = field(init=False, repr=False, compare=False)
     _low: tuple = field(init=False, repr=False, compare=False)
     _zeros: np.ndarray = field(init=False, repr=False, compare=False)
+    _n: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -146,6 +147,7 @@ class SpatialArm:
         object.__setattr__(self, "_low", np.tril_indices(m.nv, -1))
         object.__setattr__(self, "_zeros", np.zeros(m.nv))  # qdd = 0 (read only)
         self._zeros.flags.writeable = False
+        object.__setattr__(self, "_n", int(m.nv))  # asked on every call (0.6 us from pin)
 
     # ------------------------------------------------------------------
     # construction
@@ -276,7 +278,7 @@ class SpatialArm:
     @property
     def n(self) -> int:
         """Number of joints."""
-        return int(self.model.nv)
+        return self._n
 
     @property
     def joint_names(self) -> tuple[str, ...]:

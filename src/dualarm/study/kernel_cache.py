@@ -33,8 +33,10 @@ def build(log=print) -> float:
     short = dict(scn, cases={**scn["cases"], "t_final": 0.02})
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
     from ..control import spatial_kernels
+    from ..model import spatial_pin
 
     spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 40 s)
+    spatial_pin.warm_up()  # the Pinocchio plant's conversions
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
     return took
