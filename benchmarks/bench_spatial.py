@@ -99,10 +99,12 @@ if __name__ == "__main__":
     t_raw = per_call_us(raw_calls, 100) / len(seq)
     t_same = per_call_us(lambda: pin.constraintDynamics(
         chain.model, chain.data, *seq[0], chain.constraints, chain.constraint_data), 2000)
-    t_pin = per_call_us(lambda: chain.dynamics(s, tau), 300)
+    chain_b = pinocchio_chain(system, (20.0, 100.0))
+    y_s = system.pack(s)
+    t_pin = per_call_us(lambda: chain_b.derivative(y_s, tau), 2000)
     print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us "
           f"(at one state repeated: {t_same:.1f} us)")
-    print(f"  with dualarm's conversions (PinocchioChain.dynamics):   {t_pin:7.1f} us")
+    print(f"  the simulator's plant around it (PinocchioChain.derivative): {t_pin:7.1f} us")
     move = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
                        rotation(0.1, -0.05, 0.0), 2.0)
     s0 = system.state(move(0).p, move(0).R)
@@ -129,8 +131,7 @@ if __name__ == "__main__":
 
     t_rhs = per_call_us(lambda: rhs(plant.derivative), 100)
     print(f"closed-loop right-hand side (reduced adaptive, Pinocchio plant): {t_rhs:7.1f} us "
-          f"({t_rhs / t_raw:.1f} x the constraintDynamics call, {t_rhs / t_pin:.1f} x with "
-          "the conversions; target 3 x)")
+          f"({t_rhs / t_raw:.1f} x the constraintDynamics call; target 3 x)")
     t_kkt = per_call_us(lambda: rhs(lambda y, tau: system.derivative(y, tau, (20.0, 100.0))),
                         100)
     print(f"closed-loop right-hand side (reduced adaptive, KKT plant):       {t_kkt:7.1f} us")

@@ -145,7 +145,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         applied, ``tau_cmd`` the controller's.
     engine : {"pinocchio", "dualarm"}
         The plant's accelerations: Pinocchio's ``constraintDynamics`` on the chain
-        as one model (`dualarm.model.spatial_pin`, compiled: ~7 times faster) or
+        as one model (`dualarm.model.spatial_pin`, compiled: ~15 times faster) or
         dualarm's KKT formulation (`SpatialSystem.constrained_dynamics`); they agree
         to 1e-9, each with Baumgarte terms ``gains`` on the grasps' errors.
     """
