@@ -1,12 +1,14 @@
-"""Compiled steps of the spatial controllers: what follows Pinocchio in one control
-step of `SpatialComputedTorque` and `SpatialReducedAdaptive` (least-squares
-distribution, no internal-wrench rule), over arrays the arms' Pinocchio calls
-filled (`SpatialArm.control_terms`).
+"""Compiled steps of the spatial controllers: what comes between and after
+Pinocchio's calls in one control step of `SpatialComputedTorque`,
+`SpatialReducedAdaptive` (least-squares distribution) and `SpatialFullAdaptive`,
+over arrays the arms' Pinocchio calls filled (`SpatialArm.control_terms`,
+`SpatialArm.jacobians`), padded to the largest arm.
 
-The numpy forms (`dualarm.control.spatial`, `dualarm.model.spatial_chain`,
-`dualarm.model.spatial_regressor`) are the reference: these kernels compute the same
-equations in the same order of terms, and the tests hold them to each other. Per
-arm ``k`` (``n_k`` joints; arrays padded to the largest ``n``):
+The numpy forms (`dualarm.control.spatial`, `dualarm.control.spatial_adaptive`,
+`dualarm.model.spatial_chain`, `dualarm.model.spatial_regressor`) are the
+reference: these kernels compute the same equations (with Cholesky factorisations
+and a Gram-Schmidt null-space basis where numpy uses LU and the SVD: the same
+numbers to rounding), and the tests hold them to each other. Per arm ``k``:
 
 * ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5 in 6-D), ``G_k``, the drift
   ``Jdot_k qd_k - Gdot_k V - J_k M_k^-1 h_k`` and the torque map
@@ -14,8 +16,11 @@ arm ``k`` (``n_k`` joints; arrays padded to the largest ``n``):
 * eq. (15) with 6-D wrenches and, for a redundant arm, its self-motion rows
   (`dualarm.control.spatial.redundant_least_squares`);
 * Slotine-Li's errors in SE(3) (erratum 5, `slotine_li_se3`) and the payload's
-  10-parameter regressor (eq. 10 in 6-D, `payload_regressor`), with
-  ``dp^/dt = -Gamma^-1 Y^T s`` (eq. 14).
+  10-parameter regressor (eq. 10 in 6-D, `payload_regressor`), with the wrench
+  ``f = Y p^`` (eq. 12) and ``dp^/dt = -Gamma^-1 Y^T s`` (eq. 13);
+* for the full-order law, the joint reference rates that move each tool with its
+  grasp and their derivative (`SpatialFullAdaptive.joint_references`), and the
+  least-norm grasp wrenches of ``f``.
 """
 
 from __future__ import annotations
@@ -375,7 +380,7 @@ def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has
                         mass, com, inertia, gravity, R, V, a, f, mode)
     c_dot = np.zeros(10)
     if adapt:
-        c_dot = -_mtv(Y, s) / gamma  # eq. (14)
+        c_dot = -_mtv(Y, s) / gamma  # eq. (13)
     return tau, c_dot, f, s
 
 
