@@ -51,6 +51,7 @@ from .spatial_kernels import (
     arm_arrays,
     contiguous,
     full_references,
+    joint_arrays,
     reduced_adaptive_step,
     step_constants,
 )
@@ -419,16 +420,12 @@ class SpatialFullAdaptive(SpatialController):
         call (`dualarm.control.spatial_kernels.full_references`) between Pinocchio's
         Jacobians and its links' regressors."""
         k, cont, lam = self._k, contiguous, float(self.lam)
-        K, n = k.ns.size, int(k.ns.max())
+        qs, qds = joint_arrays(self.model, s, k.ns)
+        K, n = qs.shape
         Js, Jds = np.zeros((K, 6, n)), np.zeros((K, 6, n))
-        qs, qds = np.zeros((K, n)), np.zeros((K, n))
         for i, arm in enumerate(self.model.arms):
             m = arm.n
-            q, qd = cont(s.q[i]), cont(s.qd[i])
-            if q.shape != (m,) or qd.shape != (m,):
-                raise ValueError(f"arm '{arm.name}': q and qd must have {m} entries each")
-            arm.jacobians(q, qd, (Js[i, :, :m], Jds[i, :, :m]))
-            qs[i, :m], qds[i, :m] = q, qd
+            arm.jacobians(qs[i, :m], qds[i, :m], (Js[i, :, :m], Jds[i, :, :m]))
         R = cont(s.R)
         E = R @ ref.R.T
         eR, Jlog = log3_and_jacobian(E)

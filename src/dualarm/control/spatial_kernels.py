@@ -30,9 +30,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.jit import kernel
+from ..model.linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn, matvec
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "StepConstants", "step_constants",
-           "arm_arrays", "contiguous", "distribute", "payload_regressor",
+           "joint_arrays", "arm_arrays", "contiguous", "distribute", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
 #: What the payload rows of eq. (15) ask (`distribute`): computed torque's
@@ -82,89 +83,22 @@ def _inertia_columns(x):
 def payload_regressor(R, V, V_r, a, gravity):
     """``Y (6, 10)`` with ``Y p = M_e a + C_e(R, V) V_r + g_e`` (eq. 10 in 6-D; the
     numpy form is `dualarm.model.spatial_regressor.payload_regressor`)."""
-    v, w = _mtv(R, V[:3]), _mtv(R, V[3:])
-    vr, wr = _mtv(R, V_r[:3]), _mtv(R, V_r[3:])
-    av, aw = _mtv(R, a[:3]), _mtv(R, a[3:])
-    g = _mtv(R, gravity)
+    v, w = matvec(R.T, V[:3]), matvec(R.T, V[3:])
+    vr, wr = matvec(R.T, V_r[:3]), matvec(R.T, V_r[3:])
+    av, aw = matvec(R.T, a[:3]), matvec(R.T, a[3:])
+    g = matvec(R.T, gravity)
     Sw, Swr, Sv = _skew(w), _skew(wr), _skew(v)
     Y = np.zeros((6, 10))  # body axes first
     Y[:3, 0] = av - g
-    Y[:3, 1:4] = _skew(aw) + 0.5 * (_mm(Swr, Sw) + _mm(Sw, Swr))
-    Y[3:, 1:4] = (-_skew(av) - 0.5 * (_mm(_skew(vr), Sw) + _skew(_cross(w, vr)))
-                  + 0.5 * _mm(Swr, Sv) + _skew(g))
-    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (_mm(Sw, _inertia_columns(wr))
-                 - _inertia_columns(_cross(w, wr)) + _mm(Swr, _inertia_columns(w))))
+    Y[:3, 1:4] = _skew(aw) + 0.5 * (matmul(Swr, Sw) + matmul(Sw, Swr))
+    Y[3:, 1:4] = (-_skew(av) - 0.5 * (matmul(_skew(vr), Sw) + _skew(_cross(w, vr)))
+                  + 0.5 * matmul(Swr, Sv) + _skew(g))
+    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (matmul(Sw, _inertia_columns(wr))
+                 - _inertia_columns(_cross(w, wr)) + matmul(Swr, _inertia_columns(w))))
     out = np.empty((6, 10))
-    out[:3] = _mm(R, Y[:3])
-    out[3:] = _mm(R, Y[3:])
+    out[:3] = matmul(R, Y[:3])
+    out[3:] = matmul(R, Y[3:])
     return out
-
-
-@kernel
-def _mm(A, B):
-    """``A @ B`` by loops: at these sizes (3 to 14) cheaper than a BLAS call."""
-    m, l, n = A.shape[0], A.shape[1], B.shape[1]
-    C = np.zeros((m, n))
-    for i in range(m):
-        for k in range(l):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(n):
-                    C[i, j] += a * B[k, j]
-    return C
-
-
-@kernel
-def _mtm(A, B):
-    """``A.T @ B`` by loops."""
-    l, m, n = A.shape[0], A.shape[1], B.shape[1]
-    C = np.zeros((m, n))
-    for k in range(l):
-        for i in range(m):
-            a = A[k, i]
-            if a != 0.0:
-                for j in range(n):
-                    C[i, j] += a * B[k, j]
-    return C
-
-
-@kernel
-def _mmt(A, B):
-    """``A @ B.T`` by loops."""
-    m, l, n = A.shape[0], A.shape[1], B.shape[0]
-    C = np.empty((m, n))
-    for i in range(m):
-        for j in range(n):
-            acc = 0.0
-            for k in range(l):
-                acc += A[i, k] * B[j, k]
-            C[i, j] = acc
-    return C
-
-
-@kernel
-def _mv(A, x):
-    """``A @ x`` by loops."""
-    m, l = A.shape
-    y = np.empty(m)
-    for i in range(m):
-        acc = 0.0
-        for k in range(l):
-            acc += A[i, k] * x[k]
-        y[i] = acc
-    return y
-
-
-@kernel
-def _mtv(A, x):
-    """``A.T @ x`` by loops."""
-    l, m = A.shape
-    y = np.zeros(m)
-    for k in range(l):
-        xk = x[k]
-        for i in range(m):
-            y[i] += A[k, i] * xk
-    return y
 
 
 @kernel
@@ -179,47 +113,19 @@ def _upper_sym(A):
 
 
 @kernel
-def _cholesky(A):
-    """The lower Cholesky factor of a symmetric positive-definite ``A`` (a non-finite
-    one where ``A`` is not: the simulator's guard then stops the run)."""
-    n = A.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        L[j, j] = np.sqrt(d)
-        for i in range(j + 1, n):
-            acc = A[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
+def _factor(A):
+    """The lower Cholesky factor of a symmetric positive-definite ``A`` (`cholesky`),
+    all NaN where ``A`` is not one: the simulator's guard then stops the run."""
+    L, ok = cholesky(A)
+    if not ok:
+        L[:] = np.nan
     return L
-
-
-@kernel
-def _cho_solve(L, B):
-    """``A^-1 B`` for ``B`` (n, m), ``L`` `_cholesky`'s factor of ``A``."""
-    n, m = B.shape
-    X = B.copy()
-    for c in range(m):
-        for i in range(n):  # L y = b
-            acc = X[i, c]
-            for k in range(i):
-                acc -= L[i, k] * X[k, c]
-            X[i, c] = acc / L[i, i]
-        for i in range(n - 1, -1, -1):  # L^T x = y
-            acc = X[i, c]
-            for k in range(i + 1, n):
-                acc -= L[k, i] * X[k, c]
-            X[i, c] = acc / L[i, i]
-    return X
 
 
 @kernel
 def _spd_inv(A):
     """``A^-1`` of a symmetric positive-definite ``A`` (Cholesky)."""
-    return _cho_solve(_cholesky(A), np.eye(A.shape[0]))
+    return cho_solve_jt(_factor(A), np.eye(A.shape[0]))
 
 
 @kernel
@@ -231,7 +137,7 @@ def _null_basis(J):
     span enters), so this stands for numpy's SVD rows of the reference form at a
     fraction of the cost."""
     n = J.shape[1]
-    Nm = np.eye(n) - _mtm(J, _cho_solve(_cholesky(_mmt(J, J)), J))
+    Nm = np.eye(n) - matmul_tn(J, cho_solve_jt(_factor(matmul(J, J.T)), J.T))
     Z = np.zeros((n - 6, n))
     for i in range(n - 6):
         best, jb = -1.0, 0
@@ -275,10 +181,10 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         extra += max(ns[k] - 6, 0)
     w_ang = V[3:].copy()
     # the payload about its reference point, world axes (SpatialSystem.payload_terms)
-    c = _mv(R, com)
-    Ic = _mmt(_mm(R, inertia), R)
+    c = matvec(R, com)
+    Ic = matmul(matmul(R, inertia), R.T)
     Sc = _skew(c)
-    IO = Ic - mass * _mm(Sc, Sc)
+    IO = Ic - mass * matmul(Sc, Sc)
     A = np.zeros((6, 6))
     for i in range(3):
         A[i, i] = mass
@@ -287,7 +193,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     A[3:, 3:] = IO
     w0 = np.empty(6)
     w0[:3] = mass * _cross(w_ang, _cross(w_ang, c)) - mass * gravity
-    w0[3:] = _cross(w_ang, _mv(IO, w_ang)) - _cross(c, mass * gravity)
+    w0[3:] = _cross(w_ang, matvec(IO, w_ang)) - _cross(c, mass * gravity)
     rows = np.zeros((6 + extra, N))
     rhs = np.zeros(6 + extra)
     wsum = np.zeros(6)
@@ -299,43 +205,42 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         J = Js[k, :, :n]
         h = hs[k, :n]
         Minv = _spd_inv(M)
-        JMi = _mm(J, Minv)  # J M^-1 (6, n); M^-1 J^T is its transpose
-        Q = _spd_inv(_mmt(JMi, J))  # eq. (5) in 6-D
-        rho = _mv(R, grasp_r[k])
+        JMi = matmul(J, Minv)  # J M^-1 (6, n); M^-1 J^T is its transpose
+        Q = _spd_inv(matmul(JMi, J.T))  # eq. (5) in 6-D
+        rho = matvec(R, grasp_r[k])
         drift = jdqs[k].copy()  # Jdot qd - Gdot V - J M^-1 h
         drift[:3] -= _cross(w_ang, _cross(w_ang, rho))
-        drift -= _mv(JMi, h)
+        drift -= matvec(JMi, h)
         G = np.eye(6)
         G[:3, 3:] = -_skew(rho)
-        GQ = _mtm(G, Q)
-        A += _mm(GQ, G)
-        w0 -= _mv(GQ, drift)
-        rows[:6, o:o + n] = _mm(GQ, JMi)
-        Ga = _mv(G, a)
-        wsum += _mv(GQ, Ga - drift)
+        GQ = matmul_tn(G, Q)
+        A += matmul(GQ, G)
+        w0 -= matvec(GQ, drift)
+        rows[:6, o:o + n] = matmul(GQ, JMi)
+        Ga = matvec(G, a)
+        wsum += matvec(GQ, Ga - drift)
         if n > 6:  # the self-motion rows of a redundant arm
-            P = Minv - _mtm(JMi, _mm(Q, JMi))
-            r = -_mv(Minv, h) - _mtv(JMi, _mv(Q, drift - Ga))
+            P = Minv - matmul_tn(JMi, matmul(Q, JMi))
+            r = -matvec(Minv, h) - matvec(JMi.T, matvec(Q, drift - Ga))
             if mode == MODE_GRAVITY:
-                r += _mv(P, gs[k, :n])
+                r += matvec(P, gs[k, :n])
             if has_ref:
                 qdd = -wq * wq * (qs[k, :n] - q_ref[k, :n]) - 2 * wq * qds[k, :n]
             else:
                 qdd = -2 * wq * qds[k, :n]
             Z = _null_basis(J)
-            rows[ri:ri + n - 6, o:o + n] = _mm(Z, P)
-            rhs[ri:ri + n - 6] = _mv(Z, qdd - r)
+            rows[ri:ri + n - 6, o:o + n] = matmul(Z, P)
+            rhs[ri:ri + n - 6] = matvec(Z, qdd - r)
             ri += n - 6
         o += n
     if mode == MODE_CT:
-        w = _mv(A, a) + w0
+        w = matvec(A, a) + w0
     elif mode == MODE_ARMS:
         w = f + wsum
     else:
         w = f.copy()
     rhs[:6] = w
-    L = _cholesky(_mmt(rows, rows))
-    tau = _mtv(rows, _cho_solve(L, rhs.reshape(-1, 1))[:, 0])
+    tau = matvec(rows.T, cho_solve(_factor(matmul(rows, rows.T)), rhs))
     if mode == MODE_GRAVITY:
         o = 0
         for k in range(K):
@@ -349,16 +254,16 @@ def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
     """Erratum 5's errors in SE(3) (`dualarm.control.spatial.slotine_li_se3`):
     ``(e, s, V_r, Vdot_r)``; ``E = R R_d^T``, ``eR = log E`` and ``Jlog`` Pinocchio's
     ``Jlog3(E)`` (so ``J_l^-1 = Jlog E^T``)."""
-    wd = _mv(E, V_d[3:])
+    wd = matvec(E, V_d[3:])
     wE = V[3:] - wd
-    eR_dot = _mv(_mmt(Jlog, E), wE)
+    eR_dot = matvec(matmul(Jlog, E.T), wE)
     ep = p - p_d
     V_r = np.empty(6)
     V_r[:3] = V_d[:3] - lam * ep
     V_r[3:] = wd - lam * eR
     Vdot_r = np.empty(6)
     Vdot_r[:3] = Vdot_d[:3] - lam * (V[:3] - V_d[:3])
-    Vdot_r[3:] = _mv(_skew(wE), wd) + _mv(E, Vdot_d[3:]) - lam * eR_dot
+    Vdot_r[3:] = matvec(_skew(wE), wd) + matvec(E, Vdot_d[3:]) - lam * eR_dot
     e = np.empty(6)
     e[:3] = ep
     e[3:] = eR
@@ -375,12 +280,12 @@ def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has
     _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
     a = Vdot_r - lam * s  # where the payload is meant to accelerate
     Y = payload_regressor(R, V, V_r, a, gravity)
-    f = _mv(Y, c_hat)
+    f = matvec(Y, c_hat)
     tau, _ = distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
                         mass, com, inertia, gravity, R, V, a, f, mode)
     c_dot = np.zeros(10)
     if adapt:
-        c_dot = -_mtv(Y, s) / gamma  # eq. (13)
+        c_dot = -matvec(Y.T, s) / gamma  # eq. (13)
     return tau, c_dot, f, s
 
 
@@ -408,16 +313,16 @@ def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, 
     nmax = Js.shape[2]
     _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
     Ye = payload_regressor(R, V, V_r, Vdot_r - lam * s, gravity)
-    f = _mv(Ye, c_e)
+    f = matvec(Ye, c_e)
     w = V[3:].copy()
     Gt = np.zeros((6, 6 * K))  # [G_1^T ... G_K^T]
     for k in range(K):
-        rho = _mv(R, grasp_r[k])
+        rho = matvec(R, grasp_r[k])
         for i in range(6):
             Gt[i, 6 * k + i] = 1.0
         Gt[3:, 6 * k:6 * k + 3] = _skew(rho)  # (-[rho]x)^T
-    lam_f = _cho_solve(_cholesky(_mmt(Gt, Gt)), f.reshape(-1, 1))[:, 0]
-    W = _mtv(Gt, lam_f).reshape(K, 6)
+    lam_f = cho_solve(_factor(matmul(Gt, Gt.T)), f)
+    W = matvec(Gt.T, lam_f).reshape(K, 6)
     qd_r = np.zeros((K, nmax))
     qdd_r = np.zeros((K, nmax))
     s_k = np.zeros((K, nmax))
@@ -426,25 +331,26 @@ def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, 
         J = Js[k, :, :n]
         Jd = Jds[k, :, :n]
         q, qd = qs[k, :n], qds[k, :n]
-        rho = _mv(R, grasp_r[k])
+        rho = matvec(R, grasp_r[k])
         G = np.eye(6)
         G[:3, 3:] = -_skew(rho)
         Gd = np.zeros((6, 6))
         Gd[:3, 3:] = -_skew(_cross(w, rho))
-        b = _mv(G, V_r)  # the grasp's reference twist, and its rate
-        b_dot = _mv(Gd, V_r) + _mv(G, Vdot_r)
-        S = _spd_inv(_mmt(J, J))
-        Jp = _mtm(J, S)  # J^T (J J^T)^-1 (n, 6)
-        N = np.eye(n) - _mm(Jp, J)
+        b = matvec(G, V_r)  # the grasp's reference twist, and its rate
+        b_dot = matvec(Gd, V_r) + matvec(G, Vdot_r)
+        S = _spd_inv(matmul(J, J.T))
+        Jp = matmul_tn(J, S)  # J^T (J J^T)^-1 (n, 6)
+        N = np.eye(n) - matmul(Jp, J)
         if has_ref:
             z = -wq * (q - q_ref[k, :n])
         else:
             z = np.zeros(n)
         z_dot = -wq * qd if has_ref else np.zeros(n)
-        Jp_dot = _mtm(Jd, S) - _mm(_mm(Jp, _mmt(Jd, J) + _mmt(J, Jd)), S)  # d(J^+)/dt
-        qd_r[k, :n] = _mv(Jp, b) + _mv(N, z)
-        qdd_r[k, :n] = (_mv(Jp_dot, b - _mv(J, z)) + _mv(Jp, b_dot - _mv(Jd, z))
-                        + _mv(N, z_dot))
+        # d(J^+)/dt
+        Jp_dot = matmul_tn(Jd, S) - matmul(matmul(Jp, matmul(Jd, J.T) + matmul(J, Jd.T)), S)
+        qd_r[k, :n] = matvec(Jp, b) + matvec(N, z)
+        qdd_r[k, :n] = (matvec(Jp_dot, b - matvec(J, z)) + matvec(Jp, b_dot - matvec(Jd, z))
+                        + matvec(N, z_dot))
         s_k[k, :n] = qd - qd_r[k, :n]
     return s, f, Ye, W, qd_r, qdd_r, s_k
 
@@ -489,21 +395,33 @@ def step_constants(model, q_ref) -> StepConstants:
                          np.array(model.gravity, dtype=float))
 
 
-def arm_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Every arm's Pinocchio terms at state ``s`` (`SpatialArm.control_terms`),
-    stacked and padded to the largest arm: ``(Ms, hs, gs, Js, jdqs, qs, qds)``."""
-    K, n = ns.size, model.arms[0].n if ns.size == 1 else int(ns.max())
-    Ms, Js = np.zeros((K, n, n)), np.zeros((K, 6, n))
-    hs, gs, qs, qds = np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, n))
-    jdqs = np.empty((K, 6))
+def joint_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every arm's joints ``qs`` and rates ``qds`` at state ``s``, stacked and padded
+    to the largest arm (K, n); a `ValueError` naming the arm whose sizes are wrong."""
+    K, n = ns.size, int(ns.max())
+    qs, qds = np.zeros((K, n)), np.zeros((K, n))
     for k, arm in enumerate(model.arms):
         m = arm.n
         q, qd = np.asarray(s.q[k], dtype=float), np.asarray(s.qd[k], dtype=float)
         if q.shape != (m,) or qd.shape != (m,):
             raise ValueError(f"arm '{arm.name}': q and qd must have {m} entries each")
-        arm.control_terms(q, qd, (Ms[k, :m, :m], hs[k, :m], gs[k, :m], Js[k, :, :m],
-                                  jdqs[k]))
         qs[k, :m], qds[k, :m] = q, qd
+    return qs, qds
+
+
+def arm_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every arm's Pinocchio terms at state ``s`` (`SpatialArm.control_terms`),
+    stacked and padded to the largest arm: ``(Ms, hs, gs, Js, jdqs, qs, qds)``
+    (`joint_arrays`)."""
+    qs, qds = joint_arrays(model, s, ns)
+    K, n = qs.shape
+    Ms, Js = np.zeros((K, n, n)), np.zeros((K, 6, n))
+    hs, gs = np.zeros((K, n)), np.zeros((K, n))
+    jdqs = np.empty((K, 6))
+    for k, arm in enumerate(model.arms):
+        m = arm.n
+        arm.control_terms(qs[k, :m], qds[k, :m], (Ms[k, :m, :m], hs[k, :m], gs[k, :m],
+                                                  Js[k, :, :m], jdqs[k]))
     return Ms, hs, gs, Js, jdqs, qs, qds
 
 

@@ -76,18 +76,19 @@ def cho_solve_into(L, b, x):
 
 @kernel
 def cho_solve_jt(L, J):
-    """``M^-1 J^T`` (n, 3) from the Cholesky factor of M and J (3, n)."""
+    """``M^-1 J^T`` (n, m) from the Cholesky factor of M and J (m, n) (a planar tip
+    Jacobian: m = 3)."""
     n = L.shape[0]
-    X = np.empty((n, 3))
+    X = np.empty((n, J.shape[0]))
     cho_solve_jt_into(L, J, X, np.empty(n))
     return X
 
 
 @hot_kernel
 def cho_solve_jt_into(L, J, X, b):
-    """`cho_solve_jt` into ``X`` (n, 3), with ``b`` (n,) as scratch."""
+    """`cho_solve_jt` into ``X`` (n, m), with ``b`` (n,) as scratch."""
     n = L.shape[0]
-    for col in range(3):
+    for col in range(J.shape[0]):
         for i in range(n):
             b[i] = J[col, i]
         cho_solve_into(L, b, b)

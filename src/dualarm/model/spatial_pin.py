@@ -50,13 +50,7 @@ class PinocchioChain:
     def configuration(self, s: SpatialState) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio's ``(q, v)`` of state ``s``: the joints, then the payload's
         position and quaternion ``(x, y, z, w)``, its body twist."""
-        pin = _pin()
-        quat = pin.Quaternion(s.R)
-        quat.normalize()
-        q = np.concatenate([*s.q, s.p, quat.coeffs()])
-        # [R^T v; R^T w] as the rows of V (2, 3) times R
-        v = np.concatenate([*s.qd, (np.reshape(s.V, (2, 3)) @ s.R).ravel()])
-        return q, v
+        return pinocchio_state(self.system.pack(s), self._slices[-1].stop)
 
     def dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
         """``constraintDynamics`` at ``s`` under the arms' torques ``tau`` (one array per
