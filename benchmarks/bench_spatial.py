@@ -3,8 +3,9 @@ manipulation): the cost of one reduced-dynamics evaluation (eq. 9 in 6-D), of on
 constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the same
 chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
-closed-loop right-hand side (with the simulator's plant, Pinocchio's
-``constraintDynamics``, and with dualarm's KKT formulation), of 5-s closed-loop
+closed-loop right-hand side (the fused compiled loop, `dualarm.sim.spatial_loop`,
+the simulator's default for these laws; with Pinocchio's ``constraintDynamics``
+as the plant; and with dualarm's KKT formulation in numpy), of 5-s closed-loop
 runs, and a 3-D study's throughput. The controllers run compiled steps between
 Pinocchio's calls (`dualarm.control.spatial_kernels`); the integration loop is
 scipy's, over Pinocchio calls from Python.
@@ -122,16 +123,28 @@ if __name__ == "__main__":
     red = ctls["reduced adaptive"]
     c0 = red.initial_state()
 
-    plant = pinocchio_chain(system, (20.0, 100.0))  # simulate_spatial's default plant
+    plant = pinocchio_chain(system, (20.0, 100.0))  # simulate_spatial's plant for others
 
     def rhs(derivative):
         st = system.unpack(y)
         out = red.compute(0.5, st, c0, move(0.5))
         return derivative(y, (out.tau[:7], out.tau[7:]))
 
+    from dualarm.sim.spatial_loop import SpatialLoop
+
+    for name in ("computed torque", "reduced adaptive"):
+        ctl = ctls[name]
+        loop = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0))
+        y_c = np.concatenate([y, ctl.initial_state()])
+        t_f = per_call_us(lambda loop=loop, y_c=y_c: loop.rate(0.5, y_c), 300)
+        t_arms = per_call_us(lambda loop=loop, y_c=y_c: loop.arm_terms(y_c), 300)
+        print(f"closed-loop right-hand side ({name}, the fused compiled loop, "
+              f"simulate_spatial's default): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
+              f"constraintDynamics call; target 3 x), of which Pinocchio's arm terms "
+              f"{t_arms:.1f} us")
     t_rhs = per_call_us(lambda: rhs(plant.derivative), 100)
     print(f"closed-loop right-hand side (reduced adaptive, Pinocchio plant): {t_rhs:7.1f} us "
-          f"({t_rhs / t_raw:.1f} x the constraintDynamics call; target 3 x)")
+          f"({t_rhs / t_raw:.1f} x the constraintDynamics call)")
     t_kkt = per_call_us(lambda: rhs(lambda y, tau: system.derivative(y, tau, (20.0, 100.0))),
                         100)
     print(f"closed-loop right-hand side (reduced adaptive, KKT plant):       {t_kkt:7.1f} us")

@@ -12,9 +12,10 @@ from dualarm.control.spatial_trajectory import (
     SE3Move,
     SE3Quintic,
     SE3Waypoints,
+    move_reference,
     profile,
 )
-from dualarm.model.spatial_chain import log3, rotation
+from dualarm.model.spatial_chain import exp3, log3, rotation
 
 P0, R0 = np.array([0.5, 0.0, 0.4]), rotation(0.1, -0.2, 0.3)
 P1, R1 = np.array([0.6, 0.1, 0.5]), rotation(-0.3, 0.4, 0.9)
@@ -22,6 +23,22 @@ MOVES = [SE3BangBang(P0, R0, P1, R1, 1.5, t0=0.2), SE3Quintic(P0, R0, P1, R1, 1.
          SE3Waypoints(((P0, R0), (P1, R1), (P0, rotation(0, 0, -0.5))), (0.2, 1.0, 1.7),
                       "bangbang"),
          SE3Waypoints(((P0, R0), (P1, R1), (P0, rotation(0, 0, -0.5))), (0.2, 1.0, 1.7))]
+
+
+@pytest.mark.parametrize("u", [0.0, 1e-9, 3e-5, 1e-3, 0.37, 1.0, 2.9])
+def test_the_compiled_move_is_pinocchios_exp3_and_the_formulas(u):
+    """`move_reference` against its numpy statement: ``R0 exp3(u a)`` by Pinocchio, on
+    both sides of the small-angle series (``|u a| = 1e-4``) and near pi."""
+    rng = np.random.default_rng(1)
+    p0, dp, a = rng.standard_normal(3), rng.standard_normal(3), np.array([0.6, -0.5, 0.7])
+    R0 = rotation(0.3, -0.1, 0.2)
+    axis = R0 @ a
+    p, R, V, Vdot = move_reference(p0, R0, dp, a, axis, u, 0.7, -1.3)
+    assert np.allclose(R, R0 @ exp3(u * a), rtol=0, atol=2e-16 * 8)
+    assert np.allclose(R @ R.T, np.eye(3), rtol=0, atol=1e-15)
+    assert np.array_equal(p, p0 + u * dp)
+    assert np.array_equal(V, np.concatenate([0.7 * dp, 0.7 * axis]))
+    assert np.array_equal(Vdot, np.concatenate([-1.3 * dp, -1.3 * axis]))
 
 
 @pytest.mark.parametrize("ref", MOVES, ids=["bangbang", "quintic", "wp-bangbang", "wp"])

@@ -60,19 +60,56 @@ def test_a_run_past_a_joint_limit_stops_and_keeps_its_samples(system):
     assert np.all(res.q[k] >= system.arms[k].q_min) and np.all(res.q[k] <= system.arms[k].q_max)
 
 
-def test_the_two_plants_give_the_same_run(system):
-    """The simulator's default plant (Pinocchio's constraintDynamics) and dualarm's
-    KKT formulation, under the same controller from the same start."""
+def test_the_three_plants_give_the_same_run(system):
+    """Pinocchio's constraintDynamics, dualarm's KKT formulation in numpy and compiled
+    with the law (the default for this controller), under the same controller from
+    the same start: the same motion, torques and grasp wrenches."""
     from dualarm.control.spatial import SpatialComputedTorque
 
     s0 = system.state(REF(0).p, rotation(0.02, 0.0, 0.0) @ REF(0).R)
     ctl = SpatialComputedTorque(system, q_ref=s0.q)
     runs = [simulate_spatial(system, ctl, REF, 0.3, s0=s0, samples=7, rtol=1e-10,
-                             atol=1e-12, engine=e) for e in ("pinocchio", "dualarm")]
+                             atol=1e-12, engine=e) for e in ("pinocchio", "dualarm", "auto")]
     assert all(r.completed for r in runs)
-    assert np.abs(runs[0].p - runs[1].p).max() < 1e-9
-    assert np.abs(runs[0].V - runs[1].V).max() < 1e-8
+    for other in runs[1:]:
+        assert np.abs(runs[0].p - other.p).max() < 1e-9
+        assert np.abs(runs[0].V - other.V).max() < 1e-8
+        assert np.abs(runs[0].tau - other.tau).max() < 1e-6 * np.abs(runs[0].tau).max()
+        assert np.abs(runs[0].wrenches - other.wrenches).max() < 1e-6 * np.abs(
+            runs[0].wrenches).max()
     # it tracks: computed torque's critically damped error (1 + lam t) e^(-lam t)
     assert runs[0].angle_error()[-1] == pytest.approx(0.02 * 2.5 * np.exp(-1.5), rel=1e-3)
     with pytest.raises(ValueError, match="engine must be"):
         simulate_spatial(system, ctl, REF, 0.1, engine="bullet")
+
+
+def test_the_compiled_plant_saturates_as_the_others(system):
+    """With ``saturate`` the fused loop clips the law's torques as the Python loop
+    does: a run whose torques hit the limits agrees with the numpy plant's."""
+    from dualarm.control.spatial import SpatialComputedTorque
+
+    s0 = system.state(REF(0).p + 0.02, rotation(0.05, 0.0, 0.0) @ REF(0).R)
+    ctl = SpatialComputedTorque(system, lam=20.0, q_ref=s0.q)
+    runs = [simulate_spatial(system, ctl, REF, 0.05, s0=s0, samples=6, rtol=1e-10,
+                             atol=1e-12, saturate=True, engine=e) for e in ("dualarm", "compiled")]
+    limit = np.concatenate([a.tau_max for a in system.arms])
+    assert all(r.completed for r in runs)
+    assert np.all(np.abs(runs[1].tau) <= limit)
+    assert np.any(np.abs(runs[1].tau_cmd) > limit)  # the limits bind
+    assert np.abs(runs[0].p - runs[1].p).max() < 1e-9
+    assert np.abs(runs[0].tau - runs[1].tau).max() < 1e-6 * limit.max()
+
+
+def test_the_compiled_engine_needs_a_compiled_law_on_the_plants_arms(system):
+    from dualarm.control.spatial import SpatialComputedTorque
+    from dualarm.model.spatial_arm import SpatialArm
+    from dualarm.model.spatial_chain import SpatialSystem
+
+    limit = np.concatenate([a.tau_max for a in system.arms])
+    with pytest.raises(ValueError, match="compiled law"):
+        simulate_spatial(system, Constant(0.0 * limit), REF, 0.1, engine="compiled")
+    other = SpatialSystem(tuple(SpatialArm.generic(a.n, name=a.name, base_position=bp)
+                                for a, bp in zip(system.arms, ((0, 0.6, 0), (0, -0.6, 0)),
+                                                 strict=True)), system.payload)
+    with pytest.raises(ValueError, match="plant's arms"):
+        simulate_spatial(system, SpatialComputedTorque(other), REF, 0.1, engine="compiled")

@@ -21,6 +21,9 @@ from ..model.spatial_chain import SpatialState, SpatialSystem, log3, log3_rate, 
 from .base import ControlOutput
 from .spatial_internal import internal_target
 from .spatial_kernels import (
+    LAW_CT,
+    MODE_CT,
+    SpatialLaw,
     StepConstants,
     arm_arrays,
     computed_torque_step,
@@ -100,6 +103,12 @@ class SpatialController(abc.ABC):
 
     def payload_estimate(self, c: np.ndarray) -> np.ndarray | None:
         """The payload's 10 estimated parameters within ``c``, if the controller has them."""
+        return None
+
+    def spatial_law(self) -> SpatialLaw | None:
+        """The law as compiled code runs it (`SpatialLaw`: the simulator then computes
+        the plant's and the law's arm terms once per evaluation,
+        `dualarm.sim.spatial_loop`), or None when it has no compiled form."""
         return None
 
 
@@ -239,6 +248,14 @@ class SpatialComputedTorque(SpatialController):
                                       posture_acceleration(s, self.q_ref, self.wq),
                                       internal=internal_target(self.model, s, self.squeeze))
         return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)
+
+    def spatial_law(self) -> SpatialLaw | None:
+        """`SpatialLaw` of `compute`'s compiled step (None with ``squeeze`` or
+        ``compiled=False``)."""
+        if not self.compiled or self.squeeze is not None:
+            return None
+        return SpatialLaw(LAW_CT, self._k, float(self.lam), float(self.wq), np.ones(10),
+                          False, MODE_CT, np.full(10, -np.inf))
 
     def torques(self, t: float, s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, ...]:
         """One arm's torques (n_k,) each, for the measured state ``s``."""

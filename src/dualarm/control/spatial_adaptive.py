@@ -45,8 +45,10 @@ from .spatial_internal import (
     squeeze_wrench,
 )
 from .spatial_kernels import (
+    LAW_REDUCED,
     MODE_ARMS,
     MODE_GRAVITY,
+    SpatialLaw,
     StepConstants,
     arm_arrays,
     contiguous,
@@ -61,13 +63,18 @@ __all__ = ["SpatialReducedAdaptive", "SpatialFullAdaptive", "SPATIAL_GAMMA", "PA
 
 #: The 10 rigid-body parameters' names (body axes; `SpatialPayload.parameters`).
 PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-#: The payload's adaptation gain (diagonal of Gamma; the law uses its inverse): ten
-#: times the paper's 1:1 values (section 5: 0.001 for the mass and the first
-#: moments, 0.005 for the inertia). In space gravity enters the regressor (9.81 in
-#: the mass column, absent in the paper's horizontal plane), and at the paper's
-#: values the estimates and the error oscillate fast enough (~200 rad/s) to make the
-#: closed loop stiff for an explicit integrator.
-SPATIAL_GAMMA = (0.01, 0.01, 0.01, 0.01, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05)
+#: The payload's adaptation gain (diagonal of Gamma; the law uses its inverse). The
+#: mass and the inertia take ten times the paper's 1:1 values (section 5: 0.001 and
+#: 0.005); the first moments ``m c`` a thousand times (1.0). In space gravity enters
+#: the regressor (eq. 10 in 6-D): ``g`` in the mass column's force rows and ``[g]x``
+#: in the first moments' moment rows, absent in the paper's horizontal plane. Each
+#: adds an oscillation of the estimate against the error at about
+#: ``|g| sqrt(Gamma_i^-1 / inertia)``; through the payload's small rotational inertia
+#: (~0.03 kg m^2) the first moments' mode ran at ~850 rad/s with 0.01, so fast that
+#: an explicit integrator's steps (and a 1 kHz control loop) had to resolve it. At 1.0
+#: it is ~85 rad/s, near the mass's mode (docs/conventions.md, "Spatial adaptive
+#: control").
+SPATIAL_GAMMA = (0.01, 1.0, 1.0, 1.0, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05)
 #: The arm links' gain in `SpatialFullAdaptive`: `SPATIAL_GAMMA` times this. A wrist
 #: link's joint inertia is ~1e-3 of the payload's, and at the payload's gain its
 #: estimates and error oscillate ~30 times as fast.
@@ -240,6 +247,18 @@ class SpatialReducedAdaptive(SpatialController):
             held = (c[POSITIVE] <= floor) & (c_dot[POSITIVE] < 0)
             c_dot[POSITIVE[held]] = 0.0
         return ControlOutput(out.tau, c_dot, out.f_ec, out.s)
+
+    def spatial_law(self) -> SpatialLaw | None:
+        """`SpatialLaw` of `compute` (None with ``squeeze``, ``compiled=False`` or the
+        ``"consistent"`` projection)."""
+        if not self.compiled or self.squeeze is not None or self.projection == "consistent":
+            return None
+        floor = np.full(10, -np.inf)
+        if self.projection:
+            floor[POSITIVE] = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
+        return SpatialLaw(LAW_REDUCED, self._k, float(self.lam), float(self.wq),
+                          np.asarray(self.gamma, dtype=float), bool(self.adapt),
+                          MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY, floor)
 
     def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
                        ) -> ControlOutput:

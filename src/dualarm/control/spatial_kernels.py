@@ -31,8 +31,10 @@ import numpy as np
 
 from ..model.jit import kernel
 from ..model.linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn, matvec
+from ..model.spatial_kernels import payload_terms
 
-__all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "StepConstants", "step_constants",
+__all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "SpatialLaw",
+           "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "contiguous", "distribute", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
@@ -43,6 +45,11 @@ __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "StepConstants", "step_consta
 MODE_CT = 0
 MODE_ARMS = 1
 MODE_GRAVITY = 2
+
+#: The laws a compiled spatial closed loop runs (`SpatialLaw.law`):
+#: `SpatialComputedTorque`'s and `SpatialReducedAdaptive`'s (least squares).
+LAW_CT = 0
+LAW_REDUCED = 1
 
 
 @kernel
@@ -181,19 +188,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         extra += max(ns[k] - 6, 0)
     w_ang = V[3:].copy()
     # the payload about its reference point, world axes (SpatialSystem.payload_terms)
-    c = matvec(R, com)
-    Ic = matmul(matmul(R, inertia), R.T)
-    Sc = _skew(c)
-    IO = Ic - mass * matmul(Sc, Sc)
-    A = np.zeros((6, 6))
-    for i in range(3):
-        A[i, i] = mass
-    A[:3, 3:] = -mass * Sc
-    A[3:, :3] = mass * Sc
-    A[3:, 3:] = IO
-    w0 = np.empty(6)
-    w0[:3] = mass * _cross(w_ang, _cross(w_ang, c)) - mass * gravity
-    w0[3:] = _cross(w_ang, matvec(IO, w_ang)) - _cross(c, mass * gravity)
+    A, w0 = payload_terms(mass, com, inertia, gravity, R, V)
     rows = np.zeros((6 + extra, N))
     rhs = np.zeros(6 + extra)
     wsum = np.zeros(6)
@@ -369,6 +364,27 @@ class StepConstants(NamedTuple):
     com: np.ndarray
     inertia: np.ndarray
     gravity: np.ndarray
+
+
+class SpatialLaw(NamedTuple):
+    """A spatial controller's law as compiled code takes it
+    (`SpatialComputedTorque.spatial_law`, `SpatialReducedAdaptive.spatial_law`; the
+    simulator's compiled closed loop, `dualarm.sim.spatial_loop`): ``law``
+    (`LAW_CT` or `LAW_REDUCED`), the model's `StepConstants` ``k``, the bandwidths
+    ``lam`` and ``wq`` (rad/s), ``gamma`` (10,) (Gamma's diagonal; ones for computed
+    torque), ``adapt``, the payload rows' ``mode`` (`MODE_CT`, `MODE_ARMS`,
+    `MODE_GRAVITY`) and ``floor`` (10,): a rate that would take an estimate below its
+    floor is set to zero there (``-inf``: no floor; `SpatialReducedAdaptive`'s
+    ``projection=True``)."""
+
+    law: int
+    k: StepConstants
+    lam: float
+    wq: float
+    gamma: np.ndarray
+    adapt: bool
+    mode: int
+    floor: np.ndarray
 
 
 def contiguous(x) -> np.ndarray:

@@ -8,6 +8,8 @@ axis of ``R_0^T R_1``: ``p = p_0 + u (p_1 - p_0)``, ``R = R_0 exp(u [a]x)`` with
 ``a = log(R_0^T R_1)`` and the profile ``u(t)`` rising from 0 to 1 at rest at both
 ends. So the twist is ``V = du/dt [p_1 - p_0; R_0 a]`` (world axes: ``R_0 a`` is
 the rotation axis, fixed in the world) and ``Vdot = d2u/dt2`` times the same.
+A move's pose, twist and rate at one time come from one compiled call
+(`move_reference`: it is evaluated at every stage of a spatial run's integrator).
 """
 
 from __future__ import annotations
@@ -16,10 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.spatial_chain import exp3, log3
+from ..model.jit import kernel
+from ..model.spatial_chain import log3
 
 __all__ = ["SE3Reference", "SE3Move", "SE3BangBang", "SE3Quintic", "SE3Waypoints",
-           "SHAPES"]
+           "SHAPES", "move_reference", "warm_up"]
 
 #: The rest-to-rest profiles ``u(t)`` of a move.
 SHAPES = ("bangbang", "quintic")
@@ -54,6 +57,45 @@ def profile(shape: str, t: float, T: float) -> tuple[float, float, float]:
     return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
 
 
+@kernel
+def move_reference(p0, R0, dp, a, axis, u, ud, udd):
+    """A move's ``(p (3,), R (3, 3), V (6,), Vdot (6,))`` at profile values ``(u, du/dt,
+    d2u/dt2)`` (module docstring): ``p = p0 + u dp``, ``R = R0 exp(u [a]x)``, ``V = du/dt
+    [dp; axis]``, ``Vdot = d2u/dt2 [dp; axis]`` with ``axis = R0 a``.
+
+    ``exp`` is Rodrigues' formula ``I + sin(t)/t [w]x + (1 - cos(t))/t^2 [w]x^2``
+    (``t = |w|``; below ``t = 1e-4`` its series to ``t^4``, exact to rounding), the
+    same rotation as Pinocchio's ``exp3`` to rounding."""
+    w0, w1, w2 = u * a[0], u * a[1], u * a[2]
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
+    if t2 < 1e-8:
+        sa = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
+        sb = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    else:
+        t = np.sqrt(t2)
+        sa = np.sin(t) / t
+        sb = (1.0 - np.cos(t)) / t2
+    W = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    X = np.eye(3) + sa * W + sb * (W @ W)
+    R = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = R0[i, 0] * X[0, j] + R0[i, 1] * X[1, j] + R0[i, 2] * X[2, j]
+    p = p0 + u * dp
+    V = np.empty(6)
+    Vdot = np.empty(6)
+    V[:3], V[3:] = ud * dp, ud * axis
+    Vdot[:3], Vdot[3:] = udd * dp, udd * axis
+    return p, R, V, Vdot
+
+
+def warm_up() -> None:
+    """Compile (or load) `move_reference` (the package's build calls this,
+    `dualarm.study.kernel_cache`)."""
+    z, e = np.zeros(3), np.eye(3)
+    move_reference(z, e, z, z, z, 0.5, 0.0, 0.0)
+
+
 @dataclass(frozen=True)
 class SE3Move:
     """Rest to rest from pose ``(p0, R0)`` to ``(p1, R1)`` in ``duration`` s from
@@ -79,17 +121,24 @@ class SE3Move:
     shape: str = "bangbang"
     t0: float = 0.0
     _a: np.ndarray = field(init=False, repr=False)
+    _dp: np.ndarray = field(init=False, repr=False)
+    _axis: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         for k in ("p0", "p1"):
-            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3))
+            object.__setattr__(self, k, np.ascontiguousarray(getattr(self, k),
+                                                          dtype=float).reshape(3))
         for k in ("R0", "R1"):
-            object.__setattr__(self, k, np.asarray(getattr(self, k), dtype=float).reshape(3, 3))
+            object.__setattr__(self, k, np.ascontiguousarray(getattr(self, k),
+                                                          dtype=float).reshape(3, 3))
         if not self.duration > 0:
             raise ValueError(f"duration must be > 0 (s), got {self.duration!r}")
         if self.shape not in SHAPES:
             raise ValueError(f"shape must be one of {SHAPES}, got {self.shape!r}")
-        object.__setattr__(self, "_a", log3(self.R0.T @ self.R1))
+        a = log3(self.R0.T @ self.R1)
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_dp", self.p1 - self.p0)
+        object.__setattr__(self, "_axis", self.R0 @ a)  # the rotation axis, world axes
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
@@ -106,11 +155,8 @@ class SE3Move:
 
     def __call__(self, t: float) -> SE3Reference:
         u, ud, udd = profile(self.shape, float(t) - self.t0, self.duration)
-        dp = self.p1 - self.p0
-        axis = self.R0 @ self._a  # the rotation axis in world axes (fixed)
-        return SE3Reference(self.p0 + u * dp, self.R0 @ exp3(u * self._a),
-                            np.concatenate([ud * dp, ud * axis]),
-                            np.concatenate([udd * dp, udd * axis]))
+        return SE3Reference(*move_reference(self.p0, self.R0, self._dp, self._a, self._axis,
+                                            u, ud, udd))
 
 
 @dataclass(frozen=True)

@@ -382,7 +382,9 @@ class SpatialArm:
         ones, for a compiled step (`dualarm.control.spatial_kernels.arm_arrays`):
         ``q`` and ``qd`` are then taken as they are (float arrays of ``n``
         entries), and ``M``'s upper triangle is filled, as CRBA fills it (the rest
-        is left as it was)."""
+        is left as it was). Seven arrays: also the tool's origin (3,) and axes
+        (3, 3), `tool_pose`'s (for the compiled plant,
+        `dualarm.model.spatial_kernels.chain_rate`)."""
         pin = _pin()
         m, d = self.model, self._data
         full = out is None
@@ -390,7 +392,7 @@ class SpatialArm:
             q, qd = self._q(q), self._q(qd, "qd")
             out = (np.empty((self.n, self.n)), np.empty(self.n), np.empty(self.n),
                    np.empty((6, self.n)), np.empty(6))
-        M, h, g, J, jdq = out
+        M, h, g, J, jdq = out[:5]
         pin.computeAllTerms(m, d, q, qd)  # CRBA, non-linear effects, gravity, J's
         M[...] = d.M
         if full:
@@ -399,6 +401,10 @@ class SpatialArm:
         h[...] = d.nle
         g[...] = d.g
         J[...] = pin.getFrameJacobian(m, d, self._tool_id, pin.LOCAL_WORLD_ALIGNED)
+        if len(out) == 7:  # getFrameJacobian placed the tool frame (data.oMf)
+            pose = d.oMf[self._tool_id]
+            out[5][...] = pose.translation
+            out[6][...] = pose.rotation
         pin.forwardKinematics(m, d, q, qd, self._zeros)
         jdq[...] = pin.getFrameClassicalAcceleration(m, d, self._tool_id,
                                                      pin.LOCAL_WORLD_ALIGNED).vector

@@ -1,10 +1,13 @@
 """Closed-loop simulation of the spatial chain (docs/conventions.md, "Spatial
 simulation").
 
-The plant is Pinocchio's ``constraintDynamics`` on the chain as one model
+The plant is the chain's constrained dynamics with Baumgarte stabilisation of the
+grasps: by default, when the controller has a compiled law and knows the plant's
+arms, dualarm's KKT formulation compiled and fused with the law
+(`dualarm.sim.spatial_loop`: the arm terms computed once per evaluation for both),
+otherwise Pinocchio's ``constraintDynamics`` on the chain as one model
 (`dualarm.model.spatial_pin`; or, with ``engine="dualarm"``,
-`SpatialSystem.constrained_dynamics`, the KKT formulation) with Baumgarte
-stabilisation of the grasps, integrated with the controller's state by
+`SpatialSystem.constrained_dynamics` in numpy), integrated with the controller's state by
 scipy's DOP853, piece by piece between the reference's breakpoints (where its
 acceleration jumps). The run stops at a guard, keeping every sample computed so
 far and saying why in `SpatialResult.status`: an arm's tool Jacobian nearly
@@ -23,14 +26,17 @@ from ..control.spatial import split_torques
 from ..control.spatial_internal import internal_wrench
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
+from .spatial_loop import SpatialLoop, shares_arms
 
-__all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE"]
+__all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE", "ENGINES"]
 
 #: The guard's threshold on each arm's smallest singular value of ``J`` (m or rad
 #: per rad of joint motion).
 SINGULAR_SIGMA = 1e-3
 #: Baumgarte gains ``(k_v, k_p)`` on each grasp's twist and pose error.
 BAUMGARTE = (20.0, 100.0)
+#: `simulate_spatial`'s plants.
+ENGINES = ("auto", "compiled", "pinocchio", "dualarm")
 
 
 @dataclass(frozen=True)
@@ -119,7 +125,7 @@ def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
 def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float, *,
                      s0: SpatialState | None = None, samples: int = 201, rtol: float = 1e-7,
                      atol: float = 1e-9, gains=BAUMGARTE, saturate: bool = False,
-                     engine: str = "pinocchio") -> SpatialResult:
+                     engine: str = "auto") -> SpatialResult:
     """Run ``controller`` on ``plant`` along ``reference`` from 0 to ``t_final`` s.
 
     Parameters
@@ -143,11 +149,17 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         Clip every joint's torque to its limit (``SpatialArm.tau_max``) before the
         plant, as the robot's drives would; `SpatialResult.tau` holds the torques
         applied, ``tau_cmd`` the controller's.
-    engine : {"pinocchio", "dualarm"}
-        The plant's accelerations: Pinocchio's ``constraintDynamics`` on the chain
-        as one model (`dualarm.model.spatial_pin`, compiled: ~15 times faster) or
-        dualarm's KKT formulation (`SpatialSystem.constrained_dynamics`); they agree
-        to 1e-9, each with Baumgarte terms ``gains`` on the grasps' errors.
+    engine : {"auto", "compiled", "pinocchio", "dualarm"}
+        The plant's accelerations, each with Baumgarte terms ``gains`` on the
+        grasps' errors: ``"compiled"``, dualarm's KKT formulation solved through
+        eq. (9) in one compiled call with the controller's law
+        (`dualarm.sim.spatial_loop.SpatialLoop`: the arm terms computed once for
+        both; it needs a controller with a ``spatial_law`` whose model has the
+        plant's arms); ``"pinocchio"``, Pinocchio's ``constraintDynamics`` on the
+        chain as one model (`dualarm.model.spatial_pin`); ``"dualarm"``, the KKT
+        formulation in numpy (`SpatialSystem.constrained_dynamics`); ``"auto"``
+        (the default), ``"compiled"`` where it applies, else ``"pinocchio"``. They
+        agree to 1e-9 over a run.
     """
     if not (t_final > 0 and np.isfinite(t_final)):
         raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
@@ -157,6 +169,16 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     n_plant = plant.pack(s0).size
     y0 = np.concatenate([plant.pack(s0), controller.initial_state()])
     times = np.linspace(0.0, t_final, samples)
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    law = getattr(controller, "spatial_law", lambda: None)()
+    fused = (law is not None and hasattr(controller, "model")
+             and shares_arms(plant, controller.model))
+    if engine == "compiled" and not fused:
+        raise ValueError("engine='compiled' needs a controller with a compiled law "
+                         "(spatial_law) whose model has the plant's arms; use 'auto'")
+    if engine == "auto":
+        engine = "compiled" if fused else "pinocchio"
     if engine == "pinocchio":
         from ..model.spatial_pin import pinocchio_chain
 
@@ -167,16 +189,14 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
                 return chain.derivative(y, taus)
             except RuntimeError:  # Pinocchio's factorisation of a singular trial state
                 return np.full(y.size, np.nan)
-    elif engine == "dualarm":
+    else:
         def accelerations(y, taus):
             return plant.derivative(y, taus, gains)
-    else:
-        raise ValueError(f"engine must be 'pinocchio' or 'dualarm', got {engine!r}")
     limit = np.concatenate([a.tau_max for a in plant.arms]) if saturate else None
     cuts = sorted({0.0, t_final, *(float(b) for b in getattr(reference, "breakpoints", ())
                                    if 0 < b < t_final)})
 
-    def rhs(t, y):
+    def python_rhs(t, y):
         s = plant.unpack(y[:n_plant])
         try:
             out = controller.compute(t, s, y[n_plant:], reference(t))
@@ -188,6 +208,9 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             # shrink the step; a state that is singular indeed stops at the guard
             return np.full(y.size, np.nan)
 
+    loop = SpatialLoop(plant, law, reference, tuple(gains), limit) if (
+        engine == "compiled") else None
+    rhs = python_rhs if loop is None else loop.rate
     rows, status = [], "completed"
     y = y0
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
@@ -215,10 +238,10 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             status = f"stopped at t = {sol.t[-1]:.4g} s: the integrator failed ({sol.message})"
             break
         y = sol.y[:, -1]
-    return _result(plant, controller, reference, rows, n_plant, status, gains, limit)
+    return _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop)
 
 
-def _result(plant, controller, reference, rows, n_plant, status, gains, limit
+def _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop
             ) -> SpatialResult:
     K = len(plant.arms)
     t = np.array([r[0] for r in rows])
@@ -231,8 +254,12 @@ def _result(plant, controller, reference, rows, n_plant, status, gains, limit
     N = sum(a.n for a in plant.arms)
     tau_cmd = np.array([o.tau for o in outs]).reshape(-1, N)
     tau = tau_cmd if limit is None else np.clip(tau_cmd, -limit, limit)
-    F = np.array([plant.constrained_dynamics(s, split_torques(plant, t), gains).wrenches
-                  for s, t in zip(states, tau, strict=True)]).reshape(-1, K, 6)
+    if loop is None:
+        F = np.array([plant.constrained_dynamics(s, split_torques(plant, t), gains).wrenches
+                      for s, t in zip(states, tau, strict=True)]).reshape(-1, K, 6)
+    else:  # the compiled plant's own, at the torques it applied
+        F = np.array([loop.evaluate(ti, r[1])[2] for ti, r in zip(t, rows, strict=True)]
+                     ).reshape(-1, K, 6)
     internal = np.array([internal_wrench(plant, s, f)
                          for s, f in zip(states, F, strict=True)]).reshape(-1, K, 6)
     return SpatialResult(

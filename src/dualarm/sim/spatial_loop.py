@@ -1,0 +1,206 @@
+"""The spatial closed loop's right-hand side in one compiled call after Pinocchio's
+(docs/conventions.md, "Spatial simulation").
+
+When a controller has a compiled law (`SpatialController.spatial_law`) and its
+model's arms are the plant's (the same `SpatialArm` objects: the controller knows
+the arms, as in the paper; its payload may differ), the plant and the law need the
+same arm terms at the same joints. `SpatialLoop` computes them once per
+evaluation (`SpatialArm.control_terms`, two Pinocchio passes per arm, into
+preallocated arrays) and `loop_rate` does the rest in one call: the reference's
+errors, the law (`dualarm.control.spatial_kernels`), the drives' limits and the
+plant's constrained dynamics (`dualarm.model.spatial_kernels.chain_rate`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control.spatial_kernels import (
+    LAW_CT,
+    SpatialLaw,
+    computed_torque_step,
+    reduced_adaptive_step,
+)
+from ..model.jit import kernel
+from ..model.linalg import matmul
+from ..model.spatial_chain import SpatialSystem
+from ..model.spatial_kernels import chain_rate, log3_and_jlog3
+
+__all__ = ["SpatialLoop", "loop_rate", "shares_arms", "warm_up"]
+
+
+def shares_arms(plant: SpatialSystem, model: SpatialSystem) -> bool:
+    """Whether ``model``'s arms are ``plant``'s (the same objects, so the same
+    Pinocchio terms at the same joints)."""
+    return (len(model.arms) == len(plant.arms)
+            and all(a is b for a, b in zip(model.arms, plant.arms, strict=True)))
+
+
+@kernel
+def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, has_ref, wq,
+              mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, p_d, R_d, V_d,
+              Vdot_d, plant_r, plant_R, plant_mass, plant_com, plant_inertia, kv, kp, limit):
+    """``(dy/dt (y.size,), tau (N,), F (K, 6))``: the rate of the closed loop's state
+    ``y = [plant (2 N + 18); c]``, the torques applied and the plant's grasp wrenches
+    (`chain_rate`).
+
+    The arm terms at ``y``'s joints (`dualarm.model.spatial_kernels.chain_rate`'s
+    arrays); the law ``law`` with its model's constants (`SpatialLaw`, its
+    `StepConstants` spread out) at the reference ``(p_d, R_d, V_d, Vdot_d)``; the
+    torques clipped to ``limit`` (N,; ``inf``: none); the plant's payload and grasps
+    ``plant_*`` and its Baumgarte gains ``kv``, ``kp``."""
+    K = ns.shape[0]
+    nmax = Ms.shape[1]
+    N = 0
+    for k in range(K):
+        N += ns[k]
+    n_plant = 2 * N + 18
+    qs = np.zeros((K, nmax))
+    qds = np.zeros((K, nmax))
+    o = 0
+    for k in range(K):
+        qs[k, :ns[k]] = y[o:o + ns[k]]
+        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
+        o += ns[k]
+    p = y[2 * N:2 * N + 3].copy()
+    R = y[2 * N + 3:2 * N + 12].copy().reshape(3, 3)
+    V = y[2 * N + 12:2 * N + 18].copy()
+    E = matmul(R, R_d.T)
+    eR, Jlog = log3_and_jlog3(E)
+    if law == LAW_CT:
+        e = np.empty(6)
+        e[:3] = p - p_d
+        e[3:] = eR
+        tau, _ = computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
+                                      has_ref, wq, mass, com, inertia, gravity, R, V, e,
+                                      V - V_d, Vdot_d, lam)
+        c_dot = np.zeros(y.size - n_plant)
+    else:
+        c = y[n_plant:].copy()
+        tau, c_dot, _, _ = reduced_adaptive_step(
+            Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass, com,
+            inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam, c, gamma, adapt,
+            mode)
+        for i in range(c.size):  # SpatialReducedAdaptive's projection=True
+            if c[i] <= floor[i] and c_dot[i] < 0:
+                c_dot[i] = 0.0
+    for i in range(N):
+        tau[i] = min(max(tau[i], -limit[i]), limit[i])
+    plant_rate, F = chain_rate(y[:n_plant].copy(), Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau,
+                               plant_r, plant_R, plant_mass, plant_com, plant_inertia,
+                               gravity, kv, kp)
+    out = np.empty(y.size)
+    out[:n_plant] = plant_rate
+    out[n_plant:] = c_dot
+    return out, tau, F
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialLoop:
+    """The closed loop's right-hand side ``rate(t, y)`` of a plant, a controller with a
+    compiled law whose model shares the plant's arms (`shares_arms`) and a reference
+    (module docstring).
+
+    Its arrays are a workspace that every evaluation overwrites (the arm terms at
+    the current joints): one loop per integration, not shared between threads.
+
+    Parameters
+    ----------
+    plant : SpatialSystem
+    law : SpatialLaw
+        The controller's (`SpatialController.spatial_law`).
+    reference : callable
+        ``t -> SE3Reference``.
+    gains : (k_v, k_p)
+        Baumgarte gains on the grasps (`dualarm.sim.spatial.BAUMGARTE`).
+    limit : (N,) array, optional
+        The drives' torque limits (N m); None: none.
+    """
+
+    plant: SpatialSystem
+    law: SpatialLaw
+    reference: object
+    gains: tuple
+    limit: np.ndarray | None = None
+    _arrays: tuple = field(init=False, repr=False)
+    _views: tuple = field(init=False, repr=False)
+    _consts: tuple = field(init=False, repr=False)
+    _plant: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        arms = self.plant.arms
+        K, n = len(arms), max(a.n for a in arms)
+        N = sum(a.n for a in arms)
+        Ms, Js = np.zeros((K, n, n)), np.zeros((K, 6, n))
+        hs, gs = np.zeros((K, n)), np.zeros((K, n))
+        jdqs, tool_p, tool_R = np.zeros((K, 6)), np.zeros((K, 3)), np.zeros((K, 3, 3))
+        views, o = [], 0
+        for k, a in enumerate(arms):
+            m = a.n
+            views.append((a, slice(o, o + m), slice(N + o, N + o + m),
+                          (Ms[k, :m, :m], hs[k, :m], gs[k, :m], Js[k, :, :m], jdqs[k],
+                           tool_p[k], tool_R[k])))
+            o += m
+        object.__setattr__(self, "_arrays", (Ms, hs, gs, Js, jdqs, tool_p, tool_R))
+        object.__setattr__(self, "_views", tuple(views))
+        w, k = self.law, self.law.k
+        if not np.array_equal(k.ns, [a.n for a in arms]):
+            raise ValueError(f"the law's arms have {k.ns.tolist()} joints, the plant's "
+                             f"{[a.n for a in arms]}")
+        pl = self.plant.payload
+        limit = np.full(N, np.inf) if self.limit is None else np.asarray(self.limit, float)
+        object.__setattr__(self, "_consts", (
+            k.ns, int(w.law), k.grasp_r, k.q_ref, bool(k.has_ref), float(w.wq), k.mass,
+            k.com, k.inertia, k.gravity, float(w.lam), w.gamma, bool(w.adapt), int(w.mode),
+            w.floor))
+        object.__setattr__(self, "_plant", (
+            np.array([r for r, _ in pl.grasps], dtype=float),
+            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
+            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float),
+            float(self.gains[0]), float(self.gains[1]), limit))
+
+    def arm_terms(self, y: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Fill and return the workspace's arm terms at ``y``'s joints: ``(Ms, hs, gs, Js,
+        jdqs, tool_p, tool_R)`` (`loop_rate`'s arrays)."""
+        for arm, sq, sqd, out in self._views:
+            arm.control_terms(y[sq], y[sqd], out)
+        return self._arrays
+
+    def evaluate(self, t: float, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(dy/dt, tau, F)`` at ``(t, y)`` (`loop_rate`)."""
+        y = np.ascontiguousarray(y, dtype=float)
+        r, c = self.reference(t), np.ascontiguousarray
+        (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
+         adapt, mode, floor) = self._consts
+        return loop_rate(y, *self.arm_terms(y), ns, law, grasp_r, q_ref, has_ref, wq, mass,
+                         com, inertia, gravity, lam, gamma, adapt, mode, floor,
+                         c(r.p, dtype=float), c(r.R, dtype=float), c(r.V, dtype=float),
+                         c(r.Vdot, dtype=float), *self._plant)
+
+    def rate(self, t: float, y) -> np.ndarray:
+        """``dy/dt`` at ``(t, y)``: the integrator's right-hand side."""
+        return self.evaluate(t, y)[0]
+
+
+def warm_up() -> None:
+    """Compile (or load) `loop_rate` for both laws on made-up arrays of two 7-joint arms
+    (no Pinocchio needed: the package's build calls this,
+    `dualarm.study.kernel_cache`)."""
+    K, n = 2, 7
+    rng = np.random.default_rng(0)
+    N = K * n
+    y = np.zeros(2 * N + 28)
+    y[2 * N + 3:2 * N + 12] = np.eye(3).ravel()
+    y[2 * N + 18] = 1.0
+    Ms = np.stack([np.eye(n)] * K)
+    Js = rng.standard_normal((K, 6, n))
+    z, e3, e6, I3 = np.zeros((K, n)), np.zeros(3), np.zeros(6), np.eye(3)
+    for law in (0, 1):
+        loop_rate(y, Ms, z.copy(), z.copy(), Js, np.zeros((K, 6)), np.zeros((K, 3)),
+                  np.stack([I3] * K), np.full(K, n, dtype=np.int64), law, np.zeros((K, 3)),
+                  z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(), np.array([0.0, 0.0, -9.81]),
+                  5.0, np.ones(10), True, 2, np.full(10, -np.inf), e3.copy(), I3.copy(),
+                  e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(),
+                  I3.copy(), 20.0, 100.0, np.full(N, np.inf))
