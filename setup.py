@@ -4,7 +4,7 @@ Everything else is in pyproject.toml. After the sources are copied, the kernels
 a study uses are compiled once in the build environment (numba writes its cache
 beside them) so that the first ``dualarm reproduce`` after ``pip install .``
 loads them instead of compiling for about 30 s, and the first spatial run
-(its controllers' compiled steps) another 40 s
+(its controllers' compiled steps and the fused closed loop) another 100 s
 (``dualarm.study.kernel_cache``). Set ``DUALARM_NO_KERNEL_CACHE=1`` to skip it.
 A failure here only costs that first-run compile: the build goes on.
 """

@@ -372,7 +372,7 @@ class SpatialArm:
         return M
 
     def control_terms(self, q, qd, out=None) -> tuple[np.ndarray, ...]:
-        """``(M, h, g, J, jdq)`` at ``(q, qd)`` in two Pinocchio passes: `mass_matrix`
+        """``(M, h, g, J, jdq)`` at ``(q, qd)`` in one Pinocchio pass: `mass_matrix`
         ``(n, n)``, ``h = C qd + g`` (n,), `gravity_torque` ``g`` (n,), `jacobian`
         ``J`` (6, n) and `jacobian_dot_qd` (6,); the same numbers (to rounding) as
         those five calls, in about a third of their time (what a spatial control
@@ -405,7 +405,8 @@ class SpatialArm:
             pose = d.oMf[self._tool_id]
             out[5][...] = pose.translation
             out[6][...] = pose.rotation
-        pin.forwardKinematics(m, d, q, qd, self._zeros)
+        # computeAllTerms's velocity pass leaves the accelerations at qdd = 0 in data.a:
+        # the tool's classical acceleration there is Jdot qd
         jdq[...] = pin.getFrameClassicalAcceleration(m, d, self._tool_id,
                                                      pin.LOCAL_WORLD_ALIGNED).vector
         return out

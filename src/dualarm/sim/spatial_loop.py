@@ -5,7 +5,7 @@ When a controller has a compiled law (`SpatialController.spatial_law`) and its
 model's arms are the plant's (the same `SpatialArm` objects: the controller knows
 the arms, as in the paper; its payload may differ), the plant and the law need the
 same arm terms at the same joints. `SpatialLoop` computes them once per
-evaluation (`SpatialArm.control_terms`, two Pinocchio passes per arm, into
+evaluation (`SpatialArm.control_terms`, one Pinocchio pass per arm, into
 preallocated arrays) and `loop_rate` does the rest in one call: the reference's
 errors, the law (`dualarm.control.spatial_kernels`), the drives' limits and the
 plant's constrained dynamics (`dualarm.model.spatial_kernels.chain_rate`).
