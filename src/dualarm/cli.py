@@ -319,17 +319,27 @@ def _sweep_plot(args) -> int:
     from .study.labels import labelled_axes
 
     d = Path(args.dir)
-    manifest = swp.read_manifest(d)
     where = []
     for w in args.where:
         if "=" not in w:
             raise DualarmError(f"--where needs KEY=VALUE, got {w!r}")
         k, _, v = w.partition("=")
         where.append((k.strip(), v.strip()))
+    stem = None
     if args.out:
         stem = Path(args.out)
         stem = stem.with_suffix("") if stem.suffix in (".png", ".pdf") else stem
-    else:
+    from .study.spatial_sweep import is_spatial_sweep_folder, plot_folder
+
+    if is_spatial_sweep_folder(d):
+        if args.y:
+            raise DualarmError("--y: a spatial sweep's figure draws its metrics against one "
+                               "swept key (--x), a line per controller and other key value")
+        paths = plot_folder(d, x=args.x, metric=args.metric, where=where, stem=stem)
+        print(f"wrote {', '.join(paths)}", file=sys.stderr)
+        return 0
+    manifest = swp.read_manifest(d)
+    if stem is None:
         parts = ["sweep", *(k.replace("[", "").replace("]", "") for k in (args.x, args.y) if k)]
         stem = d / "figures" / "-".join(parts)
     from .study.executors import figure_pool
@@ -429,9 +439,14 @@ def _spatial_sweep(args) -> int:
         return 0
     t0 = time.perf_counter()
     rows = run_spatial_sweep(sweep, out, jobs=args.jobs, force=args.force, quiet=args.quiet)
+    if not args.no_figures:
+        from .study.spatial_sweep import plot_folder
+
+        plot_folder(out)
     if not args.quiet:
         print((out / "sweep.md").read_text(encoding="utf-8"), end="")
-        print(f"wrote {out}/ (sweep.csv, sweep.md, points/, spatial_sweep.json) in "
+        print(f"wrote {out}/ (sweep.csv, sweep.md, points/, "
+              f"{'' if args.no_figures else 'figures/, '}spatial_sweep.json) in "
               f"{time.perf_counter() - t0:.1f} s")
     return 0 if all(r["status"] == "completed" for r in rows) else 1
 

@@ -83,6 +83,26 @@ def test_the_three_plants_give_the_same_run(system):
         simulate_spatial(system, ctl, REF, 0.1, engine="bullet")
 
 
+def test_the_reduced_law_runs_the_same_on_the_fused_loop_and_pinocchios_plant(system):
+    """The reduced-order law with a wrong box and the arms compensated, adapting, over
+    a run: the fused compiled loop (the default) against Pinocchio's plant with the
+    law's Python call."""
+    from dualarm.control.spatial_adaptive import SpatialReducedAdaptive
+    from dualarm.model.spatial_chain import SpatialPayload, SpatialSystem
+
+    pl = system.payload
+    model = SpatialSystem(system.arms, SpatialPayload(0.5 * pl.mass, pl.com,
+                                                      0.5 * np.asarray(pl.inertia), pl.grasps))
+    s0 = system.state(REF(0).p, REF(0).R)
+    ctl = SpatialReducedAdaptive(model, q_ref=s0.q, compensate="arms")
+    runs = [simulate_spatial(system, ctl, REF, 0.4, s0=s0, samples=5, rtol=1e-10,
+                             atol=1e-12, engine=e) for e in ("pinocchio", "auto")]
+    assert all(r.completed for r in runs)
+    assert np.abs(runs[0].c[-1] - runs[0].c[0]).max() > 1e-3  # it adapted
+    assert np.abs(runs[0].p - runs[1].p).max() < 1e-9
+    assert np.abs(runs[0].c - runs[1].c).max() < 1e-7 * np.abs(runs[0].c).max()
+
+
 def test_the_compiled_plant_saturates_as_the_others(system):
     """With ``saturate`` the fused loop clips the law's torques as the Python loop
     does: a run whose torques hit the limits agrees with the numpy plant's."""

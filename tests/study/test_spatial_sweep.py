@@ -55,6 +55,7 @@ def test_a_spatial_sweep_runs_every_point_and_resumes(folder, capsys):
         f"points/p{i}" for i in range(4)]
     assert (out / "points" / "p3" / "runs" / "computed_torque_r1.csv").is_file()
     assert (out / "sweep.toml").read_text() == SWEEP
+    assert (out / "figures" / "sweep.png").stat().st_size > 10_000  # against controllers.lam
     # a point's run lost: the rerun runs it alone and keeps the rest
     before = (out / "points" / "p0" / "runs" / "computed_torque_r1.csv").read_text()
     (out / "points" / "p2" / "runs" / "computed_torque_r1.csv").unlink()
@@ -83,6 +84,28 @@ def test_bad_spatial_sweeps_get_one_line_and_write_nothing(folder, capsys, chang
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+def test_sweep_plot_draws_a_spatial_sweep_and_refuses_what_it_has_not(folder, capsys):
+    out = folder / "res"
+    assert cli.main(["sweep", str(folder / "tiny.toml"), "--out", str(out), "--quiet",
+                     "--no-figures"]) == 0
+    assert not (out / "figures").exists()
+    assert cli.main(["sweep", "plot", str(out), "--x", "payload.mass", "--metric",
+                     "peak_torque_fraction", "--where", "controllers.lam=6"]) == 0
+    png = out / "figures" / "sweep-payload.mass.png"
+    assert png.stat().st_size > 10_000 and png.with_suffix(".pdf").is_file()
+    assert str(png) in capsys.readouterr().err
+    for args, message in ((["--x", "run.t_final"], "--x run.t_final: not a swept key of this "
+                                                   "sweep (its keys: controllers.lam, "
+                                                   "payload.mass)"),
+                          (["--y", "payload.mass"], "--y: a spatial sweep's figure draws"),
+                          (["--metric", "rms_x"], "--metric rms_x: one of rms_position_mm"),
+                          (["--where", "controllers.lam=9"], "no finished runs to draw with "
+                                                             "those --where values")):
+        assert cli.main(["sweep", "plot", str(out), *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
 
 
 def test_check_and_the_flags_a_spatial_sweep_does_not_take(folder, capsys, monkeypatch):

@@ -3,7 +3,8 @@
 controller, the adaptive controllers' estimates of the payload's mass and its
 inertia about the vertical axis against the true values, and a 3-D animation of
 one run (`animate_spatial`: the arms as stick figures, the box and where it
-should be)."""
+should be), and a spatial sweep's metrics against one swept key
+(`plot_spatial_sweep`)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,20 @@ from matplotlib.figure import Figure
 from . import ERROR_SCALE, animation_frames, save_gif, save_png_and_pdf
 
 __all__ = ["plot_spatial", "write_spatial_figure", "SPATIAL_STYLE", "animate_spatial",
-           "box_sides"]
+           "box_sides", "plot_spatial_sweep", "write_spatial_sweep_figure",
+           "SPATIAL_SWEEP_METRICS"]
+
+#: The metrics a spatial sweep's figure can draw (`sweep.csv`'s columns) and their
+#: axis labels; the first two are the default panels.
+SPATIAL_SWEEP_METRICS = {
+    "rms_position_mm": "RMS position error (mm)",
+    "rms_angle_mrad": "RMS orientation error (mrad)",
+    "max_position_mm": "largest position error (mm)",
+    "max_angle_mrad": "largest orientation error (mrad)",
+    "peak_torque_fraction": "peak torque / limit",
+    "mass_estimate_kg": "final mass estimate (kg)",
+    "max_internal_force_N": "largest internal force (N)",
+}
 
 #: Line style and legend label of each spatial controller.
 SPATIAL_STYLE = {
@@ -166,3 +180,89 @@ def animate_spatial(arms, run: dict, path, *, sides, com=(0.0, 0.0, 0.0), fps: i
         return []
 
     return save_gif(FuncAnimation(fig, draw, frames=range(len(frames)), blit=False), path, fps)
+
+
+#: One marker per payload ratio and value of the other swept keys (the colour is the
+#: controller's).
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def _number(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def plot_spatial_sweep(rows: list[dict], x: str, keys: list[str], metric: str | None = None,
+                       title: str = "") -> Figure:
+    """A spatial sweep's metrics against the swept key ``x``: one panel per metric (RMS
+    position and orientation errors, or ``metric`` of `SPATIAL_SWEEP_METRICS`), one
+    line per controller (its colour), payload ratio and value of the other swept
+    ``keys`` (a marker each); a run that stopped early is an open marker (its
+    metrics are up to the stop).
+
+    Parameters
+    ----------
+    rows : list of dict
+        ``sweep.csv``'s rows (strings or numbers; `dualarm.study.spatial_sweep`).
+    x : str
+        The key path on the horizontal axis (one of ``keys``); values that are not
+        numbers are drawn in order, labelled.
+    keys : list of str
+        Every swept key path.
+    """
+    metrics = [metric] if metric else list(SPATIAL_SWEEP_METRICS)[:2]
+    others = [k for k in keys if k != x]
+    xs = [r[x] for r in rows]
+    numeric = all(_number(v) is not None for v in xs)
+    ticks = list(dict.fromkeys(xs))
+    fig = Figure(figsize=(5 * len(metrics), 3.8), layout="constrained")
+    axs = np.atleast_1d(fig.subplots(1, len(metrics)))
+    lines: dict[tuple, list[dict]] = {}
+    for r in rows:
+        lines.setdefault((r["controller"], r["ratio"], *(r[k] for k in others)), []).append(r)
+    groups = list(dict.fromkeys(k[1:] for k in lines))  # ratio and other keys' values
+    stopped = False
+    for ax, m in zip(axs, metrics, strict=True):
+        for (name, ratio, *rest), rs in lines.items():
+            mark = _MARKERS[groups.index((ratio, *rest)) % len(_MARKERS)]
+            style = dict(SPATIAL_STYLE.get(name, {"label": name}))
+            label = style.pop("label")
+            tags = [f"ratio {ratio}"] if len({r["ratio"] for r in rows}) > 1 else []
+            tags += [f"{k} = {v}" for k, v in zip(others, rest, strict=True)]
+            if tags:
+                label += " (" + ", ".join(tags) + ")"
+            pos = [(_number(r[x]) if numeric else ticks.index(r[x])) for r in rs]
+            val = [_number(r[m]) for r in rs]
+            order = np.argsort(pos)
+            px = np.array(pos, dtype=float)[order]
+            py = np.array([np.nan if v is None else v for v in val], dtype=float)[order]
+            done = np.array([rs[i]["status"] == "completed" for i in order])
+            (line,) = ax.plot(px, py, marker=mark, ms=5, label=label,
+                              **{k: v for k, v in style.items() if k != "color"},
+                              color=style.get("color"))
+            if not done.all():
+                stopped = True
+                ax.plot(px[~done], py[~done], mark, ms=8, mfc="white",
+                        color=line.get_color())
+        ax.set_xlabel(x)
+        ax.set_ylabel(SPATIAL_SWEEP_METRICS[m])
+        if m in ("rms_position_mm", "rms_angle_mrad", "max_position_mm", "max_angle_mrad"):
+            ax.set_yscale("log")
+        if not numeric:
+            ax.set_xticks(range(len(ticks)), [str(t) for t in ticks])
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=7, title="open: stopped early" if stopped else None,
+                  title_fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def write_spatial_sweep_figure(stem: Path, rows: list[dict], x: str, keys: list[str],
+                               metric: str | None = None, title: str = ""
+                               ) -> tuple[Path, Path]:
+    """`plot_spatial_sweep` saved as ``stem.png`` and ``stem.pdf`` (atomically)."""
+    return save_png_and_pdf(Path(stem), plot_spatial_sweep, (rows, x, list(keys)),
+                            {"metric": metric, "title": title})

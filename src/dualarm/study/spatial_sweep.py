@@ -11,7 +11,9 @@ manifest; a rerun keeps the runs already finished). The sweep's folder holds:
   folder, which points are complete);
 * ``sweep.csv`` and ``sweep.md``: one row per run of every finished point, the
   axis values first, then the run's metrics (`SUMMARY_COLUMNS`);
-* ``sweep.toml``: the sweep as it ran.
+* ``sweep.toml``: the sweep as it ran;
+* ``figures/sweep.{png,pdf}``: the RMS errors against the first swept key
+  (`plot_folder`, which ``dualarm sweep plot`` calls with other choices).
 
 Axes take ``values = [...]`` or ``range = { start, stop, num, scale }``;
 ``combine`` is ``"grid"`` (every combination, the last axis fastest) or
@@ -20,6 +22,7 @@ Axes take ``values = [...]`` or ``range = { start, stop, num, scale }``;
 
 from __future__ import annotations
 
+import csv
 import itertools
 import json
 import math
@@ -236,3 +239,55 @@ def _write(out: Path, sweep: SpatialSweep, done: dict) -> None:
         "points": [{"index": i, "values": list(v), "folder": f"points/p{i}",
                     "complete": i in done} for i, v in enumerate(sweep.points)],
         "files": ["sweep.csv", "sweep.md", "sweep.toml"]}, indent=1, default=float) + "\n")
+
+
+def is_spatial_sweep_folder(folder: Path) -> bool:
+    """Whether ``folder`` holds a spatial sweep's results (its manifest)."""
+    return (Path(folder) / MANIFESTS["spatial_sweep"]).is_file()
+
+
+def plot_folder(folder: Path, *, x: str | None = None, metric: str | None = None,
+                where=(), stem: Path | None = None) -> list[str]:
+    """Draw a spatial sweep folder's figure (`dualarm.plotting.spatial.plot_spatial_sweep`)
+    into ``stem`` (default ``figures/sweep`` or ``figures/sweep-<x>``): the runs of
+    ``sweep.csv`` with ``where``'s ``(key, value)`` pairs, against ``x`` (default the
+    first swept key). A key or metric it does not have is refused in one line that
+    names the ones it has."""
+    from ..plotting.spatial import SPATIAL_SWEEP_METRICS, write_spatial_sweep_figure
+
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFESTS["spatial_sweep"]).read_text(encoding="utf-8"))
+        with open(folder / "sweep.csv", encoding="utf-8", newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, ValueError) as exc:
+        raise DualarmError(f"{folder}: not a spatial sweep's results folder ({exc}); run "
+                           "the sweep first") from None
+    keys = list(manifest["keys"])
+    if x is not None and x not in keys:
+        raise DualarmError(f"--x {x}: not a swept key of this sweep (its keys: "
+                           f"{', '.join(keys)})")
+    if metric is not None and metric not in SPATIAL_SWEEP_METRICS:
+        raise DualarmError(f"--metric {metric}: one of {', '.join(SPATIAL_SWEEP_METRICS)}")
+    columns = set(rows[0]) if rows else {"controller", "ratio", *keys}
+    for k, v in where:
+        if k not in columns:
+            raise DualarmError(f"--where {k}: not a column of sweep.csv (its swept keys: "
+                               f"{', '.join(keys)}; or controller, ratio)")
+        rows = [r for r in rows if r[k] == v or _same_number(r[k], v)]
+    if not rows:
+        raise DualarmError(f"{folder}: no finished runs to draw"
+                           + (" with those --where values" if where else ""))
+    x = x or keys[0]
+    if stem is None:
+        stem = folder / "figures" / ("sweep" if x == keys[0] and not metric and not where
+                                     else f"sweep-{x}")
+    return [str(p) for p in write_spatial_sweep_figure(
+        stem, rows, x, keys, metric=metric, title=str(manifest.get("name", "")))]
+
+
+def _same_number(a: str, b: str) -> bool:
+    try:
+        return math.isclose(float(a), float(b), rel_tol=1e-9)
+    except ValueError:
+        return False
