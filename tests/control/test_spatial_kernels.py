@@ -1,6 +1,7 @@
 """The compiled spatial control steps against their numpy reference form: computed
 torque, the reduced-order law (both compensations, with and without a posture,
-adaptation on and off) and the full-order law, on two 7-joint arms, a 6- and a
+adaptation on and off, least norm and the internal-wrench rule) and the full-order
+law, on two 7-joint arms, a 6- and a
 7-joint arm (padded arrays) and two 6-joint arms; the arm's batched Pinocchio terms
 against the single calls; the null-space basis."""
 
@@ -57,6 +58,10 @@ def test_compiled_steps_equal_the_numpy_reference(joints):
             SpatialReducedAdaptive(system, q_ref=s0.q),
             SpatialReducedAdaptive(system, q_ref=s0.q, compensate="arms"),
             SpatialReducedAdaptive(system, wq=3, adapt=False),
+            # the internal-wrench rule: a squeeze, none, and with the arms compensated
+            SpatialComputedTorque(system, q_ref=s0.q, squeeze=5.0),
+            SpatialReducedAdaptive(system, q_ref=s0.q, squeeze=0.0),
+            SpatialReducedAdaptive(system, compensate="arms", squeeze=-3.0),
             SpatialFullAdaptive(system, q_ref=s0.q), SpatialFullAdaptive(system, lam=4)]
     for ctl in ctls:
         ref_ctl = dataclasses.replace(ctl, compiled=False)
@@ -78,7 +83,7 @@ def test_compiled_steps_equal_the_numpy_reference(joints):
                 assert got.c_dot.shape == (0,)
 
 
-def test_the_internal_wrench_rule_and_the_projections_keep_their_numpy_form():
+def test_the_internal_wrench_rule_and_the_projection_match_their_numpy_form():
     system = two_arms()
     s0, states = _states(system, 1)
     t, s = states[0]

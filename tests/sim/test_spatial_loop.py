@@ -30,6 +30,10 @@ def controllers(model, q_ref):
         "fixed": (SpatialReducedAdaptive(model, q_ref=q_ref, adapt=False), 0.5),
         # the estimates at 0.05 of the start: below the floor, so the rates are held
         "projected": (SpatialReducedAdaptive(model, q_ref=q_ref, projection=True), 0.05),
+        "computed torque, squeezing": (SpatialComputedTorque(model, q_ref=q_ref, squeeze=4.0),
+                                       1.0),
+        "reduced, internal rule": (SpatialReducedAdaptive(model, q_ref=q_ref, squeeze=0.0),
+                                   1.3),
     }
 
 
@@ -71,9 +75,8 @@ def test_the_fused_loop_is_the_controller_and_the_numpy_plant(n_a, n_b):
 
 def test_laws_without_a_compiled_form_say_so():
     plant = spatial_two_arms()
-    assert SpatialComputedTorque(plant, squeeze=0.0).spatial_law() is None
     assert SpatialComputedTorque(plant, compiled=False).spatial_law() is None
     assert SpatialReducedAdaptive(plant, projection="consistent").spatial_law() is None
-    assert SpatialReducedAdaptive(plant, squeeze=5.0).spatial_law() is None
+    assert SpatialReducedAdaptive(plant, squeeze=5.0).spatial_law().internal
     other = spatial_two_arms()  # equal arms, but not the plant's objects
     assert not shares_arms(plant, other)

@@ -28,6 +28,7 @@ from .spatial_kernels import (
     arm_arrays,
     computed_torque_step,
     contiguous,
+    internal_rule,
     step_constants,
 )
 from .spatial_trajectory import SE3BangBang, SE3Reference
@@ -214,9 +215,9 @@ class SpatialComputedTorque(SpatialController):
         this squeeze (N, two arms; 0, any number of arms: no internal wrench;
         `dualarm.control.spatial_internal`).
     compiled : bool
-        True (the default): without ``squeeze``, the step after Pinocchio's arm
-        terms runs compiled (`dualarm.control.spatial_kernels`); False, or with
-        ``squeeze``: numpy, the reference form. The same numbers to rounding.
+        True (the default): the step after Pinocchio's arm terms runs compiled
+        (`dualarm.control.spatial_kernels`), the internal-wrench rule included;
+        False: numpy, the reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem
@@ -233,12 +234,13 @@ class SpatialComputedTorque(SpatialController):
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
         e, ed = pose_error(s, ref)
-        if self.compiled and self.squeeze is None:
+        rule = internal_rule(self.model, self.squeeze) if self.compiled else None
+        if rule is not None:
             k = self._k
             tau, f = computed_torque_step(
                 *arm_arrays(self.model, s, k.ns), k.ns, k.grasp_r, k.q_ref, k.has_ref,
                 float(self.wq), k.mass, k.com, k.inertia, k.gravity, contiguous(s.R),
-                contiguous(s.V), e, ed, contiguous(ref.Vdot), float(self.lam))
+                contiguous(s.V), e, ed, contiguous(ref.Vdot), float(self.lam), *rule)
             return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)
         a = ref.Vdot - 2 * self.lam * ed - self.lam**2 * e
         terms = self.model.arm_terms(s)
@@ -250,12 +252,12 @@ class SpatialComputedTorque(SpatialController):
         return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)
 
     def spatial_law(self) -> SpatialLaw | None:
-        """`SpatialLaw` of `compute`'s compiled step (None with ``squeeze`` or
-        ``compiled=False``)."""
-        if not self.compiled or self.squeeze is not None:
+        """`SpatialLaw` of `compute`'s compiled step (None with ``compiled=False``)."""
+        rule = internal_rule(self.model, self.squeeze) if self.compiled else None
+        if rule is None:
             return None
         return SpatialLaw(LAW_CT, self._k, float(self.lam), float(self.wq), np.ones(10),
-                          False, MODE_CT, np.full(10, -np.inf))
+                          False, MODE_CT, np.full(10, -np.inf), *rule)
 
     def torques(self, t: float, s: SpatialState, ref: SE3Reference) -> tuple[np.ndarray, ...]:
         """One arm's torques (n_k,) each, for the measured state ``s``."""

@@ -53,6 +53,7 @@ from .spatial_kernels import (
     arm_arrays,
     contiguous,
     full_references,
+    internal_rule,
     joint_arrays,
     reduced_adaptive_step,
     step_constants,
@@ -164,9 +165,9 @@ class SpatialReducedAdaptive(SpatialController):
         the model's grasp wrenches' internal part regulated to this squeeze (N;
         `SpatialComputedTorque`).
     compiled : bool
-        True (the default): without ``squeeze``, the step after Pinocchio's arm
-        terms runs compiled (`dualarm.control.spatial_kernels`); False, or with
-        ``squeeze``: numpy, the reference form. The same numbers to rounding.
+        True (the default): the step after Pinocchio's arm terms runs compiled
+        (`dualarm.control.spatial_kernels`), the internal-wrench rule included;
+        False: numpy, the reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem
@@ -235,8 +236,9 @@ class SpatialReducedAdaptive(SpatialController):
     def compute(self, t: float, s: SpatialState, c: np.ndarray, ref: SE3Reference
                 ) -> ControlOutput:
         c = np.asarray(c, dtype=float)
-        if self.compiled and self.squeeze is None:
-            out = self._compiled_step(s, c, ref)
+        rule = internal_rule(self.model, self.squeeze) if self.compiled else None
+        if rule is not None:
+            out = self._compiled_step(s, c, ref, rule)
         else:
             out = self._numpy_step(s, c, ref)
         c_dot = out.c_dot
@@ -249,18 +251,20 @@ class SpatialReducedAdaptive(SpatialController):
         return ControlOutput(out.tau, c_dot, out.f_ec, out.s)
 
     def spatial_law(self) -> SpatialLaw | None:
-        """`SpatialLaw` of `compute` (None with ``squeeze``, ``compiled=False`` or the
+        """`SpatialLaw` of `compute` (None with ``compiled=False`` or the
         ``"consistent"`` projection)."""
-        if not self.compiled or self.squeeze is not None or self.projection == "consistent":
+        rule = internal_rule(self.model, self.squeeze) if self.compiled else None
+        if rule is None or self.projection == "consistent":
             return None
         floor = np.full(10, -np.inf)
         if self.projection:
             floor[POSITIVE] = PROJECTION_FLOOR * np.abs(self.p_hat0[POSITIVE])
         return SpatialLaw(LAW_REDUCED, self._k, float(self.lam), float(self.wq),
                           np.asarray(self.gamma, dtype=float), bool(self.adapt),
-                          MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY, floor)
+                          MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY, floor,
+                          *rule)
 
-    def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
+    def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference, rule
                        ) -> ControlOutput:
         """`compute`'s law (before any projection) in one compiled call after
         Pinocchio's arm terms (`dualarm.control.spatial_kernels`)."""
@@ -273,7 +277,7 @@ class SpatialReducedAdaptive(SpatialController):
             float(self.wq), k.mass, k.com, k.inertia, k.gravity, cont(s.p), R, cont(s.V),
             cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, float(self.lam), cont(c),
             self.gamma, bool(self.adapt),
-            MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY)
+            MODE_ARMS if self.compensate == "arms" else MODE_GRAVITY, *rule)
         return ControlOutput(tau, c_dot, f, sv)
 
     def _numpy_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference) -> ControlOutput:

@@ -34,7 +34,7 @@ from ..model.linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn,
 from ..model.spatial_kernels import payload_terms
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "SpatialLaw",
-           "StepConstants", "step_constants",
+           "internal_rule", "internal_rows", "squeeze_wrench", "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "contiguous", "distribute", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
@@ -166,8 +166,54 @@ def _null_basis(J):
 
 
 @kernel
+def internal_rows(R, grasp_r):
+    """``B`` (6K - 6, 6K) with ``B F = 0`` exactly when the grasp wrenches ``F`` (6K,)
+    have no internal part: ``N^T W``, ``N`` the null space of ``G^T`` (its SVD, as
+    numpy's) and ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
+    (`dualarm.control.spatial_internal.internal_rows`)."""
+    K = grasp_r.shape[0]
+    Gt = np.zeros((6, 6 * K))
+    r = np.empty((K, 3))
+    for k in range(K):
+        r[k] = matvec(R, grasp_r[k])
+        for i in range(6):
+            Gt[i, 6 * k + i] = 1.0
+        Gt[3:, 6 * k:6 * k + 3] = _skew(r[k])  # (-[rho]x)^T
+    c = np.zeros(3)
+    for k in range(K):
+        c += r[k] / K
+    l2 = 0.0
+    for k in range(K):
+        d = r[k] - c
+        l2 += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / K
+    if not l2 > 0:
+        l2 = 1.0
+    Vt = np.linalg.svd(Gt)[2]
+    B = np.empty((6 * K - 6, 6 * K))
+    for i in range(6 * K - 6):
+        for j in range(6 * K):
+            B[i, j] = Vt[6 + i, j] / (1.0 if j % 6 < 3 else l2)
+    return B
+
+
+@kernel
+def squeeze_wrench(R, grasp_r, squeeze):
+    """Grasp wrenches (K, 6) squeezing a two-arm grasp by ``squeeze`` N along the line
+    from grasp 1 to grasp 2 (zero for another K or no squeeze;
+    `dualarm.control.spatial_internal.squeeze_wrench`)."""
+    K = grasp_r.shape[0]
+    F = np.zeros((K, 6))
+    if squeeze != 0 and K == 2:
+        d = matvec(R, grasp_r[1] - grasp_r[0])
+        u = d / np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        F[0, :3] = squeeze * u
+        F[1, :3] = -squeeze * u
+    return F
+
+
+@kernel
 def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass, com,
-               inertia, gravity, R, V, a, f, mode):
+               inertia, gravity, R, V, a, f, mode, internal, squeeze):
     """Every arm's torques (N,) for the payload acceleration ``a`` (6,), and the
     payload rows' wrench ``w`` (6,) (`MODE_CT`, `MODE_ARMS`, `MODE_GRAVITY`).
 
@@ -189,11 +235,18 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     w_ang = V[3:].copy()
     # the payload about its reference point, world axes (SpatialSystem.payload_terms)
     A, w0 = payload_terms(mass, com, inertia, gravity, R, V)
-    rows = np.zeros((6 + extra, N))
-    rhs = np.zeros(6 + extra)
+    n_int = 6 * K - 6 if internal else 0
+    rows = np.zeros((6 + n_int + extra, N))
+    rhs = np.zeros(6 + n_int + extra)
     wsum = np.zeros(6)
+    if internal:
+        B = internal_rows(R, grasp_r)
+        BF = matvec(B, squeeze_wrench(R, grasp_r, squeeze).ravel())  # B F_I
+    else:
+        B = np.zeros((0, 6 * K))
+        BF = np.zeros(0)
     o = 0
-    ri = 6
+    ri = 6 + n_int
     for k in range(K):
         n = ns[k]
         M = _upper_sym(Ms[k, :n, :n])  # CRBA's upper triangle (arm_arrays)
@@ -214,6 +267,13 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         rows[:6, o:o + n] = matmul(GQ, JMi)
         Ga = matvec(G, a)
         wsum += matvec(GQ, Ga - drift)
+        if internal:  # B F = B F_I with F_k = Q_k (J_k M_k^-1 (tau_k + tau0_k) + drift_k - G_k a)
+            Bk = np.ascontiguousarray(B[:, 6 * k:6 * k + 6])
+            rows[6:6 + n_int, o:o + n] = matmul(matmul(Bk, Q), JMi)
+            c0 = drift - Ga
+            if mode == MODE_GRAVITY:  # tau0 = g
+                c0 += matvec(JMi, gs[k, :n])
+            BF -= matvec(Bk, matvec(Q, c0))
         if n > 6:  # the self-motion rows of a redundant arm
             P = Minv - matmul_tn(JMi, matmul(Q, JMi))
             r = -matvec(Minv, h) - matvec(JMi.T, matvec(Q, drift - Ga))
@@ -235,6 +295,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     else:
         w = f.copy()
     rhs[:6] = w
+    rhs[6:6 + n_int] = BF
     tau = matvec(rows.T, cho_solve(_factor(matmul(rows, rows.T)), rhs))
     if mode == MODE_GRAVITY:
         o = 0
@@ -268,16 +329,17 @@ def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
 @kernel
 def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
                           mass, com, inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR,
-                          Jlog, lam, c_hat, gamma, adapt, mode):
-    """One step of `SpatialReducedAdaptive` (least squares): ``(tau (N,), c_dot (10,),
-    f (6,), s (6,))``. ``mass, com, inertia`` are the model's payload (for the
-    torque map's arm terms; the law's payload is the estimate ``c_hat``)."""
+                          Jlog, lam, c_hat, gamma, adapt, mode, internal, squeeze):
+    """One step of `SpatialReducedAdaptive` (least squares, or the internal-wrench rule:
+    `distribute`): ``(tau (N,), c_dot (10,), f (6,), s (6,))``. ``mass, com, inertia``
+    are the model's payload (for the torque map's arm terms; the law's payload is the
+    estimate ``c_hat``)."""
     _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
     a = Vdot_r - lam * s  # where the payload is meant to accelerate
     Y = payload_regressor(R, V, V_r, a, gravity)
     f = matvec(Y, c_hat)
     tau, _ = distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
-                        mass, com, inertia, gravity, R, V, a, f, mode)
+                        mass, com, inertia, gravity, R, V, a, f, mode, internal, squeeze)
     c_dot = np.zeros(10)
     if adapt:
         c_dot = -matvec(Y.T, s) / gamma  # eq. (13)
@@ -286,12 +348,13 @@ def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has
 
 @kernel
 def computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
-                         mass, com, inertia, gravity, R, V, e, ed, Vdot_d, lam):
-    """One step of `SpatialComputedTorque` (least squares): ``(tau (N,), f (6,))``
+                         mass, com, inertia, gravity, R, V, e, ed, Vdot_d, lam, internal,
+                         squeeze):
+    """One step of `SpatialComputedTorque` (`distribute`): ``(tau (N,), f (6,))``
     with ``a = Vdot_d - 2 lam (V - V_d) - lam^2 e`` and ``f = A a + w0``."""
     a = Vdot_d - 2 * lam * ed - lam * lam * e
     return distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass,
-                      com, inertia, gravity, R, V, a, a, MODE_CT)
+                      com, inertia, gravity, R, V, a, a, MODE_CT, internal, squeeze)
 
 
 @kernel
@@ -373,9 +436,10 @@ class SpatialLaw(NamedTuple):
     (`LAW_CT` or `LAW_REDUCED`), the model's `StepConstants` ``k``, the bandwidths
     ``lam`` and ``wq`` (rad/s), ``gamma`` (10,) (Gamma's diagonal; ones for computed
     torque), ``adapt``, the payload rows' ``mode`` (`MODE_CT`, `MODE_ARMS`,
-    `MODE_GRAVITY`) and ``floor`` (10,): a rate that would take an estimate below its
+    `MODE_GRAVITY`), ``floor`` (10,): a rate that would take an estimate below its
     floor is set to zero there (``-inf``: no floor; `SpatialReducedAdaptive`'s
-    ``projection=True``)."""
+    ``projection=True``), and ``internal``, ``squeeze``: the internal-wrench rule
+    (`distribute`, `internal_rule`)."""
 
     law: int
     k: StepConstants
@@ -385,6 +449,20 @@ class SpatialLaw(NamedTuple):
     adapt: bool
     mode: int
     floor: np.ndarray
+    internal: bool
+    squeeze: float
+
+
+def internal_rule(model, squeeze) -> tuple[bool, float] | None:
+    """``(internal, squeeze)`` of a controller's ``squeeze`` option for the compiled
+    steps (`distribute`): no rule for None or one arm (least norm), the rule with the
+    squeeze's wrench otherwise; None where the compiled steps do not cover it (a
+    non-zero squeeze of other than two arms, which the numpy form refuses)."""
+    if squeeze is None or len(model.arms) < 2:
+        return False, 0.0
+    if squeeze != 0 and len(model.arms) != 2:
+        return None
+    return True, float(squeeze)
 
 
 def contiguous(x) -> np.ndarray:
@@ -455,8 +533,9 @@ def warm_up() -> None:
               e3.copy(), np.eye(3), np.array([0.0, 0.0, -9.81]))
     reduced_adaptive_step(*common, e3.copy(), np.eye(3), e6.copy(), e3.copy(), e6.copy(),
                           e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0, np.ones(10),
-                          np.ones(10), True, MODE_GRAVITY)
-    computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0)
+                          np.ones(10), True, MODE_GRAVITY, True, 0.0)
+    computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0,
+                         True, 0.0)
     full_references(Js, Js.copy(), z.copy(), z.copy(), np.full(K, n, dtype=np.int64),
                     np.zeros((K, 3)), z.copy(), True, 2.0, e3.copy(), np.eye(3), e6.copy(),
                     e3.copy(), e6.copy(), e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0,

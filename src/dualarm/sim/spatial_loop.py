@@ -40,8 +40,9 @@ def shares_arms(plant: SpatialSystem, model: SpatialSystem) -> bool:
 
 @kernel
 def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, has_ref, wq,
-              mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, p_d, R_d, V_d,
-              Vdot_d, plant_r, plant_R, plant_mass, plant_com, plant_inertia, kv, kp, limit):
+              mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, internal, squeeze,
+              p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass, plant_com, plant_inertia,
+              kv, kp, limit):
     """``(dy/dt (y.size,), tau (N,), F (K, 6))``: the rate of the closed loop's state
     ``y = [plant (2 N + 18); c]``, the torques applied and the plant's grasp wrenches
     (`chain_rate`).
@@ -75,14 +76,14 @@ def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, 
         e[3:] = eR
         tau, _ = computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
                                       has_ref, wq, mass, com, inertia, gravity, R, V, e,
-                                      V - V_d, Vdot_d, lam)
+                                      V - V_d, Vdot_d, lam, internal, squeeze)
         c_dot = np.zeros(y.size - n_plant)
     else:
         c = y[n_plant:].copy()
         tau, c_dot, _, _ = reduced_adaptive_step(
             Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass, com,
             inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam, c, gamma, adapt,
-            mode)
+            mode, internal, squeeze)
         for i in range(c.size):  # SpatialReducedAdaptive's projection=True
             if c[i] <= floor[i] and c_dot[i] < 0:
                 c_dot[i] = 0.0
@@ -154,7 +155,7 @@ class SpatialLoop:
         object.__setattr__(self, "_consts", (
             k.ns, int(w.law), k.grasp_r, k.q_ref, bool(k.has_ref), float(w.wq), k.mass,
             k.com, k.inertia, k.gravity, float(w.lam), w.gamma, bool(w.adapt), int(w.mode),
-            w.floor))
+            w.floor, bool(w.internal), float(w.squeeze)))
         object.__setattr__(self, "_plant", (
             np.array([r for r, _ in pl.grasps], dtype=float),
             np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
@@ -173,9 +174,10 @@ class SpatialLoop:
         y = np.ascontiguousarray(y, dtype=float)
         r, c = self.reference(t), np.ascontiguousarray
         (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
-         adapt, mode, floor) = self._consts
+         adapt, mode, floor, internal, squeeze) = self._consts
         return loop_rate(y, *self.arm_terms(y), ns, law, grasp_r, q_ref, has_ref, wq, mass,
-                         com, inertia, gravity, lam, gamma, adapt, mode, floor,
+                         com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
+                         squeeze,
                          c(r.p, dtype=float), c(r.R, dtype=float), c(r.V, dtype=float),
                          c(r.Vdot, dtype=float), *self._plant)
 
@@ -201,6 +203,6 @@ def warm_up() -> None:
         loop_rate(y, Ms, z.copy(), z.copy(), Js, np.zeros((K, 6)), np.zeros((K, 3)),
                   np.stack([I3] * K), np.full(K, n, dtype=np.int64), law, np.zeros((K, 3)),
                   z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(), np.array([0.0, 0.0, -9.81]),
-                  5.0, np.ones(10), True, 2, np.full(10, -np.inf), e3.copy(), I3.copy(),
-                  e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(),
-                  I3.copy(), 20.0, 100.0, np.full(N, np.inf))
+                  5.0, np.ones(10), True, 2, np.full(10, -np.inf), True, 0.0, e3.copy(),
+                  I3.copy(), e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0,
+                  e3.copy(), I3.copy(), 20.0, 100.0, np.full(N, np.inf))
