@@ -30,11 +30,12 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.jit import kernel
-from ..model.linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn, matvec
-from ..model.spatial_kernels import payload_terms
+from ..model.linalg import cho_solve, cho_solve_jt, matmul, matmul_tn, matvec
+from ..model.spatial_kernels import cross3, payload_terms, skew3, spd_factor, upper_sym
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "SpatialLaw",
-           "internal_rule", "internal_rows", "squeeze_wrench", "StepConstants", "step_constants",
+           "internal_rule", "grasp_transpose", "internal_rows", "squeeze_wrench",
+           "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "contiguous", "distribute", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
@@ -50,24 +51,6 @@ MODE_GRAVITY = 2
 #: `SpatialComputedTorque`'s and `SpatialReducedAdaptive`'s (least squares).
 LAW_CT = 0
 LAW_REDUCED = 1
-
-
-@kernel
-def _skew(x):
-    S = np.zeros((3, 3))
-    S[0, 1] = -x[2]
-    S[0, 2] = x[1]
-    S[1, 0] = x[2]
-    S[1, 2] = -x[0]
-    S[2, 0] = -x[1]
-    S[2, 1] = x[0]
-    return S
-
-
-@kernel
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
 
 
 @kernel
@@ -94,14 +77,14 @@ def payload_regressor(R, V, V_r, a, gravity):
     vr, wr = matvec(R.T, V_r[:3]), matvec(R.T, V_r[3:])
     av, aw = matvec(R.T, a[:3]), matvec(R.T, a[3:])
     g = matvec(R.T, gravity)
-    Sw, Swr, Sv = _skew(w), _skew(wr), _skew(v)
+    Sw, Swr, Sv = skew3(w), skew3(wr), skew3(v)
     Y = np.zeros((6, 10))  # body axes first
     Y[:3, 0] = av - g
-    Y[:3, 1:4] = _skew(aw) + 0.5 * (matmul(Swr, Sw) + matmul(Sw, Swr))
-    Y[3:, 1:4] = (-_skew(av) - 0.5 * (matmul(_skew(vr), Sw) + _skew(_cross(w, vr)))
-                  + 0.5 * matmul(Swr, Sv) + _skew(g))
+    Y[:3, 1:4] = skew3(aw) + 0.5 * (matmul(Swr, Sw) + matmul(Sw, Swr))
+    Y[3:, 1:4] = (-skew3(av) - 0.5 * (matmul(skew3(vr), Sw) + skew3(cross3(w, vr)))
+                  + 0.5 * matmul(Swr, Sv) + skew3(g))
     Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (matmul(Sw, _inertia_columns(wr))
-                 - _inertia_columns(_cross(w, wr)) + matmul(Swr, _inertia_columns(w))))
+                 - _inertia_columns(cross3(w, wr)) + matmul(Swr, _inertia_columns(w))))
     out = np.empty((6, 10))
     out[:3] = matmul(R, Y[:3])
     out[3:] = matmul(R, Y[3:])
@@ -109,30 +92,9 @@ def payload_regressor(R, V, V_r, a, gravity):
 
 
 @kernel
-def _upper_sym(A):
-    """The symmetric matrix of ``A``'s upper triangle."""
-    n = A.shape[0]
-    S = np.empty((n, n))
-    for i in range(n):
-        for j in range(i, n):
-            S[i, j] = S[j, i] = A[i, j]
-    return S
-
-
-@kernel
-def _factor(A):
-    """The lower Cholesky factor of a symmetric positive-definite ``A`` (`cholesky`),
-    all NaN where ``A`` is not one: the simulator's guard then stops the run."""
-    L, ok = cholesky(A)
-    if not ok:
-        L[:] = np.nan
-    return L
-
-
-@kernel
 def _spd_inv(A):
     """``A^-1`` of a symmetric positive-definite ``A`` (Cholesky)."""
-    return cho_solve_jt(_factor(A), np.eye(A.shape[0]))
+    return cho_solve_jt(spd_factor(A), np.eye(A.shape[0]))
 
 
 @kernel
@@ -144,7 +106,7 @@ def _null_basis(J):
     span enters), so this stands for numpy's SVD rows of the reference form at a
     fraction of the cost."""
     n = J.shape[1]
-    Nm = np.eye(n) - matmul_tn(J, cho_solve_jt(_factor(matmul(J, J.T)), J.T))
+    Nm = np.eye(n) - matmul_tn(J, cho_solve_jt(spd_factor(matmul(J, J.T)), J.T))
     Z = np.zeros((n - 6, n))
     for i in range(n - 6):
         best, jb = -1.0, 0
@@ -166,19 +128,31 @@ def _null_basis(J):
 
 
 @kernel
+def grasp_transpose(R, grasp_r):
+    """``G^T = [G_1^T ... G_K^T]`` (6, 6K) at payload axes ``R``, grasp origins
+    ``grasp_r`` (K, 3) in the payload's frame
+    (`dualarm.control.spatial_internal.grasp_transpose`)."""
+    K = grasp_r.shape[0]
+    Gt = np.zeros((6, 6 * K))
+    for k in range(K):
+        rho = matvec(R, grasp_r[k])
+        for i in range(6):
+            Gt[i, 6 * k + i] = 1.0
+        Gt[3:, 6 * k:6 * k + 3] = skew3(rho)  # (-[rho]x)^T
+    return Gt
+
+
+@kernel
 def internal_rows(R, grasp_r):
     """``B`` (6K - 6, 6K) with ``B F = 0`` exactly when the grasp wrenches ``F`` (6K,)
     have no internal part: ``N^T W``, ``N`` the null space of ``G^T`` (its SVD, as
     numpy's) and ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
     (`dualarm.control.spatial_internal.internal_rows`)."""
     K = grasp_r.shape[0]
-    Gt = np.zeros((6, 6 * K))
+    Gt = grasp_transpose(R, grasp_r)
     r = np.empty((K, 3))
     for k in range(K):
         r[k] = matvec(R, grasp_r[k])
-        for i in range(6):
-            Gt[i, 6 * k + i] = 1.0
-        Gt[3:, 6 * k:6 * k + 3] = _skew(r[k])  # (-[rho]x)^T
     c = np.zeros(3)
     for k in range(K):
         c += r[k] / K
@@ -249,7 +223,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     ri = 6 + n_int
     for k in range(K):
         n = ns[k]
-        M = _upper_sym(Ms[k, :n, :n])  # CRBA's upper triangle (arm_arrays)
+        M = upper_sym(Ms[k, :n, :n])  # CRBA's upper triangle (arm_arrays)
         J = Js[k, :, :n]
         h = hs[k, :n]
         Minv = _spd_inv(M)
@@ -257,10 +231,10 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         Q = _spd_inv(matmul(JMi, J.T))  # eq. (5) in 6-D
         rho = matvec(R, grasp_r[k])
         drift = jdqs[k].copy()  # Jdot qd - Gdot V - J M^-1 h
-        drift[:3] -= _cross(w_ang, _cross(w_ang, rho))
+        drift[:3] -= cross3(w_ang, cross3(w_ang, rho))
         drift -= matvec(JMi, h)
         G = np.eye(6)
-        G[:3, 3:] = -_skew(rho)
+        G[:3, 3:] = -skew3(rho)
         GQ = matmul_tn(G, Q)
         A += matmul(GQ, G)
         w0 -= matvec(GQ, drift)
@@ -296,7 +270,7 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
         w = f.copy()
     rhs[:6] = w
     rhs[6:6 + n_int] = BF
-    tau = matvec(rows.T, cho_solve(_factor(matmul(rows, rows.T)), rhs))
+    tau = matvec(rows.T, cho_solve(spd_factor(matmul(rows, rows.T)), rhs))
     if mode == MODE_GRAVITY:
         o = 0
         for k in range(K):
@@ -319,7 +293,7 @@ def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
     V_r[3:] = wd - lam * eR
     Vdot_r = np.empty(6)
     Vdot_r[:3] = Vdot_d[:3] - lam * (V[:3] - V_d[:3])
-    Vdot_r[3:] = matvec(_skew(wE), wd) + matvec(E, Vdot_d[3:]) - lam * eR_dot
+    Vdot_r[3:] = matvec(skew3(wE), wd) + matvec(E, Vdot_d[3:]) - lam * eR_dot
     e = np.empty(6)
     e[:3] = ep
     e[3:] = eR
@@ -373,13 +347,8 @@ def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, 
     Ye = payload_regressor(R, V, V_r, Vdot_r - lam * s, gravity)
     f = matvec(Ye, c_e)
     w = V[3:].copy()
-    Gt = np.zeros((6, 6 * K))  # [G_1^T ... G_K^T]
-    for k in range(K):
-        rho = matvec(R, grasp_r[k])
-        for i in range(6):
-            Gt[i, 6 * k + i] = 1.0
-        Gt[3:, 6 * k:6 * k + 3] = _skew(rho)  # (-[rho]x)^T
-    lam_f = cho_solve(_factor(matmul(Gt, Gt.T)), f)
+    Gt = grasp_transpose(R, grasp_r)
+    lam_f = cho_solve(spd_factor(matmul(Gt, Gt.T)), f)
     W = matvec(Gt.T, lam_f).reshape(K, 6)
     qd_r = np.zeros((K, nmax))
     qdd_r = np.zeros((K, nmax))
@@ -391,9 +360,9 @@ def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, 
         q, qd = qs[k, :n], qds[k, :n]
         rho = matvec(R, grasp_r[k])
         G = np.eye(6)
-        G[:3, 3:] = -_skew(rho)
+        G[:3, 3:] = -skew3(rho)
         Gd = np.zeros((6, 6))
-        Gd[:3, 3:] = -_skew(_cross(w, rho))
+        Gd[:3, 3:] = -skew3(cross3(w, rho))
         b = matvec(G, V_r)  # the grasp's reference twist, and its rate
         b_dot = matvec(Gd, V_r) + matvec(G, Vdot_r)
         S = _spd_inv(matmul(J, J.T))

@@ -3,6 +3,8 @@ closed chain"), over arrays the arms' Pinocchio calls filled
 (`SpatialArm.control_terms`), padded to the largest arm as
 `dualarm.control.spatial_kernels` pads them:
 
+* `skew3`, `cross3`, `upper_sym` and `spd_factor`: the small pieces these and the
+  compiled control steps (`dualarm.control.spatial_kernels`) share;
 * `log3_and_jlog3`: SO(3)'s logarithm and its Jacobian (Pinocchio's ``log3`` and
   ``Jlog3``, the same formulas and branches);
 * `payload_terms`: the payload's Newton-Euler terms about its reference point
@@ -26,14 +28,16 @@ import numpy as np
 from .jit import kernel
 from .linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn, matvec
 
-__all__ = ["log3_and_jlog3", "payload_terms", "chain_rate", "warm_up"]
+__all__ = ["skew3", "cross3", "upper_sym", "spd_factor", "log3_and_jlog3", "payload_terms",
+           "chain_rate", "warm_up"]
 
 #: Below this angle (rad) `log3_and_jlog3` uses the series of its formulas.
 SMALL_ANGLE = 1e-4
 
 
 @kernel
-def _skew(x):
+def skew3(x):
+    """``[x]x`` (3, 3): ``skew3(x) @ b = x x b``."""
     S = np.zeros((3, 3))
     S[0, 1] = -x[2]
     S[0, 2] = x[1]
@@ -45,7 +49,8 @@ def _skew(x):
 
 
 @kernel
-def _cross(a, b):
+def cross3(a, b):
+    """``a x b`` (3,)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 
@@ -75,7 +80,7 @@ def log3_and_jlog3(R):
         for i in range(3):
             x = (R[i, i] - c) * beta
             r[i] = (1.0 if vee[i] > 0 else -1.0) * (np.sqrt(x) if x > 0 else 0.0)
-    S = _skew(r)
+    S = skew3(r)
     if t > SMALL_ANGLE:
         # (t/2) cot(t/2) = t sin t / (2 (1 - cos t)), without the cancellation in 1 - cos t
         diag = 0.5 * t / np.tan(0.5 * t)
@@ -99,7 +104,7 @@ def payload_terms(mass, com, inertia, gravity, R, V):
     c.m.) in body axes."""
     w = V[3:].copy()
     c = matvec(R, com)
-    Sc = _skew(c)
+    Sc = skew3(c)
     IO = matmul(matmul(R, inertia), R.T) - mass * matmul(Sc, Sc)
     Me = np.zeros((6, 6))
     for i in range(3):
@@ -108,21 +113,27 @@ def payload_terms(mass, com, inertia, gravity, R, V):
     Me[3:, :3] = mass * Sc
     Me[3:, 3:] = IO
     be = np.empty(6)
-    be[:3] = mass * _cross(w, _cross(w, c)) - mass * gravity
-    be[3:] = _cross(w, matvec(IO, w)) - _cross(c, mass * gravity)
+    be[:3] = mass * cross3(w, cross3(w, c)) - mass * gravity
+    be[3:] = cross3(w, matvec(IO, w)) - cross3(c, mass * gravity)
     return Me, be
 
 
 @kernel
-def _factor(A):
-    """`cholesky` of symmetric ``A`` from its upper triangle, all NaN where it is not
-    positive definite (the simulator's guard then stops the run)."""
+def upper_sym(A):
+    """The symmetric matrix of ``A``'s upper triangle (CRBA fills only that one)."""
     n = A.shape[0]
     S = np.empty((n, n))
     for i in range(n):
         for j in range(i, n):
             S[i, j] = S[j, i] = A[i, j]
-    L, ok = cholesky(S)
+    return S
+
+
+@kernel
+def spd_factor(A):
+    """The lower Cholesky factor of a symmetric positive-definite ``A`` (`cholesky`),
+    all NaN where ``A`` is not one: the simulator's guard then stops the run."""
+    L, ok = cholesky(A)
     if not ok:
         L[:] = np.nan
     return L
@@ -159,15 +170,15 @@ def chain_rate(y, Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau, grasp_r, grasp_R, m
     o = 0
     for k in range(K):
         n = ns[k]
-        L = _factor(Ms[k, :n, :n])
+        L = spd_factor(upper_sym(Ms[k, :n, :n]))
         J = Js[k, :, :n]
         MiJT = cho_solve_jt(L, J)  # M^-1 J^T (n, 6)
-        Q = cho_solve_jt(_factor(matmul(J, MiJT)), np.eye(6))  # eq. (5) in 6-D
+        Q = cho_solve_jt(spd_factor(upper_sym(matmul(J, MiJT))), np.eye(6))  # eq. (5) in 6-D
         rho = matvec(R, grasp_r[k])
         G = np.eye(6)
-        G[:3, 3:] = -_skew(rho)
+        G[:3, 3:] = -skew3(rho)
         u = matvec(MiJT.T, tau[o:o + n] - hs[k, :n]) + jdqs[k]
-        u[:3] -= _cross(w, _cross(w, rho))  # - Gdot V
+        u[:3] -= cross3(w, cross3(w, rho))  # - Gdot V
         # Baumgarte: the grasp's pose error and twist error (closure_residual)
         Rt = matmul(R, grasp_R[k])
         e_rot, _ = log3_and_jlog3(matmul(tool_R[k], Rt.T))
@@ -181,7 +192,7 @@ def chain_rate(y, Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau, grasp_r, grasp_R, m
         Ls[k, :n, :n] = L
         Qs[k], us[k], Gs[k] = Q, u, G
         o += n
-    Vdot = cho_solve(_factor(A), rhs)
+    Vdot = cho_solve(spd_factor(upper_sym(A)), rhs)
     out = np.empty(y.size)
     out[:N] = y[N:2 * N]
     F = np.empty((K, 6))

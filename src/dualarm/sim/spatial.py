@@ -189,7 +189,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
                 return chain.derivative(y, taus)
             except RuntimeError:  # Pinocchio's factorisation of a singular trial state
                 return np.full(y.size, np.nan)
-    else:
+    elif engine == "dualarm":
         def accelerations(y, taus):
             return plant.derivative(y, taus, gains)
     limit = np.concatenate([a.tau_max for a in plant.arms]) if saturate else None
