@@ -6,9 +6,11 @@ state from a payload pose, of one control step of each spatial controller, of on
 closed-loop right-hand side (the fused compiled loop, `dualarm.sim.spatial_loop`,
 the simulator's default for these laws; with Pinocchio's ``constraintDynamics``
 as the plant; and with dualarm's KKT formulation in numpy), of 5-s closed-loop
-runs, and a 3-D study's throughput. The controllers run compiled steps between
-Pinocchio's calls (`dualarm.control.spatial_kernels`); the integration loop is
-scipy's, over Pinocchio calls from Python.
+runs, and a 3-D study's throughput. In the fused loop the arm terms are compiled
+too (`dualarm.model.spatial_rnea`, from the arms' Pinocchio models) and the
+reference with them: one compiled call per evaluation. The controllers' own
+`compute` runs compiled steps between Pinocchio's calls
+(`dualarm.control.spatial_kernels`); the integration loop is scipy's.
 
 Run:  python benchmarks/bench_spatial.py [--no-runs]   (--no-runs: no closed-loop runs or study)
 """
@@ -33,6 +35,11 @@ from dualarm.sim.spatial import simulate_spatial
 
 def per_call_us(f, n: int) -> float:
     return min(timeit.repeat(f, number=n, repeat=5)) / n * 1e6
+
+
+def best_us(f, n: int) -> float:
+    """The best of 30 repeats (us a call): for the calls whose ratio is a target."""
+    return min(timeit.repeat(f, number=n, repeat=30)) / n * 1e6
 
 
 def pandas_steps() -> None:
@@ -97,7 +104,7 @@ if __name__ == "__main__":
             pin.constraintDynamics(chain.model, chain.data, q_pin, v_pin, u_pin,
                                    chain.constraints, chain.constraint_data)
 
-    t_raw = per_call_us(raw_calls, 100) / len(seq)
+    t_raw = best_us(raw_calls, 50) / len(seq)
     t_same = per_call_us(lambda: pin.constraintDynamics(
         chain.model, chain.data, *seq[0], chain.constraints, chain.constraint_data), 2000)
     chain_b = pinocchio_chain(system, (20.0, 100.0))
@@ -132,16 +139,28 @@ if __name__ == "__main__":
 
     from dualarm.sim.spatial_loop import SpatialLoop
 
+    from dualarm.model.spatial_rnea import chain_arm_terms
+
     for name in ("computed torque", "reduced adaptive"):
         ctl = ctls[name]
         loop = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0))
+        on_pin = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0), terms="pinocchio")
         y_c = np.concatenate([y, ctl.initial_state()])
-        t_f = per_call_us(lambda loop=loop, y_c=y_c: loop.rate(0.5, y_c), 300)
-        t_arms = per_call_us(lambda loop=loop, y_c=y_c: loop.arm_terms(y_c), 300)
+        # this box's timings wander by up to 2x from one second to the next: the best of 30
+        t_f = best_us(lambda loop=loop, y_c=y_c: loop.rate(0.5, y_c), 300)
+        t_p = best_us(lambda loop=on_pin, y_c=y_c: loop.rate(0.5, y_c), 300)
         print(f"closed-loop right-hand side ({name}, the fused compiled loop, "
               f"simulate_spatial's default): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
-              f"constraintDynamics call; target 3 x), of which Pinocchio's arm terms "
-              f"{t_arms:.1f} us")
+              f"constraintDynamics call; target 3 x); with Pinocchio's arm terms "
+              f"(terms='pinocchio') {t_p:.1f} us")
+    qs, qds = np.stack([y[:7], y[7:14]]), np.stack([y[14:21], y[21:28]])
+    arrays = loop._arrays
+    t_arms = best_us(lambda: chain_arm_terms(qs, qds, np.array([7, 7]), *loop._tables,
+                                             *arrays), 1000)
+    t_arms_pin = best_us(lambda: loop.arm_terms(y_c), 1000)
+    print(f"  both arms' terms (M, h, g, J, Jdot qd, tool pose): compiled "
+          f"(dualarm.model.spatial_rnea) {t_arms:.1f} us, Pinocchio from Python "
+          f"{t_arms_pin:.1f} us")
     t_rhs = per_call_us(lambda: rhs(plant.derivative), 100)
     print(f"closed-loop right-hand side (reduced adaptive, Pinocchio plant): {t_rhs:7.1f} us "
           f"({t_rhs / t_raw:.1f} x the constraintDynamics call)")

@@ -1,6 +1,7 @@
-"""The fused spatial closed loop (`dualarm.sim.spatial_loop`): one compiled call after
-Pinocchio's arm terms gives what the Python loop composes from the controller's
-`compute` and the plant's numpy KKT formulation, for every law it covers."""
+"""The fused spatial closed loop (`dualarm.sim.spatial_loop`): one compiled call gives
+what the Python loop composes from the controller's `compute` and the plant's numpy
+KKT formulation, for every law it covers, with the arm terms compiled
+(`dualarm.model.spatial_rnea`) or Pinocchio's."""
 
 from __future__ import annotations
 
@@ -80,3 +81,24 @@ def test_laws_without_a_compiled_form_say_so():
     assert SpatialReducedAdaptive(plant, squeeze=5.0).spatial_law().internal
     other = spatial_two_arms()  # equal arms, but not the plant's objects
     assert not shares_arms(plant, other)
+
+
+@pytest.mark.parametrize("controller", ["computed_torque", "reduced"])
+def test_loop_on_compiled_arm_terms_is_the_loop_on_pinocchios(controller):
+    system = spatial_two_arms(7, 6)
+    rng = np.random.default_rng(3)
+    move = REF
+    s0 = system.state(move(0).p, move(0).R)
+    ctl = (SpatialComputedTorque(system, q_ref=s0.q) if controller == "computed_torque"
+           else SpatialReducedAdaptive(system, q_ref=s0.q))
+    law = ctl.spatial_law()
+    compiled = SpatialLoop(system, law, move, (20.0, 100.0))
+    pinocchio = SpatialLoop(system, law, move, (20.0, 100.0), terms="pinocchio")
+    for t in (0.3, 1.1):
+        s = system.state(move(t).p, move(t).R, np.full(6, 0.05), seeds=s0.q)
+        y = np.concatenate([system.pack(s), 1.1 * ctl.initial_state()])
+        y[:13] += 1e-3 * rng.standard_normal(13)  # off the constraint: Baumgarte terms
+        for got, want in zip(compiled.evaluate(t, y), pinocchio.evaluate(t, y), strict=True):
+            assert np.allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    with pytest.raises(ValueError, match="terms must be one of"):
+        SpatialLoop(system, law, move, (20.0, 100.0), terms="mujoco")

@@ -28,6 +28,7 @@ from .spatial_kernels import (
     arm_arrays,
     computed_torque_step,
     contiguous,
+    factored,
     internal_rule,
     step_constants,
 )
@@ -238,7 +239,8 @@ class SpatialComputedTorque(SpatialController):
         if rule is not None:
             k = self._k
             tau, f = computed_torque_step(
-                *arm_arrays(self.model, s, k.ns), k.ns, k.grasp_r, k.q_ref, k.has_ref,
+                *factored(arm_arrays(self.model, s, k.ns), k.ns), k.ns, k.grasp_r, k.q_ref,
+                k.has_ref,
                 float(self.wq), k.mass, k.com, k.inertia, k.gravity, contiguous(s.R),
                 contiguous(s.V), e, ed, contiguous(ref.Vdot), float(self.lam), *rule)
             return ControlOutput(tau, np.zeros(0), f, ed + self.lam * e)

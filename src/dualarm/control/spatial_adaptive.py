@@ -52,6 +52,7 @@ from .spatial_kernels import (
     StepConstants,
     arm_arrays,
     contiguous,
+    factored,
     full_references,
     internal_rule,
     joint_arrays,
@@ -273,7 +274,8 @@ class SpatialReducedAdaptive(SpatialController):
         E = R @ ref.R.T
         eR, Jlog = log3_and_jacobian(E)
         tau, c_dot, f, sv = reduced_adaptive_step(
-            *arm_arrays(self.model, s, k.ns), k.ns, k.grasp_r, k.q_ref, k.has_ref,
+            *factored(arm_arrays(self.model, s, k.ns), k.ns), k.ns, k.grasp_r, k.q_ref,
+            k.has_ref,
             float(self.wq), k.mass, k.com, k.inertia, k.gravity, cont(s.p), R, cont(s.V),
             cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, float(self.lam), cont(c),
             self.gamma, bool(self.adapt),

@@ -30,13 +30,24 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.jit import kernel
-from ..model.linalg import cho_solve, cho_solve_jt, matmul, matmul_tn, matvec
-from ..model.spatial_kernels import cross3, payload_terms, skew3, spd_factor, upper_sym
+from ..model.linalg import (
+    cho_solve,
+    cho_solve_into,
+    cho_solve_jt,
+    cholesky_into,
+    matmul,
+    matmul_into,
+    matmul_tn,
+    matvec,
+    matvec_into,
+)
+from ..model.spatial_kernels import arm_factors, cross3, payload_terms, skew3, spd_factor
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "SpatialLaw",
            "internal_rule", "grasp_transpose", "internal_rows", "squeeze_wrench",
            "StepConstants", "step_constants",
-           "joint_arrays", "arm_arrays", "contiguous", "distribute", "payload_regressor",
+           "joint_arrays", "arm_arrays", "factored", "contiguous", "distribute",
+           "distribute_factored", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
 #: What the payload rows of eq. (15) ask (`distribute`): computed torque's
@@ -54,9 +65,11 @@ LAW_REDUCED = 1
 
 
 @kernel
-def _inertia_columns(x):
-    """``L(x)`` (3, 6) with ``I x = L(x) [Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``."""
-    L = np.zeros((3, 6))
+def _inertia_columns_into(x, L):
+    """``L(x)`` (3, 6) with ``I x = L(x) [Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``, into ``L``."""
+    for i in range(3):
+        for j in range(6):
+            L[i, j] = 0.0
     L[0, 0] = x[0]
     L[0, 1] = x[1]
     L[0, 3] = x[2]
@@ -66,29 +79,87 @@ def _inertia_columns(x):
     L[2, 3] = x[0]
     L[2, 4] = x[1]
     L[2, 5] = x[2]
-    return L
+
+
+@kernel
+def _cross_columns_into(w, L, out):
+    """``[w]x L`` (3, c) into ``out``: each column's cross product with ``w``."""
+    for j in range(L.shape[1]):
+        out[0, j] = w[1] * L[2, j] - w[2] * L[1, j]
+        out[1, j] = w[2] * L[0, j] - w[0] * L[2, j]
+        out[2, j] = w[0] * L[1, j] - w[1] * L[0, j]
 
 
 @kernel
 def payload_regressor(R, V, V_r, a, gravity):
     """``Y (6, 10)`` with ``Y p = M_e a + C_e(R, V) V_r + g_e`` (eq. 10 in 6-D; the
     numpy form is `dualarm.model.spatial_regressor.payload_regressor`)."""
-    v, w = matvec(R.T, V[:3]), matvec(R.T, V[3:])
-    vr, wr = matvec(R.T, V_r[:3]), matvec(R.T, V_r[3:])
-    av, aw = matvec(R.T, a[:3]), matvec(R.T, a[3:])
-    g = matvec(R.T, gravity)
-    Sw, Swr, Sv = skew3(w), skew3(wr), skew3(v)
-    Y = np.zeros((6, 10))  # body axes first
-    Y[:3, 0] = av - g
-    Y[:3, 1:4] = skew3(aw) + 0.5 * (matmul(Swr, Sw) + matmul(Sw, Swr))
-    Y[3:, 1:4] = (-skew3(av) - 0.5 * (matmul(skew3(vr), Sw) + skew3(cross3(w, vr)))
-                  + 0.5 * matmul(Swr, Sv) + skew3(g))
-    Y[3:, 4:] = (_inertia_columns(aw) + 0.5 * (matmul(Sw, _inertia_columns(wr))
-                 - _inertia_columns(cross3(w, wr)) + matmul(Swr, _inertia_columns(w))))
     out = np.empty((6, 10))
-    out[:3] = matmul(R, Y[:3])
-    out[3:] = matmul(R, Y[3:])
+    payload_regressor_into(R, V, V_r, a, gravity, out, np.empty((6, 10)),
+                           np.empty((9, 3)), np.empty((3, 3, 6)))
     return out
+
+
+@kernel
+def payload_regressor_into(R, V, V_r, a, gravity, out, Y, u, L):
+    """`payload_regressor` into ``out`` (6, 10), with scratch ``Y`` (6, 10), ``u``
+    (9, 3) and ``L`` (3, 3, 6). With ``[a]x [b]x = b a^T - (a . b) I``, in body axes:
+    ``Y[:3, 0] = a_v - g``, ``Y[:3, 1:4] = [a_w]x + ([w_r]x [w]x + [w]x [w_r]x) / 2``,
+    ``Y[3:, 1:4] = -[a_v]x - ([v_r]x [w]x + [w x v_r]x) / 2 + [w_r]x [v]x / 2 + [g]x``,
+    ``Y[3:, 4:] = L(a_w) + ([w]x L(w_r) - L(w x w_r) + [w_r]x L(w)) / 2``; then both
+    halves rotated to world axes."""
+    for i in range(3):  # v, w, v_r, w_r, a_v, a_w, g in body axes: R^T x
+        u[0, i] = R[0, i] * V[0] + R[1, i] * V[1] + R[2, i] * V[2]
+        u[1, i] = R[0, i] * V[3] + R[1, i] * V[4] + R[2, i] * V[5]
+        u[2, i] = R[0, i] * V_r[0] + R[1, i] * V_r[1] + R[2, i] * V_r[2]
+        u[3, i] = R[0, i] * V_r[3] + R[1, i] * V_r[4] + R[2, i] * V_r[5]
+        u[4, i] = R[0, i] * a[0] + R[1, i] * a[1] + R[2, i] * a[2]
+        u[5, i] = R[0, i] * a[3] + R[1, i] * a[4] + R[2, i] * a[5]
+        u[6, i] = R[0, i] * gravity[0] + R[1, i] * gravity[1] + R[2, i] * gravity[2]
+    v, w, vr, wr, av, aw, g = u[0], u[1], u[2], u[3], u[4], u[5], u[6]
+    wxvr, wxwr = u[7], u[8]
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        wxvr[i] = w[j] * vr[k] - w[k] * vr[j]
+        wxwr[i] = w[j] * wr[k] - w[k] * wr[j]
+    w_wr = w[0] * wr[0] + w[1] * wr[1] + w[2] * wr[2]
+    vr_w = vr[0] * w[0] + vr[1] * w[1] + vr[2] * w[2]
+    wr_v = wr[0] * v[0] + wr[1] * v[1] + wr[2] * v[2]
+    for i in range(6):
+        for j in range(10):
+            Y[i, j] = 0.0
+    for i in range(3):
+        Y[i, 0] = av[i] - g[i]
+        for j in range(3):
+            d = 1.0 if i == j else 0.0
+            # [wr][w] + [w][wr] = w wr^T + wr w^T - 2 (w . wr) I
+            Y[i, 1 + j] = 0.5 * (w[i] * wr[j] + wr[i] * w[j] - 2.0 * w_wr * d)
+            # -0.5 [vr][w] + 0.5 [wr][v] = -0.5 (w vr^T - (vr . w) I) + 0.5 (v wr^T - (wr . v) I)
+            Y[3 + i, 1 + j] = 0.5 * (-(w[i] * vr[j] - vr_w * d) + (v[i] * wr[j] - wr_v * d))
+    for x, sign, rows in ((aw, 1.0, 0), (av, -1.0, 3), (wxvr, -0.5, 3), (g, 1.0, 3)):
+        Y[rows + 0, 2] -= sign * x[2]  # + sign [x]x
+        Y[rows + 0, 3] += sign * x[1]
+        Y[rows + 1, 1] += sign * x[2]
+        Y[rows + 1, 3] -= sign * x[0]
+        Y[rows + 2, 1] -= sign * x[1]
+        Y[rows + 2, 2] += sign * x[0]
+    _inertia_columns_into(aw, L[0])
+    for i in range(3):
+        for j in range(6):
+            Y[3 + i, 4 + j] = L[0, i, j]
+    _inertia_columns_into(wr, L[0])
+    _cross_columns_into(w, L[0], L[1])  # [w]x L(w_r)
+    _inertia_columns_into(w, L[0])
+    _cross_columns_into(wr, L[0], L[2])  # [w_r]x L(w)
+    _inertia_columns_into(wxwr, L[0])
+    for i in range(3):
+        for j in range(6):
+            Y[3 + i, 4 + j] += 0.5 * (L[1, i, j] - L[0, i, j] + L[2, i, j])
+    for h in range(2):  # to world axes
+        for i in range(3):
+            for j in range(10):
+                out[3 * h + i, j] = (R[i, 0] * Y[3 * h, j] + R[i, 1] * Y[3 * h + 1, j]
+                                     + R[i, 2] * Y[3 * h + 2, j])
 
 
 @kernel
@@ -106,8 +177,29 @@ def _null_basis(J):
     span enters), so this stands for numpy's SVD rows of the reference form at a
     fraction of the cost."""
     n = J.shape[1]
-    Nm = np.eye(n) - matmul_tn(J, cho_solve_jt(spd_factor(matmul(J, J.T)), J.T))
     Z = np.zeros((n - 6, n))
+    _null_basis_into(J, Z, np.empty((n, n)), np.empty((6, 6)), np.zeros((6, 6)),
+                     np.empty((6, n)), np.empty(n))
+    return Z
+
+
+@kernel
+def _null_basis_into(J, Z, Nm, A6, L6, X, v):
+    """`_null_basis` into ``Z`` (n - 6, n), with scratch ``Nm`` (n, n), ``A6``, ``L6``
+    (6, 6), ``X`` (6, n) and ``v`` (n,)."""
+    n = J.shape[1]
+    matmul_into(J, J.T, A6)
+    ok = cholesky_into(A6, L6)
+    for j in range(n):  # X = (J J^T)^-1 J, column by column
+        for i in range(6):
+            v[i] = J[i, j] if ok else np.nan
+        cho_solve_into(L6, v[:6], v[:6])
+        for i in range(6):
+            X[i, j] = v[i]
+    matmul_into(J.T, X, Nm)
+    for i in range(n):
+        for j in range(n):
+            Nm[i, j] = (1.0 if i == j else 0.0) - Nm[i, j]
     for i in range(n - 6):
         best, jb = -1.0, 0
         for j in range(n):  # the column with most left after the vectors so far
@@ -116,15 +208,16 @@ def _null_basis(J):
                 nn += Nm[r, j] * Nm[r, j]
             if nn > best:
                 best, jb = nn, j
-        v = Nm[:, jb] / np.sqrt(best)
-        Z[i] = v
+        d = np.sqrt(best)
+        for r in range(n):
+            v[r] = Nm[r, jb] / d
+            Z[i, r] = v[r]
         for j in range(n):  # remove v from every column
             d = 0.0
             for r in range(n):
                 d += v[r] * Nm[r, j]
             for r in range(n):
                 Nm[r, j] -= d * v[r]
-    return Z
 
 
 @kernel
@@ -200,18 +293,32 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     ``inertia`` (3, 3, about its c.m., body axes), ``gravity`` (3,), pose ``R``
     and twist ``V``; ``f`` (6,) the law's wrench
     (unused by `MODE_CT`)."""
+    Ls, Minvs, JMis, Qs = arm_factors(Ms, Js, ns)
+    return distribute_factored(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r,
+                               q_ref, has_ref, wq, mass, com, inertia, gravity, R, V, a, f,
+                               mode, internal, squeeze)
+
+
+@kernel
+def distribute_factored(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
+                        has_ref, wq, mass, com, inertia, gravity, R, V, a, f, mode, internal,
+                        squeeze):
+    """`distribute` with the arms' factors given (`dualarm.model.spatial_kernels.arm_factors`'s
+    ``Minvs``, ``JMis``, ``Qs``)."""
     K = ns.shape[0]
+    nmax = Minvs.shape[1]
     N = 0
     extra = 0
     for k in range(K):
         N += ns[k]
         extra += max(ns[k] - 6, 0)
-    w_ang = V[3:].copy()
+    w0_, w1_, w2_ = V[3], V[4], V[5]
     # the payload about its reference point, world axes (SpatialSystem.payload_terms)
     A, w0 = payload_terms(mass, com, inertia, gravity, R, V)
     n_int = 6 * K - 6 if internal else 0
-    rows = np.zeros((6 + n_int + extra, N))
-    rhs = np.zeros(6 + n_int + extra)
+    m = 6 + n_int + extra
+    rows = np.zeros((m, N))
+    rhs = np.zeros(m)
     wsum = np.zeros(6)
     if internal:
         B = internal_rows(R, grasp_r)
@@ -219,62 +326,144 @@ def distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, m
     else:
         B = np.zeros((0, 6 * K))
         BF = np.zeros(0)
+    rho = np.empty(3)
+    drift = np.empty(6)
+    Ga = np.empty(6)
+    c0 = np.empty(6)
+    t6 = np.empty(6)
+    GQ = np.empty((6, 6))
+    QJ = np.empty((6, nmax))
+    BQ = np.empty((n_int, 6))
+    P = np.empty((nmax, nmax))
+    r = np.empty(nmax)
+    qdd = np.empty(nmax)
+    Z = np.empty((max(nmax - 6, 1), nmax))
+    Nm = np.empty((nmax, nmax))
+    A6 = np.empty((6, 6))
+    L6 = np.zeros((6, 6))
+    X = np.empty((6, nmax))
+    v = np.empty(nmax)
     o = 0
     ri = 6 + n_int
     for k in range(K):
         n = ns[k]
-        M = upper_sym(Ms[k, :n, :n])  # CRBA's upper triangle (arm_arrays)
         J = Js[k, :, :n]
         h = hs[k, :n]
-        Minv = _spd_inv(M)
-        JMi = matmul(J, Minv)  # J M^-1 (6, n); M^-1 J^T is its transpose
-        Q = _spd_inv(matmul(JMi, J.T))  # eq. (5) in 6-D
-        rho = matvec(R, grasp_r[k])
-        drift = jdqs[k].copy()  # Jdot qd - Gdot V - J M^-1 h
-        drift[:3] -= cross3(w_ang, cross3(w_ang, rho))
-        drift -= matvec(JMi, h)
-        G = np.eye(6)
-        G[:3, 3:] = -skew3(rho)
-        GQ = matmul_tn(G, Q)
-        A += matmul(GQ, G)
-        w0 -= matvec(GQ, drift)
-        rows[:6, o:o + n] = matmul(GQ, JMi)
-        Ga = matvec(G, a)
-        wsum += matvec(GQ, Ga - drift)
+        Minv = Minvs[k, :n, :n]
+        JMi = JMis[k, :, :n]
+        Q = Qs[k]
+        matvec_into(R, grasp_r[k], rho)
+        # drift = Jdot qd - Gdot V - J M^-1 h, Gdot V = (w x (w x rho), 0)
+        matvec_into(JMi, h, t6)
+        e0 = w1_ * rho[2] - w2_ * rho[1]
+        e1 = w2_ * rho[0] - w0_ * rho[2]
+        e2 = w0_ * rho[1] - w1_ * rho[0]
+        drift[0] = jdqs[k, 0] - (w1_ * e2 - w2_ * e1) - t6[0]
+        drift[1] = jdqs[k, 1] - (w2_ * e0 - w0_ * e2) - t6[1]
+        drift[2] = jdqs[k, 2] - (w0_ * e1 - w1_ * e0) - t6[2]
+        for i in range(3, 6):
+            drift[i] = jdqs[k, i] - t6[i]
+        # G^T Q with G = [[I, -[rho]x], [0, I]]: G^T = [[I, 0], [[rho]x, I]]
+        for i in range(3):
+            for j in range(6):
+                GQ[i, j] = Q[i, j]
+                GQ[3 + i, j] = Q[3 + i, j] + (rho[(i + 1) % 3] * Q[(i + 2) % 3, j]
+                                              - rho[(i + 2) % 3] * Q[(i + 1) % 3, j])
+        for i in range(6):  # A += G^T Q G
+            for j in range(3):
+                A[i, j] += GQ[i, j]
+                A[i, 3 + j] += GQ[i, 3 + j] - (GQ[i, (j + 1) % 3] * rho[(j + 2) % 3]
+                                               - GQ[i, (j + 2) % 3] * rho[(j + 1) % 3])
+        # G a = (a_v + a_w x rho, a_w)
+        Ga[0] = a[0] + a[4] * rho[2] - a[5] * rho[1]
+        Ga[1] = a[1] + a[5] * rho[0] - a[3] * rho[2]
+        Ga[2] = a[2] + a[3] * rho[1] - a[4] * rho[0]
+        for i in range(3, 6):
+            Ga[i] = a[i]
+        for i in range(6):
+            s0 = 0.0
+            s1 = 0.0
+            for j in range(6):
+                s0 += GQ[i, j] * drift[j]
+                s1 += GQ[i, j] * (Ga[j] - drift[j])
+            w0[i] -= s0
+            wsum[i] += s1
+        matmul_into(GQ, JMi, rows[:6, o:o + n])
+        matmul_into(Q, JMi, QJ[:, :n])
+        for i in range(6):
+            c0[i] = drift[i] - Ga[i]
         if internal:  # B F = B F_I with F_k = Q_k (J_k M_k^-1 (tau_k + tau0_k) + drift_k - G_k a)
-            Bk = np.ascontiguousarray(B[:, 6 * k:6 * k + 6])
-            rows[6:6 + n_int, o:o + n] = matmul(matmul(Bk, Q), JMi)
-            c0 = drift - Ga
+            Bk = B[:, 6 * k:6 * k + 6]
+            matmul_into(Bk, Q, BQ)
+            matmul_into(BQ, JMi, rows[6:6 + n_int, o:o + n])
             if mode == MODE_GRAVITY:  # tau0 = g
-                c0 += matvec(JMi, gs[k, :n])
-            BF -= matvec(Bk, matvec(Q, c0))
-        if n > 6:  # the self-motion rows of a redundant arm
-            P = Minv - matmul_tn(JMi, matmul(Q, JMi))
-            r = -matvec(Minv, h) - matvec(JMi.T, matvec(Q, drift - Ga))
-            if mode == MODE_GRAVITY:
-                r += matvec(P, gs[k, :n])
-            if has_ref:
-                qdd = -wq * wq * (qs[k, :n] - q_ref[k, :n]) - 2 * wq * qds[k, :n]
+                for i in range(6):
+                    t = 0.0
+                    for j in range(n):
+                        t += JMi[i, j] * gs[k, j]
+                    t6[i] = c0[i] + t
             else:
-                qdd = -2 * wq * qds[k, :n]
-            Z = _null_basis(J)
-            rows[ri:ri + n - 6, o:o + n] = matmul(Z, P)
-            rhs[ri:ri + n - 6] = matvec(Z, qdd - r)
+                for i in range(6):
+                    t6[i] = c0[i]
+            for i in range(n_int):
+                t = 0.0
+                for j in range(6):
+                    t += BQ[i, j] * t6[j]
+                BF[i] -= t
+        if n > 6:  # the self-motion rows of a redundant arm
+            Pk = P[:n, :n]
+            matmul_into(JMi.T, QJ[:, :n], Pk)  # P = M^-1 - (J M^-1)^T Q J M^-1
+            for i in range(n):
+                for j in range(n):
+                    Pk[i, j] = Minv[i, j] - Pk[i, j]
+            matvec_into(Q, c0, t6)  # r = -M^-1 h - (J M^-1)^T Q (drift - G a)
+            for i in range(n):
+                t = 0.0
+                for j in range(n):
+                    t -= Minv[i, j] * h[j]
+                for j in range(6):
+                    t -= JMi[j, i] * t6[j]
+                if mode == MODE_GRAVITY:
+                    for j in range(n):
+                        t += Pk[i, j] * gs[k, j]
+                r[i] = t
+            for i in range(n):
+                if has_ref:
+                    qdd[i] = -wq * wq * (qs[k, i] - q_ref[k, i]) - 2 * wq * qds[k, i]
+                else:
+                    qdd[i] = -2 * wq * qds[k, i]
+                qdd[i] -= r[i]
+            Zk = Z[:n - 6, :n]
+            _null_basis_into(J, Zk, Nm[:n, :n], A6, L6, X[:, :n], v[:n])
+            matmul_into(Zk, Pk, rows[ri:ri + n - 6, o:o + n])
+            matvec_into(Zk, qdd[:n], rhs[ri:ri + n - 6])
             ri += n - 6
         o += n
     if mode == MODE_CT:
-        w = matvec(A, a) + w0
+        w = matvec(A, a)
+        for i in range(6):
+            w[i] += w0[i]
     elif mode == MODE_ARMS:
         w = f + wsum
     else:
         w = f.copy()
-    rhs[:6] = w
-    rhs[6:6 + n_int] = BF
-    tau = matvec(rows.T, cho_solve(spd_factor(matmul(rows, rows.T)), rhs))
+    for i in range(6):
+        rhs[i] = w[i]
+    for i in range(n_int):
+        rhs[6 + i] = BF[i]
+    NN = np.empty((m, m))
+    matmul_into(rows, rows.T, NN)
+    LN = np.zeros((m, m))
+    if not cholesky_into(NN, LN):
+        LN[:] = np.nan
+    cho_solve_into(LN, rhs, rhs)
+    tau = np.empty(N)
+    matvec_into(rows.T, rhs, tau)
     if mode == MODE_GRAVITY:
         o = 0
         for k in range(K):
-            tau[o:o + ns[k]] += gs[k, :ns[k]]
+            for i in range(ns[k]):
+                tau[o + i] += gs[k, i]
             o += ns[k]
     return tau, w
 
@@ -301,19 +490,21 @@ def _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam):
 
 
 @kernel
-def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
-                          mass, com, inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR,
-                          Jlog, lam, c_hat, gamma, adapt, mode, internal, squeeze):
+def reduced_adaptive_step(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
+                          has_ref, wq, mass, com, inertia, gravity, p, R, V, p_d, V_d, Vdot_d,
+                          E, eR, Jlog, lam, c_hat, gamma, adapt, mode, internal, squeeze):
     """One step of `SpatialReducedAdaptive` (least squares, or the internal-wrench rule:
     `distribute`): ``(tau (N,), c_dot (10,), f (6,), s (6,))``. ``mass, com, inertia``
     are the model's payload (for the torque map's arm terms; the law's payload is the
-    estimate ``c_hat``)."""
+    estimate ``c_hat``); ``Minvs, JMis, Qs``: the arms' factors
+    (`dualarm.model.spatial_kernels.arm_factors`)."""
     _, s, V_r, Vdot_r = _slotine_li(p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam)
     a = Vdot_r - lam * s  # where the payload is meant to accelerate
     Y = payload_regressor(R, V, V_r, a, gravity)
     f = matvec(Y, c_hat)
-    tau, _ = distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
-                        mass, com, inertia, gravity, R, V, a, f, mode, internal, squeeze)
+    tau, _ = distribute_factored(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r,
+                                 q_ref, has_ref, wq, mass, com, inertia, gravity, R, V, a, f,
+                                 mode, internal, squeeze)
     c_dot = np.zeros(10)
     if adapt:
         c_dot = -matvec(Y.T, s) / gamma  # eq. (13)
@@ -321,14 +512,16 @@ def reduced_adaptive_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has
 
 
 @kernel
-def computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq,
-                         mass, com, inertia, gravity, R, V, e, ed, Vdot_d, lam, internal,
-                         squeeze):
+def computed_torque_step(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
+                         has_ref, wq, mass, com, inertia, gravity, R, V, e, ed, Vdot_d, lam,
+                         internal, squeeze):
     """One step of `SpatialComputedTorque` (`distribute`): ``(tau (N,), f (6,))``
-    with ``a = Vdot_d - 2 lam (V - V_d) - lam^2 e`` and ``f = A a + w0``."""
+    with ``a = Vdot_d - 2 lam (V - V_d) - lam^2 e`` and ``f = A a + w0``; ``Minvs, JMis,
+    Qs``: the arms' factors (`dualarm.model.spatial_kernels.arm_factors`)."""
     a = Vdot_d - 2 * lam * ed - lam * lam * e
-    return distribute(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass,
-                      com, inertia, gravity, R, V, a, a, MODE_CT, internal, squeeze)
+    return distribute_factored(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
+                               has_ref, wq, mass, com, inertia, gravity, R, V, a, a, MODE_CT,
+                               internal, squeeze)
 
 
 @kernel
@@ -488,6 +681,14 @@ def arm_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, ...]:
     return Ms, hs, gs, Js, jdqs, qs, qds
 
 
+def factored(arrays: tuple, ns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """`arm_arrays`' ``(Ms, hs, gs, Js, jdqs, qs, qds)`` with ``Ms`` replaced by the arms'
+    factors ``Minvs, JMis, Qs`` (`dualarm.model.spatial_kernels.arm_factors`): the
+    first arguments of `reduced_adaptive_step` and `computed_torque_step`."""
+    Ms, hs, gs, Js, jdqs, qs, qds = arrays
+    return (*arm_factors(Ms, Js, ns)[1:], hs, gs, Js, jdqs, qs, qds)
+
+
 def warm_up() -> None:
     """Compile (or load) the three steps for the argument types the controllers pass, on
     made-up arrays of two 7-joint arms (no Pinocchio needed: the package's build
@@ -497,8 +698,9 @@ def warm_up() -> None:
     Ms = np.stack([np.eye(n)] * K)
     Js = rng.standard_normal((K, 6, n))
     z, e3, e6 = np.zeros((K, n)), np.zeros(3), np.zeros(6)
-    common = (Ms, z.copy(), z.copy(), Js, np.zeros((K, 6)), z.copy(), z.copy(),
-              np.full(K, n, dtype=np.int64), np.zeros((K, 3)), z.copy(), True, 2.0, 1.0,
+    ns = np.full(K, n, dtype=np.int64)
+    common = (*factored((Ms, z.copy(), z.copy(), Js, np.zeros((K, 6)), z.copy(), z.copy()), ns),
+              ns, np.zeros((K, 3)), z.copy(), True, 2.0, 1.0,
               e3.copy(), np.eye(3), np.array([0.0, 0.0, -9.81]))
     reduced_adaptive_step(*common, e3.copy(), np.eye(3), e6.copy(), e3.copy(), e6.copy(),
                           e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0, np.ones(10),

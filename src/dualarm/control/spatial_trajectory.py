@@ -22,7 +22,8 @@ from ..model.jit import kernel
 from ..model.spatial_chain import log3
 
 __all__ = ["SE3Reference", "SE3Move", "SE3BangBang", "SE3Quintic", "SE3Waypoints",
-           "SHAPES", "move_reference", "warm_up"]
+           "SHAPES", "SEGMENT_COLUMNS", "move_reference", "profile_values",
+           "segments_reference", "warm_up"]
 
 #: The rest-to-rest profiles ``u(t)`` of a move.
 SHAPES = ("bangbang", "quintic")
@@ -89,11 +90,49 @@ def move_reference(p0, R0, dp, a, axis, u, ud, udd):
     return p, R, V, Vdot
 
 
+#: `segments`' columns: ``t0, duration, shape (0 bang-bang, 1 quintic), p0 (3), dp
+#: (3), a (3), axis (3), R0 (9, row by row)``.
+SEGMENT_COLUMNS = 24
+
+
+@kernel
+def profile_values(shape, t, T):
+    """`profile` compiled, ``shape`` 0 for ``"bangbang"``, 1 for ``"quintic"`` (the same
+    expressions)."""
+    if t <= 0 or t >= T:
+        return (0.0 if t <= 0 else 1.0), 0.0, 0.0
+    s = t / T
+    if shape == 1:
+        return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
+                60 * s * (1 - s) * (1 - 2 * s) / T**2)
+    if s < 0.5:
+        return 2 * s * s, 4 * s / T, 4 / T**2
+    return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
+
+
+@kernel
+def segments_reference(segs, t):
+    """``(p, R, V, Vdot)`` at ``t`` of the moves in ``segs`` (S, `SEGMENT_COLUMNS`),
+    ordered by start (`SE3Move.segments`, `SE3Waypoints.segments`): the last move
+    started by ``t`` (the first before it), as `SE3Waypoints` picks it."""
+    i = 0
+    while i + 1 < segs.shape[0] and segs[i + 1, 0] <= t:
+        i += 1
+    u, ud, udd = profile_values(int(segs[i, 2]), t - segs[i, 0], segs[i, 1])
+    R0 = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R0[r, c] = segs[i, 15 + 3 * r + c]
+    return move_reference(segs[i, 3:6], R0, segs[i, 6:9], segs[i, 9:12], segs[i, 12:15], u,
+                          ud, udd)
+
+
 def warm_up() -> None:
-    """Compile (or load) `move_reference` (the package's build calls this,
-    `dualarm.study.kernel_cache`)."""
+    """Compile (or load) `move_reference` and `segments_reference` (the package's build
+    calls this, `dualarm.study.kernel_cache`)."""
     z, e = np.zeros(3), np.eye(3)
     move_reference(z, e, z, z, z, 0.5, 0.0, 0.0)
+    segments_reference(np.zeros((1, SEGMENT_COLUMNS)) + 1.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -152,6 +191,12 @@ class SE3Move:
     def t_final(self) -> float:
         """The end of the motion (s)."""
         return self.t0 + self.duration
+
+    def segments(self) -> np.ndarray:
+        """The move as one row of `segments_reference`'s table (1, `SEGMENT_COLUMNS`)."""
+        return np.concatenate([[self.t0, self.duration, SHAPES.index(self.shape)],
+                               self.p0, self._dp, self._a, self._axis, self.R0.ravel()]
+                              ).reshape(1, SEGMENT_COLUMNS)
 
     def __call__(self, t: float) -> SE3Reference:
         u, ud, udd = profile(self.shape, float(t) - self.t0, self.duration)
@@ -219,6 +264,11 @@ class SE3Waypoints:
     def t_final(self) -> float:
         """The arrival at the last pose (s)."""
         return self.times[-1]
+
+    def segments(self) -> np.ndarray:
+        """Every move as a row of `segments_reference`'s table (P - 1,
+        `SEGMENT_COLUMNS`)."""
+        return np.concatenate([m.segments() for m in self.moves])
 
     def __call__(self, t: float) -> SE3Reference:
         i = int(np.searchsorted(self.times, float(t), side="right")) - 1

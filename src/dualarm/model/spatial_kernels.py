@@ -26,10 +26,18 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel
-from .linalg import cho_solve, cho_solve_jt, cholesky, matmul, matmul_tn, matvec
+from .linalg import (
+    cho_solve_into,
+    cholesky,
+    cholesky_into,
+    matmul,
+    matmul_into,
+    matvec,
+    matvec_into,
+)
 
 __all__ = ["skew3", "cross3", "upper_sym", "spd_factor", "log3_and_jlog3", "payload_terms",
-           "chain_rate", "warm_up"]
+           "arm_factors", "chain_rate", "chain_rate_factored", "warm_up"]
 
 #: Below this angle (rad) `log3_and_jlog3` uses the series of its formulas.
 SMALL_ANGLE = 1e-4
@@ -140,6 +148,56 @@ def spd_factor(A):
 
 
 @kernel
+def _nan_if(ok, L):
+    if not ok:
+        for i in range(L.shape[0]):
+            for j in range(L.shape[1]):
+                L[i, j] = np.nan
+
+
+@kernel
+def arm_factors(Ms, Js, ns):
+    """``(Ls, Minvs, JMis, Qs)``: per arm, padded (K, ...), the lower Cholesky factor
+    ``L`` (n, n) of ``M`` (its upper triangle read, as CRBA fills it; all NaN where
+    ``M`` is not positive definite, as `spd_factor`), ``M^-1`` (n, n), ``J M^-1``
+    (6, n) and ``Q = (J M^-1 J^T)^-1`` (6, 6) (eq. 5 in 6-D): what the law
+    (`dualarm.control.spatial_kernels.distribute`) and the plant (`chain_rate`)
+    both need, computed once per evaluation."""
+    K = ns.shape[0]
+    nmax = Ms.shape[1]
+    Ls = np.zeros((K, nmax, nmax))
+    Minvs = np.zeros((K, nmax, nmax))
+    JMis = np.zeros((K, 6, nmax))
+    Qs = np.zeros((K, 6, 6))
+    A6 = np.empty((6, 6))
+    L6 = np.zeros((6, 6))
+    b = np.empty(nmax)
+    for k in range(K):
+        n = ns[k]
+        L = Ls[k, :n, :n]
+        _nan_if(cholesky_into(Ms[k, :n, :n].T, L), L)  # the transpose's lower = M's upper
+        Minv = Minvs[k, :n, :n]
+        for col in range(n):
+            for i in range(n):
+                b[i] = 1.0 if i == col else 0.0
+            cho_solve_into(L, b[:n], b[:n])
+            for i in range(n):
+                Minv[i, col] = b[i]
+        J = Js[k, :, :n]
+        JMi = JMis[k, :, :n]
+        matmul_into(J, Minv, JMi)
+        matmul_into(JMi, J.T, A6)
+        _nan_if(cholesky_into(A6, L6), L6)
+        for col in range(6):
+            for i in range(6):
+                b[i] = 1.0 if i == col else 0.0
+            cho_solve_into(L6, b[:6], b[:6])
+            for i in range(6):
+                Qs[k, i, col] = b[i]
+    return Ls, Minvs, JMis, Qs
+
+
+@kernel
 def chain_rate(y, Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau, grasp_r, grasp_R, mass, com,
                inertia, gravity, kv, kp):
     """``(dy/dt, F)``: the rate of `SpatialSystem.pack`'s vector ``y`` (2 N + 18,) under
@@ -152,63 +210,132 @@ def chain_rate(y, Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau, grasp_r, grasp_R, m
     (K, 3) and axes ``tool_R`` (K, 3, 3) at ``y``'s joints; ``ns`` (K,) joints per
     arm; the plant payload's ``grasp_r`` (K, 3), ``grasp_R`` (K, 3, 3), ``mass``,
     ``com``, ``inertia`` and ``gravity``."""
+    Ls, _, JMis, Qs = arm_factors(Ms, Js, ns)
+    return chain_rate_factored(y, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns, tau,
+                               grasp_r, grasp_R, mass, com, inertia, gravity, kv, kp)
+
+
+@kernel
+def chain_rate_factored(y, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns, tau, grasp_r,
+                        grasp_R, mass, com, inertia, gravity, kv, kp):
+    """`chain_rate` with the arms' factors given (`arm_factors`'s ``Ls``, ``JMis``,
+    ``Qs``)."""
     K = ns.shape[0]
-    nmax = Ms.shape[1]
+    nmax = Ls.shape[1]
     N = 0
     for k in range(K):
         N += ns[k]
     p = y[2 * N:2 * N + 3]
-    R = y[2 * N + 3:2 * N + 12].reshape(3, 3)
+    R = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = y[2 * N + 3 + 3 * r + c]
     V = y[2 * N + 12:2 * N + 18]
-    w = V[3:].copy()
+    w0, w1, w2 = V[3], V[4], V[5]
     A, rhs = payload_terms(mass, com, inertia, gravity, R, V)
-    rhs = -rhs
-    Ls = np.zeros((K, nmax, nmax))
-    Qs = np.zeros((K, 6, 6))
-    us = np.zeros((K, 6))
-    Gs = np.zeros((K, 6, 6))
+    for i in range(6):
+        rhs[i] = -rhs[i]
+    us = np.empty((K, 6))
+    rhos = np.empty((K, 3))
+    GQ = np.empty((6, 6))
+    Rt = np.empty((3, 3))
+    E = np.empty((3, 3))
+    b = np.empty(nmax)
     o = 0
     for k in range(K):
         n = ns[k]
-        L = spd_factor(upper_sym(Ms[k, :n, :n]))
         J = Js[k, :, :n]
-        MiJT = cho_solve_jt(L, J)  # M^-1 J^T (n, 6)
-        Q = cho_solve_jt(spd_factor(upper_sym(matmul(J, MiJT))), np.eye(6))  # eq. (5) in 6-D
-        rho = matvec(R, grasp_r[k])
-        G = np.eye(6)
-        G[:3, 3:] = -skew3(rho)
-        u = matvec(MiJT.T, tau[o:o + n] - hs[k, :n]) + jdqs[k]
-        u[:3] -= cross3(w, cross3(w, rho))  # - Gdot V
-        # Baumgarte: the grasp's pose error and twist error (closure_residual)
-        Rt = matmul(R, grasp_R[k])
-        e_rot, _ = log3_and_jlog3(matmul(tool_R[k], Rt.T))
-        e_v = matvec(J, y[N + o:N + o + n]) - matvec(G, V)
+        JMi = JMis[k, :, :n]
+        Q = Qs[k]
+        rho = rhos[k]
+        matvec_into(R, grasp_r[k], rho)
+        u = us[k]
+        for i in range(n):
+            b[i] = tau[o + i] - hs[k, i]
+        matvec_into(JMi, b[:n], u)  # J M^-1 (tau - h) ...
+        # ... + Jdot qd - Gdot V: Gdot V = (w x (w x rho), 0)
+        c0 = w1 * rho[2] - w2 * rho[1]
+        c1 = w2 * rho[0] - w0 * rho[2]
+        c2 = w0 * rho[1] - w1 * rho[0]
+        u[0] += jdqs[k, 0] - (w1 * c2 - w2 * c1)
+        u[1] += jdqs[k, 1] - (w2 * c0 - w0 * c2)
+        u[2] += jdqs[k, 2] - (w0 * c1 - w1 * c0)
+        for i in range(3, 6):
+            u[i] += jdqs[k, i]
+        # Baumgarte: the grasp's pose error and twist error J qd - G V (closure_residual),
+        # G V = (v + w x rho, w)
+        matmul_into(R, grasp_R[k], Rt)
+        matmul_into(tool_R[k], Rt.T, E)
+        e_rot, _ = log3_and_jlog3(E)
+        for i in range(6):
+            t = 0.0
+            for j in range(n):
+                t += J[i, j] * y[N + o + j]
+            t -= V[i]
+            if i < 3:
+                u[i] += kp * (tool_p[k, i] - p[i] - rho[i]) + kv * (t - (c0, c1, c2)[i])
+            else:
+                u[i] += kp * e_rot[i - 3] + kv * t
+        # G^T Q: G = [[I, -[rho]x], [0, I]], so G^T = [[I, 0], [[rho]x, I]]
         for i in range(3):
-            u[i] += kp * (tool_p[k, i] - p[i] - rho[i]) + kv * e_v[i]
-            u[3 + i] += kp * e_rot[i] + kv * e_v[3 + i]
-        GQ = matmul_tn(G, Q)
-        A += matmul(GQ, G)
-        rhs += matvec(GQ, u)
-        Ls[k, :n, :n] = L
-        Qs[k], us[k], Gs[k] = Q, u, G
+            for j in range(6):
+                GQ[i, j] = Q[i, j]
+        for i in range(3):
+            for j in range(6):
+                GQ[3 + i, j] = Q[3 + i, j] + (rho[(i + 1) % 3] * Q[(i + 2) % 3, j]
+                                              - rho[(i + 2) % 3] * Q[(i + 1) % 3, j])
+        for i in range(6):  # A += G^T Q G, rhs += G^T Q u
+            t = 0.0
+            for j in range(6):
+                t += GQ[i, j] * u[j]
+            rhs[i] += t
+            for j in range(3):
+                A[i, j] += GQ[i, j]
+            for j in range(3):  # (G^T Q G)[:, 3 + j] = GQ[:, 3 + j] - GQ[:, :3] [rho]x[:, j]
+                t = GQ[i, 3 + j]
+                t -= GQ[i, (j + 1) % 3] * rho[(j + 2) % 3] - GQ[i, (j + 2) % 3] * rho[(j + 1) % 3]
+                A[i, 3 + j] += t
         o += n
-    Vdot = cho_solve(spd_factor(upper_sym(A)), rhs)
+    L6 = np.zeros((6, 6))
+    for i in range(6):
+        for j in range(i):
+            A[i, j] = A[j, i]  # the upper triangle, as spd_factor(upper_sym(A))
+    _nan_if(cholesky_into(A, L6), L6)
+    Vdot = np.empty(6)
+    cho_solve_into(L6, rhs, Vdot)
     out = np.empty(y.size)
-    out[:N] = y[N:2 * N]
+    for i in range(N):
+        out[i] = y[N + i]
     F = np.empty((K, 6))
+    d = np.empty(6)
     o = 0
     for k in range(K):
         n = ns[k]
-        F[k] = matvec(Qs[k], us[k] - matvec(Gs[k], Vdot))  # eq. (7)
-        b = tau[o:o + n] - hs[k, :n] - matvec(Js[k, :, :n].T, F[k])
-        out[N + o:N + o + n] = cho_solve(Ls[k, :n, :n], b)  # eq. (1)
+        rho = rhos[k]
+        # u - G Vdot: G Vdot = (Vdot_v - rho x Vdot_w ... ) = (Vdot_v + Vdot_w x rho, Vdot_w)
+        d[0] = us[k, 0] - (Vdot[0] + Vdot[4] * rho[2] - Vdot[5] * rho[1])
+        d[1] = us[k, 1] - (Vdot[1] + Vdot[5] * rho[0] - Vdot[3] * rho[2])
+        d[2] = us[k, 2] - (Vdot[2] + Vdot[3] * rho[1] - Vdot[4] * rho[0])
+        for i in range(3, 6):
+            d[i] = us[k, i] - Vdot[i]
+        matvec_into(Qs[k], d, F[k])  # eq. (7)
+        for i in range(n):
+            t = tau[o + i] - hs[k, i]
+            for j in range(6):
+                t -= Js[k, j, i] * F[k, j]
+            b[i] = t
+        cho_solve_into(Ls[k, :n, :n], b[:n], b[:n])  # eq. (1)
+        for i in range(n):
+            out[N + o + i] = b[i]
         o += n
-    out[2 * N:2 * N + 3] = V[:3]
+    for i in range(3):
+        out[2 * N + i] = V[i]
     for r in range(3):  # [w]x R, row by row
         for c in range(3):
-            out[2 * N + 3 + 3 * r + c] = (w[(r + 1) % 3] * R[(r + 2) % 3, c]
-                                           - w[(r + 2) % 3] * R[(r + 1) % 3, c])
-    out[2 * N + 12:] = Vdot
+            out[2 * N + 3 + 3 * r + c] = (V[3 + (r + 1) % 3] * R[(r + 2) % 3, c]
+                                           - V[3 + (r + 2) % 3] * R[(r + 1) % 3, c])
+    for i in range(6):
+        out[2 * N + 12 + i] = Vdot[i]
     return out, F
 
 

@@ -5,10 +5,14 @@ When a controller has a compiled law (`SpatialController.spatial_law`) and its
 model's arms are the plant's (the same `SpatialArm` objects: the controller knows
 the arms, as in the paper; its payload may differ), the plant and the law need the
 same arm terms at the same joints. `SpatialLoop` computes them once per
-evaluation (`SpatialArm.control_terms`, one Pinocchio pass per arm, into
-preallocated arrays) and `loop_rate` does the rest in one call: the reference's
-errors, the law (`dualarm.control.spatial_kernels`), the drives' limits and the
-plant's constrained dynamics (`dualarm.model.spatial_kernels.chain_rate`).
+evaluation and the rest in the same compiled call (`tables_rate`): the arm terms
+from the arms' Pinocchio models read into tables (`dualarm.model.spatial_rnea`,
+the numbers of `SpatialArm.control_terms` to rounding), then `loop_rate`: the
+reference's errors, the law (`dualarm.control.spatial_kernels`), the drives'
+limits and the plant's constrained dynamics
+(`dualarm.model.spatial_kernels.chain_rate`). ``SpatialLoop(..., terms="pinocchio")``
+asks Pinocchio for the arm terms instead (one Python call per arm; the tests
+compare the two).
 """
 
 from __future__ import annotations
@@ -23,12 +27,17 @@ from ..control.spatial_kernels import (
     computed_torque_step,
     reduced_adaptive_step,
 )
+from ..control.spatial_trajectory import segments_reference
 from ..model.jit import kernel
 from ..model.linalg import matmul
 from ..model.spatial_chain import SpatialSystem
-from ..model.spatial_kernels import chain_rate, log3_and_jlog3
+from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_jlog3
+from ..model.spatial_rnea import chain_arm_terms, made_up_tables, stack_tables
 
-__all__ = ["SpatialLoop", "loop_rate", "shares_arms", "warm_up"]
+__all__ = ["SpatialLoop", "loop_rate", "tables_rate", "shares_arms", "warm_up", "TERMS"]
+
+#: Where `SpatialLoop` gets the arm terms.
+TERMS = ("compiled", "pinocchio")
 
 
 def shares_arms(plant: SpatialSystem, model: SpatialSystem) -> bool:
@@ -70,32 +79,87 @@ def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, 
     V = y[2 * N + 12:2 * N + 18].copy()
     E = matmul(R, R_d.T)
     eR, Jlog = log3_and_jlog3(E)
+    Ls, Minvs, JMis, Qs = arm_factors(Ms, Js, ns)  # once, for the law and the plant
     if law == LAW_CT:
         e = np.empty(6)
         e[:3] = p - p_d
         e[3:] = eR
-        tau, _ = computed_torque_step(Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref,
-                                      has_ref, wq, mass, com, inertia, gravity, R, V, e,
+        tau, _ = computed_torque_step(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r,
+                                      q_ref, has_ref, wq, mass, com, inertia, gravity, R, V, e,
                                       V - V_d, Vdot_d, lam, internal, squeeze)
         c_dot = np.zeros(y.size - n_plant)
     else:
         c = y[n_plant:].copy()
         tau, c_dot, _, _ = reduced_adaptive_step(
-            Ms, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass, com,
-            inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam, c, gamma, adapt,
+            Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r, q_ref, has_ref, wq, mass,
+            com, inertia, gravity, p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam, c, gamma, adapt,
             mode, internal, squeeze)
         for i in range(c.size):  # SpatialReducedAdaptive's projection=True
             if c[i] <= floor[i] and c_dot[i] < 0:
                 c_dot[i] = 0.0
     for i in range(N):
         tau[i] = min(max(tau[i], -limit[i]), limit[i])
-    plant_rate, F = chain_rate(y[:n_plant].copy(), Ms, hs, Js, jdqs, tool_p, tool_R, ns, tau,
-                               plant_r, plant_R, plant_mass, plant_com, plant_inertia,
-                               gravity, kv, kp)
+    plant_rate, F = chain_rate_factored(y[:n_plant], Ls, JMis, Qs, hs, Js, jdqs, tool_p,
+                                        tool_R, ns, tau, plant_r, plant_R, plant_mass,
+                                        plant_com, plant_inertia, gravity, kv, kp)
     out = np.empty(y.size)
     out[:n_plant] = plant_rate
     out[n_plant:] = c_dot
     return out, tau, F
+
+
+@kernel
+def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+                tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref, has_ref,
+                wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
+                squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass, plant_com,
+                plant_inertia, kv, kp, limit):
+    """`loop_rate` with the arm terms at ``y``'s joints computed first from the arms'
+    tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ... ``arm_gravity``),
+    all in one compiled call."""
+    K = ns.shape[0]
+    nmax = parent.shape[1]
+    N = 0
+    for k in range(K):
+        N += ns[k]
+    qs = np.zeros((K, nmax))
+    qds = np.zeros((K, nmax))
+    o = 0
+    for k in range(K):
+        qs[k, :ns[k]] = y[o:o + ns[k]]
+        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
+        o += ns[k]
+    Ms = np.zeros((K, nmax, nmax))
+    hs = np.zeros((K, nmax))
+    gs = np.zeros((K, nmax))
+    Js = np.zeros((K, 6, nmax))
+    jdqs = np.zeros((K, 6))
+    tool_p = np.zeros((K, 3))
+    tool_R = np.zeros((K, 3, 3))
+    chain_arm_terms(qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
+                    armature, tool_joint, tool_R0, tool_p0, arm_gravity, Ms, hs, gs, Js, jdqs,
+                    tool_p, tool_R)
+    return loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref,
+                     has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
+                     internal, squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass,
+                     plant_com, plant_inertia, kv, kp, limit)
+
+
+@kernel
+def segments_rate(t, y, segs, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
+                  armature, tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref,
+                  has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
+                  internal, squeeze, plant_r, plant_R, plant_mass, plant_com, plant_inertia,
+                  kv, kp, limit):
+    """`tables_rate` at time ``t`` of a reference made of moves ``segs``
+    (`dualarm.control.spatial_trajectory.segments_reference`), evaluated in the same
+    compiled call."""
+    p_d, R_d, V_d, Vdot_d = segments_reference(segs, t)
+    return tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+                       tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref,
+                       has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode,
+                       floor, internal, squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R,
+                       plant_mass, plant_com, plant_inertia, kv, kp, limit)
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,11 +177,15 @@ class SpatialLoop:
     law : SpatialLaw
         The controller's (`SpatialController.spatial_law`).
     reference : callable
-        ``t -> SE3Reference``.
+        ``t -> SE3Reference``; a move or waypoints
+        (`dualarm.control.spatial_trajectory`, with ``segments()``) is evaluated in
+        the compiled call too (with ``terms="compiled"``).
     gains : (k_v, k_p)
         Baumgarte gains on the grasps (`dualarm.sim.spatial.BAUMGARTE`).
     limit : (N,) array, optional
         The drives' torque limits (N m); None: none.
+    terms : {"compiled", "pinocchio"}
+        Where the arm terms come from (module docstring).
     """
 
     plant: SpatialSystem
@@ -125,6 +193,9 @@ class SpatialLoop:
     reference: object
     gains: tuple
     limit: np.ndarray | None = None
+    terms: str = "compiled"
+    _tables: tuple = field(init=False, repr=False)
+    _segments: np.ndarray | None = field(init=False, repr=False)
     _arrays: tuple = field(init=False, repr=False)
     _views: tuple = field(init=False, repr=False)
     _consts: tuple = field(init=False, repr=False)
@@ -144,7 +215,13 @@ class SpatialLoop:
                           (Ms[k, :m, :m], hs[k, :m], gs[k, :m], Js[k, :, :m], jdqs[k],
                            tool_p[k], tool_R[k])))
             o += m
+        if self.terms not in TERMS:
+            raise ValueError(f"terms must be one of {TERMS}, got {self.terms!r}")
         object.__setattr__(self, "_arrays", (Ms, hs, gs, Js, jdqs, tool_p, tool_R))
+        object.__setattr__(self, "_tables", stack_tables(arms))
+        segments = getattr(self.reference, "segments", None)
+        object.__setattr__(self, "_segments", None if segments is None else np.ascontiguousarray(
+            segments(), dtype=float))
         object.__setattr__(self, "_views", tuple(views))
         w, k = self.law, self.law.k
         if not np.array_equal(k.ns, [a.n for a in arms]):
@@ -172,14 +249,18 @@ class SpatialLoop:
     def evaluate(self, t: float, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(dy/dt, tau, F)`` at ``(t, y)`` (`loop_rate`)."""
         y = np.ascontiguousarray(y, dtype=float)
+        if self._segments is not None and self.terms == "compiled":
+            return segments_rate(float(t), y, self._segments, *self._tables, *self._consts,
+                                 *self._plant)
         r, c = self.reference(t), np.ascontiguousarray
         (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
          adapt, mode, floor, internal, squeeze) = self._consts
-        return loop_rate(y, *self.arm_terms(y), ns, law, grasp_r, q_ref, has_ref, wq, mass,
-                         com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
-                         squeeze,
-                         c(r.p, dtype=float), c(r.R, dtype=float), c(r.V, dtype=float),
-                         c(r.Vdot, dtype=float), *self._plant)
+        rest = (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
+                adapt, mode, floor, internal, squeeze, c(r.p, dtype=float), c(r.R, dtype=float),
+                c(r.V, dtype=float), c(r.Vdot, dtype=float), *self._plant)
+        if self.terms == "compiled":
+            return tables_rate(y, *self._tables, *rest)
+        return loop_rate(y, *self.arm_terms(y), *rest)
 
     def rate(self, t: float, y) -> np.ndarray:
         """``dy/dt`` at ``(t, y)``: the integrator's right-hand side."""
@@ -187,7 +268,7 @@ class SpatialLoop:
 
 
 def warm_up() -> None:
-    """Compile (or load) `loop_rate` for both laws on made-up arrays of two 7-joint arms
+    """Compile (or load) `loop_rate` and `tables_rate` on made-up arrays of two 7-joint arms
     (no Pinocchio needed: the package's build calls this,
     `dualarm.study.kernel_cache`)."""
     K, n = 2, 7
@@ -206,3 +287,16 @@ def warm_up() -> None:
                   5.0, np.ones(10), True, 2, np.full(10, -np.inf), True, 0.0, e3.copy(),
                   I3.copy(), e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0,
                   e3.copy(), I3.copy(), 20.0, 100.0, np.full(N, np.inf))
+    tables_rate(y, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1, np.zeros((K, 3)),
+                z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(), np.array([0.0, 0.0, -9.81]),
+                5.0, np.ones(10), True, 2, np.full(10, -np.inf), True, 0.0, e3.copy(),
+                I3.copy(), e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0,
+                e3.copy(), I3.copy(), 20.0, 100.0, np.full(N, np.inf))
+    segs = np.zeros((1, 24))
+    segs[0, 1] = 1.0
+    segs[0, 15::4] = 1.0  # R0 = I
+    segments_rate(0.5, y, segs, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1,
+                  np.zeros((K, 3)), z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(),
+                  np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf),
+                  True, 0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
+                  20.0, 100.0, np.full(N, np.inf))

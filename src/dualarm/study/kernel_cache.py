@@ -34,13 +34,14 @@ def build(log=print) -> float:
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
     from ..control import spatial_kernels, spatial_trajectory
     from ..model import spatial_kernels as chain_kernels
-    from ..model import spatial_pin
+    from ..model import spatial_pin, spatial_rnea
     from ..sim import spatial_loop
 
     spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 40 s)
     spatial_pin.warm_up()  # the Pinocchio plant's conversions
     spatial_trajectory.warm_up()  # SE(3) moves
     chain_kernels.warm_up()  # the compiled plant
+    spatial_rnea.warm_up()  # the arms' terms
     spatial_loop.warm_up()  # the fused closed loop (about 60 s)
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
