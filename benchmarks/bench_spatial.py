@@ -137,9 +137,8 @@ if __name__ == "__main__":
         out = red.compute(0.5, st, c0, move(0.5))
         return derivative(y, (out.tau[:7], out.tau[7:]))
 
-    from dualarm.sim.spatial_loop import SpatialLoop
-
     from dualarm.model.spatial_rnea import chain_arm_terms
+    from dualarm.sim.spatial_loop import SpatialLoop
 
     for name in ("computed torque", "reduced adaptive"):
         ctl = ctls[name]

@@ -60,16 +60,17 @@ def test_a_run_past_a_joint_limit_stops_and_keeps_its_samples(system):
     assert np.all(res.q[k] >= system.arms[k].q_min) and np.all(res.q[k] <= system.arms[k].q_max)
 
 
-def test_the_three_plants_give_the_same_run(system):
-    """Pinocchio's constraintDynamics, dualarm's KKT formulation in numpy and compiled
-    with the law (the default for this controller), under the same controller from
-    the same start: the same motion, torques and grasp wrenches."""
+def test_the_four_plants_give_the_same_run(system):
+    """Pinocchio's constraintDynamics, dualarm's KKT formulation in numpy, compiled alone
+    and compiled with the law (the default for this controller), under the same
+    controller from the same start: the same motion, torques and grasp wrenches."""
     from dualarm.control.spatial import SpatialComputedTorque
 
     s0 = system.state(REF(0).p, rotation(0.02, 0.0, 0.0) @ REF(0).R)
     ctl = SpatialComputedTorque(system, q_ref=s0.q)
     runs = [simulate_spatial(system, ctl, REF, 0.3, s0=s0, samples=7, rtol=1e-10,
-                             atol=1e-12, engine=e) for e in ("pinocchio", "dualarm", "auto")]
+                             atol=1e-12, engine=e) for e in ("pinocchio", "dualarm", "kkt",
+                                                             "auto")]
     assert all(r.completed for r in runs)
     for other in runs[1:]:
         assert np.abs(runs[0].p - other.p).max() < 1e-9

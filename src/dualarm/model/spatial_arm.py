@@ -467,19 +467,19 @@ class SpatialArm:
         """``Y (n, 10 n)`` with ``Y p = M qdd_r + C(q, qd) qd_r + g`` for the
         Christoffel ``C``, the one with ``C(q, x) y = C(q, y) x``: by polarisation of
         the velocity terms ``c(x) = C(q, x) x`` of RNEA,
-        ``C(q, qd) qd_r = (c(qd + qd_r) - c(qd) - c(qd_r)) / 2`` (so ``dM/dt - 2 C``
-        is skew-symmetric, as Slotine-Li's proof needs)."""
+        ``C(q, qd) qd_r = (c(qd + qd_r) - c(qd - qd_r)) / 4`` (so ``dM/dt - 2 C``
+        is skew-symmetric, as Slotine-Li's proof needs): three regressor calls, the
+        gravity terms cancelling in the difference."""
         pin = _pin()
         q, zero = self._q(q), self._zeros
         qd, qd_r, qdd_r = self._q(qd, "qd"), self._q(qd_r, "qd_r"), self._q(qdd_r, "qdd_r")
         m, d = self.model, self._data
-
-        def Y(v, a):  # Pinocchio's regressor, the arguments checked once above
-            return pin.computeJointTorqueRegressor(m, d, q, v, a).copy()
-
-        Y0 = Y(zero, zero)  # gravity
-        out = Y(zero, qdd_r)  # M qdd_r + g
-        out += 0.5 * (Y(qd + qd_r, zero) - Y(qd, zero) - Y(qd_r, zero) + Y0)
+        # Pinocchio returns its data's array: copy all but the last
+        out = pin.computeJointTorqueRegressor(m, d, q, zero, qdd_r).copy()  # M qdd_r + g
+        plus = pin.computeJointTorqueRegressor(m, d, q, qd + qd_r, zero).copy()
+        plus -= pin.computeJointTorqueRegressor(m, d, q, qd - qd_r, zero)
+        plus *= 0.25
+        out += plus
         return out
 
     def kinetic_energy(self, q, qd) -> float:

@@ -2,12 +2,12 @@
 simulation").
 
 The plant is the chain's constrained dynamics with Baumgarte stabilisation of the
-grasps: by default, when the controller has a compiled law and knows the plant's
-arms, dualarm's KKT formulation compiled and fused with the law
-(`dualarm.sim.spatial_loop`: the arm terms computed once per evaluation for both),
-otherwise Pinocchio's ``constraintDynamics`` on the chain as one model
-(`dualarm.model.spatial_pin`; or, with ``engine="dualarm"``,
-`SpatialSystem.constrained_dynamics` in numpy), integrated with the controller's state by
+grasps: by default dualarm's KKT formulation compiled, the arm terms included
+(`dualarm.sim.spatial_loop`), and, when the controller has a compiled law and knows
+the plant's arms, fused with the law in one call (the arm terms computed once per
+evaluation for both); on request Pinocchio's ``constraintDynamics`` on the chain as
+one model (`dualarm.model.spatial_pin`) or `SpatialSystem.constrained_dynamics` in
+numpy, integrated with the controller's state by
 scipy's DOP853, piece by piece between the reference's breakpoints (where its
 acceleration jumps). The run stops at a guard, keeping every sample computed so
 far and saying why in `SpatialResult.status`: an arm's tool Jacobian nearly
@@ -26,7 +26,7 @@ from ..control.spatial import split_torques
 from ..control.spatial_internal import internal_wrench
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
-from .spatial_loop import SpatialLoop, shares_arms
+from .spatial_loop import CompiledChain, SpatialLoop, shares_arms
 
 __all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE", "ENGINES"]
 
@@ -36,7 +36,7 @@ SINGULAR_SIGMA = 1e-3
 #: Baumgarte gains ``(k_v, k_p)`` on each grasp's twist and pose error.
 BAUMGARTE = (20.0, 100.0)
 #: `simulate_spatial`'s plants.
-ENGINES = ("auto", "compiled", "pinocchio", "dualarm")
+ENGINES = ("auto", "compiled", "kkt", "pinocchio", "dualarm")
 
 
 @dataclass(frozen=True)
@@ -149,17 +149,19 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         Clip every joint's torque to its limit (``SpatialArm.tau_max``) before the
         plant, as the robot's drives would; `SpatialResult.tau` holds the torques
         applied, ``tau_cmd`` the controller's.
-    engine : {"auto", "compiled", "pinocchio", "dualarm"}
+    engine : {"auto", "compiled", "kkt", "pinocchio", "dualarm"}
         The plant's accelerations, each with Baumgarte terms ``gains`` on the
         grasps' errors: ``"compiled"``, dualarm's KKT formulation solved through
-        eq. (9) in one compiled call with the controller's law
+        eq. (9) in one compiled call with the controller's law and the reference
         (`dualarm.sim.spatial_loop.SpatialLoop`: the arm terms computed once for
         both; it needs a controller with a ``spatial_law`` whose model has the
-        plant's arms); ``"pinocchio"``, Pinocchio's ``constraintDynamics`` on the
-        chain as one model (`dualarm.model.spatial_pin`); ``"dualarm"``, the KKT
-        formulation in numpy (`SpatialSystem.constrained_dynamics`); ``"auto"``
-        (the default), ``"compiled"`` where it applies, else ``"pinocchio"``. They
-        agree to 1e-9 over a run.
+        plant's arms); ``"kkt"``, that formulation compiled for the plant alone,
+        under any controller's ``compute`` (`dualarm.sim.spatial_loop.CompiledChain`);
+        ``"pinocchio"``, Pinocchio's ``constraintDynamics`` on the chain as one
+        model (`dualarm.model.spatial_pin`); ``"dualarm"``, the KKT formulation in
+        numpy (`SpatialSystem.constrained_dynamics`); ``"auto"`` (the default),
+        ``"compiled"`` where it applies, else ``"kkt"``. They agree to 1e-9 over a
+        run.
     """
     if not (t_final > 0 and np.isfinite(t_final)):
         raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
@@ -178,8 +180,13 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         raise ValueError("engine='compiled' needs a controller with a compiled law "
                          "(spatial_law) whose model has the plant's arms; use 'auto'")
     if engine == "auto":
-        engine = "compiled" if fused else "pinocchio"
-    if engine == "pinocchio":
+        engine = "compiled" if fused else "kkt"
+    if engine == "kkt":
+        chain = CompiledChain(plant, tuple(gains))
+
+        def accelerations(y, taus):
+            return chain.derivative(y, taus)
+    elif engine == "pinocchio":
         from ..model.spatial_pin import pinocchio_chain
 
         chain = pinocchio_chain(plant, gains)

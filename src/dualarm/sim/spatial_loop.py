@@ -34,7 +34,8 @@ from ..model.spatial_chain import SpatialSystem
 from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_jlog3
 from ..model.spatial_rnea import chain_arm_terms, made_up_tables, stack_tables
 
-__all__ = ["SpatialLoop", "loop_rate", "tables_rate", "shares_arms", "warm_up", "TERMS"]
+__all__ = ["SpatialLoop", "CompiledChain", "loop_rate", "tables_rate", "segments_rate",
+           "plant_rate", "terms_at", "shares_arms", "warm_up", "TERMS"]
 
 #: Where `SpatialLoop` gets the arm terms.
 TERMS = ("compiled", "pinocchio")
@@ -109,14 +110,11 @@ def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, 
 
 
 @kernel
-def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
-                tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref, has_ref,
-                wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
-                squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass, plant_com,
-                plant_inertia, kv, kp, limit):
-    """`loop_rate` with the arm terms at ``y``'s joints computed first from the arms'
-    tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ... ``arm_gravity``),
-    all in one compiled call."""
+def terms_at(y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+             tool_joint, tool_R0, tool_p0, arm_gravity):
+    """``(qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R)``: the joints of the plant state
+    ``y`` per arm (K, n, padded) and the arm terms there from the arms' tables
+    (`dualarm.model.spatial_rnea.chain_arm_terms`)."""
     K = ns.shape[0]
     nmax = parent.shape[1]
     N = 0
@@ -139,10 +137,74 @@ def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, arm
     chain_arm_terms(qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
                     armature, tool_joint, tool_R0, tool_p0, arm_gravity, Ms, hs, gs, Js, jdqs,
                     tool_p, tool_R)
+    return qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R
+
+
+@kernel
+def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+                tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref, has_ref,
+                wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
+                squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass, plant_com,
+                plant_inertia, kv, kp, limit):
+    """`loop_rate` with the arm terms at ``y``'s joints computed first from the arms'
+    tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ... ``arm_gravity``),
+    all in one compiled call."""
+    _, _, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
+        y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
+        tool_R0, tool_p0, arm_gravity)
     return loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref,
                      has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
                      internal, squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass,
                      plant_com, plant_inertia, kv, kp, limit)
+
+
+@kernel
+def plant_rate(y, tau, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+               tool_joint, tool_R0, tool_p0, arm_gravity, ns, plant_r, plant_R, plant_mass,
+               plant_com, plant_inertia, gravity, kv, kp):
+    """``(dy/dt, F)`` of the plant state ``y`` under the torques ``tau`` (N,): the arm
+    terms from the tables, then `dualarm.model.spatial_kernels.chain_rate`'s
+    constrained dynamics with Baumgarte gains ``kv``, ``kp``, in one compiled call."""
+    _, _, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
+        y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
+        tool_R0, tool_p0, arm_gravity)
+    Ls, _, JMis, Qs = arm_factors(Ms, Js, ns)
+    return chain_rate_factored(y, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns, tau, plant_r,
+                               plant_R, plant_mass, plant_com, plant_inertia, gravity, kv, kp)
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledChain:
+    """The plant alone in compiled code (`plant_rate`), for a controller whose law runs
+    in Python (`simulate_spatial`'s ``engine="kkt"``): ``derivative(y, taus)`` as
+    `dualarm.model.spatial_pin.PinocchioChain.derivative`.
+
+    Parameters
+    ----------
+    plant : SpatialSystem
+    gains : (k_v, k_p)
+        Baumgarte gains on the grasps.
+    """
+
+    plant: SpatialSystem
+    gains: tuple
+    _args: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        pl = self.plant.payload
+        object.__setattr__(self, "_args", (
+            *stack_tables(self.plant.arms), np.array([a.n for a in self.plant.arms]),
+            np.array([r for r, _ in pl.grasps], dtype=float),
+            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
+            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float),
+            np.array(self.plant.gravity, dtype=float), float(self.gains[0]),
+            float(self.gains[1])))
+
+    def derivative(self, y, taus) -> np.ndarray:
+        """``dy/dt`` of `SpatialSystem.pack`'s vector ``y`` under ``taus`` (one array
+        per arm)."""
+        tau = np.concatenate([np.asarray(t, dtype=float).reshape(-1) for t in taus])
+        return plant_rate(np.ascontiguousarray(y, dtype=float), tau, *self._args)[0]
 
 
 @kernel
@@ -300,3 +362,6 @@ def warm_up() -> None:
                   np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf),
                   True, 0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
                   20.0, 100.0, np.full(N, np.inf))
+    plant_rate(y[:2 * N + 18], np.ones(N), *made_up_tables(K, n), np.full(K, n, dtype=np.int64),
+               np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
+               np.array([0.0, 0.0, -9.81]), 20.0, 100.0)
