@@ -13,7 +13,10 @@ pytest.importorskip("pinocchio")
 from conftest import spatial_two_arms  # noqa: E402
 
 from dualarm.control.spatial import SE3BangBang, SpatialComputedTorque, split_torques  # noqa: E402
-from dualarm.control.spatial_adaptive import SpatialReducedAdaptive  # noqa: E402
+from dualarm.control.spatial_adaptive import (  # noqa: E402
+    SpatialFullAdaptive,
+    SpatialReducedAdaptive,
+)
 from dualarm.model.spatial_chain import SpatialPayload, SpatialSystem, rotation  # noqa: E402
 from dualarm.sim.spatial_loop import SpatialLoop, shares_arms  # noqa: E402
 
@@ -79,8 +82,43 @@ def test_laws_without_a_compiled_form_say_so():
     assert SpatialComputedTorque(plant, compiled=False).spatial_law() is None
     assert SpatialReducedAdaptive(plant, projection="consistent").spatial_law() is None
     assert SpatialReducedAdaptive(plant, squeeze=5.0).spatial_law().internal
+    assert SpatialFullAdaptive(plant, compiled=False).spatial_law() is None
+    assert SpatialFullAdaptive(plant, squeeze=5.0).spatial_law() is None
+    with pytest.raises(ValueError, match="compiled arm terms only"):
+        SpatialLoop(plant, SpatialFullAdaptive(plant).spatial_law(), REF, GAINS,
+                    terms="pinocchio")
     other = spatial_two_arms()  # equal arms, but not the plant's objects
     assert not shares_arms(plant, other)
+
+
+@pytest.mark.parametrize("n_a, n_b", [(7, 7), (6, 7)])
+def test_the_full_order_law_fused_is_its_numpy_form_over_pinocchio(n_a, n_b):
+    """The full-order law in the fused loop (the links' regressor and the Jacobians'
+    rates from the arms' tables) against its numpy form over Pinocchio's regressor
+    and Jacobians, with the numpy plant: rates, torques and wrenches, at estimates off
+    the model's (scaled link by link)."""
+    plant = spatial_two_arms(n_a, n_b)
+    N = n_a + n_b
+    rng = np.random.default_rng(8)
+    s0 = plant.state(REF(0.6).p, REF(0.6).R, np.full(6, 0.05))
+    y = plant.pack(s0)
+    y[:N] += rng.normal(0, 1e-4, N)
+    y[N:2 * N] += rng.normal(0, 1e-2, N)
+    for kw in ({}, {"q_ref": s0.q}, {"adapt": False}):
+        fused = SpatialFullAdaptive(plant, **kw)
+        numpy = SpatialFullAdaptive(plant, compiled=False, **kw)
+        c = fused.initial_state() * rng.uniform(0.5, 1.5, fused.initial_state().size)
+        d, tau, F = SpatialLoop(plant, fused.spatial_law(), REF, GAINS).evaluate(
+            0.6, np.concatenate([y, c]))
+        out = numpy.compute(0.6, plant.unpack(y), c, REF(0.6))
+        taus = split_torques(plant, out.tau)
+        want = np.concatenate([plant.derivative(y, taus, GAINS), out.c_dot])
+        assert np.allclose(tau, out.tau, rtol=0, atol=1e-11 * np.abs(out.tau).max()), kw
+        assert np.allclose(d, want, rtol=0, atol=1e-10 * np.abs(want).max()), kw
+        wrenches = plant.constrained_dynamics(plant.unpack(y), taus, GAINS).wrenches
+        assert np.allclose(F, wrenches, rtol=0, atol=1e-10 * np.abs(wrenches).max()), kw
+        if kw.get("adapt", True):
+            assert np.abs(out.c_dot).max() > 0
 
 
 @pytest.mark.parametrize("controller", ["computed_torque", "reduced"])

@@ -28,6 +28,7 @@ import numpy as np
 from ..model.so3 import cross
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3_and_jacobian, skew
 from ..model.spatial_regressor import PSEUDO_INERTIA_BASIS, payload_regressor, pseudo_inertia
+from ..model.spatial_rnea import stack_tables
 from .adaptive import check_lambda, positive_vector
 from .base import ControlOutput
 from .spatial import (
@@ -45,6 +46,7 @@ from .spatial_internal import (
     squeeze_wrench,
 )
 from .spatial_kernels import (
+    LAW_FULL,
     LAW_REDUCED,
     MODE_ARMS,
     MODE_GRAVITY,
@@ -53,7 +55,7 @@ from .spatial_kernels import (
     arm_arrays,
     contiguous,
     factored,
-    full_references,
+    full_adaptive_step,
     internal_rule,
     joint_arrays,
     reduced_adaptive_step,
@@ -339,10 +341,12 @@ class SpatialFullAdaptive(SpatialController):
         None: the wrenches ``W_k`` of least norm; a number: ``W`` with no internal
         part but this squeeze (N; `dualarm.control.spatial_internal`).
     compiled : bool
-        True (the default): without ``squeeze``, the joint references and the grasp
-        wrenches come from one compiled call between Pinocchio's Jacobians and its
-        links' regressors (`dualarm.control.spatial_kernels.full_references`);
-        False, or with ``squeeze``: numpy, the reference form.
+        True (the default): without ``squeeze``, the whole step is one compiled call
+        (`dualarm.control.spatial_kernels.full_adaptive_step`: the Jacobians and the
+        links' regressor computed from the arms' Pinocchio models read into tables
+        when the controller is built, `dualarm.model.spatial_rnea`), and the
+        simulator runs it fused with the plant (`spatial_law`); False, or with
+        ``squeeze``: numpy over Pinocchio's calls, the reference form.
     """
 
     model: SpatialSystem
@@ -358,6 +362,7 @@ class SpatialFullAdaptive(SpatialController):
     state_names: tuple[str, ...] = field(default=(), init=False)
     _gamma: np.ndarray = field(init=False, repr=False, compare=False)
     _k: StepConstants = field(init=False, repr=False, compare=False)
+    _tables: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -377,6 +382,16 @@ class SpatialFullAdaptive(SpatialController):
                  for n in PARAMETER_NAMES] + [f"p_hat_{n}" for n in PARAMETER_NAMES]
         object.__setattr__(self, "state_names", tuple(names))
         object.__setattr__(self, "_k", step_constants(self.model, self.q_ref))
+        object.__setattr__(self, "_tables", stack_tables(self.model.arms))
+
+    def spatial_law(self) -> SpatialLaw | None:
+        """`SpatialLaw` of `compute` (None with ``compiled=False`` or a ``squeeze``)."""
+        if not self.compiled or self.squeeze is not None:
+            return None
+        m = self._gamma.size
+        return SpatialLaw(LAW_FULL, self._k, float(self.lam), float(self.wq),
+                          self._gamma.copy(), bool(self.adapt), 0, np.full(m, -np.inf),
+                          False, 0.0)
 
     def initial_state(self) -> np.ndarray:
         return self.p_hat0.copy()
@@ -441,34 +456,18 @@ class SpatialFullAdaptive(SpatialController):
 
     def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
                        ) -> ControlOutput:
-        """`compute` with the joint references and the grasp wrenches from one compiled
-        call (`dualarm.control.spatial_kernels.full_references`) between Pinocchio's
-        Jacobians and its links' regressors."""
-        k, cont, lam = self._k, contiguous, float(self.lam)
+        """`compute` in one compiled call from the arms' tables
+        (`dualarm.control.spatial_kernels.full_adaptive_step`)."""
+        k, cont = self._k, contiguous
         qs, qds = joint_arrays(self.model, s, k.ns)
-        K, n = qs.shape
-        Js, Jds = np.zeros((K, 6, n)), np.zeros((K, 6, n))
-        for i, arm in enumerate(self.model.arms):
-            m = arm.n
-            arm.jacobians(qs[i, :m], qds[i, :m], (Js[i, :, :m], Jds[i, :, :m]))
         R = cont(s.R)
         E = R @ ref.R.T
         eR, Jlog = log3_and_jacobian(E)
-        sv, f, Ye, W, qd_r, qdd_r, s_k = full_references(
-            Js, Jds, qs, qds, k.ns, k.grasp_r, k.q_ref, k.has_ref, float(self.wq), cont(s.p),
-            R, cont(s.V), cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, lam,
-            k.gravity, cont(c[-10:]))
-        taus, rates, o = [], [], 0
-        for i, arm in enumerate(self.model.arms):
-            m = arm.n
-            Yk = arm.slotine_li_regressor(qs[i, :m], qds[i, :m], qd_r[i, :m],
-                                          qdd_r[i, :m] - lam * s_k[i, :m])
-            taus.append(Yk @ c[o:o + 10 * m] + Js[i, :, :m].T @ W[i])
-            rates.append(-(Yk.T @ s_k[i, :m]))
-            o += 10 * m
-        rates.append(-(Ye.T @ sv))
-        c_dot = np.concatenate(rates) / self._gamma if self.adapt else np.zeros(c.size)
-        return ControlOutput(np.concatenate(taus), c_dot, f, sv)
+        tau, c_dot, f, sv = full_adaptive_step(
+            *self._tables, qs, qds, k.ns, k.grasp_r, k.q_ref, k.has_ref, float(self.wq),
+            cont(s.p), R, cont(s.V), cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog,
+            float(self.lam), k.gravity, cont(c), self._gamma, bool(self.adapt))
+        return ControlOutput(tau, c_dot, f, sv)
 
     @property
     def gains(self) -> np.ndarray:

@@ -42,8 +42,10 @@ from ..model.linalg import (
     matvec_into,
 )
 from ..model.spatial_kernels import arm_factors, cross3, payload_terms, skew3, spd_factor
+from ..model.spatial_rnea import jacobian_and_rate, made_up_tables, slotine_li_link_regressor
 
-__all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "SpatialLaw",
+__all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "LAW_FULL",
+           "SpatialLaw", "full_adaptive_step",
            "internal_rule", "grasp_transpose", "internal_rows", "squeeze_wrench",
            "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "factored", "contiguous", "distribute",
@@ -59,9 +61,11 @@ MODE_ARMS = 1
 MODE_GRAVITY = 2
 
 #: The laws a compiled spatial closed loop runs (`SpatialLaw.law`):
-#: `SpatialComputedTorque`'s and `SpatialReducedAdaptive`'s (least squares).
+#: `SpatialComputedTorque`'s, `SpatialReducedAdaptive`'s (least squares) and
+#: `SpatialFullAdaptive`'s (least-norm grasp wrenches).
 LAW_CT = 0
 LAW_REDUCED = 1
+LAW_FULL = 2
 
 
 @kernel
@@ -575,6 +579,81 @@ def full_references(Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, 
     return s, f, Ye, W, qd_r, qdd_r, s_k
 
 
+@kernel
+def full_adaptive_step(parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+                       tool_joint, tool_R0, tool_p0, arm_gravity, qs, qds, ns, grasp_r, q_ref,
+                       has_ref, wq, p, R, V, p_d, V_d, Vdot_d, E, eR, Jlog, lam, gravity, c,
+                       gamma, adapt):
+    """One step of `SpatialFullAdaptive` (least-norm grasp wrenches) in one compiled call
+    from the arms' tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ...
+    ``arm_gravity``): ``(tau (N,), c_dot (c.size,), f (6,), s (6,))``.
+
+    The tools' ``J`` and ``Jdot`` (`dualarm.model.spatial_rnea.jacobian_and_rate`),
+    the references (`full_references`), then per arm the links' Slotine-Li regressor
+    ``Y_k`` at ``(qd_r, qdd_r - lam s_k)``
+    (`dualarm.model.spatial_rnea.slotine_li_link_regressor`), ``tau_k = Y_k c_k +
+    J_k^T W_k`` and ``dc_k/dt = -Gamma_k^-1 Y_k^T s_k`` (eq. 13 per link), and the
+    payload's ``-Gamma_e^-1 Y_e^T s``; ``c`` holds every arm's 10 ``n_k`` link
+    parameters, arm by arm, then the payload's 10."""
+    K = ns.shape[0]
+    nmax = parent.shape[1]
+    N = 0
+    for k in range(K):
+        N += ns[k]
+    Js = np.zeros((K, 6, nmax))
+    Jds = np.zeros((K, 6, nmax))
+    for k in range(K):
+        n = ns[k]
+        jacobian_and_rate(qs[k, :n], qds[k, :n], n, parent[k, :n], place_R[k, :n],
+                          place_p[k, :n], axis[k, :n], tool_joint[k], tool_R0[k], tool_p0[k],
+                          Js[k, :, :n], Jds[k, :, :n])
+    m = c.size
+    sv, f, Ye, W, qd_r, qdd_r, s_k = full_references(
+        Js, Jds, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V, p_d, V_d, Vdot_d, E, eR,
+        Jlog, lam, gravity, c[m - 10:])
+    tau = np.empty(N)
+    c_dot = np.zeros(m)
+    Y = np.empty((nmax, 10 * nmax))
+    x = np.empty(nmax)
+    o = 0
+    po = 0
+    for k in range(K):
+        n = ns[k]
+        for i in range(n):
+            x[i] = qdd_r[k, i] - lam * s_k[k, i]
+        Yk = Y[:n, :10 * n]
+        slotine_li_link_regressor(qs[k, :n], qds[k, :n], qd_r[k, :n], x[:n], n, parent[k, :n],
+                                  place_R[k, :n], place_p[k, :n], axis[k, :n], mass_l[k, :n],
+                                  lever[k, :n], inertia_l[k, :n], armature[k, :n],
+                                  tool_joint[k], tool_R0[k], tool_p0[k], arm_gravity[k], Yk)
+        for i in range(n):
+            t = 0.0
+            for j in range(10 * n):
+                t += Yk[i, j] * c[po + j]
+            for j in range(6):
+                t += Js[k, j, i] * W[k, j]
+            tau[o + i] = t
+        for j in range(10 * n):
+            t = 0.0
+            for i in range(n):
+                t -= Yk[i, j] * s_k[k, i]
+            c_dot[po + j] = t
+        o += n
+        po += 10 * n
+    for j in range(10):
+        t = 0.0
+        for i in range(6):
+            t -= Ye[i, j] * sv[i]
+        c_dot[m - 10 + j] = t
+    if adapt:
+        for j in range(m):
+            c_dot[j] /= gamma[j]
+    else:
+        for j in range(m):
+            c_dot[j] = 0.0
+    return tau, c_dot, f, sv
+
+
 class StepConstants(NamedTuple):
     """What a compiled step takes of the model and the posture (`step_constants`):
     ``ns`` (K,) joints per arm, ``grasp_r`` (K, 3), ``q_ref`` (K, n) padded (zeros
@@ -707,6 +786,11 @@ def warm_up() -> None:
                           np.ones(10), True, MODE_GRAVITY, True, 0.0)
     computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0,
                          True, 0.0)
+    full_adaptive_step(*made_up_tables(K, n), z.copy(), z.copy(), ns, np.zeros((K, 3)),
+                       z.copy(), True, 2.0, e3.copy(), np.eye(3), e6.copy(), e3.copy(),
+                       e6.copy(), e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0,
+                       np.array([0.0, 0.0, -9.81]), np.ones(10 * K * n + 10),
+                       np.ones(10 * K * n + 10), True)
     full_references(Js, Js.copy(), z.copy(), z.copy(), np.full(K, n, dtype=np.int64),
                     np.zeros((K, 3)), z.copy(), True, 2.0, e3.copy(), np.eye(3), e6.copy(),
                     e3.copy(), e6.copy(), e6.copy(), np.eye(3), e3.copy(), np.eye(3), 5.0,

@@ -39,7 +39,8 @@ import numpy as np
 from .jit import kernel
 
 __all__ = ["ArmTables", "arm_tables", "stack_tables", "arm_terms", "chain_arm_terms",
-           "made_up_tables", "warm_up"]
+           "arm_poses", "arm_motion", "add_regressor", "slotine_li_link_regressor",
+           "jacobian_and_rate", "made_up_tables", "warm_up"]
 
 
 class ArmTables(NamedTuple):
@@ -352,6 +353,249 @@ def chain_arm_terms(qs, qds, ns, parent, place_R, place_p, axis, mass, lever, in
                   axis[k, :m], mass[k, :m], lever[k, :m], inertia[k, :m], armature[k, :m],
                   tool_joint[k], tool_R[k], tool_p[k], gravity[k], Ms[k, :m, :m], hs[k, :m],
                   gs[k, :m], Js[k, :, :m], jdqs[k], tool_ps[k], tool_Rs[k])
+
+
+@kernel
+def arm_poses(q, n, parent, place_R, place_p, axis, oR, op, ax, sx):
+    """Forward kinematics into ``oR`` (n, 3, 3), ``op``, ``ax``, ``sx`` (n, 3): each
+    joint frame's axes and origin in the world, its axis ``a_i`` and ``p_i x a_i``
+    (`arm_terms`' first pass)."""
+    A = np.empty((3, 3))
+    for i in range(n):
+        u0, u1, u2 = axis[i, 0], axis[i, 1], axis[i, 2]
+        c, s = np.cos(q[i]), np.sin(q[i])
+        t = 1.0 - c
+        j = parent[i]
+        for r in range(3):
+            if j < 0:
+                op[i, r] = place_p[i, r]
+                for col in range(3):
+                    A[r, col] = place_R[i, r, col]
+            else:
+                op[i, r] = oR[j, r, 0] * place_p[i, 0] + oR[j, r, 1] * place_p[i, 1] \
+                    + oR[j, r, 2] * place_p[i, 2] + op[j, r]
+                for col in range(3):
+                    A[r, col] = oR[j, r, 0] * place_R[i, 0, col] \
+                        + oR[j, r, 1] * place_R[i, 1, col] + oR[j, r, 2] * place_R[i, 2, col]
+        for r in range(3):
+            ax[i, r] = A[r, 0] * u0 + A[r, 1] * u1 + A[r, 2] * u2
+            # A exp([u] q), Rodrigues' rows
+            x0 = c + t * u0 * u0
+            x1 = t * u0 * u1 - s * u2
+            x2 = t * u0 * u2 + s * u1
+            y0 = t * u1 * u0 + s * u2
+            y1 = c + t * u1 * u1
+            y2 = t * u1 * u2 - s * u0
+            z0 = t * u2 * u0 - s * u1
+            z1 = t * u2 * u1 + s * u0
+            z2 = c + t * u2 * u2
+            oR[i, r, 0] = A[r, 0] * x0 + A[r, 1] * y0 + A[r, 2] * z0
+            oR[i, r, 1] = A[r, 0] * x1 + A[r, 1] * y1 + A[r, 2] * z1
+            oR[i, r, 2] = A[r, 0] * x2 + A[r, 1] * y2 + A[r, 2] * z2
+        sx[i, 0] = op[i, 1] * ax[i, 2] - op[i, 2] * ax[i, 1]
+        sx[i, 1] = op[i, 2] * ax[i, 0] - op[i, 0] * ax[i, 2]
+        sx[i, 2] = op[i, 0] * ax[i, 1] - op[i, 1] * ax[i, 0]
+
+
+@kernel
+def arm_motion(n, parent, ax, sx, qd, qdd, w, v, aw, av):
+    """Each joint frame's spatial velocity ``(w, v)`` and acceleration ``(aw, av)`` (n,
+    3 each; world axes, at the world origin) at joint rates ``qd`` and accelerations
+    ``qdd`` (no gravity): ``v_i = v_parent + S_i qd_i``,
+    ``a_i = a_parent + S_i qdd_i + v_i x S_i qd_i``."""
+    for i in range(n):
+        j = parent[i]
+        a0, a1, a2 = ax[i, 0], ax[i, 1], ax[i, 2]
+        s0, s1, s2 = sx[i, 0], sx[i, 1], sx[i, 2]
+        x = qd[i]
+        for r in range(3):
+            w[i, r] = (0.0 if j < 0 else w[j, r]) + ax[i, r] * x
+            v[i, r] = (0.0 if j < 0 else v[j, r]) + sx[i, r] * x
+        wi0, wi1, wi2 = w[i, 0], w[i, 1], w[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        d = (wi1 * a2 - wi2 * a1, wi2 * a0 - wi0 * a2, wi0 * a1 - wi1 * a0)
+        e = (wi1 * s2 - wi2 * s1 + vi1 * a2 - vi2 * a1,
+             wi2 * s0 - wi0 * s2 + vi2 * a0 - vi0 * a2,
+             wi0 * s1 - wi1 * s0 + vi0 * a1 - vi1 * a0)
+        for r in range(3):
+            aw[i, r] = (0.0 if j < 0 else aw[j, r]) + ax[i, r] * qdd[i] + d[r] * x
+            av[i, r] = (0.0 if j < 0 else av[j, r]) + sx[i, r] * qdd[i] + e[r] * x
+
+
+@kernel
+def add_regressor(n, parent, oR, op, ax, sx, w, v, aw, av, g, scale, Y):
+    """``Y += scale * Y_rnea`` (n, 10 n): the joint-torque regressor of RNEA at the
+    motion ``(w, v, aw, av)`` (`arm_motion`) with gravity ``g`` (3,; zeros: none),
+    Pinocchio's ``computeJointTorqueRegressor`` (its parameters per link:
+    ``[m, m c (3), I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint frame's origin
+    in its axes, `SpatialArm.parameters`).
+
+    Link ``j``'s force in its frame is the body regressor times its parameters
+    (Featherstone's ``f = I a + v x* I v`` written linear in them): with the frame's
+    velocity ``(v_o, w)`` and spatial acceleration ``(a_o - g, alpha)``, ``alpha_o =
+    a_o - g + w x v_o``, the force is ``m alpha_o + alpha x h + w x (w x h)`` and the
+    moment ``I alpha + w x I w + h x alpha_o``; joint ``i`` (an ancestor of ``j``)
+    takes ``S_i`` of it moved to the world origin."""
+    B = np.empty((6, 10))
+    F = np.empty((6, 10))
+    L = np.empty((3, 6))
+    for j in range(n):
+        Rj = oR[j]
+        pj0, pj1, pj2 = op[j, 0], op[j, 1], op[j, 2]
+        # the frame's motion in its own axes, at its origin
+        wl = np.empty(3)
+        vl = np.empty(3)
+        al = np.empty(3)
+        bl = np.empty(3)
+        vo = (v[j, 0] + w[j, 1] * pj2 - w[j, 2] * pj1, v[j, 1] + w[j, 2] * pj0 - w[j, 0] * pj2,
+              v[j, 2] + w[j, 0] * pj1 - w[j, 1] * pj0)
+        ao = (av[j, 0] + aw[j, 1] * pj2 - aw[j, 2] * pj1 - g[0],
+              av[j, 1] + aw[j, 2] * pj0 - aw[j, 0] * pj2 - g[1],
+              av[j, 2] + aw[j, 0] * pj1 - aw[j, 1] * pj0 - g[2])
+        for r in range(3):
+            wl[r] = Rj[0, r] * w[j, 0] + Rj[1, r] * w[j, 1] + Rj[2, r] * w[j, 2]
+            vl[r] = Rj[0, r] * vo[0] + Rj[1, r] * vo[1] + Rj[2, r] * vo[2]
+            al[r] = Rj[0, r] * aw[j, 0] + Rj[1, r] * aw[j, 1] + Rj[2, r] * aw[j, 2]
+            bl[r] = Rj[0, r] * ao[0] + Rj[1, r] * ao[1] + Rj[2, r] * ao[2]
+        w0, w1, w2 = wl[0], wl[1], wl[2]
+        x0, x1, x2 = al[0], al[1], al[2]  # alpha
+        c0 = bl[0] + w1 * vl[2] - w2 * vl[1]  # alpha_o
+        c1 = bl[1] + w2 * vl[0] - w0 * vl[2]
+        c2 = bl[2] + w0 * vl[1] - w1 * vl[0]
+        for r in range(6):
+            for col in range(10):
+                B[r, col] = 0.0
+        B[0, 0], B[1, 0], B[2, 0] = c0, c1, c2
+        # force from h: ([alpha]x + [w]x^2) h, [w]x^2 = w w^T - |w|^2 I
+        ww = w0 * w0 + w1 * w1 + w2 * w2
+        wv = (w0, w1, w2)
+        for r in range(3):
+            for col in range(3):
+                B[r, 1 + col] = wv[r] * wv[col] - (ww if r == col else 0.0)
+        B[0, 2] -= x2
+        B[0, 3] += x1
+        B[1, 1] += x2
+        B[1, 3] -= x0
+        B[2, 1] -= x1
+        B[2, 2] += x0
+        # moment from h: h x alpha_o = -[alpha_o]x h
+        B[3, 2] += c2
+        B[3, 3] -= c1
+        B[4, 1] -= c2
+        B[4, 3] += c0
+        B[5, 1] += c1
+        B[5, 2] -= c0
+        # moment from I: L(alpha) + [w]x L(w)
+        for r in range(3):
+            for col in range(6):
+                L[r, col] = 0.0
+        L[0, 0], L[0, 1], L[0, 3] = w0, w1, w2
+        L[1, 1], L[1, 2], L[1, 4] = w0, w1, w2
+        L[2, 3], L[2, 4], L[2, 5] = w0, w1, w2
+        for col in range(6):
+            B[3, 4 + col] = w1 * L[2, col] - w2 * L[1, col]
+            B[4, 4 + col] = w2 * L[0, col] - w0 * L[2, col]
+            B[5, 4 + col] = w0 * L[1, col] - w1 * L[0, col]
+        B[3, 4] += x0
+        B[3, 5] += x1
+        B[3, 7] += x2
+        B[4, 5] += x0
+        B[4, 6] += x1
+        B[4, 8] += x2
+        B[5, 7] += x0
+        B[5, 8] += x1
+        B[5, 9] += x2
+        # to world axes at the world origin: f_w = R f, n_O = R n + p x f_w
+        for col in range(10):
+            for r in range(3):
+                F[r, col] = Rj[r, 0] * B[0, col] + Rj[r, 1] * B[1, col] + Rj[r, 2] * B[2, col]
+            for r in range(3):
+                F[3 + r, col] = Rj[r, 0] * B[3, col] + Rj[r, 1] * B[4, col] \
+                    + Rj[r, 2] * B[5, col]
+            F[3, col] += pj1 * F[2, col] - pj2 * F[1, col]
+            F[4, col] += pj2 * F[0, col] - pj0 * F[2, col]
+            F[5, col] += pj0 * F[1, col] - pj1 * F[0, col]
+        i = j
+        while i >= 0:  # tau_i = S_i . f = a_i . n_O + (p_i x a_i) . f_w
+            for col in range(10):
+                Y[i, 10 * j + col] += scale * (
+                    ax[i, 0] * F[3, col] + ax[i, 1] * F[4, col] + ax[i, 2] * F[5, col]
+                    + sx[i, 0] * F[0, col] + sx[i, 1] * F[1, col] + sx[i, 2] * F[2, col])
+            i = parent[i]
+
+
+@kernel
+def slotine_li_link_regressor(q, qd, qd_r, qdd_r, n, parent, place_R, place_p, axis, mass,
+                              lever, inertia, armature, tool_joint, tool_R, tool_p, gravity,
+                              Y):
+    """Fill ``Y`` (n, 10 n) with ``Y p = M qdd_r + C(q, qd) qd_r + g`` (the arm's tables,
+    `ArmTables`; `SpatialArm.slotine_li_regressor`'s: three regressor passes,
+    ``Y(q, 0, qdd_r)`` with gravity and ``(Y(q, qd + qd_r, 0) - Y(q, qd - qd_r, 0)) / 4``
+    without). The armature is not a link parameter: it is left out, as Pinocchio's
+    regressor leaves it."""
+    oR = np.empty((n, 3, 3))
+    vec = np.empty((6, n, 3))
+    op, ax, sx, w, v, aw = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5]
+    av = np.empty((n, 3))
+    arm_poses(q, n, parent, place_R, place_p, axis, oR, op, ax, sx)
+    for i in range(n):
+        for j in range(10 * n):
+            Y[i, j] = 0.0
+    z = np.zeros(n)
+    g0 = np.zeros(3)
+    arm_motion(n, parent, ax, sx, z, qdd_r, w, v, aw, av)
+    add_regressor(n, parent, oR, op, ax, sx, w, v, aw, av, gravity, 1.0, Y)
+    x = np.empty(n)
+    for sign in (1.0, -1.0):
+        for i in range(n):
+            x[i] = qd[i] + sign * qd_r[i]
+        arm_motion(n, parent, ax, sx, x, z, w, v, aw, av)
+        add_regressor(n, parent, oR, op, ax, sx, w, v, aw, av, g0, 0.25 * sign, Y)
+
+
+@kernel
+def jacobian_and_rate(q, qd, n, parent, place_R, place_p, axis, tool_joint, tool_R, tool_p,
+                      J, Jd):
+    """Fill the tool's ``J`` (6, n) (`arm_terms`') and its time derivative ``Jd`` (6, n)
+    along ``qd``: column ``i`` of an ancestor of the tool's joint is
+    ``(a_i x (p_t - p_i), a_i)``, so its rate is
+    ``(da_i x (p_t - p_i) + a_i x (dp_t - dp_i), da_i)`` with ``da_i = w_i x a_i`` and
+    ``dp`` the points' velocities (`SpatialArm.jacobians`)."""
+    oR = np.empty((n, 3, 3))
+    vec = np.empty((7, n, 3))
+    op, ax, sx, w, v, aw, av = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    arm_poses(q, n, parent, place_R, place_p, axis, oR, op, ax, sx)
+    arm_motion(n, parent, ax, sx, qd, np.zeros(n), w, v, aw, av)
+    jt = tool_joint
+    pt = np.empty(3)
+    for r in range(3):
+        pt[r] = oR[jt, r, 0] * tool_p[0] + oR[jt, r, 1] * tool_p[1] + oR[jt, r, 2] * tool_p[2] \
+            + op[jt, r]
+    vt = (v[jt, 0] + w[jt, 1] * pt[2] - w[jt, 2] * pt[1],
+          v[jt, 1] + w[jt, 2] * pt[0] - w[jt, 0] * pt[2],
+          v[jt, 2] + w[jt, 0] * pt[1] - w[jt, 1] * pt[0])
+    for i in range(n):
+        for r in range(6):
+            J[r, i] = 0.0
+            Jd[r, i] = 0.0
+    i = jt
+    while i >= 0:
+        a = (ax[i, 0], ax[i, 1], ax[i, 2])
+        d = (pt[0] - op[i, 0], pt[1] - op[i, 1], pt[2] - op[i, 2])
+        wi = (w[i, 0], w[i, 1], w[i, 2])
+        vp = (v[i, 0] + wi[1] * op[i, 2] - wi[2] * op[i, 1],  # the joint origin's velocity
+              v[i, 1] + wi[2] * op[i, 0] - wi[0] * op[i, 2],
+              v[i, 2] + wi[0] * op[i, 1] - wi[1] * op[i, 0])
+        da = (wi[1] * a[2] - wi[2] * a[1], wi[2] * a[0] - wi[0] * a[2],
+              wi[0] * a[1] - wi[1] * a[0])
+        dd = (vt[0] - vp[0], vt[1] - vp[1], vt[2] - vp[2])
+        for r in range(3):
+            r1, r2 = (r + 1) % 3, (r + 2) % 3
+            J[r, i] = a[r1] * d[r2] - a[r2] * d[r1]
+            J[3 + r, i] = a[r]
+            Jd[r, i] = da[r1] * d[r2] - da[r2] * d[r1] + a[r1] * dd[r2] - a[r2] * dd[r1]
+            Jd[3 + r, i] = da[r]
+        i = parent[i]
 
 
 def made_up_tables(K: int = 2, n: int = 7) -> tuple[np.ndarray, ...]:

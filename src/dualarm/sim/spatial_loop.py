@@ -23,8 +23,10 @@ import numpy as np
 
 from ..control.spatial_kernels import (
     LAW_CT,
+    LAW_FULL,
     SpatialLaw,
     computed_torque_step,
+    full_adaptive_step,
     reduced_adaptive_step,
 )
 from ..control.spatial_trajectory import segments_reference
@@ -98,6 +100,18 @@ def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, 
         for i in range(c.size):  # SpatialReducedAdaptive's projection=True
             if c[i] <= floor[i] and c_dot[i] < 0:
                 c_dot[i] = 0.0
+    return close_loop(y, tau, c_dot, limit, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns,
+                      plant_r, plant_R, plant_mass, plant_com, plant_inertia, gravity, kv, kp)
+
+
+@kernel
+def close_loop(y, tau, c_dot, limit, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns, plant_r,
+               plant_R, plant_mass, plant_com, plant_inertia, gravity, kv, kp):
+    """`loop_rate`'s output from the law's ``tau`` and ``c_dot``: the torques clipped to
+    ``limit``, the plant's rate under them (`chain_rate_factored` with the arms'
+    factors) and the estimates' rate after it."""
+    N = tau.size
+    n_plant = 2 * N + 18
     for i in range(N):
         tau[i] = min(max(tau[i], -limit[i]), limit[i])
     plant_rate, F = chain_rate_factored(y[:n_plant], Ls, JMis, Qs, hs, Js, jdqs, tool_p,
@@ -148,10 +162,28 @@ def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, arm
                 plant_inertia, kv, kp, limit):
     """`loop_rate` with the arm terms at ``y``'s joints computed first from the arms'
     tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ... ``arm_gravity``),
-    all in one compiled call."""
-    _, _, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
+    all in one compiled call; the full-order law (`LAW_FULL`) from the tables too
+    (`dualarm.control.spatial_kernels.full_adaptive_step`)."""
+    qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
         y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
         tool_R0, tool_p0, arm_gravity)
+    if law == LAW_FULL:
+        N = 0
+        for k in range(ns.shape[0]):
+            N += ns[k]
+        p = y[2 * N:2 * N + 3].copy()
+        R = y[2 * N + 3:2 * N + 12].copy().reshape(3, 3)
+        V = y[2 * N + 12:2 * N + 18].copy()
+        E = matmul(R, R_d.T)
+        eR, Jlog = log3_and_jlog3(E)
+        tau, c_dot, _, _ = full_adaptive_step(
+            parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
+            tool_R0, tool_p0, arm_gravity, qs, qds, ns, grasp_r, q_ref, has_ref, wq, p, R, V,
+            p_d, V_d, Vdot_d, E, eR, Jlog, lam, gravity, y[2 * N + 18:].copy(), gamma, adapt)
+        Ls, _, JMis, Qs = arm_factors(Ms, Js, ns)
+        return close_loop(y, tau, c_dot, limit, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R,
+                          ns, plant_r, plant_R, plant_mass, plant_com, plant_inertia, gravity,
+                          kv, kp)
     return loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref,
                      has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
                      internal, squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass,
@@ -279,6 +311,9 @@ class SpatialLoop:
             o += m
         if self.terms not in TERMS:
             raise ValueError(f"terms must be one of {TERMS}, got {self.terms!r}")
+        if self.terms == "pinocchio" and self.law.law == LAW_FULL:
+            raise ValueError("the full-order law runs on the compiled arm terms only "
+                             "(terms='compiled')")
         object.__setattr__(self, "_arrays", (Ms, hs, gs, Js, jdqs, tool_p, tool_R))
         object.__setattr__(self, "_tables", stack_tables(arms))
         segments = getattr(self.reference, "segments", None)
