@@ -455,15 +455,13 @@ def _spatial(args) -> int:
     """``dualarm run`` on a spatial scenario (`dualarm.study.spatial`)."""
     from .study.spatial import load_spatial, run_spatial
 
-    if args.dask:
-        raise DualarmError("--dask: spatial scenarios run on local processes only (for now)")
     if args.jobs is not None and args.jobs < 1:
         raise DualarmError(f"--jobs must be >= 1, got {args.jobs}")
     spec = load_spatial(args.scenario, args.set)
     out = Path(args.out) if args.out else _default_out(args, spec.name, "scenario")
     t0 = time.perf_counter()
     rows = run_spatial(spec, out, jobs=args.jobs, force=args.force,
-                       figures=not args.no_figures, quiet=args.quiet)
+                       figures=not args.no_figures, quiet=args.quiet, dask=args.dask)
     if not args.quiet:
         print((out / "summary.md").read_text(encoding="utf-8"), end="")
         print(f"wrote {out}/ (summary.csv, summary.md, runs/, "

@@ -1,6 +1,7 @@
 """The arms' terms in compiled code (`dualarm.model.spatial_rnea`) against Pinocchio's
-(`SpatialArm.control_terms`, `tool_pose`): mass matrix with armature, non-linear
-effects, gravity, the tool's Jacobian, ``Jdot qd`` and pose, for the built-in arms, the
+(`SpatialArm.control_terms`, `tool_pose`, `slotine_li_regressor`, `jacobians`): mass
+matrix with armature, non-linear effects, gravity, the tool's Jacobian, its rate,
+``Jdot qd`` and pose, and the links' Slotine-Li regressor, for the built-in arms, the
 named robots, an arm with joint axes off the frames' axes and a branched model."""
 
 from __future__ import annotations
@@ -12,7 +13,13 @@ pytest.importorskip("pinocchio")
 
 from dualarm.model.spatial_arm import SpatialArm  # noqa: E402
 from dualarm.model.spatial_chain import rotation  # noqa: E402
-from dualarm.model.spatial_rnea import arm_tables, arm_terms, stack_tables  # noqa: E402
+from dualarm.model.spatial_rnea import (  # noqa: E402
+    arm_tables,
+    arm_terms,
+    jacobian_and_rate,
+    slotine_li_link_regressor,
+    stack_tables,
+)
 
 RNG = np.random.default_rng(11)
 
@@ -102,3 +109,23 @@ def test_stacked_tables_pad_the_shorter_arm():
     assert parent[0, :6].tolist() == list(range(-1, 5))
     assert tool_joint.tolist() == [5, 6]
     assert np.allclose(gravity, [[0, 0, -9.81]] * 2)
+
+
+@pytest.mark.parametrize("make", ARMS)
+def test_compiled_link_regressor_and_jacobian_rate_are_pinocchios(make):
+    arm = make()
+    n = arm.n
+    tables = arm_tables(arm)
+    for _ in range(3):
+        q = np.clip(RNG.uniform(-1.5, 1.5, n), arm.q_min, arm.q_max)
+        qd, qd_r, qdd_r = (RNG.uniform(-2.0, 2.0, n) for _ in range(3))
+        Y = np.full((n, 10 * n), np.nan)
+        slotine_li_link_regressor(q, qd, qd_r, qdd_r, n, *tables, Y)
+        want = arm.slotine_li_regressor(q, qd, qd_r, qdd_r)
+        assert np.abs(Y - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
+        J, Jd = np.full((6, n), np.nan), np.full((6, n), np.nan)
+        jacobian_and_rate(q, qd, n, tables.parent, tables.place_R, tables.place_p,
+                          tables.axis, tables.tool_joint, tables.tool_R, tables.tool_p, J, Jd)
+        J0, Jd0 = arm.jacobians(q, qd)
+        assert np.abs(J - J0).max() <= 1e-12 and np.abs(Jd - Jd0).max() <= 1e-12 * max(
+            1.0, np.abs(Jd0).max())

@@ -262,3 +262,61 @@ def test_a_path_the_pandas_cannot_hold_still_is_refused(tmp_path, capsys):
     assert cli.main(["scenario", "check", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "past its limit of 12 N m" in err[0] and "at t = " in err[0], err
+
+
+@pytest.mark.slow
+def test_a_spatial_run_on_dask_writes_what_the_local_pool_writes(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    path = _write(tmp_path)
+    sets = [*QUICK[:4], "--set", 'controllers.run=["computed_torque", "reduced"]',
+            "--set", "cases.ratios=[0.2, 1.0, 5.0]"]
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "local"), "--jobs", "2",
+                     "--no-figures", *sets]) == 0
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "dask"), "--jobs", "2",
+                     "--no-figures", "--dask", "local", *sets]) == 0
+    names = sorted(p.name for p in (tmp_path / "local" / "runs").iterdir())
+    assert len(names) == 6 and names == sorted(p.name for p in (tmp_path / "dask" / "runs"
+                                                               ).iterdir())
+    for name in ("summary.csv", *(f"runs/{n}" for n in names)):
+        assert (tmp_path / "dask" / name).read_text() == (tmp_path / "local" / name
+                                                          ).read_text(), name
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_spatial_run_keeps_the_finished_runs_and_a_rerun_ends_it(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = _write(tmp_path)
+    out = tmp_path / "res"
+    sets = ["--set", 'controllers.run=["reduced_arms", "full", "reduced"]']  # they complete
+    cmd = [sys.executable, "-m", "dualarm", "run", str(path), "--out", str(out), "--jobs", "2",
+           "--no-figures", *sets]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120:  # until a first run is kept
+            manifest = out / "spatial.json"
+            if manifest.is_file() and json.loads(manifest.read_text())["runs"]:
+                break
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "interrupted; finished runs are kept" in err and "Traceback" not in err
+    manifest = json.loads((out / "spatial.json").read_text())
+    kept = set(manifest["runs"])
+    assert manifest["complete"] is False and 1 <= len(kept) < 9
+    assert all((out / "runs" / f"{n}.csv").is_file() for n in kept)
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"({len(kept)} kept from the last run)" in again.stdout
+    assert json.loads((out / "spatial.json").read_text())["complete"] is True

@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -377,12 +377,43 @@ SUMMARY_COLUMNS = ("controller", "ratio", "estimates", "status", "t_end", "rms_p
                    "max_internal_force_N", "max_internal_moment_Nm")
 
 
+def _failed(name: str, ratio: float, exc: Exception) -> tuple[str, dict, None]:
+    """The metrics of a run whose worker failed (not the run: a Dask worker that died)."""
+    nan = math.nan
+    return name, {"controller": name, "ratio": ratio, "estimates": 0,
+                  "status": f"worker failed: {type(exc).__name__}: {exc}", "t_end": 0.0,
+                  **dict.fromkeys(SUMMARY_COLUMNS[5:], nan)}, None
+
+
+def _warm_worker(_scn: dict) -> float:
+    """Load the spatial kernels in a Dask worker (from the package's cache)."""
+    import time
+
+    from ..control import spatial_kernels
+    from ..sim import spatial_loop
+
+    t0 = time.perf_counter()
+    spatial_kernels.warm_up()
+    spatial_loop.warm_up()
+    return time.perf_counter() - t0
+
+
 def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force: bool = False,
                 figures: bool = True, quiet: bool = False, text: str | None = None,
-                checked: _Built | None = None) -> list[dict]:
+                checked: _Built | None = None, dask: str | None = None) -> list[dict]:
     """Run every listed controller of ``spec`` into the folder ``out`` (module
     docstring) and return the summary rows (`SUMMARY_COLUMNS`). ``checked``: this
-    scenario's `check_spatial`, if the caller has already run it."""
+    scenario's `check_spatial`, if the caller has already run it. ``jobs``: worker
+    processes (default: one per core); ``dask``: run on Dask instead (``"local"``: a
+    LocalCluster of ``jobs`` workers, or a scheduler's address), through the same
+    executor layer as planar studies (`dualarm.study.executors`).
+
+    Ctrl-C lets the running controllers finish and keeps them (a second one stops at
+    once), then raises ``KeyboardInterrupt``: the folder holds the finished runs and
+    a rerun of the same scenario runs the rest."""
+    from .executors import drive, open_backend, require_dask
+
+    require_dask(dask)
     check_folder(out, "spatial", force=force)
     # everything checked before the first file is written
     b = check_spatial(spec) if checked is None else checked
@@ -410,19 +441,36 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
         print(f"{spec.name}: {n_ctl} controller(s){at} on {len(b.plant.arms)} arms "
               f"({', '.join(a.name for a in b.plant.arms)}){kept} -> {out}", flush=True)
     workers = max(1, min(len(todo), jobs or os.cpu_count() or 1))
+    failed: dict = {}
+
+    def record(run: tuple, result: tuple) -> None:
+        name, metrics, csv = result
+        if csv is None:  # its worker failed: reported, not kept (a rerun runs it)
+            failed[name] = metrics
+        else:
+            atomic_write(out / "runs" / f"{name}.csv", csv)
+            done[name] = metrics
+            _write_manifest(out, spec, done, complete=False)
+        if not quiet:
+            print(f"  {name:18s} {metrics['rms_position_mm']:9.3g} mm "
+                  f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}", flush=True)
+
     if todo:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(_one, spec, *r) for r in todo]
-            for fut in futures:
-                name, metrics, csv = fut.result()
-                atomic_write(out / "runs" / f"{name}.csv", csv)
-                done[name] = metrics
-                _write_manifest(out, spec, done, complete=False)
-                if not quiet:
-                    print(f"  {name:18s} {metrics['rms_position_mm']:9.3g} mm "
-                          f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}",
-                          flush=True)
-    rows = [done[n] for n in names]
+        log = None if quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+        backend = open_backend(workers, dask, log, _warm_worker)
+        try:
+            if backend.warm_workers is not None:
+                backend.warm_workers({})
+            stop = drive(backend, todo, lambda r: (_one, (spec, *r)), record,
+                         lambda r, exc: _failed(r[0], r[2], exc), log)
+        finally:
+            backend.close()
+        if stop == "broken":
+            raise DualarmError(f"a worker process died; the {len(done)} finished run(s) are "
+                               f"kept in {out}; rerun the same command to run the rest")
+        if stop is not None:  # Ctrl-C: the finished runs are kept, the folder incomplete
+            raise KeyboardInterrupt
+    rows = [done.get(n) or failed[n] for n in names]
     _write_summary(out, rows, "cases" in spec.data)
     if figures:
         from ..plotting.spatial import write_spatial_figure
@@ -430,13 +478,13 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
         for ratio in dict.fromkeys(r for _, _, r in runs):  # one figure per ratio
             these = {ctl: {**_read_run(out / "runs" / f"{i}.csv"),
                            "stopped": done[i]["status"] != "completed"}
-                     for i, ctl, r in runs if r == ratio}
+                     for i, ctl, r in runs if r == ratio and i in done}
             cases = "cases" in spec.data
             stem = f"spatial_errors_r{ratio:g}" if cases else "spatial_errors"
             write_spatial_figure(out / "figures" / stem, these,
                                  _payload(spec.data["payload"], ratio).parameters(),
                                  f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
-    _write_manifest(out, spec, done, complete=True)
+    _write_manifest(out, spec, done, complete=not failed)
     return rows
 
 
