@@ -192,18 +192,33 @@ def _null_basis_into(J, Z, Nm, A6, L6, X, v):
     """`_null_basis` into ``Z`` (n - 6, n), with scratch ``Nm`` (n, n), ``A6``, ``L6``
     (6, 6), ``X`` (6, n) and ``v`` (n,)."""
     n = J.shape[1]
-    matmul_into(J, J.T, A6)
+    for r in range(6):  # J J^T
+        for c in range(r, 6):
+            t = 0.0
+            for m in range(n):
+                t += J[r, m] * J[c, m]
+            A6[r, c] = t
+            A6[c, r] = t
     ok = cholesky_into(A6, L6)
-    for j in range(n):  # X = (J J^T)^-1 J, column by column
+    for j in range(n):  # X = (J J^T)^-1 J, column by column (loops written out)
         for i in range(6):
-            v[i] = J[i, j] if ok else np.nan
-        cho_solve_into(L6, v[:6], v[:6])
+            t = J[i, j] if ok else np.nan
+            for m in range(i):
+                t -= L6[i, m] * v[m]
+            v[i] = t / L6[i, i]
+        for i in range(5, -1, -1):
+            t = v[i]
+            for m in range(i + 1, 6):
+                t -= L6[m, i] * v[m]
+            v[i] = t / L6[i, i]
         for i in range(6):
             X[i, j] = v[i]
-    matmul_into(J.T, X, Nm)
-    for i in range(n):
+    for i in range(n):  # N = I - J^T X
         for j in range(n):
-            Nm[i, j] = (1.0 if i == j else 0.0) - Nm[i, j]
+            t = 1.0 if i == j else 0.0
+            for m in range(6):
+                t -= J[m, i] * X[m, j]
+            Nm[i, j] = t
     for i in range(n - 6):
         best, jb = -1.0, 0
         for j in range(n):  # the column with most left after the vectors so far
@@ -456,13 +471,23 @@ def distribute_factored(Minvs, JMis, Qs, hs, gs, Js, jdqs, qs, qds, ns, grasp_r,
     for i in range(n_int):
         rhs[6 + i] = BF[i]
     NN = np.empty((m, m))
-    matmul_into(rows, rows.T, NN)
+    for i in range(m):  # rows rows^T (loops written out)
+        for j in range(i, m):
+            t = 0.0
+            for c in range(N):
+                t += rows[i, c] * rows[j, c]
+            NN[i, j] = t
+            NN[j, i] = t
     LN = np.zeros((m, m))
     if not cholesky_into(NN, LN):
         LN[:] = np.nan
     cho_solve_into(LN, rhs, rhs)
     tau = np.empty(N)
-    matvec_into(rows.T, rhs, tau)
+    for c in range(N):
+        t = 0.0
+        for i in range(m):
+            t += rows[i, c] * rhs[i]
+        tau[c] = t
     if mode == MODE_GRAVITY:
         o = 0
         for k in range(K):

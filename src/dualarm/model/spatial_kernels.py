@@ -171,29 +171,70 @@ def arm_factors(Ms, Js, ns):
     Qs = np.zeros((K, 6, 6))
     A6 = np.empty((6, 6))
     L6 = np.zeros((6, 6))
-    b = np.empty(nmax)
-    for k in range(K):
+    X = np.empty((nmax, nmax))
+    for k in range(K):  # loops written out: no call, no view per column
         n = ns[k]
-        L = Ls[k, :n, :n]
-        _nan_if(cholesky_into(Ms[k, :n, :n].T, L), L)  # the transpose's lower = M's upper
-        Minv = Minvs[k, :n, :n]
-        for col in range(n):
+        ok = True
+        for j in range(n):  # Cholesky of M (its upper triangle: M[i, j] for i <= j)
+            d = Ms[k, j, j]
+            for m in range(j):
+                d -= Ls[k, j, m] * Ls[k, j, m]
+            if not d > 0.0:
+                ok = False
+                break
+            d = np.sqrt(d)
+            Ls[k, j, j] = d
+            for i in range(j + 1, n):
+                t = Ms[k, j, i]
+                for m in range(j):
+                    t -= Ls[k, i, m] * Ls[k, j, m]
+                Ls[k, i, j] = t / d
+        if not ok:
             for i in range(n):
-                b[i] = 1.0 if i == col else 0.0
-            cho_solve_into(L, b[:n], b[:n])
+                for j in range(n):
+                    Ls[k, i, j] = np.nan
+        # L^-1 (lower), then M^-1 = L^-T L^-1
+        for j in range(n):
             for i in range(n):
-                Minv[i, col] = b[i]
-        J = Js[k, :, :n]
-        JMi = JMis[k, :, :n]
-        matmul_into(J, Minv, JMi)
-        matmul_into(JMi, J.T, A6)
+                X[i, j] = 0.0
+            X[j, j] = 1.0 / Ls[k, j, j]
+            for i in range(j + 1, n):
+                t = 0.0
+                for m in range(j, i):
+                    t -= Ls[k, i, m] * X[m, j]
+                X[i, j] = t / Ls[k, i, i]
+        for i in range(n):
+            for j in range(i, n):
+                t = 0.0
+                for m in range(j, n):
+                    t += X[m, i] * X[m, j]
+                Minvs[k, i, j] = t
+                Minvs[k, j, i] = t
+        for r in range(6):  # J M^-1
+            for j in range(n):
+                t = 0.0
+                for m in range(n):
+                    t += Js[k, r, m] * Minvs[k, m, j]
+                JMis[k, r, j] = t
+        for r in range(6):  # J M^-1 J^T
+            for c in range(r, 6):
+                t = 0.0
+                for m in range(n):
+                    t += JMis[k, r, m] * Js[k, c, m]
+                A6[r, c] = t
+                A6[c, r] = t
         _nan_if(cholesky_into(A6, L6), L6)
-        for col in range(6):
+        for j in range(6):  # Q = (L6 L6^T)^-1, column by column
             for i in range(6):
-                b[i] = 1.0 if i == col else 0.0
-            cho_solve_into(L6, b[:6], b[:6])
-            for i in range(6):
-                Qs[k, i, col] = b[i]
+                t = 1.0 if i == j else 0.0
+                for m in range(i):
+                    t -= L6[i, m] * X[m, 0]
+                X[i, 0] = t / L6[i, i]
+            for i in range(5, -1, -1):
+                t = X[i, 0]
+                for m in range(i + 1, 6):
+                    t -= L6[m, i] * Qs[k, m, j]
+                Qs[k, i, j] = t / L6[i, i]
     return Ls, Minvs, JMis, Qs
 
 
