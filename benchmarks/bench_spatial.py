@@ -140,19 +140,24 @@ if __name__ == "__main__":
     from dualarm.model.spatial_rnea import chain_arm_terms
     from dualarm.sim.spatial_loop import SpatialLoop
 
-    for name in ("computed torque", "reduced adaptive"):
+    for name in ("computed torque", "reduced adaptive", "full adaptive"):
         ctl = ctls[name]
         loop = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0))
-        on_pin = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0), terms="pinocchio")
         y_c = np.concatenate([y, ctl.initial_state()])
         # this box's timings wander by up to 2x from one second to the next: the best of 30
         t_f = best_us(lambda loop=loop, y_c=y_c: loop.rate(0.5, y_c), 300)
+        if name == "full adaptive":  # its law needs the compiled terms
+            print(f"closed-loop right-hand side ({name}, the fused compiled loop): "
+                  f"{t_f:6.1f} us ({t_f / t_raw:.1f} x the constraintDynamics call)")
+            continue
+        on_pin = SpatialLoop(system, ctl.spatial_law(), move, (20.0, 100.0), terms="pinocchio")
         t_p = best_us(lambda loop=on_pin, y_c=y_c: loop.rate(0.5, y_c), 300)
         print(f"closed-loop right-hand side ({name}, the fused compiled loop, "
               f"simulate_spatial's default): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
               f"constraintDynamics call; target 3 x); with Pinocchio's arm terms "
               f"(terms='pinocchio') {t_p:.1f} us")
     qs, qds = np.stack([y[:7], y[7:14]]), np.stack([y[14:21], y[21:28]])
+    loop = SpatialLoop(system, ctls["reduced adaptive"].spatial_law(), move, (20.0, 100.0))
     arrays = loop._arrays
     t_arms = best_us(lambda: chain_arm_terms(qs, qds, np.array([7, 7]), *loop._tables,
                                              *arrays), 1000)

@@ -25,7 +25,7 @@ from .spatial_kernels import (
     MODE_CT,
     SpatialLaw,
     StepConstants,
-    arm_arrays,
+    compiled_arrays,
     computed_torque_step,
     contiguous,
     factored,
@@ -239,7 +239,7 @@ class SpatialComputedTorque(SpatialController):
         if rule is not None:
             k = self._k
             tau, f = computed_torque_step(
-                *factored(arm_arrays(self.model, s, k.ns), k.ns), k.ns, k.grasp_r, k.q_ref,
+                *factored(compiled_arrays(k, self.model, s), k.ns), k.ns, k.grasp_r, k.q_ref,
                 k.has_ref,
                 float(self.wq), k.mass, k.com, k.inertia, k.gravity, contiguous(s.R),
                 contiguous(s.V), e, ed, contiguous(ref.Vdot), float(self.lam), *rule)

@@ -28,7 +28,6 @@ import numpy as np
 from ..model.so3 import cross
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3_and_jacobian, skew
 from ..model.spatial_regressor import PSEUDO_INERTIA_BASIS, payload_regressor, pseudo_inertia
-from ..model.spatial_rnea import stack_tables
 from .adaptive import check_lambda, positive_vector
 from .base import ControlOutput
 from .spatial import (
@@ -52,7 +51,7 @@ from .spatial_kernels import (
     MODE_GRAVITY,
     SpatialLaw,
     StepConstants,
-    arm_arrays,
+    compiled_arrays,
     contiguous,
     factored,
     full_adaptive_step,
@@ -276,7 +275,7 @@ class SpatialReducedAdaptive(SpatialController):
         E = R @ ref.R.T
         eR, Jlog = log3_and_jacobian(E)
         tau, c_dot, f, sv = reduced_adaptive_step(
-            *factored(arm_arrays(self.model, s, k.ns), k.ns), k.ns, k.grasp_r, k.q_ref,
+            *factored(compiled_arrays(k, self.model, s), k.ns), k.ns, k.grasp_r, k.q_ref,
             k.has_ref,
             float(self.wq), k.mass, k.com, k.inertia, k.gravity, cont(s.p), R, cont(s.V),
             cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog, float(self.lam), cont(c),
@@ -362,7 +361,6 @@ class SpatialFullAdaptive(SpatialController):
     state_names: tuple[str, ...] = field(default=(), init=False)
     _gamma: np.ndarray = field(init=False, repr=False, compare=False)
     _k: StepConstants = field(init=False, repr=False, compare=False)
-    _tables: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lam", check_lambda(self.lam))
@@ -382,7 +380,6 @@ class SpatialFullAdaptive(SpatialController):
                  for n in PARAMETER_NAMES] + [f"p_hat_{n}" for n in PARAMETER_NAMES]
         object.__setattr__(self, "state_names", tuple(names))
         object.__setattr__(self, "_k", step_constants(self.model, self.q_ref))
-        object.__setattr__(self, "_tables", stack_tables(self.model.arms))
 
     def spatial_law(self) -> SpatialLaw | None:
         """`SpatialLaw` of `compute` (None with ``compiled=False`` or a ``squeeze``)."""
@@ -464,7 +461,7 @@ class SpatialFullAdaptive(SpatialController):
         E = R @ ref.R.T
         eR, Jlog = log3_and_jacobian(E)
         tau, c_dot, f, sv = full_adaptive_step(
-            *self._tables, qs, qds, k.ns, k.grasp_r, k.q_ref, k.has_ref, float(self.wq),
+            *k.tables, qs, qds, k.ns, k.grasp_r, k.q_ref, k.has_ref, float(self.wq),
             cont(s.p), R, cont(s.V), cont(ref.p), cont(ref.V), cont(ref.Vdot), E, eR, Jlog,
             float(self.lam), k.gravity, cont(c), self._gamma, bool(self.adapt))
         return ControlOutput(tau, c_dot, f, sv)

@@ -42,13 +42,19 @@ from ..model.linalg import (
     matvec_into,
 )
 from ..model.spatial_kernels import arm_factors, cross3, payload_terms, skew3, spd_factor
-from ..model.spatial_rnea import jacobian_and_rate, made_up_tables, slotine_li_link_regressor
+from ..model.spatial_rnea import (
+    jacobian_and_rate,
+    made_up_tables,
+    slotine_li_link_regressor,
+    stack_tables,
+    stacked_terms,
+)
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "LAW_FULL",
            "SpatialLaw", "full_adaptive_step",
            "internal_rule", "grasp_transpose", "internal_rows", "squeeze_wrench",
            "StepConstants", "step_constants",
-           "joint_arrays", "arm_arrays", "factored", "contiguous", "distribute",
+           "joint_arrays", "arm_arrays", "compiled_arrays", "factored", "contiguous", "distribute",
            "distribute_factored", "payload_regressor",
            "reduced_adaptive_step", "computed_torque_step", "full_references", "warm_up"]
 
@@ -683,7 +689,8 @@ class StepConstants(NamedTuple):
     """What a compiled step takes of the model and the posture (`step_constants`):
     ``ns`` (K,) joints per arm, ``grasp_r`` (K, 3), ``q_ref`` (K, n) padded (zeros
     and ``has_ref`` False without one), the model payload's ``mass``, ``com`` (3,),
-    ``inertia`` (3, 3) and ``gravity`` (3,)."""
+    ``inertia`` (3, 3) and ``gravity`` (3,), and the model arms' tables
+    (`dualarm.model.spatial_rnea.stack_tables`, read when the controller is built)."""
 
     ns: np.ndarray
     grasp_r: np.ndarray
@@ -693,6 +700,7 @@ class StepConstants(NamedTuple):
     com: np.ndarray
     inertia: np.ndarray
     gravity: np.ndarray
+    tables: tuple = ()
 
 
 class SpatialLaw(NamedTuple):
@@ -752,7 +760,16 @@ def step_constants(model, q_ref) -> StepConstants:
     return StepConstants(ns, np.array([r for r, _ in pl.grasps], dtype=float), ref,
                          q_ref is not None, float(pl.mass), np.array(pl.com, dtype=float),
                          np.array(pl.inertia, dtype=float),
-                         np.array(model.gravity, dtype=float))
+                         np.array(model.gravity, dtype=float), stack_tables(model.arms))
+
+
+def compiled_arrays(k: StepConstants, model, s) -> tuple[np.ndarray, ...]:
+    """`arm_arrays`' ``(Ms, hs, gs, Js, jdqs, qs, qds)`` at state ``s`` from the arms'
+    compiled terms (`dualarm.model.spatial_rnea.stacked_terms` over ``k.tables``)
+    instead of Pinocchio's calls: the same numbers to rounding."""
+    qs, qds = joint_arrays(model, s, k.ns)
+    Ms, hs, gs, Js, jdqs, _, _ = stacked_terms(qs, qds, k.ns, *k.tables)
+    return Ms, hs, gs, Js, jdqs, qs, qds
 
 
 def joint_arrays(model, s, ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

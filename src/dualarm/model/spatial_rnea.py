@@ -40,7 +40,7 @@ from .jit import kernel
 
 __all__ = ["ArmTables", "arm_tables", "stack_tables", "arm_terms", "chain_arm_terms",
            "arm_poses", "arm_motion", "add_regressor", "slotine_li_link_regressor",
-           "jacobian_and_rate", "made_up_tables", "warm_up"]
+           "jacobian_and_rate", "stacked_terms", "made_up_tables", "warm_up"]
 
 
 class ArmTables(NamedTuple):
@@ -598,6 +598,25 @@ def jacobian_and_rate(q, qd, n, parent, place_R, place_p, axis, tool_joint, tool
         i = parent[i]
 
 
+@kernel
+def stacked_terms(qs, qds, ns, parent, place_R, place_p, axis, mass, lever, inertia, armature,
+                  tool_joint, tool_R, tool_p, gravity):
+    """`chain_arm_terms` into new arrays: ``(Ms, hs, gs, Js, jdqs, tool_ps, tool_Rs)``
+    (K, ...) at the stacked joints ``qs``, ``qds`` (K, n)."""
+    K, nmax = qs.shape
+    Ms = np.zeros((K, nmax, nmax))
+    hs = np.zeros((K, nmax))
+    gs = np.zeros((K, nmax))
+    Js = np.zeros((K, 6, nmax))
+    jdqs = np.zeros((K, 6))
+    tool_ps = np.zeros((K, 3))
+    tool_Rs = np.zeros((K, 3, 3))
+    chain_arm_terms(qs, qds, ns, parent, place_R, place_p, axis, mass, lever, inertia,
+                    armature, tool_joint, tool_R, tool_p, gravity, Ms, hs, gs, Js, jdqs,
+                    tool_ps, tool_Rs)
+    return Ms, hs, gs, Js, jdqs, tool_ps, tool_Rs
+
+
 def made_up_tables(K: int = 2, n: int = 7) -> tuple[np.ndarray, ...]:
     """`stack_tables`'s arrays for K made-up serial arms of n joints about z (to
     compile the kernels without Pinocchio)."""
@@ -616,7 +635,5 @@ def warm_up() -> None:
     """Compile (or load) `chain_arm_terms` on made-up serial arms (no Pinocchio
     needed: the package's build calls this, `dualarm.study.kernel_cache`)."""
     K, n = 2, 7
-    chain_arm_terms(np.zeros((K, n)), np.zeros((K, n)), np.full(K, n, dtype=np.int64),
-                    *made_up_tables(K, n), np.zeros((K, n, n)), np.zeros((K, n)),
-                    np.zeros((K, n)), np.zeros((K, 6, n)), np.zeros((K, 6)), np.zeros((K, 3)),
-                    np.zeros((K, 3, 3)))
+    stacked_terms(np.zeros((K, n)), np.zeros((K, n)), np.full(K, n, dtype=np.int64),
+                  *made_up_tables(K, n))

@@ -34,10 +34,10 @@ from ..model.jit import kernel
 from ..model.linalg import matmul
 from ..model.spatial_chain import SpatialSystem
 from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_jlog3
-from ..model.spatial_rnea import chain_arm_terms, made_up_tables, stack_tables
+from ..model.spatial_rnea import made_up_tables, stack_tables, stacked_terms
 
 __all__ = ["SpatialLoop", "CompiledChain", "loop_rate", "tables_rate", "segments_rate",
-           "plant_rate", "terms_at", "shares_arms", "warm_up", "TERMS"]
+           "segments_dy", "plant_rate", "terms_at", "shares_arms", "warm_up", "TERMS"]
 
 #: Where `SpatialLoop` gets the arm terms.
 TERMS = ("compiled", "pinocchio")
@@ -141,16 +141,9 @@ def terms_at(y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, ar
         qs[k, :ns[k]] = y[o:o + ns[k]]
         qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
         o += ns[k]
-    Ms = np.zeros((K, nmax, nmax))
-    hs = np.zeros((K, nmax))
-    gs = np.zeros((K, nmax))
-    Js = np.zeros((K, 6, nmax))
-    jdqs = np.zeros((K, 6))
-    tool_p = np.zeros((K, 3))
-    tool_R = np.zeros((K, 3, 3))
-    chain_arm_terms(qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
-                    armature, tool_joint, tool_R0, tool_p0, arm_gravity, Ms, hs, gs, Js, jdqs,
-                    tool_p, tool_R)
+    Ms, hs, gs, Js, jdqs, tool_p, tool_R = stacked_terms(
+        qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+        tool_joint, tool_R0, tool_p0, arm_gravity)
     return qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R
 
 
@@ -256,6 +249,20 @@ def segments_rate(t, y, segs, parent, place_R, place_p, axis, mass_l, lever, ine
                        plant_mass, plant_com, plant_inertia, kv, kp, limit)
 
 
+@kernel
+def segments_dy(t, y, segs, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
+                armature, tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref,
+                has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
+                internal, squeeze, plant_r, plant_R, plant_mass, plant_com, plant_inertia,
+                kv, kp, limit):
+    """`segments_rate`'s ``dy/dt`` alone (the integrator's right-hand side)."""
+    return segments_rate(t, y, segs, parent, place_R, place_p, axis, mass_l, lever,
+                         inertia_l, armature, tool_joint, tool_R0, tool_p0, arm_gravity, ns,
+                         law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam,
+                         gamma, adapt, mode, floor, internal, squeeze, plant_r, plant_R,
+                         plant_mass, plant_com, plant_inertia, kv, kp, limit)[0]
+
+
 @dataclass(frozen=True, eq=False)
 class SpatialLoop:
     """The closed loop's right-hand side ``rate(t, y)`` of a plant, a controller with a
@@ -290,6 +297,7 @@ class SpatialLoop:
     terms: str = "compiled"
     _tables: tuple = field(init=False, repr=False)
     _segments: np.ndarray | None = field(init=False, repr=False)
+    _args: tuple = field(init=False, repr=False)
     _arrays: tuple = field(init=False, repr=False)
     _views: tuple = field(init=False, repr=False)
     _consts: tuple = field(init=False, repr=False)
@@ -335,6 +343,8 @@ class SpatialLoop:
             np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
             np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float),
             float(self.gains[0]), float(self.gains[1]), limit))
+        object.__setattr__(self, "_args", (self._segments, *self._tables, *self._consts,
+                                           *self._plant))
 
     def arm_terms(self, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """Fill and return the workspace's arm terms at ``y``'s joints: ``(Ms, hs, gs, Js,
@@ -347,8 +357,7 @@ class SpatialLoop:
         """``(dy/dt, tau, F)`` at ``(t, y)`` (`loop_rate`)."""
         y = np.ascontiguousarray(y, dtype=float)
         if self._segments is not None and self.terms == "compiled":
-            return segments_rate(float(t), y, self._segments, *self._tables, *self._consts,
-                                 *self._plant)
+            return segments_rate(float(t), y, *self._args)
         r, c = self.reference(t), np.ascontiguousarray
         (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
          adapt, mode, floor, internal, squeeze) = self._consts
@@ -361,6 +370,10 @@ class SpatialLoop:
 
     def rate(self, t: float, y) -> np.ndarray:
         """``dy/dt`` at ``(t, y)``: the integrator's right-hand side."""
+        if self._segments is not None and self.terms == "compiled":  # dy/dt alone: numba
+            # boxes each array it returns (about 0.4 us each)
+            return segments_dy(float(t), np.ascontiguousarray(y, dtype=float),
+                               *self._args)
         return self.evaluate(t, y)[0]
 
 
@@ -392,11 +405,12 @@ def warm_up() -> None:
     segs = np.zeros((1, 24))
     segs[0, 1] = 1.0
     segs[0, 15::4] = 1.0  # R0 = I
-    segments_rate(0.5, y, segs, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1,
-                  np.zeros((K, 3)), z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(),
-                  np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf),
-                  True, 0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
-                  20.0, 100.0, np.full(N, np.inf))
+    for f in (segments_rate, segments_dy):
+        f(0.5, y, segs, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1,
+          np.zeros((K, 3)), z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(),
+          np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf), True,
+          0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(), 20.0, 100.0,
+          np.full(N, np.inf))
     plant_rate(y[:2 * N + 18], np.ones(N), *made_up_tables(K, n), np.full(K, n, dtype=np.int64),
                np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
                np.array([0.0, 0.0, -9.81]), 20.0, 100.0)
