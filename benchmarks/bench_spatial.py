@@ -105,14 +105,22 @@ if __name__ == "__main__":
                                    chain.constraints, chain.constraint_data)
 
     t_raw = best_us(raw_calls, 50) / len(seq)
+    y_s = system.pack(s)
     t_same = per_call_us(lambda: pin.constraintDynamics(
         chain.model, chain.data, *seq[0], chain.constraints, chain.constraint_data), 2000)
     chain_b = pinocchio_chain(system, (20.0, 100.0))
-    y_s = system.pack(s)
     t_pin = per_call_us(lambda: chain_b.derivative(y_s, tau), 2000)
     print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us "
           f"(at one state repeated: {t_same:.1f} us)")
     print(f"  the simulator's plant around it (PinocchioChain.derivative): {t_pin:7.1f} us")
+    from dualarm.sim.spatial_loop import CompiledChain
+
+    compiled = CompiledChain(system, (20.0, 100.0))
+    t_cc = best_us(lambda: compiled.derivative(y_s, tau), 1000)
+    print(f"dualarm's constrained dynamics compiled, eq. (9) in 6-D through the Schur "
+          f"complement with the arm terms (CompiledChain.derivative, simulate_spatial's "
+          f"'kkt' plant): {t_cc:6.1f} us ({t_cc / t_raw:.1f} x the constraintDynamics call; "
+          f"target 3 x)")
     move = SE3BangBang((0.45, 0.0, 0.45), rotation(0, 0, 0.1), (0.5, 0.05, 0.5),
                        rotation(0.1, -0.05, 0.0), 2.0)
     s0 = system.state(move(0).p, move(0).R)
