@@ -5,14 +5,16 @@ When a controller has a compiled law (`SpatialController.spatial_law`) and its
 model's arms are the plant's (the same `SpatialArm` objects: the controller knows
 the arms, as in the paper; its payload may differ), the plant and the law need the
 same arm terms at the same joints. `SpatialLoop` computes them once per
-evaluation and the rest in the same compiled call (`tables_rate`): the arm terms
-from the arms' Pinocchio models read into tables (`dualarm.model.spatial_rnea`,
-the numbers of `SpatialArm.control_terms` to rounding), then `loop_rate`: the
-reference's errors, the law (`dualarm.control.spatial_kernels`), the drives'
-limits and the plant's constrained dynamics
-(`dualarm.model.spatial_kernels.chain_rate`). ``SpatialLoop(..., terms="pinocchio")``
-asks Pinocchio for the arm terms instead (one Python call per arm; the tests
-compare the two).
+evaluation and the rest in the same compiled call (`segments_rate` for a move or
+waypoints, whose reference it evaluates too; `tables_rate` for another
+reference): the arm terms from the arms' Pinocchio models read into tables
+(`dualarm.model.spatial_rnea`, the numbers of `SpatialArm.control_terms` to
+rounding), then `loop_rate`: the reference's errors, the law
+(`dualarm.control.spatial_kernels`), the drives' limits and the plant's
+constrained dynamics (`dualarm.model.spatial_kernels.chain_rate`).
+``SpatialLoop(..., terms="pinocchio")`` asks Pinocchio for the arm terms instead
+(one Python call per arm; the tests compare the two). `CompiledChain` is the
+plant alone (`plant_rate`), for a controller whose law runs in Python.
 """
 
 from __future__ import annotations
