@@ -216,9 +216,11 @@ class SpatialComputedTorque(SpatialController):
         this squeeze (N, two arms; 0, any number of arms: no internal wrench;
         `dualarm.control.spatial_internal`).
     compiled : bool
-        True (the default): the step after Pinocchio's arm terms runs compiled
-        (`dualarm.control.spatial_kernels`), the internal-wrench rule included;
-        False: numpy, the reference form. The same numbers to rounding.
+        True (the default): the step runs compiled on the arms' compiled terms
+        (`dualarm.control.spatial_kernels`, `dualarm.model.spatial_rnea`: the arms'
+        Pinocchio models read into tables when the controller is built), the
+        internal-wrench rule included; False: numpy over Pinocchio's calls, the
+        reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem

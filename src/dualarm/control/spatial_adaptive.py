@@ -38,6 +38,7 @@ from .spatial import (
     slotine_li_se3,
     spatial_least_squares,
 )
+from .spatial_full_kernels import full_adaptive_step
 from .spatial_internal import (
     grasp_transpose,
     internal_target,
@@ -54,7 +55,6 @@ from .spatial_kernels import (
     compiled_arrays,
     contiguous,
     factored,
-    full_adaptive_step,
     internal_rule,
     joint_arrays,
     reduced_adaptive_step,
@@ -167,9 +167,11 @@ class SpatialReducedAdaptive(SpatialController):
         the model's grasp wrenches' internal part regulated to this squeeze (N;
         `SpatialComputedTorque`).
     compiled : bool
-        True (the default): the step after Pinocchio's arm terms runs compiled
-        (`dualarm.control.spatial_kernels`), the internal-wrench rule included;
-        False: numpy, the reference form. The same numbers to rounding.
+        True (the default): the step runs compiled on the arms' compiled terms
+        (`dualarm.control.spatial_kernels`, `dualarm.model.spatial_rnea`: the arms'
+        Pinocchio models read into tables when the controller is built), the
+        internal-wrench rule included; False: numpy over Pinocchio's calls, the
+        reference form. The same numbers to rounding.
     """
 
     model: SpatialSystem
@@ -268,8 +270,8 @@ class SpatialReducedAdaptive(SpatialController):
 
     def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference, rule
                        ) -> ControlOutput:
-        """`compute`'s law (before any projection) in one compiled call after
-        Pinocchio's arm terms (`dualarm.control.spatial_kernels`)."""
+        """`compute`'s law (before any projection) in compiled calls on the arms'
+        compiled terms (`dualarm.control.spatial_kernels`)."""
         k = self._k
         R, cont = contiguous(s.R), contiguous
         E = R @ ref.R.T
@@ -341,7 +343,7 @@ class SpatialFullAdaptive(SpatialController):
         part but this squeeze (N; `dualarm.control.spatial_internal`).
     compiled : bool
         True (the default): without ``squeeze``, the whole step is one compiled call
-        (`dualarm.control.spatial_kernels.full_adaptive_step`: the Jacobians and the
+        (`dualarm.control.spatial_full_kernels.full_adaptive_step`: the Jacobians and the
         links' regressor computed from the arms' Pinocchio models read into tables
         when the controller is built, `dualarm.model.spatial_rnea`), and the
         simulator runs it fused with the plant (`spatial_law`); False, or with
@@ -454,7 +456,7 @@ class SpatialFullAdaptive(SpatialController):
     def _compiled_step(self, s: SpatialState, c: np.ndarray, ref: SE3Reference
                        ) -> ControlOutput:
         """`compute` in one compiled call from the arms' tables
-        (`dualarm.control.spatial_kernels.full_adaptive_step`)."""
+        (`dualarm.control.spatial_full_kernels.full_adaptive_step`)."""
         k, cont = self._k, contiguous
         qs, qds = joint_arrays(self.model, s, k.ns)
         R = cont(s.R)

@@ -23,12 +23,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..control.spatial_full_kernels import full_adaptive_step
 from ..control.spatial_kernels import (
     LAW_CT,
     LAW_FULL,
     SpatialLaw,
     computed_torque_step,
-    full_adaptive_step,
     reduced_adaptive_step,
 )
 from ..control.spatial_trajectory import segments_reference
@@ -158,7 +158,7 @@ def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, arm
     """`loop_rate` with the arm terms at ``y``'s joints computed first from the arms'
     tables (`dualarm.model.spatial_rnea.stack_tables`: ``parent`` ... ``arm_gravity``),
     all in one compiled call; the full-order law (`LAW_FULL`) from the tables too
-    (`dualarm.control.spatial_kernels.full_adaptive_step`)."""
+    (`dualarm.control.spatial_full_kernels.full_adaptive_step`)."""
     qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
         y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
         tool_R0, tool_p0, arm_gravity)

@@ -32,12 +32,13 @@ def build(log=print) -> float:
     warm_up(scn)
     short = dict(scn, cases={**scn["cases"], "t_final": 0.02})
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
-    from ..control import spatial_kernels, spatial_trajectory
+    from ..control import spatial_full_kernels, spatial_kernels, spatial_trajectory
     from ..model import spatial_kernels as chain_kernels
     from ..model import spatial_pin, spatial_rnea
     from ..sim import spatial_loop
 
     spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 40 s)
+    spatial_full_kernels.warm_up()  # the full-order law's
     spatial_pin.warm_up()  # the Pinocchio plant's conversions
     spatial_trajectory.warm_up()  # SE(3) moves
     chain_kernels.warm_up()  # the compiled plant
