@@ -155,66 +155,13 @@ def arm_terms(q, qd, n, parent, place_R, place_p, axis, mass, lever, inertia, ar
     cc = vec[12, 0]  # the link's c.m.
     cm = vec[13, :, 0]
     cI = np.zeros((n, 3, 3))
-    mats = np.empty((3, 3, 3))
-    Rq, A, Ic = mats[0], mats[1], mats[2]
+    mats = np.empty((2, 3, 3))
+    A, Ic = mats[0], mats[1]
+    arm_poses(q, n, parent, place_R, place_p, axis, oR, op, ax, sx)
+    arm_motion(n, parent, ax, sx, qd, vec[13, :, 1], w, v, aw, av)  # at qdd = 0 (zeros)
     for i in range(n):
-        # exp([u] q): Rodrigues
-        u0, u1, u2 = axis[i, 0], axis[i, 1], axis[i, 2]
-        c, s = np.cos(q[i]), np.sin(q[i])
-        t = 1.0 - c
-        Rq[0, 0] = c + t * u0 * u0
-        Rq[0, 1] = t * u0 * u1 - s * u2
-        Rq[0, 2] = t * u0 * u2 + s * u1
-        Rq[1, 0] = t * u1 * u0 + s * u2
-        Rq[1, 1] = c + t * u1 * u1
-        Rq[1, 2] = t * u1 * u2 - s * u0
-        Rq[2, 0] = t * u2 * u0 - s * u1
-        Rq[2, 1] = t * u2 * u1 + s * u0
-        Rq[2, 2] = c + t * u2 * u2
-        j = parent[i]
-        if j < 0:
-            for r in range(3):
-                op[i, r] = place_p[i, r]
-                for col in range(3):
-                    A[r, col] = place_R[i, r, col]
-        else:
-            for r in range(3):
-                acc = oR[j, r, 0] * place_p[i, 0] + oR[j, r, 1] * place_p[i, 1] \
-                    + oR[j, r, 2] * place_p[i, 2]
-                op[i, r] = acc + op[j, r]
-                for col in range(3):
-                    A[r, col] = oR[j, r, 0] * place_R[i, 0, col] \
-                        + oR[j, r, 1] * place_R[i, 1, col] + oR[j, r, 2] * place_R[i, 2, col]
-        for r in range(3):
-            ax[i, r] = A[r, 0] * u0 + A[r, 1] * u1 + A[r, 2] * u2
-            for col in range(3):
-                oR[i, r, col] = A[r, 0] * Rq[0, col] + A[r, 1] * Rq[1, col] \
-                    + A[r, 2] * Rq[2, col]
-        p0, p1, p2 = op[i, 0], op[i, 1], op[i, 2]
-        a0, a1, a2 = ax[i, 0], ax[i, 1], ax[i, 2]
-        sx[i, 0] = p1 * a2 - p2 * a1
-        sx[i, 1] = p2 * a0 - p0 * a2
-        sx[i, 2] = p0 * a1 - p1 * a0
-        qdi = qd[i]
-        for r in range(3):
-            w[i, r] = (0.0 if j < 0 else w[j, r]) + ax[i, r] * qdi
-            v[i, r] = (0.0 if j < 0 else v[j, r]) + sx[i, r] * qdi
-        # a_i = a_parent + v_i x S_i qd_i: (w x a, w x s + v x a)
         wi0, wi1, wi2 = w[i, 0], w[i, 1], w[i, 2]
         vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
-        s0, s1, s2 = sx[i, 0], sx[i, 1], sx[i, 2]
-        d0 = (wi1 * a2 - wi2 * a1) * qdi
-        d1 = (wi2 * a0 - wi0 * a2) * qdi
-        d2 = (wi0 * a1 - wi1 * a0) * qdi
-        e0 = (wi1 * s2 - wi2 * s1 + vi1 * a2 - vi2 * a1) * qdi
-        e1 = (wi2 * s0 - wi0 * s2 + vi2 * a0 - vi0 * a2) * qdi
-        e2 = (wi0 * s1 - wi1 * s0 + vi0 * a1 - vi1 * a0) * qdi
-        if j < 0:
-            aw[i, 0], aw[i, 1], aw[i, 2] = d0, d1, d2
-            av[i, 0], av[i, 1], av[i, 2] = e0, e1, e2
-        else:
-            aw[i, 0], aw[i, 1], aw[i, 2] = aw[j, 0] + d0, aw[j, 1] + d1, aw[j, 2] + d2
-            av[i, 0], av[i, 1], av[i, 2] = av[j, 0] + e0, av[j, 1] + e1, av[j, 2] + e2
         # the link: c.m. c and inertia Ic about it, world axes
         m = mass[i]
         for r in range(3):
