@@ -19,6 +19,18 @@ def rng():
     return np.random.default_rng(20261213)
 
 
+def robots_installed() -> bool:
+    """Whether example-robot-data (the named robots, `pip install .[robots]`) is
+    installed."""
+    from importlib import metadata
+
+    try:
+        metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        return False
+    return True
+
+
 def paper(reading: str = "distal", ratio: float = 1.0) -> da.CooperativeSystem:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NonPhysicalParameterWarning)

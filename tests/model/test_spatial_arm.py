@@ -9,25 +9,17 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
+from conftest import robots_installed  # noqa: E402
+
 from dualarm.errors import DualarmError, ParameterError  # noqa: E402
 from dualarm.model.spatial_arm import ROBOTS, SpatialArm  # noqa: E402
 
 RNG = np.random.default_rng(7)
 
 
-def _robots_installed() -> bool:
-    from importlib import metadata
-
-    try:
-        metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        return False
-    return True
-
-
 ARMS = [pytest.param(lambda: SpatialArm.generic(6), id="generic6"),
         pytest.param(lambda: SpatialArm.generic(7), id="generic7")]
-if _robots_installed():
+if robots_installed():
     ARMS += [pytest.param(lambda: SpatialArm.named("panda"), id="panda"),
              pytest.param(lambda: SpatialArm.named("ur5"), id="ur5")]
 

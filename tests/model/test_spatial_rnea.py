@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
+from conftest import robots_installed  # noqa: E402
+
 from dualarm.model.spatial_arm import SpatialArm  # noqa: E402
 from dualarm.model.spatial_chain import rotation  # noqa: E402
 from dualarm.model.spatial_rnea import (  # noqa: E402
@@ -22,16 +24,6 @@ from dualarm.model.spatial_rnea import (  # noqa: E402
 )
 
 RNG = np.random.default_rng(11)
-
-
-def _robots_installed() -> bool:
-    from importlib import metadata
-
-    try:
-        metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
-        return False
-    return True
 
 
 def _odd_arm(branch: bool) -> SpatialArm:
@@ -73,7 +65,7 @@ ARMS = [pytest.param(lambda: SpatialArm.generic(6), id="generic6"),
                      id="generic7-placed"),
         pytest.param(lambda: _odd_arm(False), id="unaligned-axes"),
         pytest.param(lambda: _odd_arm(True), id="branched")]
-if _robots_installed():
+if robots_installed():
     ARMS += [pytest.param(lambda: SpatialArm.named("panda"), id="panda"),
              pytest.param(lambda: SpatialArm.named("ur5"), id="ur5"),
              pytest.param(lambda: SpatialArm.named("xarm7", gravity=(0.5, 1.0, -9.0)),

@@ -248,11 +248,9 @@ def test_scenario_show_and_check(tmp_path, capsys):
 def test_a_path_the_pandas_cannot_hold_still_is_refused(tmp_path, capsys):
     """With the bases 1 m apart the Pandas' wrists would need 1.2 times their limits
     to hold the box at the end of the path (0.97 at its start)."""
-    from importlib import metadata
+    from conftest import robots_installed
 
-    try:
-        metadata.distribution("example-robot-data")
-    except metadata.PackageNotFoundError:
+    if not robots_installed():
         pytest.skip("example-robot-data is not installed (pip install .[robots])")
     data = _data("two-pandas")
     data["arms"][0]["base_position"] = [0.0, 0.5, 0.0]

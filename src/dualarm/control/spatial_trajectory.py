@@ -46,16 +46,9 @@ def profile(shape: str, t: float, T: float) -> tuple[float, float, float]:
 
     ``"bangbang"``: the paper's constant acceleration ``4/T^2`` for ``T/2``, then its
     opposite (paper notes item 11); ``"quintic"``: minimum jerk,
-    ``u = 10 s^3 - 15 s^4 + 6 s^5`` with ``s = t/T``."""
-    if t <= 0 or t >= T:
-        return (0.0 if t <= 0 else 1.0), 0.0, 0.0
-    s = t / T
-    if shape == "quintic":
-        return (s**3 * (10 - 15 * s + 6 * s * s), 30 * s * s * (1 - s) ** 2 / T,
-                60 * s * (1 - s) * (1 - 2 * s) / T**2)
-    if s < 0.5:
-        return 2 * s * s, 4 * s / T, 4 / T**2
-    return 1 - 2 * (1 - s) ** 2, 4 * (1 - s) / T, -4 / T**2
+    ``u = 10 s^3 - 15 s^4 + 6 s^5`` with ``s = t/T``. Computed by `profile_values`, so
+    that a move called from Python and inside the fused loop give the same bits."""
+    return profile_values(SHAPES.index(shape), float(t), float(T))
 
 
 @kernel
@@ -97,8 +90,7 @@ SEGMENT_COLUMNS = 24
 
 @kernel
 def profile_values(shape, t, T):
-    """`profile` compiled, ``shape`` 0 for ``"bangbang"``, 1 for ``"quintic"`` (the same
-    expressions)."""
+    """`profile`, ``shape`` the index in `SHAPES` (0 ``"bangbang"``, 1 ``"quintic"``)."""
     if t <= 0 or t >= T:
         return (0.0 if t <= 0 else 1.0), 0.0, 0.0
     s = t / T

@@ -182,10 +182,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     if engine == "auto":
         engine = "compiled" if fused else "kkt"
     if engine == "kkt":
-        chain = CompiledChain(plant, tuple(gains))
-
-        def accelerations(y, taus):
-            return chain.derivative(y, taus)
+        accelerations = CompiledChain(plant, tuple(gains)).derivative
     elif engine == "pinocchio":
         from ..model.spatial_pin import pinocchio_chain
 

@@ -39,7 +39,8 @@ from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_j
 from ..model.spatial_rnea import made_up_tables, stack_tables, stacked_terms
 
 __all__ = ["SpatialLoop", "CompiledChain", "loop_rate", "tables_rate", "segments_rate",
-           "segments_dy", "plant_rate", "terms_at", "shares_arms", "warm_up", "TERMS"]
+           "segments_dy", "plant_rate", "terms_at", "split_joints", "payload_arrays",
+           "shares_arms", "warm_up", "TERMS"]
 
 #: Where `SpatialLoop` gets the arm terms.
 TERMS = ("compiled", "pinocchio")
@@ -50,6 +51,33 @@ def shares_arms(plant: SpatialSystem, model: SpatialSystem) -> bool:
     Pinocchio terms at the same joints)."""
     return (len(model.arms) == len(plant.arms)
             and all(a is b for a, b in zip(model.arms, plant.arms, strict=True)))
+
+
+@kernel
+def split_joints(y, ns, nmax):
+    """``(qs, qds)`` (K, nmax, zero-padded): every arm's joints and rates in the state
+    ``y`` (`SpatialSystem.pack`'s layout: all angles, all rates, then the payload)."""
+    K = ns.shape[0]
+    N = 0
+    for k in range(K):
+        N += ns[k]
+    qs = np.zeros((K, nmax))
+    qds = np.zeros((K, nmax))
+    o = 0
+    for k in range(K):
+        qs[k, :ns[k]] = y[o:o + ns[k]]
+        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
+        o += ns[k]
+    return qs, qds
+
+
+def payload_arrays(plant: SpatialSystem) -> tuple:
+    """The plant payload's arrays the compiled plant takes: ``(grasp_r (K, 3), grasp_R
+    (K, 3, 3), mass, com (3,), inertia (3, 3))``."""
+    pl = plant.payload
+    return (np.array([r for r, _ in pl.grasps], dtype=float),
+            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
+            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float))
 
 
 @kernel
@@ -66,19 +94,11 @@ def loop_rate(y, Ms, hs, gs, Js, jdqs, tool_p, tool_R, ns, law, grasp_r, q_ref, 
     `StepConstants` spread out) at the reference ``(p_d, R_d, V_d, Vdot_d)``; the
     torques clipped to ``limit`` (N,; ``inf``: none); the plant's payload and grasps
     ``plant_*`` and its Baumgarte gains ``kv``, ``kp``."""
-    K = ns.shape[0]
-    nmax = Ms.shape[1]
+    qs, qds = split_joints(y, ns, Ms.shape[1])
     N = 0
-    for k in range(K):
+    for k in range(ns.shape[0]):
         N += ns[k]
     n_plant = 2 * N + 18
-    qs = np.zeros((K, nmax))
-    qds = np.zeros((K, nmax))
-    o = 0
-    for k in range(K):
-        qs[k, :ns[k]] = y[o:o + ns[k]]
-        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
-        o += ns[k]
     p = y[2 * N:2 * N + 3].copy()
     R = y[2 * N + 3:2 * N + 12].copy().reshape(3, 3)
     V = y[2 * N + 12:2 * N + 18].copy()
@@ -131,18 +151,7 @@ def terms_at(y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, ar
     """``(qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R)``: the joints of the plant state
     ``y`` per arm (K, n, padded) and the arm terms there from the arms' tables
     (`dualarm.model.spatial_rnea.chain_arm_terms`)."""
-    K = ns.shape[0]
-    nmax = parent.shape[1]
-    N = 0
-    for k in range(K):
-        N += ns[k]
-    qs = np.zeros((K, nmax))
-    qds = np.zeros((K, nmax))
-    o = 0
-    for k in range(K):
-        qs[k, :ns[k]] = y[o:o + ns[k]]
-        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
-        o += ns[k]
+    qs, qds = split_joints(y, ns, parent.shape[1])
     Ms, hs, gs, Js, jdqs, tool_p, tool_R = stacked_terms(
         qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
         tool_joint, tool_R0, tool_p0, arm_gravity)
@@ -218,14 +227,10 @@ class CompiledChain:
     _args: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        pl = self.plant.payload
         object.__setattr__(self, "_args", (
             *stack_tables(self.plant.arms), np.array([a.n for a in self.plant.arms]),
-            np.array([r for r, _ in pl.grasps], dtype=float),
-            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
-            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float),
-            np.array(self.plant.gravity, dtype=float), float(self.gains[0]),
-            float(self.gains[1])))
+            *payload_arrays(self.plant), np.array(self.plant.gravity, dtype=float),
+            float(self.gains[0]), float(self.gains[1])))
 
     def derivative(self, y, taus) -> np.ndarray:
         """``dy/dt`` of `SpatialSystem.pack`'s vector ``y`` under ``taus`` (one array
@@ -334,17 +339,13 @@ class SpatialLoop:
         if not np.array_equal(k.ns, [a.n for a in arms]):
             raise ValueError(f"the law's arms have {k.ns.tolist()} joints, the plant's "
                              f"{[a.n for a in arms]}")
-        pl = self.plant.payload
         limit = np.full(N, np.inf) if self.limit is None else np.asarray(self.limit, float)
         object.__setattr__(self, "_consts", (
             k.ns, int(w.law), k.grasp_r, k.q_ref, bool(k.has_ref), float(w.wq), k.mass,
             k.com, k.inertia, k.gravity, float(w.lam), w.gamma, bool(w.adapt), int(w.mode),
             w.floor, bool(w.internal), float(w.squeeze)))
         object.__setattr__(self, "_plant", (
-            np.array([r for r, _ in pl.grasps], dtype=float),
-            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
-            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float),
-            float(self.gains[0]), float(self.gains[1]), limit))
+            *payload_arrays(self.plant), float(self.gains[0]), float(self.gains[1]), limit))
         object.__setattr__(self, "_args", (self._segments, *self._tables, *self._consts,
                                            *self._plant))
 
