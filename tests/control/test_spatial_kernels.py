@@ -3,7 +3,7 @@ torque, the reduced-order law (both compensations, with and without a posture,
 adaptation on and off, least norm and the internal-wrench rule) and the full-order
 law, on two 7-joint arms, a 6- and a
 7-joint arm (padded arrays) and two 6-joint arms; the arm's batched Pinocchio terms
-against the single calls; the null-space basis."""
+against the single calls; the null-space basis; the internal-wrench rows."""
 
 from __future__ import annotations
 
@@ -130,3 +130,30 @@ def test_a_posture_of_the_wrong_size_is_refused_at_construction():
     with pytest.raises(ValueError, match=r"q_ref must give one posture per arm of \[7, 7\] "
                                          r"joints, got \[7, 3\]"):
         SpatialComputedTorque(system, q_ref=(np.zeros(7), np.zeros(3)))
+
+
+@pytest.mark.parametrize("K", [2, 3])
+def test_compiled_internal_rows_are_the_svd_rows_recombined(K):
+    # the written-out null-space basis of G^T and numpy's SVD one give rows B with the
+    # same row space: the same constraints B F = B F_I on the grasp wrenches
+    from types import SimpleNamespace
+
+    from dualarm.control import spatial_internal
+    from dualarm.control.spatial_kernels import internal_rows
+    from dualarm.model.spatial_arm import SpatialArm
+    from dualarm.model.spatial_chain import SpatialPayload, SpatialSystem
+
+    rng = np.random.default_rng(K)
+    grasps = tuple((0.2 * rng.standard_normal(3), rotation(*rng.standard_normal(3)))
+                   for _ in range(K))
+    system = SpatialSystem(
+        tuple(SpatialArm.generic(6, name=f"a{k}", base_position=(0, 0.6 * k, 0))
+              for k in range(K)),
+        SpatialPayload(1.0, (0, 0, 0.01), 0.01 * np.eye(3), grasps))
+    R = rotation(*rng.standard_normal(3))
+    B_np = spatial_internal.internal_rows(system, SimpleNamespace(R=R))
+    B = internal_rows(R, np.array([r for r, _ in grasps]))
+    assert B.shape == B_np.shape == (6 * K - 6, 6 * K)
+    assert np.linalg.matrix_rank(B) == 6 * K - 6
+    outside = np.eye(6 * K) - np.linalg.pinv(B_np) @ B_np  # the complement of B_np's rows
+    assert np.abs(B @ outside).max() < 1e-12 * np.abs(B).max()

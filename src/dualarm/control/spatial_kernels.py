@@ -7,8 +7,8 @@ are in `dualarm.control.spatial_full_kernels`.
 The numpy forms (`dualarm.control.spatial`, `dualarm.control.spatial_adaptive`,
 `dualarm.model.spatial_chain`, `dualarm.model.spatial_regressor`) are the
 reference: these kernels compute the same equations (with Cholesky factorisations
-and a Gram-Schmidt null-space basis where numpy uses LU and the SVD: the same
-numbers to rounding), and the tests hold them to each other. Per arm ``k``:
+and null-space bases by Gram-Schmidt or written out where numpy uses LU and the SVD:
+the same numbers to rounding), and the tests hold them to each other. Per arm ``k``:
 
 * ``Q_k = (J_k M_k^-1 J_k^T)^-1`` (eq. 5 in 6-D), ``G_k``, the drift
   ``Jdot_k qd_k - Gdot_k V - J_k M_k^-1 h_k`` and the torque map
@@ -255,11 +255,16 @@ def grasp_transpose(R, grasp_r):
 @kernel
 def internal_rows(R, grasp_r):
     """``B`` (6K - 6, 6K) with ``B F = 0`` exactly when the grasp wrenches ``F`` (6K,)
-    have no internal part: ``N^T W``, ``N`` the null space of ``G^T`` (its SVD, as
-    numpy's) and ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
-    (`dualarm.control.spatial_internal.internal_rows`)."""
+    have no internal part: ``N^T W``, ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
+    (`dualarm.control.spatial_internal.internal_rows`), with ``N`` a basis of the
+    null space of ``G^T`` written out instead of numpy's SVD (the same rows up to an
+    invertible combination, so the same constraints ``B F = B F_I`` and the same
+    least-squares torques to rounding): column block ``k = 2..K`` has ``I_6`` in
+    grasp k's rows and ``-G_1^-T G_k^T = -[[I, 0], [[d_k]x, I]]`` in grasp 1's,
+    ``d_k = rho_k - rho_1``, since ``G_k^T = [[I, 0], [[rho_k]x, I]]``. Row block
+    ``k - 1`` of ``B`` is therefore ``[[-I, [d_k]x / l^2], [0, -I / l^2]]`` at grasp 1
+    and ``blockdiag(I, I / l^2)`` at grasp k."""
     K = grasp_r.shape[0]
-    Gt = grasp_transpose(R, grasp_r)
     r = np.empty((K, 3))
     for k in range(K):
         r[k] = matvec(R, grasp_r[k])
@@ -272,11 +277,17 @@ def internal_rows(R, grasp_r):
         l2 += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / K
     if not l2 > 0:
         l2 = 1.0
-    Vt = np.linalg.svd(Gt)[2]
-    B = np.empty((6 * K - 6, 6 * K))
-    for i in range(6 * K - 6):
-        for j in range(6 * K):
-            B[i, j] = Vt[6 + i, j] / (1.0 if j % 6 < 3 else l2)
+    B = np.zeros((6 * K - 6, 6 * K))
+    for k in range(1, K):
+        o = 6 * (k - 1)
+        D = skew3(r[k] - r[0])
+        for i in range(3):
+            B[o + i, i] = -1.0
+            B[o + 3 + i, 3 + i] = -1.0 / l2
+            B[o + i, 6 * k + i] = 1.0
+            B[o + 3 + i, 6 * k + 3 + i] = 1.0 / l2
+            for j in range(3):
+                B[o + i, 3 + j] = D[i, j] / l2
     return B
 
 
