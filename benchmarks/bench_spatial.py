@@ -1,5 +1,6 @@
 """Spatial closed chain, two 7-joint arms holding a box (issue: spatial cooperative
-manipulation): the cost of one reduced-dynamics evaluation (eq. 9 in 6-D), of one
+manipulation): the cost of one reduced-dynamics evaluation (eq. 9 in 6-D; in numpy
+over Pinocchio's terms and compiled, `SpatialSystem.compiled`), of one
 constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the same
 chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
@@ -80,7 +81,7 @@ if __name__ == "__main__":
     t_j = per_call_us(lambda: a.jacobian(q), 2000)
     print(f"one arm, Pinocchio from Python: mass matrix {t_m:6.1f} us, RNEA {t_r:6.1f} us, "
           f"Jacobian {t_j:6.1f} us")
-    print(f"reduced dynamics (eq. 9 in 6-D), 7 + 7 joints: "
+    print(f"reduced dynamics (eq. 9 in 6-D, numpy over Pinocchio), 7 + 7 joints: "
           f"{per_call_us(lambda: system.reduced_dynamics(s, tau), 300):7.1f} us")
     print(f"constrained (KKT) dynamics, 7 + 7 joints:      "
           f"{per_call_us(lambda: system.constrained_dynamics(s, tau), 300):7.1f} us")
@@ -113,9 +114,12 @@ if __name__ == "__main__":
     print(f"Pinocchio constraintDynamics, same chain, the call alone: {t_raw:7.1f} us "
           f"(at one state repeated: {t_same:.1f} us)")
     print(f"  the simulator's plant around it (PinocchioChain.derivative): {t_pin:7.1f} us")
-    from dualarm.sim.spatial_loop import CompiledChain
-
-    compiled = CompiledChain(system, (20.0, 100.0))
+    fast = system.compiled()  # eq. (9) in 6-D, compiled: reduced_dynamics' numbers
+    t_rd = best_us(lambda: fast.dynamics(s, tau), 1000)
+    print(f"reduced dynamics compiled (system.compiled().dynamics: the arm terms and eq. (9) "
+          f"in 6-D in one call, from a SpatialState): {t_rd:6.1f} us ({t_rd / t_raw:.1f} x "
+          f"the constraintDynamics call; target 3 x)")
+    compiled = system.compiled((20.0, 100.0))
     t_cc = best_us(lambda: compiled.derivative(y_s, tau), 1000)
     print(f"dualarm's constrained dynamics compiled, eq. (9) in 6-D through the Schur "
           f"complement with the arm terms (CompiledChain.derivative, simulate_spatial's "

@@ -1,7 +1,7 @@
 """The spatial chain's compiled pieces (`dualarm.model.spatial_kernels`) against their
 numpy and Pinocchio forms: SO(3)'s logarithm and its Jacobian in every branch, the
-payload's Newton-Euler terms, and the constrained dynamics with Baumgarte terms at
-states off the constraint."""
+payload's Newton-Euler terms, the constrained dynamics with Baumgarte terms at
+states off the constraint, and `SpatialSystem.compiled` (`CompiledChain`)."""
 
 from __future__ import annotations
 
@@ -110,3 +110,36 @@ def test_chain_rate_is_the_kkt_formulation_off_the_constraint(n_a, n_b):
         assert np.allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max())
         wrenches = system.constrained_dynamics(system.unpack(y), taus, gains).wrenches
         assert np.allclose(F, wrenches, rtol=0, atol=1e-10 * np.abs(wrenches).max())
+
+
+@pytest.mark.parametrize("n_a, n_b", [(7, 7), (6, 7)])
+def test_compiled_dynamics_are_the_reduced_dynamics(n_a, n_b):
+    """`SpatialSystem.compiled`: its ``dynamics`` against `reduced_dynamics` (eq. 9 in
+    numpy, the arm terms from Pinocchio) at consistent states, and with Baumgarte
+    gains against `constrained_dynamics` off the constraint; its ``derivative``
+    against `SpatialSystem.derivative`; a torque vector of the wrong size refused."""
+    system = spatial_two_arms(n_a, n_b)
+    N = n_a + n_b
+    compiled = system.compiled()
+    for _ in range(3):
+        s = system.state((0.5, 0.0, 0.5), rotation(*RNG.uniform(-0.2, 0.2, 3)),
+                         RNG.uniform(-0.2, 0.2, 6))
+        tau = RNG.uniform(-5, 5, N)
+        taus = (tau[:n_a], tau[n_a:])
+        got, want = compiled.dynamics(s, taus), system.reduced_dynamics(s, taus)
+        for a, b in [(got.Vdot, want.Vdot), (got.wrenches, want.wrenches),
+                     *zip(got.qdd, want.qdd, strict=True)]:
+            assert a.shape == b.shape
+            assert np.allclose(a, b, rtol=0, atol=1e-10 * np.abs(b).max())
+        gains = (20.0, 100.0)
+        y = system.pack(s)
+        y[:N] += RNG.normal(0, 1e-3, N)
+        off = system.unpack(y)
+        got = system.compiled(gains).dynamics(off, taus)
+        want = system.constrained_dynamics(off, taus, gains)
+        assert np.allclose(got.Vdot, want.Vdot, rtol=0, atol=1e-10 * np.abs(want.Vdot).max())
+        d = system.compiled(gains).derivative(y, taus)
+        assert np.allclose(d, system.derivative(y, taus, gains), rtol=0,
+                           atol=1e-10 * np.abs(d).max())
+    with pytest.raises(ValueError, match=rf"tau must give {N} torques in all, one array per arm"):
+        compiled.dynamics(s, (tau[:n_a],))

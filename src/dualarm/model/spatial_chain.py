@@ -354,6 +354,17 @@ class SpatialSystem:
             qdd.append(t.Minv @ (tk - t.h - t.J.T @ Fk))
         return SpatialDynamics(Vdot, tuple(qdd), np.array(F))
 
+    def compiled(self, gains=(0.0, 0.0)):
+        """This system's dynamics in one compiled call each
+        (`dualarm.model.spatial_compiled.CompiledChain`): ``compiled().dynamics(s, tau)``
+        is `reduced_dynamics` (to rounding) at a small fraction of its cost, and
+        ``compiled().derivative(y, tau)`` is `derivative`. ``gains``: Baumgarte gains
+        ``(k_v, k_p)`` on the grasps, as `constrained_dynamics`'s. Build it once and
+        keep it: building reads the arms' tables."""
+        from .spatial_compiled import CompiledChain
+
+        return CompiledChain(self, tuple(float(g) for g in gains))
+
     def constrained_dynamics(self, s: SpatialState, tau, gains=(0.0, 0.0)) -> SpatialDynamics:
         """The arms and the payload as separate bodies, the grasps as constraints
         (Lagrange multipliers ``F_k``): one KKT system. ``gains = (k_v, k_p)`` add

@@ -26,7 +26,8 @@ from ..control.spatial import split_torques
 from ..control.spatial_internal import internal_wrench
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
-from .spatial_loop import CompiledChain, SpatialLoop, shares_arms
+from ..model.spatial_compiled import CompiledChain
+from .spatial_loop import SpatialLoop, shares_arms
 
 __all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE", "ENGINES"]
 
@@ -156,7 +157,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         (`dualarm.sim.spatial_loop.SpatialLoop`: the arm terms computed once for
         both; it needs a controller with a ``spatial_law`` whose model has the
         plant's arms); ``"kkt"``, that formulation compiled for the plant alone,
-        under any controller's ``compute`` (`dualarm.sim.spatial_loop.CompiledChain`);
+        under any controller's ``compute`` (`dualarm.model.spatial_compiled.CompiledChain`);
         ``"pinocchio"``, Pinocchio's ``constraintDynamics`` on the chain as one
         model (`dualarm.model.spatial_pin`); ``"dualarm"``, the KKT formulation in
         numpy (`SpatialSystem.constrained_dynamics`); ``"auto"`` (the default),

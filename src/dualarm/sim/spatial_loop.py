@@ -13,8 +13,9 @@ rounding), then `loop_rate`: the reference's errors, the law
 (`dualarm.control.spatial_kernels`), the drives' limits and the plant's
 constrained dynamics (`dualarm.model.spatial_kernels.chain_rate`).
 ``SpatialLoop(..., terms="pinocchio")`` asks Pinocchio for the arm terms instead
-(one Python call per arm; the tests compare the two). `CompiledChain` is the
-plant alone (`plant_rate`), for a controller whose law runs in Python.
+(one Python call per arm; the tests compare the two). The plant alone, for a
+controller whose law runs in Python, is `dualarm.model.spatial_compiled.CompiledChain`
+(re-exported here).
 """
 
 from __future__ import annotations
@@ -35,12 +36,13 @@ from ..control.spatial_trajectory import segments_reference
 from ..model.jit import kernel
 from ..model.linalg import matmul
 from ..model.spatial_chain import SpatialSystem
+from ..model.spatial_compiled import CompiledChain, payload_arrays, split_joints, terms_at
+from ..model.spatial_compiled import warm_up as compiled_plant_warm_up
 from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_jlog3
-from ..model.spatial_rnea import made_up_tables, stack_tables, stacked_terms
+from ..model.spatial_rnea import made_up_tables, stack_tables
 
 __all__ = ["SpatialLoop", "CompiledChain", "loop_rate", "tables_rate", "segments_rate",
-           "segments_dy", "plant_rate", "terms_at", "split_joints", "payload_arrays",
-           "shares_arms", "warm_up", "TERMS"]
+           "segments_dy", "shares_arms", "warm_up", "TERMS"]
 
 #: Where `SpatialLoop` gets the arm terms.
 TERMS = ("compiled", "pinocchio")
@@ -51,33 +53,6 @@ def shares_arms(plant: SpatialSystem, model: SpatialSystem) -> bool:
     Pinocchio terms at the same joints)."""
     return (len(model.arms) == len(plant.arms)
             and all(a is b for a, b in zip(model.arms, plant.arms, strict=True)))
-
-
-@kernel
-def split_joints(y, ns, nmax):
-    """``(qs, qds)`` (K, nmax, zero-padded): every arm's joints and rates in the state
-    ``y`` (`SpatialSystem.pack`'s layout: all angles, all rates, then the payload)."""
-    K = ns.shape[0]
-    N = 0
-    for k in range(K):
-        N += ns[k]
-    qs = np.zeros((K, nmax))
-    qds = np.zeros((K, nmax))
-    o = 0
-    for k in range(K):
-        qs[k, :ns[k]] = y[o:o + ns[k]]
-        qds[k, :ns[k]] = y[N + o:N + o + ns[k]]
-        o += ns[k]
-    return qs, qds
-
-
-def payload_arrays(plant: SpatialSystem) -> tuple:
-    """The plant payload's arrays the compiled plant takes: ``(grasp_r (K, 3), grasp_R
-    (K, 3, 3), mass, com (3,), inertia (3, 3))``."""
-    pl = plant.payload
-    return (np.array([r for r, _ in pl.grasps], dtype=float),
-            np.array([Rg for _, Rg in pl.grasps], dtype=float), float(pl.mass),
-            np.array(pl.com, dtype=float), np.array(pl.inertia, dtype=float))
 
 
 @kernel
@@ -146,19 +121,6 @@ def close_loop(y, tau, c_dot, limit, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R,
 
 
 @kernel
-def terms_at(y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
-             tool_joint, tool_R0, tool_p0, arm_gravity):
-    """``(qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R)``: the joints of the plant state
-    ``y`` per arm (K, n, padded) and the arm terms there from the arms' tables
-    (`dualarm.model.spatial_rnea.chain_arm_terms`)."""
-    qs, qds = split_joints(y, ns, parent.shape[1])
-    Ms, hs, gs, Js, jdqs, tool_p, tool_R = stacked_terms(
-        qs, qds, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
-        tool_joint, tool_R0, tool_p0, arm_gravity)
-    return qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R
-
-
-@kernel
 def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
                 tool_joint, tool_R0, tool_p0, arm_gravity, ns, law, grasp_r, q_ref, has_ref,
                 wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor, internal,
@@ -192,51 +154,6 @@ def tables_rate(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, arm
                      has_ref, wq, mass, com, inertia, gravity, lam, gamma, adapt, mode, floor,
                      internal, squeeze, p_d, R_d, V_d, Vdot_d, plant_r, plant_R, plant_mass,
                      plant_com, plant_inertia, kv, kp, limit)
-
-
-@kernel
-def plant_rate(y, tau, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
-               tool_joint, tool_R0, tool_p0, arm_gravity, ns, plant_r, plant_R, plant_mass,
-               plant_com, plant_inertia, gravity, kv, kp):
-    """``(dy/dt, F)`` of the plant state ``y`` under the torques ``tau`` (N,): the arm
-    terms from the tables, then `dualarm.model.spatial_kernels.chain_rate`'s
-    constrained dynamics with Baumgarte gains ``kv``, ``kp``, in one compiled call."""
-    _, _, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
-        y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
-        tool_R0, tool_p0, arm_gravity)
-    Ls, _, JMis, Qs = arm_factors(Ms, Js, ns)
-    return chain_rate_factored(y, Ls, JMis, Qs, hs, Js, jdqs, tool_p, tool_R, ns, tau, plant_r,
-                               plant_R, plant_mass, plant_com, plant_inertia, gravity, kv, kp)
-
-
-@dataclass(frozen=True, eq=False)
-class CompiledChain:
-    """The plant alone in compiled code (`plant_rate`), for a controller whose law runs
-    in Python (`simulate_spatial`'s ``engine="kkt"``): ``derivative(y, taus)`` as
-    `dualarm.model.spatial_pin.PinocchioChain.derivative`.
-
-    Parameters
-    ----------
-    plant : SpatialSystem
-    gains : (k_v, k_p)
-        Baumgarte gains on the grasps.
-    """
-
-    plant: SpatialSystem
-    gains: tuple
-    _args: tuple = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_args", (
-            *stack_tables(self.plant.arms), np.array([a.n for a in self.plant.arms]),
-            *payload_arrays(self.plant), np.array(self.plant.gravity, dtype=float),
-            float(self.gains[0]), float(self.gains[1])))
-
-    def derivative(self, y, taus) -> np.ndarray:
-        """``dy/dt`` of `SpatialSystem.pack`'s vector ``y`` under ``taus`` (one array
-        per arm)."""
-        tau = np.concatenate([np.asarray(t, dtype=float).reshape(-1) for t in taus])
-        return plant_rate(np.ascontiguousarray(y, dtype=float), tau, *self._args)[0]
 
 
 @kernel
@@ -414,6 +331,4 @@ def warm_up() -> None:
           np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf), True,
           0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(), 20.0, 100.0,
           np.full(N, np.inf))
-    plant_rate(y[:2 * N + 18], np.ones(N), *made_up_tables(K, n), np.full(K, n, dtype=np.int64),
-               np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
-               np.array([0.0, 0.0, -9.81]), 20.0, 100.0)
+    compiled_plant_warm_up()
