@@ -421,7 +421,7 @@ def _spatial_sweep(args) -> int:
     """``dualarm sweep`` on a sweep of a spatial scenario (`dualarm.study.spatial_sweep`)."""
     from .study.spatial_sweep import load_spatial_sweep, run_spatial_sweep
 
-    for flag, given in (("--dask", args.dask), ("--case", args.case),
+    for flag, given in (("--case", args.case),
                         ("--keep-runs", args.keep_runs), ("--retry-errors", args.retry_errors),
                         ("--case-timeout", args.case_timeout is not None)):
         if given:
@@ -438,7 +438,8 @@ def _spatial_sweep(args) -> int:
         print(f"{args.file}: ok, spatial: {len(sweep.specs)} point(s), {n} run(s)")
         return 0
     t0 = time.perf_counter()
-    rows = run_spatial_sweep(sweep, out, jobs=args.jobs, force=args.force, quiet=args.quiet)
+    rows = run_spatial_sweep(sweep, out, jobs=args.jobs, dask=args.dask, force=args.force,
+                             quiet=args.quiet)
     if not args.no_figures:
         from .study.spatial_sweep import plot_folder
 

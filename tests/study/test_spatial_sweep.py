@@ -1,6 +1,6 @@
 """Sweeps of spatial scenarios (`dualarm.study.spatial_sweep`): `dualarm sweep` on a
 sweep file whose base is a spatial scenario, its folder, a rerun that keeps the
-finished points, and bad input that gets one line and writes nothing."""
+finished points, Dask, Ctrl-C, and bad input that gets one line and writes nothing."""
 
 from __future__ import annotations
 
@@ -112,6 +112,66 @@ def test_check_and_the_flags_a_spatial_sweep_does_not_take(folder, capsys, monke
     monkeypatch.chdir(folder)
     assert cli.main(["sweep", str(folder / "tiny.toml"), "--check"]) == 0
     assert "ok, spatial: 4 point(s), 4 run(s)" in capsys.readouterr().out
-    assert cli.main(["sweep", str(folder / "tiny.toml"), "--dask", "local"]) == 2
-    assert "--dask: not for a sweep of a spatial scenario" in capsys.readouterr().err
+    assert cli.main(["sweep", str(folder / "tiny.toml"), "--keep-runs"]) == 2
+    assert "--keep-runs: not for a sweep of a spatial scenario" in capsys.readouterr().err
     assert not (folder / "results").exists()
+
+
+@pytest.mark.slow
+def test_a_spatial_sweep_on_dask_writes_what_the_local_pool_writes(folder, capsys):
+    pytest.importorskip("distributed")
+    local, dask = folder / "local", folder / "dask"
+    assert cli.main(["sweep", str(folder / "tiny.toml"), "--out", str(local), "--jobs", "2",
+                     "--no-figures", "--quiet"]) == 0
+    assert cli.main(["sweep", str(folder / "tiny.toml"), "--out", str(dask), "--jobs", "2",
+                     "--no-figures", "--dask", "local"]) == 0
+    out = capsys.readouterr().out
+    assert "tiny: 4 point(s), 4 run(s)" in out and "point 4 of 4" in out
+    names = ["sweep.csv", *(f"points/p{i}/{f}" for i in range(4)
+                            for f in ("summary.csv", "runs/computed_torque_r1.csv"))]
+    for name in names:
+        assert (dask / name).read_text() == (local / name).read_text(), name
+    assert json.loads((dask / "spatial_sweep.json").read_text())["complete"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_spatial_sweep_keeps_the_finished_runs_and_a_rerun_ends_it(folder):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    # 12 runs: more than the 4 (two per worker) in flight when Ctrl-C comes
+    longer = SWEEP.replace('"run.t_final" = 0.1', '"run.t_final" = 1.0').replace(
+        '"run.samples" = 3', '"run.samples" = 11').replace(
+        '["computed_torque"]', '["computed_torque", "reduced", "full"]')
+    (folder / "longer.toml").write_text(longer)
+    out = folder / "res"
+    cmd = [sys.executable, "-m", "dualarm", "sweep", str(folder / "longer.toml"), "--out",
+           str(out), "--jobs", "2", "--no-figures"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120:  # until a first run is kept
+            if any(json.loads(m.read_text()).get("runs") for m in
+                   out.glob("points/p*/spatial.json") if m.stat().st_size):
+                break
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    kept = sum(len(json.loads(m.read_text())["runs"]) for m in out.glob("points/p*/spatial.json"))
+    assert 1 <= kept < 12
+    assert json.loads((out / "spatial_sweep.json").read_text())["complete"] is False
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"12 run(s), {kept} kept from the last run" in again.stdout
+    assert json.loads((out / "spatial_sweep.json").read_text())["complete"] is True
+    assert len(list(csv.DictReader(open(out / "sweep.csv")))) == 12

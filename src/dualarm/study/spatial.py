@@ -27,6 +27,7 @@ import json
 import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,8 +51,8 @@ from .spatial_spec import (
 
 __all__ = ["SPATIAL_BUILTINS", "SPATIAL_CONTROLLERS", "is_spatial", "parse_spatial",
            "load_spatial", "apply_sets", "runs_of", "check_spatial", "run_spatial",
-           "spatial_toml", "SpatialSpec", "is_spatial_run", "animate_spatial_run",
-           "run_scenario", "reference"]
+           "RunFolder", "run_folders", "spatial_toml", "SpatialSpec", "is_spatial_run",
+           "animate_spatial_run", "run_scenario", "reference"]
 
 
 def reference(traj: dict):
@@ -411,81 +412,145 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
     Ctrl-C lets the running controllers finish and keeps them (a second one stops at
     once), then raises ``KeyboardInterrupt``: the folder holds the finished runs and
     a rerun of the same scenario runs the rest."""
-    from .executors import drive, open_backend, require_dask
+    from .executors import require_dask
 
     require_dask(dask)
-    check_folder(out, "spatial", force=force)
-    # everything checked before the first file is written
-    b = check_spatial(spec) if checked is None else checked
-    runs = runs_of(spec)
-    names = [i for i, _, _ in runs]
-    old = _manifest(out)
-    done: dict = {}
-    if old.get("scenario_hash") == spec.digest():
-        done = {n: m for n, m in old.get("runs", {}).items()
-                if n in names and (out / "runs" / f"{n}.csv").is_file()}
-    elif old:  # another scenario's results: its run files go (only dualarm's own)
-        for name in sorted(own_files(out, old.get("files", []))):
-            if name.startswith("runs/"):
-                (out / name).unlink(missing_ok=True)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "scenario.toml", text if text is not None else spatial_toml(
-        spec.data, f"{spec.name}: the scenario as dualarm ran it"))
-    _write_manifest(out, spec, done, complete=False)
-    todo = [r for r in runs if r[0] not in done]
-    if not quiet:
-        kept = f" ({len(done)} kept from the last run)" if done else ""
-        n_ctl = len(spec.data["controllers"]["run"])
-        at = (f" at {len(spec.data['cases']['ratios'])} payload ratio(s)"
-              if "cases" in spec.data else "")
-        print(f"{spec.name}: {n_ctl} controller(s){at} on {len(b.plant.arms)} arms "
-              f"({', '.join(a.name for a in b.plant.arms)}){kept} -> {out}", flush=True)
-    workers = max(1, min(len(todo), jobs or os.cpu_count() or 1))
-    failed: dict = {}
+    folder = RunFolder.open(spec, out, force=force, text=text, checked=checked, quiet=quiet)
+    run_folders([folder], jobs=jobs, dask=dask, quiet=quiet)
+    return folder.finish(figures=figures)
 
-    def record(run: tuple, result: tuple) -> None:
-        name, metrics, csv = result
-        if csv is None:  # its worker failed: reported, not kept (a rerun runs it)
-            failed[name] = metrics
-        else:
-            atomic_write(out / "runs" / f"{name}.csv", csv)
-            done[name] = metrics
-            _write_manifest(out, spec, done, complete=False)
+
+@dataclass(eq=False)
+class RunFolder:
+    """One spatial scenario's results folder while its runs run (`run_spatial`; a
+    spatial sweep runs its points' folders together, `run_folders`): `open` checks
+    the scenario, keeps the finished runs of the same scenario and writes the
+    scenario and an incomplete manifest; `record` writes a finished run; `finish`
+    writes the summary (and the figures) and the manifest complete."""
+
+    spec: SpatialSpec
+    out: Path
+    built: _Built
+    runs: list
+    done: dict
+    failed: dict
+    quiet: bool
+
+    @classmethod
+    def open(cls, spec: SpatialSpec, out: Path, *, force: bool = False, text: str | None = None,
+             checked: _Built | None = None, quiet: bool = False) -> RunFolder:
+        check_folder(out, "spatial", force=force)
+        # everything checked before the first file is written
+        b = check_spatial(spec) if checked is None else checked
+        runs = runs_of(spec)
+        names = [i for i, _, _ in runs]
+        old = _manifest(out)
+        done: dict = {}
+        if old.get("scenario_hash") == spec.digest():
+            done = {n: m for n, m in old.get("runs", {}).items()
+                    if n in names and (out / "runs" / f"{n}.csv").is_file()}
+        elif old:  # another scenario's results: its run files go (only dualarm's own)
+            for name in sorted(own_files(out, old.get("files", []))):
+                if name.startswith("runs/"):
+                    (out / name).unlink(missing_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / "scenario.toml", text if text is not None else spatial_toml(
+            spec.data, f"{spec.name}: the scenario as dualarm ran it"))
+        _write_manifest(out, spec, done, complete=False)
         if not quiet:
+            kept = f" ({len(done)} kept from the last run)" if done else ""
+            n_ctl = len(spec.data["controllers"]["run"])
+            at = (f" at {len(spec.data['cases']['ratios'])} payload ratio(s)"
+                  if "cases" in spec.data else "")
+            print(f"{spec.name}: {n_ctl} controller(s){at} on {len(b.plant.arms)} arms "
+                  f"({', '.join(a.name for a in b.plant.arms)}){kept} -> {out}", flush=True)
+        return cls(spec, out, b, runs, done, {}, quiet)
+
+    @property
+    def todo(self) -> list:
+        """The runs ``(name, controller, ratio)`` neither finished nor failed."""
+        return [r for r in self.runs if r[0] not in self.done and r[0] not in self.failed]
+
+    def record(self, result: tuple) -> None:
+        """Keep one run's ``(name, metrics, csv)`` (`_one`; ``csv`` None: its worker
+        failed, reported and not kept, so a rerun runs it)."""
+        name, metrics, csv = result
+        if csv is None:
+            self.failed[name] = metrics
+        else:
+            atomic_write(self.out / "runs" / f"{name}.csv", csv)
+            self.done[name] = metrics
+            _write_manifest(self.out, self.spec, self.done, complete=False)
+        if not self.quiet:
             print(f"  {name:18s} {metrics['rms_position_mm']:9.3g} mm "
                   f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}", flush=True)
 
-    if todo:
-        log = None if quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-        backend = open_backend(workers, dask, log, _warm_worker)
-        try:
-            if backend.warm_workers is not None:
-                backend.warm_workers({})
-            stop = drive(backend, todo, lambda r: (_one, (spec, *r)), record,
-                         lambda r, exc: _failed(r[0], r[2], exc), log)
-        finally:
-            backend.close()
-        if stop == "broken":
-            raise DualarmError(f"a worker process died; the {len(done)} finished run(s) are "
-                               f"kept in {out}; rerun the same command to run the rest")
-        if stop is not None:  # Ctrl-C: the finished runs are kept, the folder incomplete
-            raise KeyboardInterrupt
-    rows = [done.get(n) or failed[n] for n in names]
-    _write_summary(out, rows, "cases" in spec.data)
-    if figures:
-        from ..plotting.spatial import write_spatial_figure
+    def finish(self, *, figures: bool = True) -> list[dict]:
+        """The summary rows; writes ``summary.csv``, ``summary.md``, the figures (one
+        per payload ratio) and the manifest, complete unless a worker failed."""
+        spec, out, done, runs = self.spec, self.out, self.done, self.runs
+        rows = [done.get(n) or self.failed[n] for n, _, _ in runs]
+        _write_summary(out, rows, "cases" in spec.data)
+        if figures:
+            from ..plotting.spatial import write_spatial_figure
 
-        for ratio in dict.fromkeys(r for _, _, r in runs):  # one figure per ratio
-            these = {ctl: {**_read_run(out / "runs" / f"{i}.csv"),
-                           "stopped": done[i]["status"] != "completed"}
-                     for i, ctl, r in runs if r == ratio and i in done}
-            cases = "cases" in spec.data
-            stem = f"spatial_errors_r{ratio:g}" if cases else "spatial_errors"
-            write_spatial_figure(out / "figures" / stem, these,
-                                 _payload(spec.data["payload"], ratio).parameters(),
-                                 f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
-    _write_manifest(out, spec, done, complete=not failed)
-    return rows
+            for ratio in dict.fromkeys(r for _, _, r in runs):  # one figure per ratio
+                these = {ctl: {**_read_run(out / "runs" / f"{i}.csv"),
+                               "stopped": done[i]["status"] != "completed"}
+                         for i, ctl, r in runs if r == ratio and i in done}
+                cases = "cases" in spec.data
+                stem = f"spatial_errors_r{ratio:g}" if cases else "spatial_errors"
+                write_spatial_figure(
+                    out / "figures" / stem, these,
+                    _payload(spec.data["payload"], ratio).parameters(),
+                    f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
+        _write_manifest(out, spec, done, complete=not self.failed)
+        return rows
+
+
+def run_folders(folders: list[RunFolder], *, jobs: int | None = None, dask: str | None = None,
+                quiet: bool = False, on_done: Callable[[RunFolder], None] | None = None
+                ) -> None:
+    """Run every folder's `RunFolder.todo` on one executor (a process pool of ``jobs``
+    workers, default one per core, or Dask: `run_spatial`), recording each run in its
+    folder as it finishes; ``on_done(folder)`` once a folder has none left to run
+    (at once for a folder with none to run). Raises `DualarmError` if a worker process
+    died and ``KeyboardInterrupt`` after Ctrl-C, the finished runs kept."""
+    from .executors import drive, open_backend
+
+    todo = [(f, r) for f in folders for r in f.todo]
+    left = {id(f): len(f.todo) for f in folders}
+
+    def record(item: tuple, result: tuple) -> None:
+        f = item[0]
+        f.record(result)
+        left[id(f)] -= 1
+        if left[id(f)] == 0 and on_done is not None:
+            on_done(f)
+
+    if on_done is not None:
+        for f in folders:
+            if not left[id(f)]:
+                on_done(f)
+    if not todo:
+        return
+    workers = max(1, min(len(todo), jobs or os.cpu_count() or 1))
+    log = None if quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    backend = open_backend(workers, dask, log, _warm_worker)
+    try:
+        if backend.warm_workers is not None:
+            backend.warm_workers({})
+        stop = drive(backend, todo, lambda it: (_one, (it[0].spec, *it[1])), record,
+                     lambda it, exc: _failed(it[1][0], it[1][2], exc), log)
+    finally:
+        backend.close()
+    if stop == "broken":
+        kept = sum(len(f.done) for f in folders)
+        where = folders[0].out if len(folders) == 1 else folders[0].out.parent
+        raise DualarmError(f"a worker process died; the {kept} finished run(s) are kept in "
+                           f"{where}; rerun the same command to run the rest")
+    if stop is not None:  # Ctrl-C: the finished runs are kept, the folders incomplete
+        raise KeyboardInterrupt
 
 
 def _write_summary(out: Path, rows: list[dict], ratios: bool = False) -> None:

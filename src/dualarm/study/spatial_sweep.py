@@ -36,9 +36,10 @@ import numpy as np
 from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
+from .executors import require_dask
 from .folder import MANIFESTS, check_folder
 from .scenario import _fmt
-from .spatial import SUMMARY_COLUMNS, check_spatial, run_spatial
+from .spatial import SUMMARY_COLUMNS, RunFolder, check_spatial, run_folders
 from .spatial_spec import SpatialSpec, _fail, apply_sets, is_spatial, parse_spatial
 
 __all__ = ["SpatialSweep", "is_spatial_sweep", "load_spatial_sweep", "run_spatial_sweep"]
@@ -183,9 +184,14 @@ def load_spatial_sweep(path: str | os.PathLike) -> SpatialSweep:
 
 
 def run_spatial_sweep(sweep: SpatialSweep, out: Path, *, jobs: int | None = None,
-                      force: bool = False, quiet: bool = False) -> list[dict]:
+                      dask: str | None = None, force: bool = False,
+                      quiet: bool = False) -> list[dict]:
     """Run every point of ``sweep`` into ``out`` (module docstring); returns the rows
-    of ``sweep.csv``."""
+    of ``sweep.csv``. The runs of all points share one executor (``jobs`` local
+    processes, default one per core, or ``dask``: `dualarm.study.spatial.run_spatial`),
+    so no core waits at the end of a point; ``sweep.csv`` is written again as each
+    point completes. Ctrl-C keeps every finished run (`run_spatial`)."""
+    require_dask(dask)
     check_folder(out, "spatial_sweep", force=force)
     # every point checked before the first file is written
     checked = [check_spatial(spec) for spec in sweep.specs]
@@ -193,15 +199,31 @@ def run_spatial_sweep(sweep: SpatialSweep, out: Path, *, jobs: int | None = None
     atomic_write(out / "sweep.toml", sweep.text)
     done: dict[int, list[dict]] = {}
     _write(out, sweep, done)
-    for i, spec in enumerate(sweep.specs):
+    folders = [RunFolder.open(spec, out / "points" / f"p{i}", checked=checked[i], quiet=True)
+               for i, spec in enumerate(sweep.specs)]
+    index = {id(f): i for i, f in enumerate(folders)}
+    if not quiet:
+        n = sum(len(f.runs) for f in folders)
+        left = sum(len(f.todo) for f in folders)
+        print(f"{sweep.name}: {len(folders)} point(s), {n} run(s)"
+              + (f", {n - left} kept from the last run" if left < n else "") + f" -> {out}",
+              flush=True)
+
+    def point_done(f: RunFolder) -> None:
+        i = index[id(f)]
+        done[i] = f.finish(figures=False)
+        _write(out, sweep, done)
         if not quiet:
             label = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v!r}"
                               for k, v in zip(sweep.keys, sweep.points[i], strict=True))
-            print(f"point {i + 1} of {len(sweep.specs)}: {label}", flush=True)
-        rows = run_spatial(spec, out / "points" / f"p{i}", jobs=jobs, figures=False,
-                           quiet=True, checked=checked[i])
-        done[i] = rows
-        _write(out, sweep, done)
+            at = "cases" in f.spec.data  # payload ratios
+            runs = "; ".join(f"{r['controller']}" + (f" at {r['ratio']:g}" if at else "")
+                             + f" {r['rms_position_mm']:.3g} mm {r['rms_angle_mrad']:.3g} mrad"
+                             + ("" if r["status"] == "completed" else f" ({r['status']})")
+                             for r in done[i])
+            print(f"point {i + 1} of {len(folders)} ({label}): {runs}", flush=True)
+
+    run_folders(folders, jobs=jobs, dask=dask, quiet=quiet, on_done=point_done)
     return _rows(sweep, done)
 
 
