@@ -168,6 +168,13 @@ if __name__ == "__main__":
               f"simulate_spatial's default): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
               f"constraintDynamics call; target 3 x); with Pinocchio's arm terms "
               f"(terms='pinocchio') {t_p:.1f} us")
+    rule = SpatialReducedAdaptive(system, q_ref=s0.q, squeeze=0.0)  # internal wrench held at 0
+    loop = SpatialLoop(system, rule.spatial_law(), move, (20.0, 100.0))
+    y_c = np.concatenate([y, rule.initial_state()])
+    t_f = best_us(lambda: loop.rate(0.5, y_c), 300)
+    print(f"closed-loop right-hand side (reduced adaptive with the internal-wrench rule, "
+          f"squeeze = 0, the fused compiled loop): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
+          f"constraintDynamics call)")
     qs, qds = np.stack([y[:7], y[7:14]]), np.stack([y[14:21], y[21:28]])
     loop = SpatialLoop(system, ctls["reduced adaptive"].spatial_law(), move, (20.0, 100.0))
     arrays = loop._arrays

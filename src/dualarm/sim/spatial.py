@@ -27,9 +27,11 @@ from ..control.spatial_internal import internal_wrench
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
 from ..model.spatial_compiled import CompiledChain
+from .spatial_dop853 import integrate_piece
 from .spatial_loop import SpatialLoop, shares_arms
 
-__all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE", "ENGINES"]
+__all__ = ["SpatialResult", "simulate_spatial", "SINGULAR_SIGMA", "BAUMGARTE", "ENGINES",
+           "INTEGRATORS"]
 
 #: The guard's threshold on each arm's smallest singular value of ``J`` (m or rad
 #: per rad of joint motion).
@@ -38,6 +40,8 @@ SINGULAR_SIGMA = 1e-3
 BAUMGARTE = (20.0, 100.0)
 #: `simulate_spatial`'s plants.
 ENGINES = ("auto", "compiled", "kkt", "pinocchio", "dualarm")
+#: Who runs DOP853 (`simulate_spatial`'s ``integrator``).
+INTEGRATORS = ("auto", "compiled", "scipy")
 
 
 @dataclass(frozen=True)
@@ -126,7 +130,7 @@ def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
 def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float, *,
                      s0: SpatialState | None = None, samples: int = 201, rtol: float = 1e-7,
                      atol: float = 1e-9, gains=BAUMGARTE, saturate: bool = False,
-                     engine: str = "auto") -> SpatialResult:
+                     engine: str = "auto", integrator: str = "auto") -> SpatialResult:
     """Run ``controller`` on ``plant`` along ``reference`` from 0 to ``t_final`` s.
 
     Parameters
@@ -163,6 +167,12 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         numpy (`SpatialSystem.constrained_dynamics`); ``"auto"`` (the default),
         ``"compiled"`` where it applies, else ``"kkt"``. They agree to 1e-9 over a
         run.
+    integrator : {"auto", "compiled", "scipy"}
+        Who runs DOP853: ``"compiled"``, the same algorithm in compiled code around
+        the compiled right-hand side (`dualarm.sim.spatial_dop853`; it needs
+        ``engine="compiled"`` and a move or waypoints); ``"scipy"``, scipy's
+        ``solve_ivp`` calling the right-hand side from Python; ``"auto"`` (the
+        default), ``"compiled"`` where it applies. They agree to rounding.
     """
     if not (t_final > 0 and np.isfinite(t_final)):
         raise DualarmError(f"t_final must be > 0 s, got {t_final!r}")
@@ -216,6 +226,13 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
     loop = SpatialLoop(plant, law, reference, tuple(gains), limit) if (
         engine == "compiled") else None
     rhs = python_rhs if loop is None else loop.rate
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    compiled = loop is not None and loop.compiled_rhs
+    if integrator == "compiled" and not compiled:
+        raise ValueError("integrator='compiled' needs the compiled right-hand side "
+                         "(engine 'compiled', a move or waypoints); use 'auto'")
+    compiled = compiled and integrator != "scipy"
     rows, status = [], "completed"
     y = y0
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
@@ -224,8 +241,11 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             inside = inside[1:]
         t_eval = np.unique(np.concatenate([inside, [b]]))
         try:
-            sol = solve_ivp(rhs, (a, b), y, method="DOP853", t_eval=t_eval, rtol=rtol,
-                            atol=atol)
+            if compiled:
+                sol = integrate_piece(loop, a, b, y, t_eval, rtol, atol)
+            else:
+                sol = solve_ivp(rhs, (a, b), y, method="DOP853", t_eval=t_eval, rtol=rtol,
+                                atol=atol)
         except (np.linalg.LinAlgError, DualarmError) as exc:
             status = f"stopped in [{a:.4g}, {b:.4g}] s: {exc}"
             break
@@ -240,7 +260,8 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
         if status != "completed":
             break
         if not sol.success:
-            status = f"stopped at t = {sol.t[-1]:.4g} s: the integrator failed ({sol.message})"
+            t_fail = sol.t_end if compiled else (sol.t[-1] if sol.t.size else a)
+            status = f"stopped at t = {t_fail:.4g} s: the integrator failed ({sol.message})"
             break
         y = sol.y[:, -1]
     return _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop)

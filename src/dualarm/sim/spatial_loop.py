@@ -42,7 +42,7 @@ from ..model.spatial_kernels import arm_factors, chain_rate_factored, log3_and_j
 from ..model.spatial_rnea import made_up_tables, stack_tables
 
 __all__ = ["SpatialLoop", "CompiledChain", "loop_rate", "tables_rate", "segments_rate",
-           "segments_dy", "shares_arms", "warm_up", "TERMS"]
+           "segments_dy", "shares_arms", "made_up_args", "warm_up", "TERMS"]
 
 #: Where `SpatialLoop` gets the arm terms.
 TERMS = ("compiled", "pinocchio")
@@ -266,6 +266,20 @@ class SpatialLoop:
         object.__setattr__(self, "_args", (self._segments, *self._tables, *self._consts,
                                            *self._plant))
 
+    @property
+    def compiled_rhs(self) -> bool:
+        """Whether `rate` is one compiled call, `segments_dy` (a move or waypoints,
+        compiled arm terms), which compiled code can call too
+        (`dualarm.sim.spatial_dop853`)."""
+        return self._segments is not None and self.terms == "compiled"
+
+    def rhs_args(self) -> tuple:
+        """`segments_dy`'s arguments after ``(t, y)`` (when `compiled_rhs`)."""
+        if not self.compiled_rhs:
+            raise ValueError("this loop's right-hand side is not one compiled call (its "
+                             "reference is not a move or waypoints, or terms='pinocchio')")
+        return self._args
+
     def arm_terms(self, y: np.ndarray) -> tuple[np.ndarray, ...]:
         """Fill and return the workspace's arm terms at ``y``'s joints: ``(Ms, hs, gs, Js,
         jdqs, tool_p, tool_R)`` (`loop_rate`'s arrays)."""
@@ -276,7 +290,7 @@ class SpatialLoop:
     def evaluate(self, t: float, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(dy/dt, tau, F)`` at ``(t, y)`` (`loop_rate`)."""
         y = np.ascontiguousarray(y, dtype=float)
-        if self._segments is not None and self.terms == "compiled":
+        if self.compiled_rhs:
             return segments_rate(float(t), y, *self._args)
         r, c = self.reference(t), np.ascontiguousarray
         (ns, law, grasp_r, q_ref, has_ref, wq, mass, com, inertia, gravity, lam, gamma,
@@ -290,11 +304,25 @@ class SpatialLoop:
 
     def rate(self, t: float, y) -> np.ndarray:
         """``dy/dt`` at ``(t, y)``: the integrator's right-hand side."""
-        if self._segments is not None and self.terms == "compiled":  # dy/dt alone: numba
+        if self.compiled_rhs:  # dy/dt alone: numba
             # boxes each array it returns (about 0.4 us each)
             return segments_dy(float(t), np.ascontiguousarray(y, dtype=float),
                                *self._args)
         return self.evaluate(t, y)[0]
+
+
+def made_up_args(K: int = 2, n: int = 7) -> tuple:
+    """`segments_dy`'s arguments after ``(t, y)`` (`SpatialLoop.rhs_args`) for K made-up
+    arms of n joints, of the types a `SpatialLoop` passes (for compiling ahead)."""
+    N = K * n
+    segs = np.zeros((1, 24))
+    segs[0, 1] = 1.0
+    segs[0, 15::4] = 1.0  # R0 = I
+    e3, I3 = np.zeros(3), np.eye(3)
+    return (segs, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1, np.zeros((K, 3)),
+            np.zeros((K, n)), True, 2.0, 1.0, e3.copy(), I3.copy(), np.array([0.0, 0.0, -9.81]),
+            5.0, np.ones(10), True, 2, np.full(10, -np.inf), True, 0.0, np.zeros((K, 3)),
+            np.stack([I3] * K), 1.0, e3.copy(), I3.copy(), 20.0, 100.0, np.full(N, np.inf))
 
 
 def warm_up() -> None:
@@ -322,13 +350,6 @@ def warm_up() -> None:
                 5.0, np.ones(10), True, 2, np.full(10, -np.inf), True, 0.0, e3.copy(),
                 I3.copy(), e6.copy(), e6.copy(), np.zeros((K, 3)), np.stack([I3] * K), 1.0,
                 e3.copy(), I3.copy(), 20.0, 100.0, np.full(N, np.inf))
-    segs = np.zeros((1, 24))
-    segs[0, 1] = 1.0
-    segs[0, 15::4] = 1.0  # R0 = I
     for f in (segments_rate, segments_dy):
-        f(0.5, y, segs, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), 1,
-          np.zeros((K, 3)), z.copy(), True, 2.0, 1.0, e3.copy(), I3.copy(),
-          np.array([0.0, 0.0, -9.81]), 5.0, np.ones(10), True, 2, np.full(10, -np.inf), True,
-          0.0, np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(), 20.0, 100.0,
-          np.full(N, np.inf))
+        f(0.5, y, *made_up_args(K, n))
     compiled_plant_warm_up()

@@ -35,7 +35,7 @@ def build(log=print) -> float:
     from ..control import spatial_full_kernels, spatial_kernels, spatial_trajectory
     from ..model import spatial_kernels as chain_kernels
     from ..model import spatial_pin, spatial_rnea
-    from ..sim import spatial_loop
+    from ..sim import spatial_dop853, spatial_loop
 
     spatial_kernels.warm_up()  # the spatial controllers' compiled steps (about 40 s)
     spatial_full_kernels.warm_up()  # the full-order law's
@@ -44,6 +44,7 @@ def build(log=print) -> float:
     chain_kernels.warm_up()  # the compiled plant
     spatial_rnea.warm_up()  # the arms' terms
     spatial_loop.warm_up()  # the fused closed loop (about 60 s)
+    spatial_dop853.warm_up()  # DOP853 around it
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
     return took

@@ -391,11 +391,12 @@ def _warm_worker(_scn: dict) -> float:
     import time
 
     from ..control import spatial_kernels
-    from ..sim import spatial_loop
+    from ..sim import spatial_dop853, spatial_loop
 
     t0 = time.perf_counter()
     spatial_kernels.warm_up()
     spatial_loop.warm_up()
+    spatial_dop853.warm_up()
     return time.perf_counter() - t0
 
 
