@@ -5,13 +5,14 @@ constrained (KKT) evaluation, of Pinocchio's own ``constraintDynamics`` on the s
 chain (the issue's yardstick), of Pinocchio's terms for one arm, of a consistent
 state from a payload pose, of one control step of each spatial controller, of one
 closed-loop right-hand side (the fused compiled loop, `dualarm.sim.spatial_loop`,
-the simulator's default for these laws; with Pinocchio's ``constraintDynamics``
+the simulator's default for these laws, called from Python and inside the compiled
+DOP853 that integrates it, `dualarm.sim.spatial_dop853`; with Pinocchio's ``constraintDynamics``
 as the plant; and with dualarm's KKT formulation in numpy), of 5-s closed-loop
 runs, and a 3-D study's throughput. In the fused loop the arm terms are compiled
 too (`dualarm.model.spatial_rnea`, from the arms' Pinocchio models) and the
 reference with them: one compiled call per evaluation. The controllers' own
 `compute` runs compiled steps between Pinocchio's calls
-(`dualarm.control.spatial_kernels`); the integration loop is scipy's.
+(`dualarm.control.spatial_kernels`); the runs' integration loop is compiled too.
 
 Run:  python benchmarks/bench_spatial.py [--no-runs]   (--no-runs: no closed-loop runs or study)
 """
@@ -168,6 +169,21 @@ if __name__ == "__main__":
               f"simulate_spatial's default): {t_f:6.1f} us ({t_f / t_raw:.1f} x the "
               f"constraintDynamics call; target 3 x); with Pinocchio's arm terms "
               f"(terms='pinocchio') {t_p:.1f} us")
+    # the right-hand side as the simulator evaluates it: inside the compiled DOP853
+    # (a 2-s piece of the reduced law, its time over its evaluations: steps included)
+    from dualarm.sim.spatial_dop853 import integrate_piece
+
+    red_loop = SpatialLoop(system, red.spatial_law(), move, (20.0, 100.0))
+    y_r = np.concatenate([y, red.initial_state()])
+    t_eval = np.linspace(0.0, 2.0, 41)
+    piece = integrate_piece(red_loop, 0.0, 2.0, y_r, t_eval, 1e-7, 1e-9)
+    t_piece = min(timeit.repeat(lambda: integrate_piece(red_loop, 0.0, 2.0, y_r, t_eval, 1e-7,
+                                                        1e-9), number=1, repeat=5))
+    t_in = t_piece / piece.nfev * 1e6
+    print(f"closed-loop right-hand side (reduced adaptive) inside the compiled DOP853 "
+          f"(simulate_spatial's default): {t_in:6.1f} us an evaluation, steps included "
+          f"({t_in / t_raw:.1f} x the constraintDynamics call; {piece.nfev} evaluations in "
+          f"{t_piece * 1e3:.0f} ms for 2 s)")
     rule = SpatialReducedAdaptive(system, q_ref=s0.q, squeeze=0.0)  # internal wrench held at 0
     loop = SpatialLoop(system, rule.spatial_law(), move, (20.0, 100.0))
     y_c = np.concatenate([y, rule.initial_state()])

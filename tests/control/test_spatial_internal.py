@@ -90,3 +90,13 @@ def test_a_squeeze_needs_two_arms(chain):
     assert np.allclose(squeeze_wrench(one, s1, 0.0), 0)
     with pytest.raises(ValueError, match="a squeeze is defined for two arms"):
         squeeze_wrench(one, s1, 5.0)
+
+
+def test_the_compiled_internal_part_is_the_numpy_one(chain):
+    from dualarm.control.spatial_kernels import internal_part
+
+    system, s = chain
+    F = np.random.default_rng(4).normal(size=(2, 6)) * 10
+    grasp_r = np.array([r for r, _ in system.payload.grasps])
+    got = internal_part(np.ascontiguousarray(s.R), grasp_r, F)
+    assert np.allclose(got, internal_wrench(system, s, F), rtol=0, atol=1e-12)

@@ -143,3 +143,26 @@ def test_compiled_dynamics_are_the_reduced_dynamics(n_a, n_b):
                            atol=1e-10 * np.abs(d).max())
     with pytest.raises(ValueError, match=rf"tau must give {N} torques in all, one array per arm"):
         compiled.dynamics(s, (tau[:n_a],))
+
+
+@pytest.mark.parametrize("n_a, n_b", [(7, 7), (6, 7)])
+def test_compiled_closure_is_the_numpy_one_and_sigma_the_svds(n_a, n_b):
+    """`CompiledChain.closure` against `SpatialSystem.closure_residual` (Pinocchio's
+    tool poses and Jacobians) at states off the constraint, and its smallest singular
+    values against numpy's SVD of each arm's Jacobian."""
+    system = spatial_two_arms(n_a, n_b)
+    N = n_a + n_b
+    compiled = system.compiled()
+    s = system.state((0.5, 0.0, 0.5), rotation(0.1, -0.05, 0.2), RNG.uniform(-0.2, 0.2, 6))
+    for _ in range(3):
+        y = system.pack(s)
+        y[:N] += RNG.normal(0, 1e-3, N)
+        y[N:2 * N] += RNG.normal(0, 1e-2, N)
+        off = system.unpack(y)
+        res, sigma = compiled.closure(y)
+        want = system.closure_residual(off)
+        assert np.abs(want).max() > 1e-4
+        assert np.allclose(res, want, rtol=0, atol=1e-12)
+        for k, arm in enumerate(system.arms):
+            sv = np.linalg.svd(arm.jacobian(off.q[k]), compute_uv=False)[-1]
+            assert sigma[k] == pytest.approx(sv, rel=1e-12)

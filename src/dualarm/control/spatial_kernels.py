@@ -44,7 +44,7 @@ from ..model.spatial_rnea import (
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "LAW_FULL",
            "SpatialLaw",
-           "internal_rule", "grasp_transpose", "internal_rows", "squeeze_wrench",
+           "internal_rule", "grasp_transpose", "internal_rows", "internal_part", "squeeze_wrench",
            "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "compiled_arrays", "factored", "contiguous", "distribute",
            "distribute_factored", "payload_regressor",
@@ -289,6 +289,48 @@ def internal_rows(R, grasp_r):
             for j in range(3):
                 B[o + i, 3 + j] = D[i, j] / l2
     return B
+
+
+@kernel
+def internal_part(R, grasp_r, F):
+    """The internal part (K, 6) of the grasp wrenches ``F`` (K, 6) at payload axes ``R``:
+    ``F - G_W^+ G^T F`` with ``G_W^+ = W^-1 G (G^T W^-1 G)^-1``
+    (`dualarm.control.spatial_internal.internal_wrench`, its metric ``W``)."""
+    K = grasp_r.shape[0]
+    Gt = grasp_transpose(R, grasp_r)
+    r = np.empty((K, 3))
+    for k in range(K):
+        r[k] = matvec(R, grasp_r[k])
+    c = np.zeros(3)
+    for k in range(K):
+        c += r[k] / K
+    l2 = 0.0
+    for k in range(K):
+        d = r[k] - c
+        l2 += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / K
+    if not l2 > 0:
+        l2 = 1.0
+    wi = np.empty(6 * K)  # W^-1's diagonal
+    for j in range(6 * K):
+        wi[j] = 1.0 if j % 6 < 3 else l2
+    A = np.zeros((6, 6))  # G^T W^-1 G
+    for i in range(6):
+        for j in range(6):
+            t = 0.0
+            for m in range(6 * K):
+                t += Gt[i, m] * wi[m] * Gt[j, m]
+            A[i, j] = t
+    f = matvec(Gt, F.ravel().copy())
+    x = np.linalg.solve(A, f)
+    out = F.copy()
+    for k in range(K):
+        for i in range(6):
+            m = 6 * k + i
+            t = 0.0
+            for j in range(6):
+                t += Gt[j, m] * x[j]
+            out[k, i] -= wi[m] * t
+    return out
 
 
 @kernel
@@ -705,3 +747,4 @@ def warm_up() -> None:
                           np.ones(10), True, MODE_GRAVITY, True, 0.0)
     computed_torque_step(*common, np.eye(3), e6.copy(), e6.copy(), e6.copy(), e6.copy(), 5.0,
                          True, 0.0)
+    internal_part(np.eye(3), np.ones((K, 3)), np.ones((K, 6)))  # the runs' outputs

@@ -14,12 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .jit import kernel
+from .linalg import matmul, matvec
 from .spatial_chain import SpatialDynamics, SpatialState, SpatialSystem
-from .spatial_kernels import arm_factors, chain_rate_factored
+from .spatial_kernels import arm_factors, chain_rate_factored, log3_and_jlog3
 from .spatial_rnea import made_up_tables, stack_tables, stacked_terms
 
-__all__ = ["CompiledChain", "plant_rate", "terms_at", "split_joints", "payload_arrays",
-           "warm_up"]
+__all__ = ["CompiledChain", "plant_rate", "closure_at", "terms_at", "split_joints",
+           "payload_arrays", "warm_up"]
 
 
 @kernel
@@ -77,6 +78,46 @@ def plant_rate(y, tau, parent, place_R, place_p, axis, mass_l, lever, inertia_l,
                                plant_R, plant_mass, plant_com, plant_inertia, gravity, kv, kp)
 
 
+@kernel
+def closure_at(y, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature,
+               tool_joint, tool_R0, tool_p0, arm_gravity, ns, grasp_r, grasp_R):
+    """``(res (K, 12), sigma (K,))`` at the plant state ``y``: per arm, the tool's
+    position and rotation-vector errors against its grasp and its twist minus the
+    grasp's (`SpatialSystem.closure_residual`), and the smallest singular value of
+    its Jacobian (the simulator's singularity guard), from the arms' tables."""
+    qs, qds, Ms, hs, gs, Js, jdqs, tool_p, tool_R = terms_at(
+        y, ns, parent, place_R, place_p, axis, mass_l, lever, inertia_l, armature, tool_joint,
+        tool_R0, tool_p0, arm_gravity)
+    K = ns.shape[0]
+    N = 0
+    for k in range(K):
+        N += ns[k]
+    p = y[2 * N:2 * N + 3]
+    R = y[2 * N + 3:2 * N + 12].copy().reshape(3, 3)
+    V = y[2 * N + 12:2 * N + 18]
+    res = np.empty((K, 12))
+    sigma = np.empty(K)
+    for k in range(K):
+        n = ns[k]
+        rho = matvec(R, grasp_r[k])
+        Rt = matmul(R, grasp_R[k])
+        r, _ = log3_and_jlog3(matmul(tool_R[k], Rt.T))
+        J = Js[k, :, :n].copy()
+        tw = matvec(J, qds[k, :n])
+        gv = np.empty(6)  # G V = (v + w x rho, w)
+        gv[0] = V[0] + V[4] * rho[2] - V[5] * rho[1]
+        gv[1] = V[1] + V[5] * rho[0] - V[3] * rho[2]
+        gv[2] = V[2] + V[3] * rho[1] - V[4] * rho[0]
+        gv[3:] = V[3:]
+        for i in range(3):
+            res[k, i] = tool_p[k, i] - p[i] - rho[i]
+            res[k, 3 + i] = r[i]
+        for i in range(6):
+            res[k, 6 + i] = tw[i] - gv[i]
+        sigma[k] = np.linalg.svd(J)[1][-1]
+    return res, sigma
+
+
 @dataclass(frozen=True, eq=False)
 class CompiledChain:
     """A `SpatialSystem`'s dynamics in one compiled call (`plant_rate`; module
@@ -130,6 +171,12 @@ class CompiledChain:
         return plant_rate(np.ascontiguousarray(y, dtype=float), self._torques(taus),
                           *self._args)[0]
 
+    def closure(self, y) -> tuple[np.ndarray, np.ndarray]:
+        """`closure_at` at `SpatialSystem.pack`'s vector ``y``: the grasps' residuals
+        (K, 12) and each arm's smallest singular value of ``J`` (K,)."""
+        a = self._args
+        return closure_at(np.ascontiguousarray(y, dtype=float), *a[:13], a[13], a[14])
+
     def dynamics(self, s: SpatialState, tau) -> SpatialDynamics:
         """The accelerations and grasp wrenches at state ``s`` under ``tau`` (one array
         per arm): `SpatialSystem.reduced_dynamics`'s numbers to rounding (with the
@@ -141,8 +188,8 @@ class CompiledChain:
 
 
 def warm_up() -> None:
-    """Compile (or load) `plant_rate` on made-up tables of two 7-joint arms (no
-    Pinocchio needed)."""
+    """Compile (or load) `plant_rate` and `closure_at` on made-up tables of two 7-joint
+    arms (no Pinocchio needed)."""
     K, n = 2, 7
     N = K * n
     y = np.zeros(2 * N + 18)
@@ -151,3 +198,5 @@ def warm_up() -> None:
     plant_rate(y, np.ones(N), *made_up_tables(K, n), np.full(K, n, dtype=np.int64),
                np.zeros((K, 3)), np.stack([I3] * K), 1.0, e3.copy(), I3.copy(),
                np.array([0.0, 0.0, -9.81]), 20.0, 100.0)
+    closure_at(y, *made_up_tables(K, n), np.full(K, n, dtype=np.int64), np.zeros((K, 3)),
+               np.stack([I3] * K))

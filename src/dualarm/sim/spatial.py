@@ -23,7 +23,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..control.spatial import split_torques
-from ..control.spatial_internal import internal_wrench
+from ..control.spatial_kernels import internal_part
 from ..errors import DualarmError
 from ..model.spatial_chain import SpatialState, SpatialSystem, log3
 from ..model.spatial_compiled import CompiledChain
@@ -109,7 +109,10 @@ class SpatialResult:
                 1e3 * float(np.sqrt(np.mean(self.angle_error() ** 2))))
 
 
-def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
+def _guard(system: SpatialSystem, s: SpatialState, t: float, sigma) -> str | None:
+    """Why the run stops at state ``s`` (a non-finite state, a joint past its limits,
+    a singular arm: ``sigma`` (K,) each arm's smallest singular value of ``J``,
+    `CompiledChain.closure`), or None."""
     for k, arm in enumerate(system.arms):
         q = s.q[k]
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(s.qd[k]))):
@@ -120,10 +123,9 @@ def _guard(system: SpatialSystem, s: SpatialState, t: float) -> str | None:
             return (f"stopped at t = {t:.4g} s: arm '{arm.name}' joint "
                     f"'{arm.joint_names[j]}' at {q[j]:.4g} rad is past its limits "
                     f"[{arm.q_min[j]:.4g}, {arm.q_max[j]:.4g}]")
-        sigma = np.linalg.svd(arm.jacobian(q), compute_uv=False)[-1]
-        if sigma < SINGULAR_SIGMA:
+        if sigma[k] < SINGULAR_SIGMA:
             return (f"stopped at t = {t:.4g} s: arm '{arm.name}' is singular (smallest "
-                    f"singular value of its Jacobian {sigma:.2g})")
+                    f"singular value of its Jacobian {sigma[k]:.2g})")
     return None
 
 
@@ -192,8 +194,9 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
                          "(spatial_law) whose model has the plant's arms; use 'auto'")
     if engine == "auto":
         engine = "compiled" if fused else "kkt"
+    terms = CompiledChain(plant, tuple(gains))  # the guard's and the outputs' terms too
     if engine == "kkt":
-        accelerations = CompiledChain(plant, tuple(gains)).derivative
+        accelerations = terms.derivative
     elif engine == "pinocchio":
         from ..model.spatial_pin import pinocchio_chain
 
@@ -251,12 +254,14 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             break
         for i, t in enumerate(sol.t):
             yi = sol.y[:, i]
-            why = _guard(plant, plant.unpack(yi[:n_plant]), float(t))
+            finite = bool(np.all(np.isfinite(yi)))
+            res, sigma = terms.closure(yi[:n_plant]) if finite else (None, None)
+            why = _guard(plant, plant.unpack(yi[:n_plant]), float(t), sigma)
             if why:
                 status = why
                 break
             if t in inside or (t == b and b == t_final):
-                rows.append((float(t), yi))
+                rows.append((float(t), yi, float(np.abs(res[:, :6]).max())))
         if status != "completed":
             break
         if not sol.success:
@@ -264,10 +269,11 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             status = f"stopped at t = {t_fail:.4g} s: the integrator failed ({sol.message})"
             break
         y = sol.y[:, -1]
-    return _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop)
+    return _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop,
+                   terms if engine == "kkt" else None)
 
 
-def _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop
+def _result(plant, controller, reference, rows, n_plant, status, gains, limit, loop, terms
             ) -> SpatialResult:
     K = len(plant.arms)
     t = np.array([r[0] for r in rows])
@@ -280,13 +286,16 @@ def _result(plant, controller, reference, rows, n_plant, status, gains, limit, l
     N = sum(a.n for a in plant.arms)
     tau_cmd = np.array([o.tau for o in outs]).reshape(-1, N)
     tau = tau_cmd if limit is None else np.clip(tau_cmd, -limit, limit)
-    if loop is None:
-        F = np.array([plant.constrained_dynamics(s, split_torques(plant, t), gains).wrenches
+    if loop is None:  # the plant's own: compiled for "kkt", numpy's for the others
+        dynamics = (terms.dynamics if terms is not None else
+                    (lambda s, taus: plant.constrained_dynamics(s, taus, gains)))
+        F = np.array([dynamics(s, split_torques(plant, t)).wrenches
                       for s, t in zip(states, tau, strict=True)]).reshape(-1, K, 6)
     else:  # the compiled plant's own, at the torques it applied
         F = np.array([loop.evaluate(ti, r[1])[2] for ti, r in zip(t, rows, strict=True)]
                      ).reshape(-1, K, 6)
-    internal = np.array([internal_wrench(plant, s, f)
+    grasp_r = np.array([r for r, _ in plant.payload.grasps], dtype=float)
+    internal = np.array([internal_part(np.ascontiguousarray(s.R), grasp_r, f)
                          for s, f in zip(states, F, strict=True)]).reshape(-1, K, 6)
     return SpatialResult(
         t=t,
@@ -300,7 +309,7 @@ def _result(plant, controller, reference, rows, n_plant, status, gains, limit, l
         tau=tau,
         c=cs,
         wrench=np.array([o.f_ec for o in outs]).reshape(-1, 6),
-        closure=np.array([np.abs(plant.closure_residual(s)[:, :6]).max() for s in states]),
+        closure=np.array([r[2] for r in rows]),
         status=status,
         wrenches=F,
         internal=internal,
