@@ -112,11 +112,14 @@ class SpatialResult:
 def _guard(system: SpatialSystem, s: SpatialState, t: float, sigma) -> str | None:
     """Why the run stops at state ``s`` (a non-finite state, a joint past its limits,
     a singular arm: ``sigma`` (K,) each arm's smallest singular value of ``J``,
-    `CompiledChain.closure`), or None."""
+    `CompiledChain.closure`, None for a non-finite state), or None."""
+    for arm, q, qd in zip(system.arms, s.q, s.qd, strict=True):
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            return f"stopped at t = {t:.4g} s: arm '{arm.name}' has a non-finite state"
+    if sigma is None:
+        return f"stopped at t = {t:.4g} s: the payload has a non-finite state"
     for k, arm in enumerate(system.arms):
         q = s.q[k]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(s.qd[k]))):
-            return f"stopped at t = {t:.4g} s: arm '{arm.name}' has a non-finite state"
         bad = np.flatnonzero((q < arm.q_min) | (q > arm.q_max))
         if bad.size:
             j = int(bad[0])
@@ -254,7 +257,7 @@ def simulate_spatial(plant: SpatialSystem, controller, reference, t_final: float
             break
         for i, t in enumerate(sol.t):
             yi = sol.y[:, i]
-            finite = bool(np.all(np.isfinite(yi)))
+            finite = bool(np.all(np.isfinite(yi[:n_plant])))
             res, sigma = terms.closure(yi[:n_plant]) if finite else (None, None)
             why = _guard(plant, plant.unpack(yi[:n_plant]), float(t), sigma)
             if why:
