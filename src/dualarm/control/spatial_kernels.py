@@ -44,7 +44,8 @@ from ..model.spatial_rnea import (
 
 __all__ = ["MODE_CT", "MODE_ARMS", "MODE_GRAVITY", "LAW_CT", "LAW_REDUCED", "LAW_FULL",
            "SpatialLaw",
-           "internal_rule", "grasp_transpose", "internal_rows", "internal_part", "squeeze_wrench",
+           "internal_rule", "grasp_transpose", "grasp_metric", "internal_rows", "internal_part",
+           "squeeze_wrench",
            "StepConstants", "step_constants",
            "joint_arrays", "arm_arrays", "compiled_arrays", "factored", "contiguous", "distribute",
            "distribute_factored", "payload_regressor",
@@ -253,17 +254,10 @@ def grasp_transpose(R, grasp_r):
 
 
 @kernel
-def internal_rows(R, grasp_r):
-    """``B`` (6K - 6, 6K) with ``B F = 0`` exactly when the grasp wrenches ``F`` (6K,)
-    have no internal part: ``N^T W``, ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
-    (`dualarm.control.spatial_internal.internal_rows`), with ``N`` a basis of the
-    null space of ``G^T`` written out instead of numpy's SVD (the same rows up to an
-    invertible combination, so the same constraints ``B F = B F_I`` and the same
-    least-squares torques to rounding): column block ``k = 2..K`` has ``I_6`` in
-    grasp k's rows and ``-G_1^-T G_k^T = -[[I, 0], [[d_k]x, I]]`` in grasp 1's,
-    ``d_k = rho_k - rho_1``, since ``G_k^T = [[I, 0], [[rho_k]x, I]]``. Row block
-    ``k - 1`` of ``B`` is therefore ``[[-I, [d_k]x / l^2], [0, -I / l^2]]`` at grasp 1
-    and ``blockdiag(I, I / l^2)`` at grasp k."""
+def grasp_metric(R, grasp_r):
+    """``(r (K, 3), l2)``: the grasp origins in world axes at payload axes ``R`` and
+    the internal-wrench metric's ``l^2``, their mean squared distance from their
+    centroid (1 if zero) (`dualarm.control.spatial_internal`'s ``W``)."""
     K = grasp_r.shape[0]
     r = np.empty((K, 3))
     for k in range(K):
@@ -277,6 +271,23 @@ def internal_rows(R, grasp_r):
         l2 += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / K
     if not l2 > 0:
         l2 = 1.0
+    return r, l2
+
+
+@kernel
+def internal_rows(R, grasp_r):
+    """``B`` (6K - 6, 6K) with ``B F = 0`` exactly when the grasp wrenches ``F`` (6K,)
+    have no internal part: ``N^T W``, ``W = blockdiag(I_3, I_3 / l^2)`` per grasp
+    (`dualarm.control.spatial_internal.internal_rows`), with ``N`` a basis of the
+    null space of ``G^T`` written out instead of numpy's SVD (the same rows up to an
+    invertible combination, so the same constraints ``B F = B F_I`` and the same
+    least-squares torques to rounding): column block ``k = 2..K`` has ``I_6`` in
+    grasp k's rows and ``-G_1^-T G_k^T = -[[I, 0], [[d_k]x, I]]`` in grasp 1's,
+    ``d_k = rho_k - rho_1``, since ``G_k^T = [[I, 0], [[rho_k]x, I]]``. Row block
+    ``k - 1`` of ``B`` is therefore ``[[-I, [d_k]x / l^2], [0, -I / l^2]]`` at grasp 1
+    and ``blockdiag(I, I / l^2)`` at grasp k."""
+    K = grasp_r.shape[0]
+    r, l2 = grasp_metric(R, grasp_r)
     B = np.zeros((6 * K - 6, 6 * K))
     for k in range(1, K):
         o = 6 * (k - 1)
@@ -298,18 +309,7 @@ def internal_part(R, grasp_r, F):
     (`dualarm.control.spatial_internal.internal_wrench`, its metric ``W``)."""
     K = grasp_r.shape[0]
     Gt = grasp_transpose(R, grasp_r)
-    r = np.empty((K, 3))
-    for k in range(K):
-        r[k] = matvec(R, grasp_r[k])
-    c = np.zeros(3)
-    for k in range(K):
-        c += r[k] / K
-    l2 = 0.0
-    for k in range(K):
-        d = r[k] - c
-        l2 += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / K
-    if not l2 > 0:
-        l2 = 1.0
+    _, l2 = grasp_metric(R, grasp_r)
     wi = np.empty(6 * K)  # W^-1's diagonal
     for j in range(6 * K):
         wi[j] = 1.0 if j % 6 < 3 else l2
