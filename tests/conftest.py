@@ -164,3 +164,29 @@ def spatial_two_arms(n_a: int = 7, n_b: int = 7, gravity=(0.0, 0.0, -9.81)):
                             (((0, 0.2, 0), rotation(np.pi / 2)),
                              ((0, -0.2, 0), rotation(-np.pi / 2))))
     return da.SpatialSystem((a, b), box, gravity)
+
+
+def interrupt_when(cmd: list, ready, timeout: float = 120.0) -> tuple[int, str]:
+    """Start ``cmd`` in its own session, wait (at most ``timeout`` s) until ``ready()``,
+    send it SIGINT as Ctrl-C in a terminal would, and return its exit code and
+    standard error."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if ready():
+                break
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    return proc.returncode, err

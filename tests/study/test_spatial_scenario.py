@@ -282,33 +282,20 @@ def test_a_spatial_run_on_dask_writes_what_the_local_pool_writes(tmp_path, capsy
 
 @pytest.mark.slow
 def test_ctrl_c_on_a_spatial_run_keeps_the_finished_runs_and_a_rerun_ends_it(tmp_path):
-    import os
-    import signal
     import subprocess
     import sys
-    import time
+
+    from conftest import interrupt_when
 
     path = _write(tmp_path)
     out = tmp_path / "res"
     sets = ["--set", 'controllers.run=["reduced_arms", "full", "reduced"]']  # they complete
     cmd = [sys.executable, "-m", "dualarm", "run", str(path), "--out", str(out), "--jobs", "2",
            "--no-figures", *sets]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 120:  # until a first run is kept
-            manifest = out / "spatial.json"
-            if manifest.is_file() and json.loads(manifest.read_text())["runs"]:
-                break
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.01)
-        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    manifest = out / "spatial.json"
+    code, err = interrupt_when(cmd, lambda: manifest.is_file() and bool(  # a first run kept
+        json.loads(manifest.read_text())["runs"]))
+    assert code == 130, err
     assert "interrupted; finished runs are kept" in err and "Traceback" not in err
     manifest = json.loads((out / "spatial.json").read_text())
     kept = set(manifest["runs"])

@@ -11,6 +11,8 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
+from conftest import interrupt_when  # noqa: E402
+
 from dualarm import cli  # noqa: E402
 from dualarm.study.spatial import SPATIAL_BUILTINS  # noqa: E402
 
@@ -136,11 +138,8 @@ def test_a_spatial_sweep_on_dask_writes_what_the_local_pool_writes(folder, capsy
 
 @pytest.mark.slow
 def test_ctrl_c_on_a_spatial_sweep_keeps_the_finished_runs_and_a_rerun_ends_it(folder):
-    import os
-    import signal
     import subprocess
     import sys
-    import time
 
     # 12 runs: more than the 4 (two per worker) in flight when Ctrl-C comes
     longer = SWEEP.replace('"run.t_final" = 0.1', '"run.t_final" = 1.0').replace(
@@ -150,22 +149,10 @@ def test_ctrl_c_on_a_spatial_sweep_keeps_the_finished_runs_and_a_rerun_ends_it(f
     out = folder / "res"
     cmd = [sys.executable, "-m", "dualarm", "sweep", str(folder / "longer.toml"), "--out",
            str(out), "--jobs", "2", "--no-figures"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 120:  # until a first run is kept
-            if any(json.loads(m.read_text()).get("runs") for m in
-                   out.glob("points/p*/spatial.json") if m.stat().st_size):
-                break
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.01)
-        os.killpg(proc.pid, signal.SIGINT)  # like Ctrl-C in a terminal
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    code, err = interrupt_when(cmd, lambda: any(  # until a first run is kept
+        json.loads(m.read_text()).get("runs") for m in out.glob("points/p*/spatial.json")
+        if m.stat().st_size))
+    assert code == 130, err
     assert "Traceback" not in err
     kept = sum(len(json.loads(m.read_text())["runs"]) for m in out.glob("points/p*/spatial.json"))
     assert 1 <= kept < 12
