@@ -23,24 +23,28 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.jit import kernel
-from . import dop853_tableau as tableau
-from .dop853 import _dense_into, _pymax, _pymin
+from .dop853 import (
+    _A,
+    _A_EXTRA,
+    _B,
+    _C,
+    _C_EXTRA,
+    _D,
+    _E3,
+    _E5,
+    EPS,
+    ERROR_EXPONENT,
+    MAX_FACTOR,
+    MIN_FACTOR,
+    N_STAGES,
+    SAFETY,
+    _dense_into,
+    _pymax,
+    _pymin,
+)
 from .spatial_loop import SpatialLoop, made_up_args, segments_dy
 
 __all__ = ["dop853_piece", "integrate_piece", "Piece", "TOO_SMALL_STEP", "warm_up"]
-
-_A = tableau.A  # (12, 12)
-_B = tableau.B  # (12,)
-_C = tableau.C  # (12,)
-_E3 = tableau.E3  # (13,)
-_E5 = tableau.E5  # (13,)
-_D = tableau.D  # (4, 16)
-_A_EXTRA = tableau.A_EXTRA  # (3, 16)
-_C_EXTRA = tableau.C_EXTRA  # (3,)
-N_STAGES = 12
-ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
-SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
-EPS = float(np.finfo(float).eps)
 
 #: scipy's message when the step falls below 10 ulp of the time (``solve_ivp``'s).
 TOO_SMALL_STEP = "Required step size is less than spacing between numbers."
