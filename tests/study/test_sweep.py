@@ -584,6 +584,43 @@ def test_the_local_pool_batches_only_short_cases():
         assert (max(pool.sizes) > 1) == expect_batches, (seconds, pool.sizes)
 
 
+def test_ctrl_c_is_acted_on_between_steps_never_inside_record():
+    """Ctrl-C while `drive` runs does not raise inside ``record`` (or inside the
+    executor's bookkeeping, where a KeyboardInterrupt can leave a future's lock held
+    and the run waiting forever): the record in progress completes, no new case
+    starts, the running ones are recorded, and a second Ctrl-C aborts."""
+    import concurrent.futures as cf
+
+    from dualarm.study import executors
+
+    for presses, expect in ((1, "interrupted"), (2, "aborted")):
+        aborted = []
+        with cf.ThreadPoolExecutor(2) as pool:
+            backend = executors.Backend(pool, 2, lambda: None, abort=lambda a=aborted: a.append(1))
+            done: list = []
+
+            def record(i, r, done=done, presses=presses):
+                if not done:
+                    for _ in range(presses):
+                        os.kill(os.getpid(), signal.SIGINT)
+                        time.sleep(0.02)  # the handler runs here, in this thread
+                done.append(r)  # reached: the record was not cut short
+
+            def nap(i):
+                time.sleep(0.3 if i else 0.0)
+                return i
+
+            stop = executors.drive(backend, range(40), lambda i: (nap, (i,)), record,
+                                   lambda i, exc: None)
+        assert stop == expect
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert done[0] == 0 and len(done) < 40
+        if expect == "interrupted":
+            assert not aborted and len(done) > 1  # the running cases were recorded
+        else:
+            assert aborted
+
+
 def test_table_lines_reach_the_file_at_once_and_are_synced_on_close(tmp_path):
     from dualarm.study import table
 

@@ -435,6 +435,44 @@ def run_batch(calls: list[tuple]) -> tuple[list, float]:
     return results, time.perf_counter() - t0
 
 
+#: How often `drive` looks at its Ctrl-C count while it waits for the cases (s).
+POLL_SECONDS = 0.1
+
+
+class _CtrlC:
+    """Ctrl-C counted, not raised, while `drive` runs (a context manager).
+
+    Python raises ``KeyboardInterrupt`` between any two bytecodes: inside
+    ``concurrent.futures.wait`` after it took some futures' locks and before it
+    released them (the executor's thread that sets a result then waits on that
+    lock forever), inside an executor's ``submit``, inside ``record`` half-way
+    through writing a case. So while `drive` runs, the handler only counts the
+    presses, and `drive` reads the count between its own steps (every
+    `POLL_SECONDS` at most). Off the main thread, where no handler can be set,
+    and under a handler of the caller's other than Python's default, the count
+    stays 0 and ``KeyboardInterrupt`` (if any reaches the code) is counted by
+    `drive` where it catches it.
+    """
+
+    def __init__(self):
+        self.count = 0
+        self._old = None
+
+    def _handler(self, signum, frame) -> None:
+        self.count += 1
+
+    def __enter__(self) -> _CtrlC:
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+
+
 def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
           record: Callable[[Any, Any], None],
           worker_failed: Callable[[Any, Exception], Any],
@@ -451,6 +489,9 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
     most ``drain_timeout``); ``"aborted"`` after a second Ctrl-C while waiting:
     the workers are killed and the running items are lost; ``"broken"`` when a
     worker process died. ``log`` gets `INTERRUPT_NOTICE` at the first Ctrl-C.
+
+    Ctrl-C is counted while this runs, not raised (`_CtrlC`): it is acted on
+    between steps, never inside ``record`` or the executor's own bookkeeping.
     """
     items = list(items)
     size = batch_size(len(items), backend.slots, backend.max_batch) if backend.batched \
@@ -468,7 +509,7 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
         return max(1, min(size, int(backend.batch_seconds / per_case)))
 
     def submit_more():
-        while len(inflight) < 2 * backend.slots:
+        while len(inflight) < 2 * backend.slots and not presses.count:
             batch = list(itertools.islice(queue, next_size()))
             if not batch:
                 return
@@ -489,7 +530,12 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
         for item, res in zip(batch, results, strict=True):
             record(item, res)
 
-    def drain():
+    def wait(timeout: float | None) -> set:
+        poll = POLL_SECONDS if timeout is None else min(timeout, POLL_SECONDS)
+        return cf.wait(list(inflight), timeout=poll, return_when=cf.FIRST_COMPLETED)[0]
+
+    def drain() -> bool:
+        """Wait for the running cases; False at a second Ctrl-C."""
         if backend.cancel_pending:
             for fut in list(inflight):
                 if not fut.running() and fut.cancel():
@@ -497,43 +543,49 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
         deadline = None if backend.drain_timeout is None else \
             time.monotonic() + backend.drain_timeout
         while inflight:
-            left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            finished, _ = cf.wait(list(inflight), timeout=left, return_when=cf.FIRST_COMPLETED)
-            if not finished:
+            if presses.count > 1:
+                return False
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
                 break
-            for fut in finished:
+            for fut in wait(left):
                 if fut.cancelled():
                     inflight.pop(fut)
                 else:
                     finish(fut, draining=True)
         for fut in inflight:
             fut.cancel()
+        return True
 
-    try:
-        submit_more()
-        while inflight:
-            finished, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
-            for fut in finished:
-                finish(fut)
+    with _CtrlC() as presses:
+        try:
             submit_more()
-        return None
-    except KeyboardInterrupt:
+            while inflight and not presses.count:
+                for fut in wait(None):
+                    finish(fut)
+                submit_more()
+            if not presses.count:
+                return None
+        except KeyboardInterrupt:  # a handler other than ours raised it
+            presses.count += 1
+        except _Broken:
+            try:
+                drain()
+            except (_Broken, KeyboardInterrupt):
+                pass
+            return "broken"
         try:
             if log and inflight:
                 log(INTERRUPT_NOTICE)
-            drain()
-        except KeyboardInterrupt:  # a second Ctrl-C: stop at once
+            finished = drain()
+        except KeyboardInterrupt:  # a second Ctrl-C, raised by a handler other than ours
+            finished = False
+        except _Broken:
+            finished = True
+        if not finished:  # a second Ctrl-C: stop at once
             backend.abort()
             return "aborted"
-        except _Broken:
-            pass
         return "interrupted"
-    except _Broken:
-        try:
-            drain()
-        except _Broken:
-            pass
-        return "broken"
 
 
 def write_manifest(path: Path, fields: dict, *, started: str, complete: bool) -> None:
