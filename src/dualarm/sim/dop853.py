@@ -192,6 +192,52 @@ def _pymin(a, b):
     return b if b < a else a
 
 
+@kernel
+def first_step(d0, d1):
+    """scipy's ``select_initial_step``, its first guess ``h0`` from the scaled norms of
+    the state ``d0`` and of its rate ``d1`` (before it is clipped to the interval)."""
+    return 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+
+
+@kernel
+def second_step(h0, d1, d2):
+    """scipy's ``select_initial_step``, its second guess ``h1`` from ``d1`` and the
+    scaled rate change ``d2`` over the first guess ``h0`` (order 7 + 1)."""
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        return _pymax(1e-6, h0 * 1e-3)
+    return (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
+
+
+@kernel
+def step_error(n5, n3, h, n):
+    """scipy's ``DOP853._estimate_error_norm``: the step's error norm from the squared
+    scaled norms ``n5`` and ``n3`` of its 5th- and 3rd-order estimates, the step ``h``
+    and the state size ``n``. A NaN stage gives NaN (the step is rejected)."""
+    if n5 == 0 and n3 == 0:
+        return 0.0
+    return abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
+
+
+@kernel
+def grown_step(h_abs, err, rejected):
+    """The next step after an accepted one of error ``err < 1`` (scipy's ``rk_step``):
+    grown by at most `MAX_FACTOR`, and not grown after a rejection in the same step."""
+    if err == 0:
+        factor = MAX_FACTOR
+    else:
+        factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+    if rejected:
+        factor = _pymin(1.0, factor)
+    return h_abs * factor
+
+
+@kernel
+def shrunk_step(h_abs, err):
+    """The retried step after a rejected one (``err >= 1`` or NaN: scipy's ``rk_step``),
+    shrunk by at most `MIN_FACTOR`."""
+    return h_abs * _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+
+
 @hot_kernel
 def margin(S, W, y, ny, elbows, lo):
     """The elbow guard's event value (`SingularityGuard.event`): the smallest
@@ -384,8 +430,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
                 d1 += (f[i] / scale[i]) ** 2
             d0 = np.sqrt(d0) / np.sqrt(n)
             d1 = np.sqrt(d1) / np.sqrt(n)
-            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-            h0 = _pymin(h0, abs(b - a))
+            h0 = _pymin(first_step(d0, d1), abs(b - a))
             for i in range(n):
                 ytmp[i] = y[i] + h0 * f[i]
             tq = a + h0
@@ -396,10 +441,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
             for i in range(n):
                 d2 += ((ks[i] - f[i]) / scale[i]) ** 2
             d2 = np.sqrt(d2) / np.sqrt(n) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = _pymax(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
+            h1 = second_step(h0, d1, d2)
             h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
             g = margin(S, Wm, y, ny, elbows, lo)
             phase = 2
@@ -425,18 +467,9 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
                     n3 += (e3 / scale[i]) ** 2
                 n5 = np.sqrt(n5) ** 2
                 n3 = np.sqrt(n3) ** 2
-                if n5 == 0 and n3 == 0:
-                    err = 0.0
-                else:
-                    err = abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
+                err = step_error(n5, n3, h, n)
                 if err < 1:
-                    if err == 0:
-                        factor = MAX_FACTOR
-                    else:
-                        factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-                    if rejected:
-                        factor = _pymin(1.0, factor)
-                    h_abs *= factor
+                    h_abs = grown_step(h_abs, err, rejected)
                     # accepted: advance, then events and samples (solve_ivp)
                     t_old = t
                     for i in range(n):
@@ -456,7 +489,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
                             break
                         s = -1
                 else:  # includes a NaN error: a stage left the workspace
-                    h_abs *= _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                    h_abs = shrunk_step(h_abs, err)
                     rejected = True
                     s = -2  # retry the step, smaller
         else:  # phase 3: dense output stages

@@ -33,14 +33,14 @@ from .dop853 import (
     _E3,
     _E5,
     EPS,
-    ERROR_EXPONENT,
-    MAX_FACTOR,
-    MIN_FACTOR,
     N_STAGES,
-    SAFETY,
     _dense_into,
-    _pymax,
     _pymin,
+    first_step,
+    grown_step,
+    second_step,
+    shrunk_step,
+    step_error,
 )
 from .spatial_loop import SpatialLoop, made_up_args, segments_dy
 
@@ -105,19 +105,14 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
             scale = atol + np.abs(y) * rtol
             d0 = _norm(y / scale)
             d1 = _norm(f / scale)
-            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-            h0 = _pymin(h0, interval)
+            h0 = _pymin(first_step(d0, d1), interval)
             yq = y + h0 * f
             tq = a + h0
             phase = 1
             continue
         if phase == 1:
             d2 = _norm((ks - f) / scale) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = _pymax(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
-            h_abs = _pymin(_pymin(100.0 * h0, h1), interval)
+            h_abs = _pymin(_pymin(100.0 * h0, second_step(h0, d1, d2)), interval)
             begin = 1
         elif phase == 2:  # rk_step
             K[s] = ks
@@ -139,18 +134,9 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
             err3 = np.dot(K[:N_STAGES + 1].T, _E3) / scale
             n5 = np.sqrt(np.dot(err5, err5)) ** 2
             n3 = np.sqrt(np.dot(err3, err3)) ** 2
-            if n5 == 0 and n3 == 0:
-                err = 0.0
-            else:
-                err = abs(h) * n5 / np.sqrt((n5 + 0.01 * n3) * n)
+            err = step_error(n5, n3, h, n)
             if err < 1:
-                if err == 0:
-                    factor = MAX_FACTOR
-                else:
-                    factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-                if rejected:
-                    factor = _pymin(1.0, factor)
-                h_abs *= factor
+                h_abs = grown_step(h_abs, err, rejected)
                 t_old = t
                 y_old = y
                 t = t_new
@@ -169,7 +155,7 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
                     return ys, done, t, True, nfev
                 begin = 1
             else:
-                h_abs *= _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+                h_abs = shrunk_step(h_abs, err)
                 rejected = True
                 begin = 2
         else:  # phase 3
