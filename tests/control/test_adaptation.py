@@ -29,6 +29,30 @@ def errors_and_regressor(c, st, ref):
     return s, Y
 
 
+def saturating_case(rng):
+    """The paper's system, a random state, the reference at 1.2 s, the unlimited
+    controller's output there, and the system with every joint limited to 0.3 of that
+    output's largest torque (so that the limits bind)."""
+    system = paper()
+    st = random_reachable_state(system, rng, da.PAPER_START, vel=0.5)
+    ref = TRAJ(1.2)
+    free = da.ReducedOrderAdaptive(system)
+    out = free.compute(1.2, st, free.initial_state(), ref)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
+        arms = tuple(dataclasses.replace(a, torque_limit=0.3 * np.abs(out.tau).max())
+                     for a in system.arms)
+    return system, st, ref, out, da.CooperativeSystem(arms, system.payload, system.elbows)
+
+
+def wrench_map(system, st):
+    """E (3, N): the payload wrench ``E tau`` that joint torques produce (eq. 11, square
+    arms: J_ek^T J_k^-T)."""
+    return np.column_stack([
+        system.payload.grasp_jacobian(k, st.x[2]).T @ np.linalg.solve(
+            arm.jacobian(st.q[k]).T, np.eye(3)) for k, arm in enumerate(system.arms)])
+
+
 def test_each_option_changes_the_rate_as_documented(rng):
     system = paper()
     st = random_reachable_state(system, rng, da.PAPER_START, vel=0.5)
@@ -61,16 +85,7 @@ def test_each_option_changes_the_rate_as_documented(rng):
 
 
 def test_anti_windup_scales_the_rate_by_the_wrench_scale(rng):
-    system = paper()
-    st = random_reachable_state(system, rng, da.PAPER_START, vel=0.5)
-    ref = TRAJ(1.2)
-    free = da.ReducedOrderAdaptive(system)
-    out = free.compute(1.2, st, free.initial_state(), ref)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
-        arms = tuple(dataclasses.replace(a, torque_limit=0.3 * np.abs(out.tau).max())
-                     for a in system.arms)
-    tight = da.CooperativeSystem(arms, system.payload, system.elbows)
+    system, st, ref, out, tight = saturating_case(rng)
     plain = da.ReducedOrderAdaptive(tight)
     aw = da.ReducedOrderAdaptive(tight, adaptation=da.Adaptation(anti_windup="scale"))
     o1 = plain.compute(1.2, st, plain.initial_state(), ref)
@@ -80,10 +95,54 @@ def test_anti_windup_scales_the_rate_by_the_wrench_scale(rng):
     alpha = o2.c_dot / o1.c_dot
     assert 0 < alpha[0] < 1 and np.allclose(alpha, alpha[0], rtol=1e-12)
     # the torques produce alpha times the commanded wrench
-    E = np.column_stack([
-        system.payload.grasp_jacobian(k, st.x[2]).T @ np.linalg.solve(
-            arm.jacobian(st.q[k]).T, np.eye(3)) for k, arm in enumerate(system.arms)])
+    E = wrench_map(system, st)
     np.testing.assert_allclose(E @ o2.tau, alpha[0] * o2.f_ec, rtol=1e-9, atol=1e-12)
+
+
+def test_compensated_anti_windup_adapts_on_what_the_torques_applied(rng):
+    """chi' = M_e^-1 (Delta - C_e chi) - lam chi with Delta the wrench the limited
+    torques fall short by, and the estimates adapt on s - chi (Karason & Annaswamy)."""
+    system, st, ref, out, tight = saturating_case(rng)
+    comp = da.ReducedOrderAdaptive(tight, adaptation=da.Adaptation(anti_windup="compensated"))
+    assert comp.state_names[4:] == ("chi_x", "chi_y", "chi_theta")
+    np.testing.assert_array_equal(comp.initial_state(), [*system.payload.parameters, 0, 0, 0])
+    chi = np.array([0.02, -0.01, 0.03])
+    c = np.concatenate([system.payload.parameters * 1.2, chi])
+    o = comp.compute(1.2, st, c, ref)
+    E = wrench_map(system, st)
+    delta = E @ o.tau - o.f_ec  # what the limits took off the commanded wrench
+    assert np.linalg.norm(delta) > 0.1 * np.linalg.norm(o.f_ec)
+    pe = system.payload.parameters  # the filter is on the model's nominal payload
+    th, thd = st.x[2], st.xd[2]
+    chid = (np.linalg.solve(mass_matrix_e(pe, th), delta - coriolis_matrix_e(pe, th, thd) @ chi)
+            - comp.lam * chi)
+    np.testing.assert_allclose(o.c_dot[4:], chid, rtol=1e-9, atol=1e-12)
+    s, Y = errors_and_regressor(comp, st, ref)
+    np.testing.assert_allclose(o.c_dot[:4], -(1 / np.array(comp.gamma)) * (Y.T @ (s - chi)),
+                               rtol=1e-9)
+    assert comp.payload_estimate(c).tolist() == c[:4].tolist()
+
+
+@pytest.mark.parametrize("sampled", [False, True])
+def test_compensated_anti_windup_is_the_plain_law_when_no_limit_binds(sampled):
+    system = paper(ratio=5.0)
+    kw = {"sampling": Sampling(1e-2, update="bounded")} if sampled else {}
+    plain = da.simulate_closed_loop(system, da.ReducedOrderAdaptive(system), TRAJ, **kw)
+    comp = da.simulate_closed_loop(system, da.ReducedOrderAdaptive(
+        system, adaptation=da.Adaptation(anti_windup="compensated")), TRAJ, **kw)
+    np.testing.assert_array_equal(comp.estimates[:, 4:], 0.0)
+    if sampled:  # the same updates to the bit
+        np.testing.assert_array_equal(comp.estimates[:, :4], plain.estimates)
+        np.testing.assert_array_equal(comp.error, plain.error)
+    else:  # chi's three zeros enter DOP853's RMS error norm: other steps, same solution
+        np.testing.assert_allclose(comp.estimates[:, :4], plain.estimates, rtol=1e-6)
+        np.testing.assert_allclose(comp.error, plain.error, rtol=1e-5, atol=1e-9)
+
+
+def test_compensated_anti_windup_is_for_the_reduced_order_law():
+    with pytest.raises(ValueError, match="'compensated' is built on the reduced-order"):
+        da.FullOrderAdaptive(paper(), gamma=(1.0,) * 9,
+                             adaptation=da.Adaptation(anti_windup="compensated"))
 
 
 @pytest.mark.parametrize("sampled", [False, True])
@@ -115,7 +174,7 @@ def test_adaptation_options_check_their_values():
         da.Adaptation(leakage=-1)
     with pytest.raises(ValueError, match="dead_zone must be 3 finite numbers"):
         da.Adaptation(dead_zone=(0.1, 0.1))
-    with pytest.raises(ValueError, match="anti_windup must be one of none, scale"):
+    with pytest.raises(ValueError, match="anti_windup must be one of none, scale, compensated"):
         da.Adaptation(anti_windup="clamp")
     with pytest.raises(ValueError, match="must lie in the box"):
         da.ReducedOrderAdaptive(system, adaptation=da.Adaptation(
@@ -141,7 +200,7 @@ def test_adaptation_options_in_a_scenario():
     full = build.build_controller(scn, build.Case(1.0, "full"), sys1).compiled_law()
     np.testing.assert_array_equal(full.p_lo[:5], -np.inf)  # the arm parameters: no bound
     np.testing.assert_array_equal(full.p_lo[5:], [0.1, 0.01, -np.inf, -np.inf])
-    with pytest.raises(ScenarioError, match="one of 'none', 'scale'"):
+    with pytest.raises(ScenarioError, match="one of 'none', 'scale', 'compensated'"):
         apply_set(paper_scenario(), "controller.adaptation.anti_windup=freeze")
     bad = apply_set(paper_scenario(), "controller.adaptation.projection=true")
     bad = apply_set(bad, "controller.adaptation.p_min=[9, 9, 9, 9]")

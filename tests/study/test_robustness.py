@@ -190,7 +190,7 @@ def test_robust_presets():
     s = ControllerSettings(gamma=(1e-4, 5e-4, 1e-4, 1e-4))
     a = robust_preset(plant, s, projection=True, leakage=True, anti_windup=True)
     p0 = plant.payload.parameters
-    assert a.projection and a.anti_windup == "scale"
+    assert a.projection and a.anti_windup == "compensated"
     assert a.p_min[:2] == pytest.approx(tuple(p0[:2] / BOX_FACTOR))
     assert a.p_max[2] == pytest.approx(BOX_FACTOR * p0[0] * 0.5)  # grasps 0.5 m out
     assert a.leakage > 0
@@ -219,9 +219,40 @@ def test_projection_keeps_the_estimates_in_their_box_in_every_case_of_the_study(
 
 def test_plain_and_robust_variants_agree_when_nothing_acts():
     """Projection and anti-windup act only at a bound or a saturation: in the paper's
-    unlimited 1:1 case they leave the run as the plain law's, bit for bit."""
-    scn = scenario(cases__t_final=1.0)
+    unlimited 1:1 case on the study's digital controller they leave the run as the
+    plain law's, bit for bit; in continuous time the anti-windup's filter state (zero
+    throughout) enters the integrator's error norm, so its run agrees to the
+    tolerance."""
+    scn = scenario(cases__t_final=1.0, controller__period=0.001, controller__update="bounded")
     plain = run_case(scn, Case(1.0, "adaptive"), series=False).metrics
     for name in ("adaptive-projection", "adaptive-antiwindup"):
         assert run_case(scn, Case(1.0, name), series=False).metrics == plain
     assert run_case(scn, Case(1.0, "adaptive-leakage"), series=False).metrics != plain
+    cont = scenario(cases__t_final=1.0)
+    plain = run_case(cont, Case(1.0, "adaptive"), series=False).metrics
+    assert run_case(cont, Case(1.0, "adaptive-projection"), series=False).metrics == plain
+    aw = run_case(cont, Case(1.0, "adaptive-antiwindup"), series=False).metrics
+    for k in ("rms_x", "rms_y", "rms_theta", "estimate_bound"):
+        assert aw[k] == pytest.approx(plain[k], rel=1e-6), k
+
+
+@pytest.mark.parametrize("ratio", [5.0, 1.0])
+def test_robust_adaptation_tracks_no_worse_than_fixed_parameters_under_torque_limits(ratio):
+    """Torque limits at 0.8 of the reference's peak on the study's digital controller:
+    plain adaptation winds up and tracks worse than fixed parameters (which start at
+    the true payload); the compensated anti-windup of adaptive-robust does not."""
+    scn = scenario(controller__period=0.001, controller__update="bounded",
+                   actuators__torque_limit_fraction=0.8)
+    out = {c: run_case(scn, Case(ratio, c), series=False)
+           for c in ("fixed", "adaptive", "adaptive-robust")}
+    m = {c: o.metrics for c, o in out.items()}
+
+    def position(c):
+        return np.hypot(m[c]["rms_x"], m[c]["rms_y"])
+
+    assert position("adaptive") > position("fixed")  # the windup this is about
+    assert m["adaptive"]["estimate_bound"] > 100
+    assert position("adaptive-robust") <= position("fixed")
+    assert m["adaptive-robust"]["rms_theta"] <= m["fixed"]["rms_theta"]
+    assert m["adaptive-robust"]["estimate_bound"] < 1.0
+    assert out["adaptive-robust"].t_end >= out["fixed"].t_end

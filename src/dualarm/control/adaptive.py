@@ -56,7 +56,9 @@ def check_lambda(lam) -> float:
     return lam
 
 
-ANTI_WINDUP = ("none", "scale")
+ANTI_WINDUP = ("none", "scale", "compensated")
+#: The compensated anti-windup's filter state (`Adaptation`), in the controller state.
+CHI_NAMES = ("chi_x", "chi_y", "chi_theta")
 
 
 @dataclass(frozen=True)
@@ -86,14 +88,26 @@ class Adaptation:
         ``(m/s, m/s, rad/s)``: each component of ``s`` moves towards 0 by this
         much before it drives the adaptation (0 inside the zone), so that noise
         and small residual errors do not make the estimates drift.
-    anti_windup : {"none", "scale"}
-        ``"scale"``: while the torque limits scale the commanded wrench down to
-        ``alpha f`` (`dualarm.control.bounded`, ``alpha < 1``), adapt ``alpha``
-        times as fast: the tracking error then comes partly from the saturation,
-        which the adaptation law would read as a parameter error and wind up on.
-        (Holding the estimates outright switches the law on and off with the
-        state, and an adaptive integrator chatters on the switch; the scaling is
-        continuous and holds them as the wrench's feasible part vanishes.)
+    anti_windup : {"none", "scale", "compensated"}
+        While the torque limits scale the commanded wrench down to ``alpha f``
+        (`dualarm.control.bounded`, ``alpha < 1``), the tracking error comes
+        partly from the saturation, which the adaptation law would read as a
+        parameter error and wind up on.
+
+        ``"compensated"`` (reduced-order law only) adapts on what was actually
+        applied (Karason & Annaswamy, "Adaptive control in the presence of input
+        constraints", IEEE TAC 39(11), 1994): a filter ``chi`` (3,) of the wrench
+        deficit ``Delta = (alpha - 1) f`` through the controller's own model of the
+        loop, ``M_e chi' + C_e chi + lam M_e chi = Delta`` (eqs. 10, 12, with the
+        model's nominal payload), and ``dp^/dt = -Gamma^-1 Y^T (s - chi)``. The
+        controller state gains ``chi_x, chi_y, chi_theta`` after the estimates
+        (starting at 0); with no saturation chi stays 0 and the law is eq. (13)
+        to the bit.
+
+        ``"scale"``: adapt ``alpha`` times as fast. (Holding the estimates outright
+        switches the law on and off with the state, and an adaptive integrator
+        chatters on the switch; the scaling is continuous and holds them as the
+        wrench's feasible part vanishes.)
     """
 
     projection: bool = False
@@ -139,7 +153,7 @@ class Adaptation:
             if np.any(lo > hi) or np.any(p0 < lo) or np.any(p0 > hi):
                 raise ValueError(f"Adaptation: the initial estimates {p0.tolist()} must lie in "
                                  f"the box [p_min, p_max] = [{lo.tolist()}, {hi.tolist()}]")
-        opts = np.array([self.leakage, *self.dead_zone, float(self.anti_windup == "scale")])
+        opts = np.array([self.leakage, *self.dead_zone, float(ANTI_WINDUP.index(self.anti_windup))])
         return opts, lo, hi, p0.astype(float).copy()
 
     @staticmethod
@@ -183,7 +197,8 @@ class ReducedOrderAdaptive(CompiledController):
         actual rate, the default) or the printed matrix (erratum 6).
     distribution : LeastSquares, WeightedLeastSquares or InternalForce
     adaptation : Adaptation
-        Robust modifications of eq. (13) (default: none).
+        Robust modifications of eq. (13) (default: none). With the compensated
+        anti-windup the controller state is ``(p^, chi)``, shape (7,).
     """
 
     model: CooperativeSystem
@@ -208,14 +223,29 @@ class ReducedOrderAdaptive(CompiledController):
         object.__setattr__(self, "p_hat0", tuple(float(v) for v in p0))
         if self.regressor not in ("definition", "printed"):
             raise ValueError(f"regressor must be 'definition' or 'printed', got {self.regressor!r}")
+        ginv = 1.0 / np.array(self.gamma)
+        packed = self.adaptation.pack(p0, slice(0, 4))
+        if self.compensated:  # the filter state chi follows the estimates
+            object.__setattr__(self, "state_names", self.state_names + CHI_NAMES)
+            ginv = np.concatenate([ginv, np.zeros(3)])
+            packed = (packed[0], *(np.concatenate([a, np.full(3, v)]) for a, v in
+                                   zip(packed[1:], (-np.inf, np.inf, 0.0), strict=True)))
+        elif self.adaptation.anti_windup == "compensated":  # held estimates: no filter
+            packed[0][4] = 0.0
         object.__setattr__(self, "_law", law_record(  # validates the rule too
             Law.REDUCED_ORDER, self.model.arrays, self.distribution.pack(self.model),
-            n_state=4, lam=self.lam, ginv=1.0 / np.array(self.gamma), adapt=self.adapt,
-            printed=self.regressor == "printed",
-            adaptation=self.adaptation.pack(p0, slice(0, 4))))
+            n_state=len(self.state_names), lam=self.lam, ginv=ginv, adapt=self.adapt,
+            printed=self.regressor == "printed", adaptation=packed))
+
+    @property
+    def compensated(self) -> bool:
+        """Whether the controller state carries the compensated anti-windup's filter
+        state chi (`Adaptation`) after the four estimates."""
+        return self.adapt and self.adaptation.anti_windup == "compensated"
 
     def initial_state(self) -> np.ndarray:
-        return np.array(self.p_hat0)
+        return np.concatenate([self.p_hat0, np.zeros(3)]) if self.compensated else \
+            np.array(self.p_hat0)
 
     def payload_estimate(self, c: np.ndarray) -> np.ndarray:
         return np.asarray(c)[:4]
@@ -284,6 +314,11 @@ class FullOrderAdaptive(CompiledController):
         for a in self.model.arms:
             if a.n != 3:
                 raise ValueError(f"FullOrderAdaptive needs 3-link arms; arm '{a.name}' has {a.n}")
+        if self.adaptation.anti_windup == "compensated":
+            raise ValueError("Adaptation: anti_windup 'compensated' is built on the reduced-order "
+                             "law's payload model (ReducedOrderAdaptive); for the full-order law "
+                             "use 'none' or 'scale' (in a scenario: or leave 'full' out of "
+                             "cases.controllers)")
         shared = _identical_arms(self.model) if self.shared is None else bool(self.shared)
         if shared and not _identical_arms(self.model):
             raise ValueError("shared=True needs identical arm links in the model")

@@ -444,11 +444,61 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
     payload_wrench_into(phat, sth, cth, xd[2], Lw.a, Lw.v, Lw.A3, Lw.f)
     for j in range(4):
         Lw.pe[j] = phat[j]
+    for j in range(phat.shape[0]):
         Lw.cdot[j] = 0.0
     if P.adapt:
         payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Lw.Y)
-        adaptation_rate_into(P, Lw.Y, Lw.s, phat, Lw.cdot)
+        if P.adapt_opts[4] == ANTI_WINDUP_COMPENSATED:
+            # adapt on the compensated error s - chi (`compensation_rate_into`)
+            sc = Lw.w3
+            for i in range(3):
+                sc[i] = Lw.s[i] - phat[4 + i]
+            adaptation_rate_into(P, Lw.Y, sc, phat[:4], Lw.cdot[:4])
+        else:
+            adaptation_rate_into(P, Lw.Y, Lw.s, phat, Lw.cdot)
     return STATUS_OK
+
+
+#: ``LawRecord.adapt_opts[4]``: the anti-windup rule (`dualarm.control.adaptive.Adaptation`).
+ANTI_WINDUP_SCALE = 1.0
+ANTI_WINDUP_COMPENSATED = 2.0
+
+
+@inline_kernel
+def n_estimates(P):
+    """How many entries of the controller state are estimates (the rest, 3 with the
+    compensated anti-windup, are its filter state chi)."""
+    return P.n_state - 3 if P.adapt_opts[4] == ANTI_WINDUP_COMPENSATED else P.n_state
+
+
+@hot_kernel
+def compensation_rate_into(P, Lw, sth, cth, thd, chi, chid):
+    """The compensated anti-windup's filter into ``chid`` (3,) = chi' (Karason &
+    Annaswamy, "Adaptive control in the presence of input constraints", IEEE TAC
+    39(11), 1994, applied to the Slotine-Li law; `Adaptation`).
+
+    With the torque limits scaling the commanded wrench f to ``alpha f``
+    (`dualarm.control.bounded`), the payload feels ``Delta = (alpha - 1) f`` less
+    than commanded. On the reduced-order law's own model of the closed chain, one
+    rigid body with the payload's parameters (eqs. 10, 12), the sliding variable
+    answers that as ``M_e chi' + C_e chi + lam M_e chi = Delta``: the filter, with the
+    controller model's nominal payload (always physical). The estimates adapt on
+    ``s - chi``, the part of ``s`` the saturation does not explain; with no
+    saturation chi decays to zero at the rate lam.
+    """
+    pe = P.model.pe
+    M = Lw.A3
+    r = Lw.v3
+    payload_mass_matrix_into(pe, sth, cth, M)
+    dl = Lw.scale[0] - 1.0
+    lam = P.lam
+    r[0] = dl * Lw.f[0] - (-pe[2] * cth + pe[3] * sth) * thd * chi[2]
+    r[1] = dl * Lw.f[1] - (-pe[2] * sth - pe[3] * cth) * thd * chi[2]
+    r[2] = dl * Lw.f[2]
+    inv3_into(M, Lw.B3)  # M_e of a physical payload is positive definite
+    matvec_into(Lw.B3, r, chid)
+    for i in range(3):
+        chid[i] -= lam * chi[i]
 
 
 @inline_kernel
@@ -595,7 +645,10 @@ def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
         return _internal_rule(Sm.n, T, Lw, Xw.internal, Sm.grasp, x[2], P.dist_target, Lw.f)
     st = least_squares_into(Sm.n, T.Je, Lw.Ap, Lw.AT, Lw.H, Lw.Hinv, Lw.lam, rule,
                             P.dist_weights, Lw.f, Lw.tau, Sm.tau_max, Lw)
-    if P.adapt_opts[4] != 0.0 and Lw.scale[0] < 1.0:
+    if P.adapt_opts[4] == ANTI_WINDUP_COMPENSATED:
+        if P.adapt and P.law == LAW_REDUCED_ORDER:
+            compensation_rate_into(P, Lw, T.trig[0], T.trig[1], xd[2], c[4:7], Lw.cdot[4:7])
+    elif P.adapt_opts[4] == ANTI_WINDUP_SCALE and Lw.scale[0] < 1.0:
         # anti-windup: the limits scaled the wrench down by alpha, and the tracking error
         # is partly the saturation's: adapt alpha times as fast (continuous in the state,
         # so an integrator does not chatter as it would on a freeze;

@@ -137,7 +137,8 @@ def robust_preset(model: CooperativeSystem, s: ControllerSettings, *, projection
       scenario's ``[controller.adaptation]`` ``p_min``/``p_max`` replace it;
     * leakage ``sigma = min(Gamma) / LEAKAGE_TIME``: the fastest-adapting estimate
       leaks back to ``p^_0`` with the time constant `LEAKAGE_TIME`;
-    * anti-windup ``"scale"``.
+    * anti-windup ``"compensated"``: adapt on the part of ``s`` that the torque limits'
+      wrench deficit does not explain (`dualarm.control.adaptive.Adaptation`).
     """
     p0 = model.payload.parameters if s.p_hat0 is None else np.asarray(s.p_hat0, dtype=float)
     a = s.adaptation
@@ -149,7 +150,7 @@ def robust_preset(model: CooperativeSystem, s: ControllerSettings, *, projection
         hi = (m * BOX_FACTOR, inertia * BOX_FACTOR, BOX_FACTOR * m * r, BOX_FACTOR * m * r)
     sigma = float(np.min(s.gamma)) / LEAKAGE_TIME if leakage else a.leakage
     return Adaptation(projection or a.projection, lo, hi, sigma, a.dead_zone,
-                      "scale" if anti_windup else a.anti_windup)
+                      "compensated" if anti_windup else a.anti_windup)
 
 
 def _robust(**preset):
@@ -181,7 +182,7 @@ REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
                     "reduced-order adaptive with sigma-modification (min Gamma / 1 s)"),
     ControllerEntry("adaptive-antiwindup", "adaptive, anti-windup",
                     {"color": "tab:cyan", "linestyle": "-"}, _robust(anti_windup=True),
-                    "reduced-order adaptive, adaptation scaled with the feasible wrench"),
+                    "reduced-order adaptive adapting on the error the saturation does not explain"),
     ControllerEntry("adaptive-robust", "adaptive, all three",
                     {"color": "tab:olive", "linestyle": "-"},
                     _robust(projection=True, leakage=True, anti_windup=True),

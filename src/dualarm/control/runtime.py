@@ -54,7 +54,7 @@ from ..model.linalg import inv3_into, matmul_into, matmul_tn_into
 from ..model.measure import payload_from_joints_into
 from ..model.system import CooperativeSystem
 from .base import Controller
-from .dispatch import _control_law_on, model_law_work, wrench_maps_into
+from .dispatch import _control_law_on, model_law_work, n_estimates, wrench_maps_into
 from .kernels import LAW_FULL_ORDER
 from .law import pack_law, unpack_law
 from .trajectory import Reference, Trajectory, trajectory_eval_into
@@ -111,7 +111,7 @@ def _loop_gain(P, Lw, Xw, W):
     M = Lw.B3 if positive_definite3(Lw.B3) else A
     if not inv3_into(M, Lw.Hinv) > 0.0:
         return math.nan
-    m = P.n_state
+    m = n_estimates(P)
     if P.law == LAW_FULL_ORDER:
         return _trace_gain(Xw.full.Y, m, Lw.Hinv, P.ginv)
     return _trace_gain(Lw.Y, m, Lw.Hinv, P.ginv)
@@ -144,8 +144,14 @@ def step_into(P, Lw, Xw, W, breaks, coeffs, t, q, qd, w, near, c, period, update
         if not math.isfinite(m2):
             st = STATUS_SINGULAR
     info[21] = m2
+    n_est = n_estimates(P)
     for j in range(c.shape[0]):
-        v = c[j] + period * Lw.cdot[j] / m2 if st == STATUS_OK else c[j]
+        if st != STATUS_OK:
+            v = c[j]
+        elif j < n_est:
+            v = c[j] + period * Lw.cdot[j] / m2
+        else:  # a compensated anti-windup's filter state: Euler (the bound is the estimates')
+            v = c[j] + period * Lw.cdot[j]
         # projection (`dualarm.control.adaptive.Adaptation`): the box's nearest point
         if v < P.p_lo[j]:
             v = P.p_lo[j]

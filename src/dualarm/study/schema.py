@@ -160,9 +160,11 @@ SCHEMA: dict[str, F] = {
                          "estimates leak towards their initial values"),
             "dead_zone": F("floats", [0.0, 0.0, 0.0], size=3, low=0.0, unit="m/s, m/s, rad/s",
                            doc="no adaptation on the part of s within this of zero"),
-            "anti_windup": F("choice", "none", choices=("none", "scale"), doc="'scale': adapt "
-                             "alpha times as fast while the torque limits scale the wrench "
-                             "down to alpha f"),
+            "anti_windup": F("choice", "none", choices=("none", "scale", "compensated"),
+                             doc="'compensated' (reduced order): adapt on s - chi, chi the "
+                             "error the torque limits' wrench deficit causes in the "
+                             "controller's model; 'scale': adapt alpha times as fast while "
+                             "the limits scale the wrench down to alpha f"),
         }),
     }),
     "plant": F("table", None, doc="what simulates the arms and payload", fields={
