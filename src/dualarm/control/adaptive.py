@@ -56,7 +56,7 @@ def check_lambda(lam) -> float:
     return lam
 
 
-ANTI_WINDUP = ("none", "scale", "compensated")
+ANTI_WINDUP = tuple(ck.ANTI_WINDUP_CODES)
 #: The compensated anti-windup's filter state (`Adaptation`), in the controller state.
 CHI_NAMES = ("chi_x", "chi_y", "chi_theta")
 
@@ -153,7 +153,7 @@ class Adaptation:
             if np.any(lo > hi) or np.any(p0 < lo) or np.any(p0 > hi):
                 raise ValueError(f"Adaptation: the initial estimates {p0.tolist()} must lie in "
                                  f"the box [p_min, p_max] = [{lo.tolist()}, {hi.tolist()}]")
-        opts = np.array([self.leakage, *self.dead_zone, float(ANTI_WINDUP.index(self.anti_windup))])
+        opts = np.array([self.leakage, *self.dead_zone, ck.ANTI_WINDUP_CODES[self.anti_windup]])
         return opts, lo, hi, p0.astype(float).copy()
 
     @staticmethod

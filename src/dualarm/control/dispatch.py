@@ -56,6 +56,8 @@ from ..model.linalg import (
 )
 from .bounded import bounded_distribution_into
 from .kernels import (
+    ANTI_WINDUP_COMPENSATED,
+    ANTI_WINDUP_SCALE,
     DIST_INTERNAL,
     DIST_LS,
     DIST_WLS,
@@ -457,11 +459,6 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         else:
             adaptation_rate_into(P, Lw.Y, Lw.s, phat, Lw.cdot)
     return STATUS_OK
-
-
-#: ``LawRecord.adapt_opts[4]``: the anti-windup rule (`dualarm.control.adaptive.Adaptation`).
-ANTI_WINDUP_SCALE = 1.0
-ANTI_WINDUP_COMPENSATED = 2.0
 
 
 @inline_kernel

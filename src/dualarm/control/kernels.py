@@ -58,6 +58,15 @@ LAW_COMPUTED_TORQUE = int(Law.COMPUTED_TORQUE)
 #: Status of `control_law` for an identifier that names no law.
 STATUS_UNKNOWN_LAW = 5
 
+#: ``LawRecord.adapt_opts[4]``: the anti-windup rule's code
+#: (`dualarm.control.adaptive.Adaptation.anti_windup`).
+ANTI_WINDUP_NONE = 0.0
+ANTI_WINDUP_SCALE = 1.0
+ANTI_WINDUP_COMPENSATED = 2.0
+#: The ``Adaptation.anti_windup`` names and their codes.
+ANTI_WINDUP_CODES = {"none": ANTI_WINDUP_NONE, "scale": ANTI_WINDUP_SCALE,
+                     "compensated": ANTI_WINDUP_COMPENSATED}
+
 
 # --------------------------------------------------------------------------
 # regressors
