@@ -14,7 +14,8 @@ measured state):
   substeps a period), as `examples/robot_loop.py` runs it: the share of the
   runtime in it;
 * a 5-s paper run simulated with the controller sampled at 1 kHz and 100 Hz
-  (`dualarm.sim.sampled`, one compiled loop) against the continuous run.
+  (`dualarm.sim.sampled`, one compiled loop; the plant between samples by DOP853
+  and by RK45) against the continuous run.
 
 Target (issue: controllers on a real robot): a step at the paper's size at most
 20 us, warm, on 2 cores.
@@ -113,8 +114,11 @@ def main() -> None:
           f"the 5000 runtime steps {t_step * 1e3:.0f} ms ({t_step / 5000 * 1e6:.1f} us each)")
 
     ts = {}
+    rk45 = da.Adaptive(method="RK45")
     for label, kw in (("continuous", {}), ("sampled 1 kHz", {"sampling": Sampling(1e-3)}),
-                      ("sampled 100 Hz", {"sampling": Sampling(1e-2)})):
+                      ("1 kHz, RK45", {"sampling": Sampling(1e-3), "integrator": rk45}),
+                      ("sampled 100 Hz", {"sampling": Sampling(1e-2)}),
+                      ("100 Hz, RK45", {"sampling": Sampling(1e-2), "integrator": rk45})):
         da.simulate_closed_loop(system, reduced, TRAJ, **kw)
         best = min(_timed(lambda kw=kw: da.simulate_closed_loop(system, reduced, TRAJ, **kw))
                    for _ in range(5))
@@ -122,7 +126,8 @@ def main() -> None:
         ts[label] = best
         print(f"  5-s paper run, {label:15s} {best * 1e3:7.1f} ms  ({r.nfev} plant evaluations, "
               f"{r.t.size} samples recorded)")
-    print(f"  sampled at 1 kHz / continuous: {ts['sampled 1 kHz'] / ts['continuous']:.1f}x")
+    print(f"  sampled at 1 kHz / continuous: {ts['sampled 1 kHz'] / ts['continuous']:.1f}x "
+          f"(DOP853 between samples), {ts['1 kHz, RK45'] / ts['continuous']:.1f}x (RK45)")
 
     if "--no-compile" not in sys.argv:
         code = ("import time, warnings; warnings.simplefilter('ignore'); import dualarm as da; "

@@ -120,3 +120,58 @@ def test_continuous_runs_record_no_measured_signals():
     r = simulate_closed_loop(system, ReducedOrderAdaptive(system), TRAJ, t_final=0.1)
     assert r.q_meas is None and r.qd_meas is None and r.tau_cmd is None
     assert not any(k.startswith(("qm_", "qdm_", "taucmd_")) for k in r.columns())
+
+
+def test_rk45_tableau_is_scipys():
+    """The compiled Dormand-Prince 5(4) holds scipy's RK45 coefficients, bit for bit."""
+    from scipy.integrate import RK45
+
+    from dualarm.sim import rk45
+
+    for name in ("A", "B", "C", "E"):
+        assert np.array_equal(getattr(rk45, name), getattr(RK45, name)), name
+    assert (rk45.N_STAGES, rk45.ERROR_ORDER) == (RK45.n_stages, RK45.error_estimator_order)
+
+
+@pytest.mark.parametrize("period", [1e-3, 5e-2])
+def test_compiled_rk45_between_samples_is_scipys_step_for_step(period):
+    """integrator.method = "RK45" in a sampled run: the compiled loop integrates the
+    plant between samples with the steps scipy's RK45 takes there (the Python loop:
+    solve_ivp on each period), the evaluation count included; and the run agrees
+    with the DOP853 one to the tolerance."""
+    system = paper(ratio=5.0)
+    c = ReducedOrderAdaptive(system)
+    kw = {"t_final": 1.0, "output_rate": 100.0, "sampling": Sampling(period)}
+    rk = da.Adaptive(method="RK45")
+    a = simulate_closed_loop(system, c, TRAJ, integrator=rk, **kw)
+    b = simulate_closed_loop(system, InPython(c), TRAJ, integrator=rk, **kw)
+    d = simulate_closed_loop(system, c, TRAJ, **kw)
+    assert a.execution.path == "compiled" and b.execution.path == "python"
+    assert a.status.code == b.status.code == d.status.code == da.RunStatus.COMPLETED
+    assert a.nfev == b.nfev
+    for name in ("x", "xd", "q", "qd", "tau", "estimates"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-12, atol=1e-12,
+                                   err_msg=name)
+        np.testing.assert_allclose(getattr(a, name), getattr(d, name), rtol=1e-7, atol=1e-8,
+                                   err_msg=name)
+    # one step of 6 evaluations per 1-ms period, against DOP853's 12 (and the probe)
+    if period == 1e-3:
+        assert a.nfev < 0.6 * d.nfev
+
+
+def test_rk45_sampled_run_stops_at_the_guard_where_dop853_does():
+    """A period whose steps take the elbow margin through zero is integrated again by
+    DOP853, which locates the event: the stop is DOP853's, to rounding."""
+    far = da.BangBang(da.PAPER_START, (1.4, 0.0, 0.0), 3.0)
+    system = paper()
+    c = ReducedOrderAdaptive(system)
+    kw = {"output_rate": 100.0, "sampling": Sampling(1e-2)}
+    a = simulate_closed_loop(system, c, far, integrator=da.Adaptive(method="RK45"), **kw)
+    d = simulate_closed_loop(system, c, far, **kw)
+    p = simulate_closed_loop(system, InPython(c), far, integrator=da.Adaptive(method="RK45"),
+                             **kw)
+    assert a.status.code == d.status.code == p.status.code == "singular"
+    assert a.status.arm == d.status.arm
+    assert abs(a.status.time - d.status.time) < 1e-8
+    assert abs(a.status.time - p.status.time) < 1e-6  # scipy: RK45's own dense output
+    np.testing.assert_allclose(a.y_end, d.y_end, atol=1e-7)

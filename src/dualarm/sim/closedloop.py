@@ -18,8 +18,10 @@ on the result (`Execution`):
 
 With ``sampling`` (`dualarm.sim.sampled.Sampling`) the controller is digital: it
 runs at a fixed period on what the sensors read, and the torques are held
-between samples (``"compiled"``: one compiled loop; ``"python"``: the
-`ControllerRuntime` from Python, the plant between samples by ``integrate``).
+between samples (``"compiled"``: one compiled loop, the plant between samples by
+the compiled DOP853 or, with ``integrator.method = "RK45"``, Dormand-Prince 5(4)
+(`dualarm.sim.rk45`); ``"python"``: the `ControllerRuntime` from Python, the
+plant between samples by ``integrate``).
 
 The result is a `SimulationResult` (`dualarm.sim.result`), the one time-series
 type of open and closed loops; it exports to a tidy CSV (the columns are listed
@@ -57,7 +59,7 @@ from .integrate import (
 )
 from .openloop import DEFAULT_INTEGRATOR, geometry
 from .result import Execution, SimulationResult, applied_torques
-from .sampled import Sampling, SensorModel, dop853_sampled
+from .sampled import COMPILED_SAMPLED, Sampling, SensorModel, dop853_sampled
 from .signals import closed_loop_signals
 
 __all__ = ["ClosedLoopResult", "TrackingResult", "simulate_closed_loop", "simulate_tracking"]
@@ -249,15 +251,17 @@ def _run(system, controller, trajectory, state0, t_final, integrator, output_rat
     return out, ny, run_status(system, guard, plant_out, last_good[0]), execution
 
 
-def _execution(controller, law, integrator, guard, compiled: bool) -> Execution:
+def _execution(controller, law, integrator, guard, compiled: bool,
+               sampled: bool = False) -> Execution:
     """The path a run takes (see the module docstring) and why no faster one."""
     if law is None:
         return Execution("python", f"{type(controller).__name__} has no compiled law "
                          "(Controller.compiled_law() returns None)")
-    if not (isinstance(integrator, Adaptive) and integrator.method == "DOP853"):
+    methods = COMPILED_SAMPLED if sampled else ("DOP853",)
+    if not (isinstance(integrator, Adaptive) and integrator.method in methods):
         name = integrator.method if isinstance(integrator, Adaptive) else "RK4 (FixedStep)"
-        return Execution("compiled-rhs", f"the compiled integrator is DOP853; {name} runs "
-                         "from Python")
+        return Execution("compiled-rhs", f"the compiled integrator is {' or '.join(methods)}; "
+                         f"{name} runs from Python")
     if guard.max_condition is not None:
         return Execution("compiled-rhs", "the condition-number guard (max_condition) runs "
                          "from Python")
@@ -412,7 +416,7 @@ def _run_sampled(system, controller, trajectory, sampling, state0, t_final, inte
     yp0 = system.minimal(state0)
     ny = yp0.size
     y0 = np.concatenate([yp0, c0])
-    execution = _execution(controller, law, integrator, guard, True)
+    execution = _execution(controller, law, integrator, guard, True, sampled=True)
     near = float(trajectory(t0).x[2])
     if execution.path == "compiled":
         rec, out, last_good = _sampled_compiled(system, law, trajectory, sampling, y0, t0,
@@ -450,7 +454,8 @@ def _sampled_compiled(system, law, trajectory, sampling, y0, t0, n_per, stride, 
     r = dop853_sampled(system.arrays, law, trajectory.tables, y0, float(t0), sampling.period,
                        n_per, stride, sampling.delay, 1 if sampling.update == "bounded" else 0,
                        np.ones(system.n_arms), near, sampling.settings(), sampling.seed,
-                       _dop853_settings(system, integrator, guard, limits))
+                       _dop853_settings(system, integrator, guard, limits),
+                       COMPILED_SAMPLED.index(integrator.method))
     ts, ys = r[0], r[1]
     rec = dict(zip(_RECORDED, r[2:14], strict=True))
     t_end, y_end, reason, nfev, good = r[14:]

@@ -53,7 +53,8 @@ _D = tableau.D  # (4, 16)
 _A_EXTRA = tableau.A_EXTRA  # (3, 16)
 _C_EXTRA = tableau.C_EXTRA  # (3,)
 N_STAGES = 12
-ERROR_EXPONENT = -1.0 / (7 + 1)  # error estimator order 7
+ERROR_ORDER = 7  # the order of DOP853's error estimator
+ERROR_EXPONENT = -1.0 / (ERROR_ORDER + 1)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 EPS = float(np.finfo(float).eps)
 
@@ -200,12 +201,13 @@ def first_step(d0, d1):
 
 
 @kernel
-def second_step(h0, d1, d2):
+def second_step(h0, d1, d2, order):
     """scipy's ``select_initial_step``, its second guess ``h1`` from ``d1`` and the
-    scaled rate change ``d2`` over the first guess ``h0`` (order 7 + 1)."""
+    scaled rate change ``d2`` over the first guess ``h0``, for a method whose error
+    estimator has order ``order`` (DOP853: `ERROR_ORDER`)."""
     if d1 <= 1e-15 and d2 <= 1e-15:
         return _pymax(1e-6, h0 * 1e-3)
-    return (0.01 / _pymax(d1, d2)) ** (1.0 / 8.0)
+    return (0.01 / _pymax(d1, d2)) ** (1.0 / (order + 1))
 
 
 @kernel
@@ -219,23 +221,26 @@ def step_error(n5, n3, h, n):
 
 
 @kernel
-def grown_step(h_abs, err, rejected):
-    """The next step after an accepted one of error ``err < 1`` (scipy's ``rk_step``):
-    grown by at most `MAX_FACTOR`, and not grown after a rejection in the same step."""
+def grown_step(h_abs, err, rejected, exponent):
+    """The next step after an accepted one of error ``err < 1`` (scipy's
+    ``RungeKutta._step_impl``): grown by at most `MAX_FACTOR`, and not grown after a
+    rejection in the same step; ``exponent`` -1 / (error estimator order + 1)
+    (DOP853: `ERROR_EXPONENT`)."""
     if err == 0:
         factor = MAX_FACTOR
     else:
-        factor = _pymin(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+        factor = _pymin(MAX_FACTOR, SAFETY * err ** exponent)
     if rejected:
         factor = _pymin(1.0, factor)
     return h_abs * factor
 
 
 @kernel
-def shrunk_step(h_abs, err):
-    """The retried step after a rejected one (``err >= 1`` or NaN: scipy's ``rk_step``),
-    shrunk by at most `MIN_FACTOR`."""
-    return h_abs * _pymax(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+def shrunk_step(h_abs, err, exponent):
+    """The retried step after a rejected one (``err >= 1`` or NaN: scipy's
+    ``RungeKutta._step_impl``), shrunk by at most `MIN_FACTOR`; ``exponent`` as in
+    `grown_step`."""
+    return h_abs * _pymax(MIN_FACTOR, SAFETY * err ** exponent)
 
 
 @hot_kernel
@@ -441,7 +446,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
             for i in range(n):
                 d2 += ((ks[i] - f[i]) / scale[i]) ** 2
             d2 = np.sqrt(d2) / np.sqrt(n) / h0
-            h1 = second_step(h0, d1, d2)
+            h1 = second_step(h0, d1, d2, ERROR_ORDER)
             h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
             g = margin(S, Wm, y, ny, elbows, lo)
             phase = 2
@@ -469,7 +474,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
                 n3 = np.sqrt(n3) ** 2
                 err = step_error(n5, n3, h, n)
                 if err < 1:
-                    h_abs = grown_step(h_abs, err, rejected)
+                    h_abs = grown_step(h_abs, err, rejected, ERROR_EXPONENT)
                     # accepted: advance, then events and samples (solve_ivp)
                     t_old = t
                     for i in range(n):
@@ -489,7 +494,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
                             break
                         s = -1
                 else:  # includes a NaN error: a stage left the workspace
-                    h_abs = shrunk_step(h_abs, err)
+                    h_abs = shrunk_step(h_abs, err, ERROR_EXPONENT)
                     rejected = True
                     s = -2  # retry the step, smaller
         else:  # phase 3: dense output stages

@@ -327,22 +327,26 @@ def _integrate_adaptive(fun, y0, edges, t_out, opt: Adaptive, guard, limits
             rtol=opt.rtol, atol=opt.atol, max_step=opt.max_step, events=events,
         )
         nfev += sol.nfev
-        keep = np.isin(sol.t, te)
-        ts.append(sol.t[keep])
-        ys.append(sol.y.T[keep])
+        # a terminal event before the first t_eval point: solve_ivp returns t and y
+        # as empty lists
+        t_s = np.asarray(sol.t, dtype=float).reshape(-1)
+        y_s = np.asarray(sol.y, dtype=float).reshape(y.size, t_s.size)
+        keep = np.isin(t_s, te)
+        ts.append(t_s[keep])
+        ys.append(y_s.T[keep])
         if sol.status == 1 and sol.t_events and sol.t_events[0].size:
             t_end = float(sol.t_events[0][0])
             return _outcome(ts, ys, t_end, sol.y_events[0][0], RunStatus.SINGULAR, "", nfev, y.size)
         if sol.status != 0:
             # solve_ivp keeps only the t_eval points reached; the last of them is
             # the latest state it returns
-            t_end = float(sol.t[-1]) if sol.t.size else a
-            y_end = sol.y[:, -1] if sol.t.size else y
+            t_end = float(t_s[-1]) if t_s.size else a
+            y_end = y_s[:, -1] if t_s.size else y
             if fun.why is not None:
                 status, message = stopped_short(fun.why, opt, limits)
                 return _outcome(ts, ys, t_end, y_end, status, message, nfev, y.size)
             return _outcome(ts, ys, t_end, y_end, RunStatus.FAILED, sol.message, nfev, y.size)
-        y = sol.y[:, -1].copy()
+        y = y_s[:, -1].copy()
     return _outcome(ts, ys, edges[-1], y, RunStatus.COMPLETED, "", nfev, y.size)
 
 

@@ -21,12 +21,14 @@ describes that loop:
   the same numbers, q then qd per sample);
 * the update rule of the estimate (`dualarm.control.runtime.UPDATES`).
 
-Between samples the plant is integrated with the held torques by the same
-adaptive DOP853 as a continuous run, one segment per period (the controller
-state is constant there). A run records every ``stride``-th sample and the last:
-the true plant state, what the sensors read (``q_meas``, ``qd_meas``), the
-applied and the commanded torques (``tau``, ``tau_cmd``), and the signals of a
-continuous run at the sample (eq. 9 with the applied torques).
+Between samples the plant is integrated with the held torques, one segment per
+period (the controller state is constant there), by the same adaptive DOP853 as
+a continuous run or, with ``integrator.method = "RK45"``, by Dormand-Prince 5(4)
+on the plant alone (`dualarm.sim.rk45`: about half the evaluations at 1 kHz).
+A run records every ``stride``-th sample and the last: the true plant state,
+what the sensors read (``q_meas``, ``qd_meas``), the applied and the commanded
+torques (``tau``, ``tau_cmd``), and the signals of a continuous run at the
+sample (eq. 9 with the applied torques).
 """
 
 from __future__ import annotations
@@ -41,12 +43,15 @@ from ..control.runtime import UPDATES, step_into
 from ..model.chain import joint_state_into, plant_terms_into, reduced_dynamics_into
 from ..model.kernels import STATUS_OK, kernel
 from .dop853 import DONE, FAILED, GUARD, _segment, loop_work, segment_work
+from .rk45 import rk45_segment, rk45_work
 from .signals import dynamics_signals_into
 
-__all__ = ["Sampling", "SensorModel", "dop853_sampled", "VELOCITY"]
+__all__ = ["COMPILED_SAMPLED", "Sampling", "SensorModel", "dop853_sampled", "VELOCITY"]
 
 #: How the joint rates reach the controller (see the module docstring).
 VELOCITY = ("measured", "difference")
+#: The integrators `dop853_sampled` runs between samples (its ``method`` is the index).
+COMPILED_SAMPLED = ("DOP853", "RK45")
 
 
 @dataclass(frozen=True)
@@ -166,14 +171,15 @@ class SensorModel:
 
 @kernel
 def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, w, near, sens,
-                   seed, opt):
+                   seed, opt, method):
     """A sampled-data closed loop: plant ``S``, compiled law ``P`` at the period ``period``
     for ``n_periods`` periods from ``t0`` (module docstring).
 
     ``y0 = [plant minimal state, controller state]``; ``w`` (K,) the arm weights of the
     payload state and ``near`` the payload angle its first turn is taken near (as
     `dualarm.ControllerRuntime`); ``sens`` `Sampling.settings`; ``opt`` the
-    `dop853.DOP853Settings` of the plant's integration between samples. Records the
+    `dop853.DOP853Settings` of the plant's integration between samples, by DOP853
+    (``method`` 0) or Dormand-Prince 5(4) (1: `rk45.rk45_segment`). Records the
     samples ``0, stride, 2 stride, ...`` and the last.
 
     Returns ``(ts, ys, q, qd, qm, qdm, tau, tau_cmd, xdd, f, s, wr, internal, m_diag,
@@ -230,6 +236,8 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
     t_eval = np.empty(0)  # no samples inside a period: the segment ends at its end
     y_eval = np.empty((0, n))
     y_start = np.empty(n)
+    yp = y[:ny]  # the plant's state, a view (Dormand-Prince integrates it alone)
+    yp_new, fp, yp_tmp, scale_p, ks_p, Kp = rk45_work(ny)
     nfev_a = np.zeros(1, dtype=np.int64)
     last_a = np.full(1, t0)
     scratch = (np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3)), np.empty(3),
@@ -299,9 +307,18 @@ def dop853_sampled(S, P, ref, y0, t0, period, n_periods, stride, delay, update, 
         b = t0 + (k + 1) * period
         for i in range(n):
             y_start[i] = y[i]
-        reason, t_seg, _ = _segment(S, P, ref, Wk, opt, ny, t, b, np.inf, t_eval, y_eval, y,
-                                    y_new, y_old, f, ytmp, scale, Kst, F, ks, ybuf, nfev_a,
-                                    last_a)
+        dop853 = method == 0
+        if not dop853:
+            reason, t_seg = rk45_segment(S, Wk, opt, t, b, yp, yp_new, fp, yp_tmp, scale_p,
+                                         ks_p, Kp, nfev_a, last_a)
+            if reason == GUARD:  # the period again: DOP853 locates the event
+                dop853 = True
+                for i in range(ny):
+                    y[i] = y_start[i]
+        if dop853:
+            reason, t_seg, _ = _segment(S, P, ref, Wk, opt, ny, t, b, np.inf, t_eval, y_eval,
+                                        y, y_new, y_old, f, ytmp, scale, Kst, F, ks, ybuf,
+                                        nfev_a, last_a)
         if reason == GUARD:
             t_end = t_seg
             break

@@ -33,6 +33,8 @@ from .dop853 import (
     _E3,
     _E5,
     EPS,
+    ERROR_EXPONENT,
+    ERROR_ORDER,
     N_STAGES,
     _dense_into,
     _pymin,
@@ -112,7 +114,7 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
             continue
         if phase == 1:
             d2 = _norm((ks - f) / scale) / h0
-            h_abs = _pymin(_pymin(100.0 * h0, second_step(h0, d1, d2)), interval)
+            h_abs = _pymin(_pymin(100.0 * h0, second_step(h0, d1, d2, ERROR_ORDER)), interval)
             begin = 1
         elif phase == 2:  # rk_step
             K[s] = ks
@@ -136,7 +138,7 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
             n3 = np.sqrt(np.dot(err3, err3)) ** 2
             err = step_error(n5, n3, h, n)
             if err < 1:
-                h_abs = grown_step(h_abs, err, rejected)
+                h_abs = grown_step(h_abs, err, rejected, ERROR_EXPONENT)
                 t_old = t
                 y_old = y
                 t = t_new
@@ -155,7 +157,7 @@ def dop853_piece(y0, a, b, t_eval, rtol, atol, args):
                     return ys, done, t, True, nfev
                 begin = 1
             else:
-                h_abs = shrunk_step(h_abs, err)
+                h_abs = shrunk_step(h_abs, err, ERROR_EXPONENT)
                 rejected = True
                 begin = 2
         else:  # phase 3

@@ -205,7 +205,9 @@ SCHEMA: dict[str, F] = {
     }),
     "integrator": F("table", {}, doc="time integration", fields={
         "method": F("choice", "DOP853", doc="DOP853 or RK45 (adaptive, scipy solve_ivp), RK4 "
-                    "(fixed step)", choices=("DOP853", "RK45", "RK4")),
+                    "(fixed step); a sampled run (controller.period) integrates the plant "
+                    "between samples by it, RK45 with about half DOP853's evaluations at "
+                    "1 kHz (docs/runtime.md)", choices=("DOP853", "RK45", "RK4")),
         "preset": F("choice", None, doc="tolerances by name, setting rtol and atol: 'paper' "
                     "(1e-9, 1e-11, the defaults) or 'sweep' (1e-6, 1e-8: 2.5x less time; on "
                     "the mass-ratio sweep the RMS errors move by at most 4e-7 relative, the "
