@@ -18,7 +18,8 @@ __all__ = ["build"]
 
 
 def build(log=print) -> float:
-    """Compile every kernel that `dualarm reproduce` and the built-in sweeps use,
+    """Compile every kernel that `dualarm reproduce` and the mass-ratio sweep use (not the
+    sampled-data loop: a sampled run, the robustness study's too, compiles it once),
     with the argument types they use (the paper's scenario: its check, a short
     closed-loop run with full outputs, and a tracking-only run), and the spatial
     controllers' steps; returns seconds."""
