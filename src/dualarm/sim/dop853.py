@@ -243,6 +243,95 @@ def shrunk_step(h_abs, err, exponent):
     return h_abs * _pymax(MIN_FACTOR, SAFETY * err ** exponent)
 
 
+@inline_kernel
+def budget_reason(nfev, opt):
+    """Whether a run may go on after its ``nfev``-th right-hand-side evaluation, under
+    the limits of ``opt`` (`DOP853Settings`): `BUDGET` at ``opt.max_evaluations``;
+    every `integrate.CHECK_EVERY` evaluations `STOPPED` when ``opt.stop`` is set and
+    `CLOCK` past ``opt.deadline``; else `DONE` (go on)."""
+    if nfev >= opt.max_evaluations:
+        return BUDGET
+    if nfev % CHECK_EVERY == 0:
+        # the flag is read after an external call, so it is read afresh each time
+        now = monotonic()
+        if opt.stop[0] != 0:
+            return STOPPED
+        if now > opt.deadline:
+            return CLOCK
+    return DONE
+
+
+@inline_kernel
+def start_norms_into(y, f, atol, rtol, scale):
+    """scipy's ``select_initial_step``, its start: the scale ``atol + |y| rtol`` into
+    ``scale`` (n,) and the scaled RMS norms ``(d0, d1)`` of the state ``y`` and of
+    its rate ``f``."""
+    n = y.size
+    for i in range(n):
+        scale[i] = atol + abs(y[i]) * rtol
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        d0 += (y[i] / scale[i]) ** 2
+        d1 += (f[i] / scale[i]) ** 2
+    return np.sqrt(d0) / np.sqrt(n), np.sqrt(d1) / np.sqrt(n)
+
+
+@inline_kernel
+def probe_norm(f1, f0, scale, h0):
+    """scipy's ``select_initial_step``, its ``d2``: the scaled RMS norm of the rate's
+    change ``f1 - f0`` over the probe step ``h0``."""
+    n = f0.size
+    d2 = 0.0
+    for i in range(n):
+        d2 += ((f1[i] - f0[i]) / scale[i]) ** 2
+    return np.sqrt(d2) / np.sqrt(n) / h0
+
+
+@inline_kernel
+def step_to(t, b, h_abs, max_step, new):
+    """scipy's ``RungeKutta._step_impl``, the size of the step from ``t`` toward ``b``
+    (about ``h_abs``; a ``new`` step, not a retry, first clamped into [10 ulp of
+    ``t``, ``max_step``]). Returns ``(ok, t_new, h, h_abs)``, not ok when the step is
+    below 10 ulp of ``t`` or NaN (scipy would loop forever on a NaN)."""
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if new:
+        if h_abs > max_step:
+            h_abs = max_step
+        elif h_abs < min_step:
+            h_abs = min_step
+    if not h_abs >= min_step:
+        return False, t, 0.0, h_abs
+    t_new = t + h_abs
+    if t_new - b > 0:
+        t_new = b
+    h = t_new - t
+    return True, t_new, h, abs(h)
+
+
+@inline_kernel
+def stage_into(K, A, row, s, y, h, ytmp):
+    """A Runge-Kutta stage's argument ``ytmp = y + (sum_{j < s} A[row, j] K[j]) h``
+    (scipy's ``rk_step``, element by element)."""
+    for i in range(y.size):
+        acc = 0.0
+        for j in range(s):
+            acc += K[j, i] * A[row, j]
+        ytmp[i] = y[i] + acc * h
+
+
+@inline_kernel
+def solution_into(K, B, y, h, y_new, ytmp):
+    """A Runge-Kutta step's solution ``y_new = y + h sum_j B[j] K[j]`` (scipy's
+    ``rk_step``), also into ``ytmp`` (where the right-hand side evaluates it)."""
+    for i in range(y.size):
+        acc = 0.0
+        for j in range(B.size):
+            acc += K[j, i] * B[j]
+        y_new[i] = y[i] + h * acc
+        ytmp[i] = y_new[i]
+
+
 @hot_kernel
 def margin(S, W, y, ny, elbows, lo):
     """The elbow guard's event value (`SingularityGuard.event`): the smallest
@@ -405,36 +494,20 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
     g = 0.0
     t_new = a
     rejected = False
-    min_step = 0.0
     while True:
         tc = tq if tq < b_left else b_left
         st, _ = closed_loop_rhs_into(S, P, ref, Wk, ytmp, tc, ks)
         nfev += 1
-        if nfev >= opt.max_evaluations:
-            reason = BUDGET
+        why = budget_reason(nfev, opt)
+        if why != DONE:  # (reason may hold GUARD here, through the dense stages)
+            reason = why
             break
-        if nfev % CHECK_EVERY == 0:
-            # the flag is read after an external call, so it is read afresh each time
-            now = monotonic()
-            if opt.stop[0] != 0:
-                reason = STOPPED
-                break
-            if now > opt.deadline:
-                reason = CLOCK
-                break
         if st == STATUS_OK and tc > last_good:
             last_good = tc
         if phase == 0:  # RungeKutta.__init__ then select_initial_step
             for i in range(n):
                 f[i] = ks[i]
-                scale[i] = atol + abs(y[i]) * rtol
-            d0 = 0.0
-            d1 = 0.0
-            for i in range(n):
-                d0 += (y[i] / scale[i]) ** 2
-                d1 += (f[i] / scale[i]) ** 2
-            d0 = np.sqrt(d0) / np.sqrt(n)
-            d1 = np.sqrt(d1) / np.sqrt(n)
+            d0, d1 = start_norms_into(y, f, atol, rtol, scale)
             h0 = _pymin(first_step(d0, d1), abs(b - a))
             for i in range(n):
                 ytmp[i] = y[i] + h0 * f[i]
@@ -442,11 +515,7 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
             phase = 1
             continue
         if phase == 1:
-            d2 = 0.0
-            for i in range(n):
-                d2 += ((ks[i] - f[i]) / scale[i]) ** 2
-            d2 = np.sqrt(d2) / np.sqrt(n) / h0
-            h1 = second_step(h0, d1, d2, ERROR_ORDER)
+            h1 = second_step(h0, d1, probe_norm(ks, f, scale, h0), ERROR_ORDER)
             h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), max_step)
             g = margin(S, Wm, y, ny, elbows, lo)
             phase = 2
@@ -534,46 +603,24 @@ def _segment(S, P, ref, Wk, opt, ny, a, b, b_left, t_eval, y_eval, y, y_new, y_o
             if s < 0:  # a new step (s = -1) or a retry (s = -2): RungeKutta._step_impl
                 if s == -1:
                     rejected = False
-                    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-                    if h_abs > max_step:
-                        h_abs = max_step
-                    elif h_abs < min_step:
-                        h_abs = min_step
-                if not h_abs >= min_step:  # (a NaN step too: scipy would loop forever)
+                ok, t_new, h, h_abs = step_to(t, b, h_abs, max_step, s == -1)
+                if not ok:
                     reason = FAILED
                     break
-                t_new = t + h_abs
-                if t_new - b > 0:
-                    t_new = b
-                h = t_new - t
-                h_abs = abs(h)
                 for i in range(n):
                     K[0, i] = f[i]
                 s = 0
             s += 1
             if s < N_STAGES:
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += K[j, i] * _A[s, j]
-                    ytmp[i] = y[i] + acc * h
+                stage_into(K, _A, s, s, y, h, ytmp)
                 tq = t + _C[s] * h
             else:  # s == N_STAGES: the solution and f at t + h
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(N_STAGES):
-                        acc += K[j, i] * _B[j]
-                    y_new[i] = y[i] + h * acc
-                    ytmp[i] = y_new[i]
+                solution_into(K, _B, y, h, y_new, ytmp)
                 tq = t + h
         else:  # phase 3
             s += 1
             row = s - N_STAGES - 1
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += K[j, i] * _A_EXTRA[row, j]
-                ytmp[i] = y_old[i] + acc * h
+            stage_into(K, _A_EXTRA, row, s, y_old, h, ytmp)
             tq = t_old + _C_EXTRA[row] * h
     nfev_a[0] = nfev
     last_a[0] = last_good

@@ -23,23 +23,25 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.chain import dynamics_on, joint_state_into, minimal_derivative_into, plant_terms_on
-from ..model.jit import inline_kernel, monotonic
+from ..model.jit import inline_kernel
 from ..model.kernels import STATUS_OK, hot_kernel, kernel
 from .dop853 import (
-    BUDGET,
-    CLOCK,
     DONE,
     FAILED,
     GUARD,
-    STOPPED,
     _pymin,
+    budget_reason,
     first_step,
     grown_step,
     margin,
+    probe_norm,
     second_step,
     shrunk_step,
+    solution_into,
+    stage_into,
+    start_norms_into,
+    step_to,
 )
-from .integrate import CHECK_EVERY
 
 __all__ = ["rk45_segment", "rk45_work"]
 
@@ -124,37 +126,21 @@ def rk45_segment(S, Wk, opt, a, b, y, y_new, f, ytmp, scale, ks, K, nfev_a, last
     s = 0
     tq = a
     t_new = a
-    min_step = 0.0
     rejected = False
     for i in range(n):
         ytmp[i] = y[i]
     while True:
         st = held_rhs_into(S, Wk, ytmp, ks)
         nfev += 1
-        if nfev >= opt.max_evaluations:
-            reason = BUDGET
+        reason = budget_reason(nfev, opt)
+        if reason != DONE:
             break
-        if nfev % CHECK_EVERY == 0:
-            now = monotonic()
-            if opt.stop[0] != 0:
-                reason = STOPPED
-                break
-            if now > opt.deadline:
-                reason = CLOCK
-                break
         if st == STATUS_OK and tq > last_good:
             last_good = tq
         if phase == 0:
             for i in range(n):
                 f[i] = ks[i]
-                scale[i] = atol + abs(y[i]) * rtol
-            d0 = 0.0
-            d1 = 0.0
-            for i in range(n):
-                d0 += (y[i] / scale[i]) ** 2
-                d1 += (f[i] / scale[i]) ** 2
-            d0 = np.sqrt(d0) / np.sqrt(n)
-            d1 = np.sqrt(d1) / np.sqrt(n)
+            d0, d1 = start_norms_into(y, f, atol, rtol, scale)
             h0 = _pymin(first_step(d0, d1), abs(b - a))
             for i in range(n):
                 ytmp[i] = y[i] + h0 * f[i]
@@ -162,11 +148,7 @@ def rk45_segment(S, Wk, opt, a, b, y, y_new, f, ytmp, scale, ks, K, nfev_a, last
             phase = 1
             continue
         if phase == 1:
-            d2 = 0.0
-            for i in range(n):
-                d2 += ((ks[i] - f[i]) / scale[i]) ** 2
-            d2 = np.sqrt(d2) / np.sqrt(n) / h0
-            h1 = second_step(h0, d1, d2, ERROR_ORDER)
+            h1 = second_step(h0, d1, probe_norm(ks, f, scale, h0), ERROR_ORDER)
             h_abs = _pymin(_pymin(_pymin(100.0 * h0, h1), abs(b - a)), opt.max_step)
             g = margin(S, Wm, y, n, opt.elbows, opt.min_sin_elbow)
             phase = 2
@@ -207,37 +189,19 @@ def rk45_segment(S, Wk, opt, a, b, y, y_new, f, ytmp, scale, ks, K, nfev_a, last
         if s < 0:  # a new step (s = -1) or a retry (s = -2): RungeKutta._step_impl
             if s == -1:
                 rejected = False
-                min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-                if h_abs > opt.max_step:
-                    h_abs = opt.max_step
-                elif h_abs < min_step:
-                    h_abs = min_step
-            if not h_abs >= min_step:  # (a NaN step too: scipy would loop forever)
+            ok, t_new, h, h_abs = step_to(t, b, h_abs, opt.max_step, s == -1)
+            if not ok:
                 reason = FAILED
                 break
-            t_new = t + h_abs
-            if t_new - b > 0:
-                t_new = b
-            h = t_new - t
-            h_abs = abs(h)
             for i in range(n):
                 K[0, i] = f[i]
             s = 0
         s += 1
         if s < N_STAGES:
-            for i in range(n):
-                acc = 0.0
-                for j in range(s):
-                    acc += K[j, i] * A[s, j]
-                ytmp[i] = y[i] + acc * h
+            stage_into(K, A, s, s, y, h, ytmp)
             tq = t + C[s] * h
         else:  # s == N_STAGES: the solution and f at t + h
-            for i in range(n):
-                acc = 0.0
-                for j in range(N_STAGES):
-                    acc += K[j, i] * B[j]
-                y_new[i] = y[i] + h * acc
-                ytmp[i] = y_new[i]
+            solution_into(K, B, y, h, y_new, ytmp)
             tq = t + h
     nfev_a[0] = nfev
     last_a[0] = last_good
