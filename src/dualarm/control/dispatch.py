@@ -450,14 +450,13 @@ def reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, phat):
         Lw.cdot[j] = 0.0
     if P.adapt:
         payload_regressor_into(sth, cth, xd[2], Lw.a, Lw.v, P.printed, Lw.Y)
+        s = Lw.s
         if P.adapt_opts[4] == ANTI_WINDUP_COMPENSATED:
             # adapt on the compensated error s - chi (`compensation_rate_into`)
-            sc = Lw.w3
+            s = Lw.w3
             for i in range(3):
-                sc[i] = Lw.s[i] - phat[4 + i]
-            adaptation_rate_into(P, Lw.Y, sc, phat[:4], Lw.cdot[:4])
-        else:
-            adaptation_rate_into(P, Lw.Y, Lw.s, phat, Lw.cdot)
+                s[i] = Lw.s[i] - phat[4 + i]
+        adaptation_rate_into(P, Lw.Y, s, phat[:4], Lw.cdot[:4])
     return STATUS_OK
 
 
