@@ -4,7 +4,8 @@ Prints, for the paper's system (Table 1 arms, 1 kg payload):
 
 * microseconds per cooperative forward-dynamics evaluation (payload
   acceleration from joint torques) at a mid-trajectory state, through the
-  public API, through the simulator's hot path, and inside compiled code;
+  public API, through the simulator's hot path, and inside compiled code, and
+  MuJoCo's ``mj_forward`` from Python on the same system (with the mujoco extra);
 * wall time of a 5-s open-loop simulation to a final-pose accuracy of 1e-7;
 * numba compile time of the kernels on a cold cache, and load time warm.
 
@@ -47,6 +48,7 @@ def bench_forward_dynamics() -> None:
           f"{per_call_us(lambda: system.forward_dynamics(state, TAU), 20000):7.2f} us")
     print(f"  hot path    system.derivative(y, tau) (IK + eq. 9):  "
           f"{per_call_us(lambda: system.derivative(y, TAU), 20000):7.2f} us")
+    mj_forward_from_python(system, state)
     import numba
 
     from dualarm.model import chain
@@ -73,6 +75,26 @@ def bench_forward_dynamics() -> None:
                           repeat=5))
     print(f"  compiled    inside a numba loop (IK + eq. 9, no call overhead): "
           f"{t / n * 1e6:7.2f} us")
+
+
+def mj_forward_from_python(system, state) -> None:
+    """MuJoCo's ``mj_forward`` from Python on the same system (its physically equivalent
+    arms, welds for the grasps), the yardstick of the public call: skipped without the
+    ``mujoco`` package (``pip install 'dualarm[mujoco]'``)."""
+    try:
+        import mujoco
+    except ImportError:
+        print("  MuJoCo      mj_forward: skipped (no mujoco package)")
+        return
+    same = da.CooperativeSystem(tuple(da.physically_equivalent_arm(a) for a in system.arms),
+                                system.payload, system.elbows)
+    model = mujoco.MjModel.from_xml_string(da.to_mjcf(same, timestep=1e-4))
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.concatenate([state.q_all, state.x])
+    data.qvel[:] = np.concatenate([state.qd_all, state.xd])
+    data.qfrc_applied[:TAU.size] = TAU
+    print(f"  MuJoCo      mj_forward(model, data), same system:  "
+          f"{per_call_us(lambda: mujoco.mj_forward(model, data), 20000):7.2f} us")
 
 
 def bench_open_loop() -> None:

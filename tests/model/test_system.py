@@ -181,6 +181,21 @@ def test_tau_size_is_checked():
         system.forward_dynamics(st, np.zeros(5))
     d = system.forward_dynamics(st, [np.zeros(3), np.ones(3)])
     assert d.xdd.shape == (3,)
+    # every form of the same torques gives the same bits as the flat float array, which
+    # the kernel reads as it is (and does not change)
+    tau = np.array([0.3, -0.2, 0.1, 0.25, 0.15, -0.05])
+    keep = tau.copy()
+    ref = system.forward_dynamics(st, tau)
+    assert np.array_equal(tau, keep)
+    wide = np.zeros(12)
+    wide[::2] = tau
+    for same in ([tau[:3], tau[3:]], tau.tolist(), wide[::2], tau.reshape(1, 6)[0]):
+        d = system.forward_dynamics(st, same)
+        assert np.array_equal(d.xdd, ref.xdd) and np.array_equal(d.wrenches, ref.wrenches)
+        assert all(np.array_equal(a, b) for a, b in zip(d.qdd, ref.qdd, strict=True))
+    assert [q.shape for q in ref.qdd] == [(3,), (3,)] and ref.wrenches.shape == (2, 3)
+    with pytest.raises(ValueError, match="6 joint torques"):
+        system.forward_dynamics(st, np.zeros(7))
 
 
 def test_packed_record_views_the_same_arrays(case):

@@ -619,8 +619,11 @@ def _dynamics_body(Si, Sf, buf, s, tau, out):
     K = S.n.shape[0]
     N = S.L.shape[0]
     xd = s[3:6]
-    terms_on(S, W, s[0:3], xd, s[6:6 + N], s[6 + N:6 + 2 * N])
-    st, arm = dynamics_on(S, W, xd, tau)
+    # inlined, not the `*_on` calls: passing the two records' 48 arrays to each call
+    # cost about 0.4 us of the 1.7 us here
+    kinematics_into(S, W, s[0:3], s[6:6 + N], s[6 + N:6 + 2 * N])
+    plant_terms_into(S, W, xd)
+    st, arm = reduced_dynamics_into(S, W, xd, tau)
     if st != STATUS_OK:
         nan_fill1(out)
         return st, arm

@@ -211,6 +211,12 @@ class CooperativeSystem:
         object.__setattr__(self, "arrays", S)
         object.__setattr__(self, "packed", kern.pack_system(S))
         object.__setattr__(self, "_n_joints", tuple(a.n for a in arms))
+        # where `forward_dynamics` finds each arm's qdd and the wrenches in its kernel's
+        # output [xdd (3), qdd (N), f (3K), Ms (9)], and the shape of tau, (N,)
+        ends = np.cumsum((3, *self._n_joints))
+        object.__setattr__(self, "_dynamics_views", (
+            tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)),
+            slice(int(ends[-1]), int(ends[-1]) + 3 * len(arms)), (int(ends[-1]) - 3,)))
 
     def _check_grasp_reach(self) -> None:
         """Necessary condition: two grasp points at distance d can both be
@@ -492,15 +498,15 @@ class CooperativeSystem:
         tau : array_like, shape (N,), or sequence of (n_k,) arrays
             Joint torques of every arm (N m).
         """
+        qdd, f, shape = self._dynamics_views
+        if not (type(tau) is np.ndarray and tau.dtype == np.float64 and tau.shape == shape
+                and tau.flags.c_contiguous):
+            tau = self.tau_vector(tau)  # (else tau as it is: the kernel does not change it)
         out, status, bad = chain.reduced_dynamics(
-            *self.packed, np.concatenate((state.x, state.xd, *state.q, *state.qd)),
-            self.tau_vector(tau),
-        )
+            *self.packed, np.concatenate((state.x, state.xd, *state.q, *state.qd)), tau)
         if status != kern.STATUS_OK:
             self._check_status(status, bad, state)
-        N = out.shape[0] - 12 - 3 * len(self.arms)
-        return CoopDynamics(out[:3], split_by_arm(out[3:3 + N], self._n_joints),
-                            out[3 + N:-9].reshape(-1, 3))
+        return CoopDynamics(out[:3], tuple([out[s] for s in qdd]), out[f].reshape(-1, 3))
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:

@@ -21,8 +21,8 @@ def build(log=print) -> float:
     """Compile every kernel that `dualarm reproduce` and the mass-ratio sweep use (not the
     sampled-data loop: a sampled run, the robustness study's too, compiles it once),
     with the argument types they use (the paper's scenario: its check, a short
-    closed-loop run with full outputs, and a tracking-only run), and the spatial
-    controllers' steps; returns seconds."""
+    closed-loop run with full outputs, and a tracking-only run), the public physics
+    calls (`_physics_api`), and the spatial controllers' steps; returns seconds."""
     from .build import Case, check_scenario
     from .runner import run_case, warm_up
     from .scenario import paper_scenario
@@ -33,6 +33,7 @@ def build(log=print) -> float:
     warm_up(scn)
     short = dict(scn, cases={**scn["cases"], "t_final": 0.02})
     run_case(short, Case(1.0, scn["cases"]["controllers"][0]), series=False)
+    _physics_api()
     from ..control import spatial_full_kernels, spatial_kernels, spatial_trajectory
     from ..model import spatial_kernels as chain_kernels
     from ..model import spatial_pin, spatial_rnea
@@ -49,3 +50,24 @@ def build(log=print) -> float:
     took = time.perf_counter() - t0
     log(f"dualarm: numerical kernels compiled into the package in {took:.0f} s")
     return took
+
+
+def _physics_api() -> None:
+    """The public physics calls on the paper's system (`CooperativeSystem`: state,
+    forward dynamics, mass matrix, the integrator's derivative), which a study does not
+    make: a user's first `forward_dynamics` then loads instead of compiling (7-9 s)."""
+    import warnings
+
+    import numpy as np
+
+    from ..errors import NonPhysicalParameterWarning
+    from ..model.presets import PAPER_START, paper_system
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonPhysicalParameterWarning)  # Table 1 literally
+        system = paper_system(1.0)
+    state = system.state(PAPER_START, np.zeros(3))
+    tau = np.zeros(sum(system.n_joints))
+    system.forward_dynamics(state, tau)
+    system.mass_matrix(state)
+    system.derivative(system.minimal(state), tau)
