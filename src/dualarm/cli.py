@@ -251,6 +251,19 @@ def _sweep(args) -> int:
         print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
               f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")
         return 0
+    from .study.executors import figure_workers
+
+    # two processes for the figure start first: they import matplotlib while this one
+    # loads the kernels and checks the cases, and then draw the PNG and the PDF
+    two = (os.cpu_count() or 1) > 1 and args.jobs != 1
+    with (figure_workers(2) if two and not args.no_figures
+          else contextlib.nullcontext(None)) as workers:
+        return _run_sweep(args, sweep, out, workers)
+
+
+def _run_sweep(args, sweep, out: Path, workers) -> int:
+    """`_sweep`'s run and its default figure (drawn by ``workers``, if any)."""
+    from .study import sweep as swp
     from .study.build import nonphysical_note
 
     notes = [f"note: {n}" for n in (nonphysical_note(sweep.base),) if n]
@@ -277,18 +290,14 @@ def _sweep(args) -> int:
     _say(args, f"sweep '{sweep.name}': {res.n_cases} cases ({counts}); ran {res.n_run} in "
                f"{res.wall_time:.1f} s, {res.n_resumed} resumed -> {out / swp.TABLE}")
     if not args.no_figures:
-        from .study.executors import figure_pool
         from .study.labels import labelled_axes
 
         manifest = swp.read_manifest(out)
         axes = labelled_axes(manifest["axes"])
         table = swp.read_table(out / swp.TABLE)
-        # a second process draws the PDF beside the PNG (it starts before the spinner)
-        two = (os.cpu_count() or 1) > 1 and args.jobs != 1
         try:
-            with (figure_pool(1) if two else contextlib.nullcontext(None)) as pool, \
-                    _busy(args)("drawing the sweep figure"):
-                paths = _default_sweep_figures(out, manifest, table, axes, pool)
+            with _busy(args)("drawing the sweep figure"):
+                paths = _default_sweep_figures(out, manifest, table, axes, workers)
             _say(args, f"figure{'s' if len(paths) > 2 else ''}: "
                        f"{', '.join(paths[:max(1, len(paths) // 2)])}")
         except DualarmError as exc:

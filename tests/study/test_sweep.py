@@ -483,6 +483,73 @@ def test_sweep_figure_drawn_in_two_processes_is_the_same_figure(reference, tmp_p
     assert not list(tmp_path.glob("bad*"))
 
 
+def test_sweep_figure_minor_grid_is_drawn_where_the_minor_ticks_were(reference, monkeypatch):
+    """The log axes' minor grid is one line collection per axis in place of minor ticks
+    (`plotting._minor_grids`, for speed): its lines stand where matplotlib puts the minor
+    ticks of the same figure drawn the usual way, and no minor tick is left."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.ticker import NullLocator
+
+    from dualarm import plotting
+    from dualarm.study.labels import labelled_axes
+
+    table = swp.read_table(reference / swp.TABLE)
+    axes = labelled_axes(swp.read_manifest(reference)["axes"])
+    kw = {"where": [("controller.lam", "3")]}
+    fig = plotting.plot_sweep(table, axes, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(plotting, "_minor_grids", lambda axs: None)
+        usual = plotting.plot_sweep(table, axes, **kw)
+    n_lines = 0
+    for ax, ref in zip(fig.axes, usual.axes, strict=True):
+        grids = [c for c in ax.collections if isinstance(c, LineCollection)]
+        for axis, ref_axis, lims, col in ((ax.xaxis, ref.xaxis, ref.get_xlim(), 0),
+                                          (ax.yaxis, ref.yaxis, ref.get_ylim(), 1)):
+            if ref_axis.get_scale() != "log":
+                continue
+            assert isinstance(axis.get_minor_locator(), NullLocator)
+            lo, hi = sorted(lims)
+            want = [v for v in ref_axis.get_minorticklocs() if lo <= v <= hi]
+            at = [sorted(seg[0][col] for seg in g.get_segments()) for g in grids]
+            assert sorted(want) in at
+            n_lines += len(want)
+    assert n_lines > 20  # the x axis is the ratio's, log-scaled, and so are the metrics
+
+
+def test_sweep_figure_drawn_by_two_figure_workers_is_the_same_figure(reference, tmp_path):
+    """`FigureWorkers` (what `dualarm sweep` starts before its cases) draw the PNG and
+    the PDF: the PNG is the single-process path's, bit for bit; a figure that cannot be
+    drawn raises its error here and writes nothing; a worker that dies is one clear
+    error, not a hang."""
+    from dualarm.errors import DualarmError
+    from dualarm.plotting import write_sweep_figure
+    from dualarm.study.executors import figure_workers
+    from dualarm.study.labels import labelled_axes
+
+    table = swp.read_table(reference / swp.TABLE)
+    axes = labelled_axes(swp.read_manifest(reference)["axes"])
+    kw = {"where": [("controller.lam", "3")]}
+    one = write_sweep_figure(tmp_path / "one", table, axes, **kw)
+    with figure_workers(2) as workers:
+        pids = {p.pid for p in workers._procs}
+        assert os.getpid() not in pids and len(pids) == 2
+        two = write_sweep_figure(tmp_path / "two", table, axes, pool=workers, **kw)
+        assert Path(two[0]).read_bytes() == Path(one[0]).read_bytes()
+        assert Path(two[1]).read_bytes()[:5] == b"%PDF-"
+        with pytest.raises(DualarmError, match="varies too"):
+            write_sweep_figure(tmp_path / "bad", table, axes, pool=workers)
+        assert not list(tmp_path.glob("bad*"))
+        # the workers go on after an error: jobs answered in order, each to its caller
+        jobs = [workers.apply_async(divmod, (n, 3)) for n in range(5)]
+        assert [j.get() for j in reversed(jobs)] == [divmod(n, 3) for n in reversed(range(5))]
+    assert not any(p.is_alive() for p in workers._procs)
+    with figure_workers(1) as workers:
+        os.kill(workers._procs[0].pid, signal.SIGKILL)
+        workers._procs[0].join()
+        with pytest.raises(DualarmError, match="figure process died"):
+            workers.apply_async(divmod, (1, 1)).get()
+
+
 def test_cli_sweep_end_to_end_with_figure(tmp_path):
     f = tmp_path / "one.toml"
     f.write_text(SMALL.replace("values = [3.0, 6.0]", "values = [5.0]"))

@@ -37,6 +37,7 @@ __all__ = [
     "plot_sweep",
     "write_sweep_figure",
     "save_png_and_pdf",
+    "save_formats_async",
     "animate",
 ]
 
@@ -413,7 +414,41 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
         if scales.get(x) == "log":
             ax.set_xscale("log")
     axs[-1].set_xlabel(labels.get(x, _axis_label(x)))
+    _minor_grids(axs)
     return fig
+
+
+def _minor_grids(axs) -> None:
+    """The minor grid lines of the log axes of ``axs`` drawn as one line collection per
+    axis, in the grid's style, instead of from minor ticks (which go, marks and all).
+
+    matplotlib makes a tick object (its marks, labels and grid line) for each of the
+    30-40 minor ticks of a log axis, at every layout pass: saving the mass-ratio
+    sweep's four-panel figure took 0.5 s, 0.3 s of it on minor ticks. Call it last:
+    the lines are placed at the limits the axes have then. (All axes' lines first,
+    then no minor ticks: axes that share an axis share its locator.)
+    """
+    import matplotlib as mpl
+    from matplotlib.collections import LineCollection
+    from matplotlib.ticker import NullLocator
+
+    rc = mpl.rcParams
+    grids = []
+    for ax in axs:
+        for axis, transform, lims, vertical in (
+                (ax.xaxis, ax.get_xaxis_transform(), ax.get_xlim(), True),
+                (ax.yaxis, ax.get_yaxis_transform(), ax.get_ylim(), False)):
+            if axis.get_scale() == "log":
+                lo, hi = sorted(lims)
+                locs = [v for v in axis.get_minorticklocs() if lo <= v <= hi]
+                grids.append((ax, axis, transform, [[(v, 0.0), (v, 1.0)] if vertical
+                                                    else [(0.0, v), (1.0, v)] for v in locs]))
+    for ax, axis, transform, segments in grids:
+        axis.set_minor_locator(NullLocator())
+        ax.add_collection(LineCollection(
+            segments, transform=transform, colors=rc["grid.color"], alpha=0.3,
+            linewidths=rc["grid.linewidth"], linestyles=rc["grid.linestyle"],
+            zorder={True: 0.5, "line": 1.5, False: 2.5}[ax.get_axisbelow()]), autolim=False)
 
 
 def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:
@@ -457,7 +492,7 @@ def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:
                 f"{ranges[c][1]:.1e}, below this axis" for c in low),
                 transform=ax.transAxes, fontsize=7, color="0.3", va="bottom")
     ax.set_ylabel(SWEEP_METRICS[m])
-    ax.grid(True, alpha=0.3, which="both")
+    ax.grid(True, alpha=0.3)  # the minor grid: `_minor_grids`
     return marks
 
 
@@ -491,7 +526,7 @@ def _improvement_panel(ax, table, mask, xs) -> None:
     ax.set_yscale("log")
     ax.set_ylabel("RMS fixed / adaptive (1)")
     ax.legend(fontsize=8, ncol=3, title="improvement factor", title_fontsize=8)
-    ax.grid(True, alpha=0.3, which="both")
+    ax.grid(True, alpha=0.3)  # the minor grid: `_minor_grids`
 
 
 def _axis_label(key: str) -> str:
@@ -591,13 +626,22 @@ def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *
 def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tuple[Path, Path]:
     """The figure ``plot(*args, **kw)`` saved as ``stem.png`` and ``stem.pdf``. With
     ``pool`` a worker of it draws the PDF (``plot`` and its arguments must pickle:
-    a module-level function) while this process draws the PNG."""
+    a module-level function) while this process draws the PNG; a pool with an
+    ``n_workers`` of two or more (`dualarm.study.executors.FigureWorkers`) draws both."""
     if pool is None:
         png, pdf = _save(plot(*args, **kw), stem)
         return png, pdf
-    pdf_job = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf"))
-    png = _save_format(stem, plot, args, kw, "png")
-    return png, pdf_job.get()
+    png_job, pdf_job = save_formats_async(pool, stem, plot, args, kw)
+    return png_job.get() if png_job is not None else _save_format(stem, plot, args, kw, "png"), \
+        pdf_job.get()
+
+
+def save_formats_async(pool, stem: Path, plot, args: tuple, kw: dict):
+    """The PDF of ``plot(*args, **kw)`` queued on ``pool``, and the PNG too when it has
+    two or more workers (``n_workers``): the jobs ``(png or None, pdf)``."""
+    pdf = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf"))
+    both = getattr(pool, "n_workers", 1) >= 2
+    return (pool.apply_async(_save_format, (stem, plot, args, kw, "png")) if both else None), pdf
 
 
 def _save_format(stem: Path, plot, args: tuple, kw: dict, ext: str) -> Path:

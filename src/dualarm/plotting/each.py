@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import DualarmError
-from . import ERROR_SCALE, STYLE, _save_format, ratio_label, save_png_and_pdf
+from . import ERROR_SCALE, STYLE, _save_format, ratio_label, save_formats_async, save_png_and_pdf
 
 __all__ = ["plot_each", "write_each_figures"]
 
@@ -136,10 +136,11 @@ def write_each_figures(folder: str | os.PathLike, table: dict, axes: list[dict],
     if pool is None:
         saved = [save_png_and_pdf(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {})
                  for r in ratios]
-    else:  # every ratio's PDF queued on the pool first, then the PNGs drawn here
-        jobs = [pool.apply_async(_save_format, (folder / f"sweep-r{r:g}", plot_each,
-                                                (table, axes, r), {}, "pdf")) for r in ratios]
-        saved = [(_save_format(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {},
-                               "png"), job) for r, job in zip(ratios, jobs, strict=True)]
+    else:  # every ratio's figures queued on the pool first, then the rest drawn here
+        jobs = [save_formats_async(pool, folder / f"sweep-r{r:g}", plot_each, (table, axes, r),
+                                   {}) for r in ratios]
+        saved = [(png.get() if png is not None else
+                  _save_format(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {}, "png"),
+                  pdf) for r, (png, pdf) in zip(ratios, jobs, strict=True)]
         saved = [(png, job.get()) for png, job in saved]
     return [str(png) for png, _ in saved] + [str(pdf) for _, pdf in saved]

@@ -39,6 +39,8 @@ __all__ = [
     "require_dask",
     "drive",
     "figure_pool",
+    "figure_workers",
+    "FigureWorkers",
     "write_manifest",
     "worker_context",
     "NO_DASK",
@@ -304,6 +306,122 @@ def figure_pool(jobs: int):
         raise
     finally:
         pool.join()
+
+
+_DIED = "a figure process died before it drew its figure"
+
+
+class FigureWorkers:
+    """``n`` processes that draw figures, started early (`figure_workers`).
+
+    Each imports matplotlib and `dualarm.plotting` as it starts, on the core this
+    process leaves idle while it imports and loads the kernels, so that the figures
+    at the end pay for drawing only. They are plain processes with a pipe each (no
+    thread in this process, which forks its case workers after them). Jobs go to the
+    workers in turn: ``apply_async(fn, args)`` returns a handle whose ``get()`` is
+    ``fn(*args)`` from the worker, or raises what it raised.
+    """
+
+    def __init__(self, n: int):
+        ctx = worker_context()
+        self.n_workers = n
+        self._conns: list[Any] = []
+        self._procs: list[Any] = []
+        self._replies: list[dict] = []
+        self._jobs = itertools.count()
+        for _ in range(n):
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_figure_worker, args=(theirs, os.getpid()), daemon=True,
+                               name="dualarm-figures")
+            proc.start()
+            theirs.close()
+            self._conns.append(mine)
+            self._procs.append(proc)
+            self._replies.append({})
+
+    def apply_async(self, fn: Callable, args: tuple) -> _FigureJob:
+        job = next(self._jobs)
+        k = job % self.n_workers
+        try:
+            self._conns[k].send((job, fn, args))
+        except OSError:  # its end of the pipe closed: it died
+            raise DualarmError(_DIED) from None
+        return _FigureJob(self, k, job)
+
+    def _result(self, k: int, job: int):
+        replies = self._replies[k]
+        while job not in replies:  # a worker answers its jobs in order
+            try:
+                done, ok, value = self._conns[k].recv()
+            except (EOFError, OSError):
+                raise DualarmError(_DIED) from None
+            replies[done] = (ok, value)
+        ok, value = replies.pop(job)
+        if not ok:
+            raise value
+        return value
+
+    def close(self, kill: bool = False) -> None:
+        """Let the workers finish and end (``kill``: end them now)."""
+        for conn, proc in zip(self._conns, self._procs, strict=True):
+            if not kill:
+                with contextlib.suppress(OSError):
+                    conn.send(None)
+            conn.close()
+            proc.join(timeout=None if not kill else 0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+
+@dataclass(frozen=True)
+class _FigureJob:
+    workers: FigureWorkers
+    k: int
+    job: int
+
+    def get(self):
+        return self.workers._result(self.k, self.job)
+
+
+def _figure_worker(conn, parent: int) -> None:
+    """A `FigureWorkers` process: matplotlib and dualarm's figures imported (both
+    renderers too), then the jobs from ``conn`` until it closes or sends None."""
+    _worker_init(parent)
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.backends.backend_pdf  # noqa: F401
+
+    from .. import plotting  # noqa: F401
+
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        job, fn, args = msg
+        try:
+            reply = (job, True, fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - the parent raises it
+            reply = (job, False, exc)
+        try:
+            conn.send(reply)
+        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
+            conn.send((job, False, DualarmError(f"{type(exc).__name__}: {exc}")))
+
+
+@contextlib.contextmanager
+def figure_workers(n: int):
+    """`FigureWorkers` of ``n`` processes for a ``with`` block: they finish their jobs
+    and end at its end, and are killed if it raises (Ctrl-C included)."""
+    workers = FigureWorkers(n)
+    try:
+        yield workers
+    except BaseException:
+        workers.close(kill=True)
+        raise
+    workers.close()
 
 
 def _kill_children() -> None:
