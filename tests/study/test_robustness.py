@@ -118,6 +118,14 @@ def test_each_sweep_table_and_figures(tmp_path):
     paths = write_each_figures(out / "figures", table, labelled_axes(manifest["axes"]))
     assert [p.rsplit("/", 1)[1] for p in paths] == ["sweep-r1.png", "sweep-r1.pdf"]
     assert open(paths[0], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    # drawn by the figure processes `dualarm sweep` starts (PNG and PDF both there)
+    from dualarm.study.executors import figure_workers
+
+    with figure_workers(2) as workers:
+        again = write_each_figures(tmp_path / "again", table, labelled_axes(manifest["axes"]),
+                                   pool=workers)
+    assert open(again[0], "rb").read() == open(paths[0], "rb").read()
+    assert open(again[1], "rb").read(5) == b"%PDF-"
     (out / "figures" / "sweep-r1.png").unlink()
     assert cli.main(["sweep", "plot", str(out)]) == 0  # the same figures, by default
     assert (out / "figures" / "sweep-r1.png").exists()

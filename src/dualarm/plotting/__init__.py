@@ -632,8 +632,8 @@ def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tupl
         png, pdf = _save(plot(*args, **kw), stem)
         return png, pdf
     png_job, pdf_job = save_formats_async(pool, stem, plot, args, kw)
-    return png_job.get() if png_job is not None else _save_format(stem, plot, args, kw, "png"), \
-        pdf_job.get()
+    png = _save_format(stem, plot, args, kw, "png") if png_job is None else png_job.get()
+    return png, pdf_job.get()
 
 
 def save_formats_async(pool, stem: Path, plot, args: tuple, kw: dict):
