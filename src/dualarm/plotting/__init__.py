@@ -448,7 +448,7 @@ def _minor_grids(axs) -> None:
         ax.add_collection(LineCollection(
             segments, transform=transform, colors=rc["grid.color"], alpha=0.3,
             linewidths=rc["grid.linewidth"], linestyles=rc["grid.linestyle"],
-            zorder={True: 0.5, "line": 1.5, False: 2.5}[ax.get_axisbelow()]), autolim=False)
+            zorder=axis.get_zorder()), autolim=False)  # the grid's (`set_axisbelow`)
 
 
 def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:

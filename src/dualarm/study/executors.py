@@ -368,7 +368,7 @@ class FigureWorkers:
                 with contextlib.suppress(OSError):
                     conn.send(None)
             conn.close()
-            proc.join(timeout=None if not kill else 0)
+            proc.join(timeout=0 if kill else None)
             if proc.is_alive():
                 proc.kill()
                 proc.join()
