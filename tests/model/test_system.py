@@ -198,6 +198,75 @@ def test_tau_size_is_checked():
         system.forward_dynamics(st, np.zeros(7))
 
 
+def test_state_keeps_one_vector_its_arrays_view(case):
+    """A state made by the system hands its one vector to the eq. (9) kernel: the same
+    bits as a state built by hand from copies, after writes into its arrays too; a deep
+    copy or a pickled state is on its own; a state of another system is refused."""
+    import copy
+    import pickle
+
+    system, states = case
+    rng = np.random.default_rng(3)
+    st = states[0]
+    tau = rng.normal(size=sum(system.n_joints))
+
+    def by_hand(s):
+        return da.CoopState(s.x.copy(), s.xd.copy(), tuple(q.copy() for q in s.q),
+                            tuple(v.copy() for v in s.qd))
+
+    def same(a, b):
+        return (np.array_equal(a.xdd, b.xdd) and np.array_equal(a.wrenches, b.wrenches)
+                and all(np.array_equal(u, v) for u, v in zip(a.qdd, b.qdd, strict=True)))
+
+    assert same(system.forward_dynamics(st, tau), system.forward_dynamics(by_hand(st), tau))
+    # a write into the state's arrays is what the kernel reads (a consistent state
+    # would need the joints to move too; the dynamics are defined for any values)
+    st.xd[:] = st.xd + 0.1
+    st.qd[-1][:] = st.qd[-1] - 0.2
+    assert same(system.forward_dynamics(st, tau), system.forward_dynamics(by_hand(st), tau))
+    shallow = copy.copy(st)  # the same arrays: a write into one is a write into both
+    shallow.xd[:] = shallow.xd + 0.3
+    assert same(system.forward_dynamics(shallow, tau), system.forward_dynamics(st, tau))
+    for other in (copy.deepcopy(st), pickle.loads(pickle.dumps(st))):
+        other.xd[:] = other.xd + 0.3  # not seen by st
+        assert same(system.forward_dynamics(other, tau),
+                    system.forward_dynamics(by_hand(other), tau))
+        assert not np.array_equal(system.forward_dynamics(st, tau).xdd,
+                                  system.forward_dynamics(other, tau).xdd)
+    n = sum(system.n_joints)
+    wrong = da.CoopState(st.x, st.xd, (np.zeros(n + 1),), (np.zeros(n + 1),))
+    with pytest.raises(ValueError, match=f"{n + 1} joint angles in all, but the system's"):
+        system.forward_dynamics(wrong, tau)
+
+
+def test_workspace_views_are_numpy_reshapes():
+    """`plant_views` makes its (a, b) and (a, b, c) views without numpy's reshape: each
+    is the reshape of its slice of the buffer (same data, shape and strides), and a
+    buffer shorter than `plant_work_size` is refused."""
+    import numba
+
+    from dualarm.model import chain
+    from dualarm.model.kernels import unpack_system
+
+    @numba.njit
+    def views(Si, Sf, buf):
+        return chain.plant_views(unpack_system(Si, Sf), buf)
+
+    system = paper("com")
+    K, N, nmax = system.n_arms, sum(system.n_joints), max(system.n_joints)
+    size = chain.plant_work_size(K, N, nmax)
+    buf = np.arange(size, dtype=float)
+    offset = 0
+    for name, v in zip(chain.PlantWork._fields, views(*system.packed, buf), strict=True):
+        want = buf[offset:offset + v.size].reshape(v.shape)
+        assert v.strides == want.strides and np.array_equal(v, want), name
+        assert np.shares_memory(v, buf), name
+        offset += v.size
+    assert offset == size
+    with pytest.raises(ValueError, match="shorter than plant_work_size"):
+        views(*system.packed, buf[:-1])
+
+
 def test_packed_record_views_the_same_arrays(case):
     """`kernels.unpack_system` (compiled) gives back every array of the record from
     the two flat buffers that the kernels called from Python take."""

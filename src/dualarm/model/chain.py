@@ -23,7 +23,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from .jit import hot_kernel, inline_kernel
+from .jit import c_view, hot_kernel, inline_kernel
 from .kernels import (
     STATUS_NOT_PD,
     STATUS_OK,
@@ -111,6 +111,8 @@ def plant_views(S, buf):
     """A `PlantWork` for the system ``S`` as views into ``buf`` (at least
     `plant_work_size` long): no allocation."""
     K, N, nmax = _sizes(S.n)
+    if buf.shape[0] < plant_work_size(K, N, nmax):
+        raise ValueError("plant_views: the buffer is shorter than plant_work_size")
     m1 = nmax + 1
     o = 0
     q, o = _take1(buf, o, N)
@@ -160,13 +162,6 @@ def plant_work(S):
     return plant_views(S, np.zeros(plant_work_size(K, N, nmax)))
 
 
-@kernel
-def _plant_buffer(Si):
-    """A zeroed buffer for the `PlantWork` of the packed system ``Si``."""
-    K, N, nmax = _sizes(Si[0:Si.shape[0] // 3])
-    return np.zeros(plant_work_size(K, N, nmax))
-
-
 @inline_kernel
 def _take1(buf, o, n):
     """The view ``buf[o:o + n]`` and the next offset."""
@@ -175,14 +170,15 @@ def _take1(buf, o, n):
 
 @inline_kernel
 def _take2(buf, o, a, b):
-    """``buf[o:...]`` viewed as (a, b), and the next offset."""
-    return buf[o:o + a * b].reshape((a, b)), o + a * b
+    """``buf[o:...]`` viewed as (a, b), and the next offset (`plant_views` has checked
+    the buffer's length)."""
+    return c_view(buf[o:o + a * b], (a, b)), o + a * b
 
 
 @inline_kernel
 def _take3(buf, o, a, b, c):
-    """``buf[o:...]`` viewed as (a, b, c), and the next offset."""
-    return buf[o:o + a * b * c].reshape((a, b, c)), o + a * b * c
+    """``buf[o:...]`` viewed as (a, b, c), and the next offset (as `_take2`)."""
+    return c_view(buf[o:o + a * b * c], (a, b, c)), o + a * b * c
 
 
 @inline_kernel
@@ -652,6 +648,14 @@ def reduced_dynamics(Si, Sf, s, tau):
     out = np.empty(3 + N + Si.shape[0] + 9)
     st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
     return out, st, arm
+
+
+@kernel
+def reduced_dynamics_to(Si, Sf, s, tau, out):
+    """`reduced_dynamics` into the caller's ``out`` (``3 + N + 3 K + 9``,); returns
+    ``(status, arm)``. From Python, an array passed in costs less than one returned
+    (`CooperativeSystem.forward_dynamics`)."""
+    return _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
 
 
 @kernel

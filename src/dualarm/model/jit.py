@@ -7,7 +7,7 @@ import time
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["kernel", "hot_kernel", "inline_kernel", "monotonic"]
+__all__ = ["kernel", "hot_kernel", "inline_kernel", "monotonic", "c_view"]
 
 #: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
 #: of raising; the kernels test determinants and pivots themselves), which also
@@ -57,6 +57,37 @@ def _clock_gettime(typingctx):
                             builder.fmul(builder.sitofp(nsec, f64), ir.Constant(f64, 1e-9)))
 
     return types.float64(), codegen
+
+
+@intrinsic
+def c_view(typingctx, ary, shape):
+    """A C-contiguous 1-D array ``ary`` viewed with ``shape`` (a tuple of integers whose
+    product is ``ary``'s size; the caller checks it): ``ary.reshape(shape)`` without
+    reshape's size check and its call into numba's C helper, which cost about 10 ns
+    a view, and a workspace takes about 40 of them."""
+    if not (isinstance(ary, types.Array) and ary.ndim == 1 and ary.layout == "C"
+            and isinstance(shape, types.UniTuple) and isinstance(shape.dtype, types.Integer)):
+        return None
+    from numba.core import cgutils
+    from numba.core.imputils import impl_ret_borrowed
+    from numba.np.arrayobj import make_array, populate_array
+
+    retty = ary.copy(ndim=shape.count, layout="C")
+
+    def codegen(context, builder, signature, args):
+        src = make_array(signature.args[0])(context, builder, args[0])
+        out = make_array(retty)(context, builder)
+        dims = [context.cast(builder, d, shape.dtype, types.intp)
+                for d in cgutils.unpack_tuple(builder, args[1])]
+        strides = [src.itemsize]
+        for d in reversed(dims[1:]):
+            strides.insert(0, builder.mul(strides[0], d))
+        populate_array(out, data=src.data, shape=dims,
+                       strides=strides, itemsize=src.itemsize, meminfo=src.meminfo,
+                       parent=src.parent)
+        return impl_ret_borrowed(context, builder, retty, out._getvalue())
+
+    return retty(ary, shape), codegen
 
 
 if _CLOCK is not None:

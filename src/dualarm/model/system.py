@@ -22,6 +22,7 @@ wrenches of eqs. (7)-(8) (erratum 4) and the joint accelerations of eq. (1).
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +36,9 @@ from .checks import finite_float, vector
 from .payload import Payload
 
 __all__ = ["CooperativeSystem", "CoopState", "CoopDynamics", "JointReading"]
+
+_F64 = np.dtype(np.float64)  # numpy's one float64 dtype (native byte order)
+_UNIT = (8,)  # the strides of a contiguous float64 vector
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,14 @@ class CoopState:
     xd: np.ndarray
     q: tuple[np.ndarray, ...]
     qd: tuple[np.ndarray, ...]
+
+    def __getstate__(self) -> dict:
+        """The fields only, for pickling and copying: a state made by
+        `CooperativeSystem` also keeps the one vector its arrays view (`_packed_state`),
+        and copies of the arrays would no longer view it."""
+        d = dict(self.__dict__)
+        d.pop("_packed", None)
+        return d
 
     @property
     def q_all(self) -> np.ndarray:
@@ -114,6 +126,18 @@ class JointReading:
     def angle_error(self) -> float:
         """The largest tip angle residual over the arms (rad)."""
         return float(np.max(np.abs(self.pose_residual[:, 2])))
+
+
+def _packed_state(s: np.ndarray, sizes) -> CoopState:
+    """The `CoopState` whose arrays are views of ``s = [x (3), xd (3), q (N), qd (N)]``,
+    which it keeps: `CooperativeSystem.forward_dynamics` passes ``s`` to its kernel as
+    it is instead of concatenating the arrays again (0.75 us of a 3 us call). The
+    views keep ``s`` up to date when a caller writes into them."""
+    N = (s.shape[0] - 6) // 2
+    state = CoopState(s[0:3], s[3:6], split_by_arm(s[6:6 + N], sizes),
+                      split_by_arm(s[6 + N:], sizes))
+    object.__setattr__(state, "_packed", s)
+    return state
 
 
 def split_by_arm(v: np.ndarray, sizes) -> tuple[np.ndarray, ...]:
@@ -211,12 +235,17 @@ class CooperativeSystem:
         object.__setattr__(self, "arrays", S)
         object.__setattr__(self, "packed", kern.pack_system(S))
         object.__setattr__(self, "_n_joints", tuple(a.n for a in arms))
-        # where `forward_dynamics` finds each arm's qdd and the wrenches in its kernel's
-        # output [xdd (3), qdd (N), f (3K), Ms (9)], and the shape of tau, (N,)
+        # for `forward_dynamics`: the shapes of tau (N,) and of the state vector
+        # [x, xd, q, qd] (6 + 2N,), the length of its kernel's output
+        # [xdd (3), qdd (N), f (3K), Ms (9)], and where each arm's qdd (one getter for
+        # all of them) and the wrenches (K, 3) are in it
+        K, N = len(arms), sum(self._n_joints)
         ends = np.cumsum((3, *self._n_joints))
+        qdd = [slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)]
         object.__setattr__(self, "_dynamics_views", (
-            tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)),
-            slice(int(ends[-1]), int(ends[-1]) + 3 * len(arms)), (int(ends[-1]) - 3,)))
+            (N,), (6 + 2 * N,), 3 + N + 3 * K + 9,
+            operator.itemgetter(*qdd) if K > 1 else (lambda out, s=qdd[0]: (out[s],)),
+            slice(3 + N, 3 + N + 3 * K), (K, 3)))
 
     def _check_grasp_reach(self) -> None:
         """Necessary condition: two grasp points at distance d can both be
@@ -386,10 +415,8 @@ class CooperativeSystem:
         if status != kern.STATUS_OK:
             self._raise_state_error(status, bad, y[:3])
         nzt = self.n_self_motion
-        return CoopState(
-            y[0:3].copy(), y[3 + nzt : 6 + nzt].copy(),
-            split_by_arm(q, self.n_joints), split_by_arm(qd, self.n_joints),
-        )
+        return _packed_state(np.concatenate((y[0:3], y[3 + nzt:6 + nzt], q, qd)),
+                             self._n_joints)
 
     def state_from_joints(self, q, qd, *, weights: ArrayLike | None = None,
                           near: float = 0.0) -> JointReading:
@@ -498,15 +525,23 @@ class CooperativeSystem:
         tau : array_like, shape (N,), or sequence of (n_k,) arrays
             Joint torques of every arm (N m).
         """
-        qdd, f, shape = self._dynamics_views
-        if not (type(tau) is np.ndarray and tau.dtype == np.float64 and tau.shape == shape
-                and tau.flags.c_contiguous):
+        tau_shape, s_shape, n_out, qdd_of, f, f_shape = self._dynamics_views
+        if not (type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == tau_shape
+                and tau.strides == _UNIT):
             tau = self.tau_vector(tau)  # (else tau as it is: the kernel does not change it)
-        out, status, bad = chain.reduced_dynamics(
-            *self.packed, np.concatenate((state.x, state.xd, *state.q, *state.qd)), tau)
+        s = getattr(state, "_packed", None)  # a state this class made (`_packed_state`)
+        if s is None:
+            s = np.concatenate((state.x, state.xd, *state.q, *state.qd), dtype=np.float64)
+        if s.shape != s_shape:
+            raise ValueError(
+                f"the state has {(s.shape[0] - 6) // 2} joint angles in all, but the "
+                f"system's arms {list(self.arm_names)} have {tau_shape[0]} joints: is it "
+                "a state of another system?")
+        out = np.empty(n_out)
+        status, bad = chain.reduced_dynamics_to(*self.packed, s, tau, out)
         if status != kern.STATUS_OK:
             self._check_status(status, bad, state)
-        return CoopDynamics(out[:3], tuple([out[s] for s in qdd]), out[f].reshape(-1, 3))
+        return CoopDynamics(out[:3], qdd_of(out), out[f].reshape(f_shape))
 
     def _check_status(self, status: int, k: int, state: CoopState) -> None:
         if status == kern.STATUS_OK:
