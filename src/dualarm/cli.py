@@ -317,9 +317,19 @@ def _default_sweep_figures(folder: Path, manifest: dict, table: dict, axes: list
         from .plotting.each import write_each_figures
 
         return write_each_figures(folder / "figures", table, axes, pool=pool)
+    stem = folder / "figures" / "sweep"
+    if getattr(pool, "n_workers", 1) >= 2:
+        # both formats drawn by the figure processes, the job named by its module and
+        # function: this process does not import matplotlib (0.18 s) to send it
+        from .study.executors import call_named
+
+        jobs = [pool.apply_async(call_named, ("dualarm.plotting", "save_sweep_format",
+                                              (stem, table, axes, ext)))
+                for ext in ("png", "pdf")]
+        return [str(job.get()) for job in jobs]
     from .plotting import write_sweep_figure
 
-    return write_sweep_figure(folder / "figures" / "sweep", table, axes, pool=pool)
+    return write_sweep_figure(stem, table, axes, pool=pool)
 
 
 def _sweep_plot(args) -> int:

@@ -550,6 +550,42 @@ def test_sweep_figure_drawn_by_two_figure_workers_is_the_same_figure(reference, 
             workers.apply_async(divmod, (1, 1)).get()
 
 
+def test_cli_sends_the_sweep_figure_by_name_without_importing_matplotlib(tmp_path):
+    """With two figure processes, `dualarm sweep` names the figure job
+    (`executors.call_named`): its own process never imports matplotlib, and the PNG is
+    the single-process path's, bit for bit."""
+    from dualarm.plotting import write_sweep_figure
+    from dualarm.study.labels import labelled_axes
+
+    folder = tmp_path / "one_lambda"
+    assert swp.run_sweep(small(**{"values = [3.0, 6.0]": "values = [5.0]"}), folder,
+                         jobs=1).complete
+    one = write_sweep_figure(tmp_path / "one", swp.read_table(folder / swp.TABLE),
+                             labelled_axes(swp.read_manifest(folder)["axes"]))
+    script = f"""
+import sys
+from pathlib import Path
+from dualarm import cli
+from dualarm.study import sweep as swp
+from dualarm.study.executors import figure_workers
+from dualarm.study.labels import labelled_axes
+folder = Path({str(folder)!r})
+manifest = swp.read_manifest(folder)
+with figure_workers(2) as workers:
+    paths = cli._default_sweep_figures(folder, manifest, swp.read_table(folder / swp.TABLE),
+                                       labelled_axes(manifest["axes"]), workers)
+assert "matplotlib" not in sys.modules, "this process imported matplotlib"
+print(paths[0])
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    png = Path(proc.stdout.strip().splitlines()[-1])
+    assert png == folder / "figures" / "sweep.png"
+    assert png.read_bytes() == Path(one[0]).read_bytes()
+    assert (folder / "figures" / "sweep.pdf").read_bytes()[:5] == b"%PDF-"
+
+
 def test_cli_sweep_end_to_end_with_figure(tmp_path):
     f = tmp_path / "one.toml"
     f.write_text(SMALL.replace("values = [3.0, 6.0]", "values = [5.0]"))

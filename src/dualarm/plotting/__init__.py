@@ -36,6 +36,7 @@ __all__ = [
     "write_study_figure",
     "plot_sweep",
     "write_sweep_figure",
+    "save_sweep_format",
     "save_png_and_pdf",
     "save_formats_async",
     "animate",
@@ -621,6 +622,13 @@ def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *
     takes about as long as the other (0.5-0.6 s for the mass-ratio sweep here).
     """
     return [str(p) for p in save_png_and_pdf(Path(stem), plot_sweep, (table, axes), kw, pool)]
+
+
+def save_sweep_format(stem: str | os.PathLike, table: dict, axes: list[dict], ext: str) -> Path:
+    """`write_sweep_figure`'s figure in one format, ``ext`` ("png" or "pdf"): a figure
+    process's job, which `dualarm sweep` sends by name
+    (`dualarm.study.executors.call_named`)."""
+    return _save_format(Path(stem), plot_sweep, (table, axes), {}, ext)
 
 
 def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tuple[Path, Path]:

@@ -41,6 +41,7 @@ __all__ = [
     "figure_pool",
     "figure_workers",
     "FigureWorkers",
+    "call_named",
     "write_manifest",
     "worker_context",
     "NO_DASK",
@@ -409,6 +410,13 @@ def _figure_worker(conn, parent: int) -> None:
             conn.send(reply)
         except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
             conn.send((job, False, DualarmError(f"{type(exc).__name__}: {exc}")))
+
+
+def call_named(module: str, name: str, args: tuple):
+    """``module.name(*args)``: a `FigureWorkers` job that names its function, so that the
+    process sending it need not import the module (``dualarm.plotting`` imports
+    matplotlib, 0.18 s) to pickle the function."""
+    return getattr(importlib.import_module(module), name)(*args)
 
 
 @contextlib.contextmanager
