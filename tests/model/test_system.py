@@ -199,9 +199,10 @@ def test_tau_size_is_checked():
 
 
 def test_state_keeps_one_vector_its_arrays_view(case):
-    """A state made by the system hands its one vector to the eq. (9) kernel: the same
-    bits as a state built by hand from copies, after writes into its arrays too; a deep
-    copy or a pickled state is on its own; a state of another system is refused."""
+    """A state made by the system (`state`, `state_from_joints`) hands its one vector to
+    the eq. (9) kernel: the same bits as a state built by hand from copies, after writes
+    into its arrays too; a deep copy or a pickled state is on its own; a state of
+    another system is refused."""
     import copy
     import pickle
 
@@ -219,6 +220,8 @@ def test_state_keeps_one_vector_its_arrays_view(case):
                 and all(np.array_equal(u, v) for u, v in zip(a.qdd, b.qdd, strict=True)))
 
     assert same(system.forward_dynamics(st, tau), system.forward_dynamics(by_hand(st), tau))
+    read = system.state_from_joints(st.q, st.qd).state  # (made by the system too)
+    assert same(system.forward_dynamics(read, tau), system.forward_dynamics(by_hand(read), tau))
     # a write into the state's arrays is what the kernel reads (a consistent state
     # would need the joints to move too; the dynamics are defined for any values)
     st.xd[:] = st.xd + 0.1

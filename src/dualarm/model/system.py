@@ -455,8 +455,7 @@ class CooperativeSystem:
                                  f"{list(self.arm_names)}), got {np.asarray(weights).tolist()}")
         x, xd, res = measure.payload_from_joints(*self.packed, qv, qdv, w,
                                                  finite_float(near, "near"))
-        state = CoopState(x, xd, split_by_arm(qv, self._n_joints),
-                          split_by_arm(qdv, self._n_joints))
+        state = _packed_state(np.concatenate((x, xd, qv, qdv)), self._n_joints)
         return JointReading(state, res[:, :3], res[:, 3:])
 
     def _joint_vector(self, v, name: str, what: str) -> np.ndarray:
