@@ -201,8 +201,8 @@ def test_tau_size_is_checked():
 def test_state_keeps_one_vector_its_arrays_view(case):
     """A state made by the system (`state`, `state_from_joints`) hands its one vector to
     the eq. (9) kernel: the same bits as a state built by hand from copies, after writes
-    into its arrays too; a deep copy or a pickled state is on its own; a state of
-    another system is refused."""
+    into its arrays too; a deep copy or a pickled state is on its own; the system
+    pickles; a state of another system is refused."""
     import copy
     import pickle
 
@@ -236,6 +236,9 @@ def test_state_keeps_one_vector_its_arrays_view(case):
                     system.forward_dynamics(by_hand(other), tau))
         assert not np.array_equal(system.forward_dynamics(st, tau).xdd,
                                   system.forward_dynamics(other, tau).xdd)
+    # the system pickles (to worker processes) with what forward_dynamics keeps
+    assert same(pickle.loads(pickle.dumps(system)).forward_dynamics(st, tau),
+                system.forward_dynamics(st, tau))
     n = sum(system.n_joints)
     wrong = da.CoopState(st.x, st.xd, (np.zeros(n + 1),), (np.zeros(n + 1),))
     with pytest.raises(ValueError, match=f"{n + 1} joint angles in all, but the system's"):
@@ -268,6 +271,23 @@ def test_workspace_views_are_numpy_reshapes():
     assert offset == size
     with pytest.raises(ValueError, match="shorter than plant_work_size"):
         views(*system.packed, buf[:-1])
+
+
+def test_dynamics_kernels_refuse_sizes_that_are_not_the_systems():
+    """The eq. (9) kernels called from Python read and write their arrays unchecked
+    inside: a state, torque or output of another size is a ValueError first."""
+    from dualarm.model import chain
+
+    system = paper("com")
+    st = system.state(da.PAPER_START)
+    s = np.concatenate((st.x, st.xd, *st.q, *st.qd))
+    chain.reduced_dynamics_to(*system.packed, s, np.zeros(6), np.empty(24))
+    for args in ((s[:-1], np.zeros(6), np.empty(24)), (s, np.zeros(5), np.empty(24)),
+                 (s, np.zeros(6), np.empty(23))):
+        with pytest.raises(ValueError, match="does not match the system"):
+            chain.reduced_dynamics_to(*system.packed, *args)
+    with pytest.raises(ValueError, match="does not match the system"):
+        chain.reduced_dynamics(*system.packed, s[:-2], np.zeros(6))
 
 
 def test_packed_record_views_the_same_arrays(case):

@@ -646,8 +646,19 @@ def reduced_dynamics(Si, Sf, s, tau):
     """
     N = (s.shape[0] - 6) // 2
     out = np.empty(3 + N + Si.shape[0] + 9)
+    _check_dynamics_sizes(Si, Sf, s, tau, out)
     st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
     return out, st, arm
+
+
+@inline_kernel
+def _check_dynamics_sizes(Si, Sf, s, tau, out):
+    """ValueError unless ``s``, ``tau`` and ``out`` have the sizes of the packed
+    system's `reduced_dynamics` (the body reads and writes them unchecked)."""
+    K, N, _ = _sizes(Si[0:Si.shape[0] // 3])
+    if s.shape[0] != 6 + 2 * N or tau.shape[0] != N or out.shape[0] != 3 + N + 3 * K + 9:
+        raise ValueError("reduced_dynamics: the state, torque or output size does not "
+                         "match the system")
 
 
 @kernel
@@ -655,6 +666,7 @@ def reduced_dynamics_to(Si, Sf, s, tau, out):
     """`reduced_dynamics` into the caller's ``out`` (``3 + N + 3 K + 9``,); returns
     ``(status, arm)``. From Python, an array passed in costs less than one returned
     (`CooperativeSystem.forward_dynamics`)."""
+    _check_dynamics_sizes(Si, Sf, s, tau, out)
     return _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
 
 

@@ -22,6 +22,7 @@ wrenches of eqs. (7)-(8) (erratum 4) and the joint accelerations of eq. (1).
 
 from __future__ import annotations
 
+import functools
 import operator
 from dataclasses import dataclass, field
 
@@ -140,6 +141,12 @@ def _packed_state(s: np.ndarray, sizes) -> CoopState:
     return state
 
 
+def _one_view(s: slice, out: np.ndarray) -> tuple[np.ndarray]:
+    """``(out[s],)``: the per-arm getter of a one-arm system (`operator.itemgetter` of
+    one item returns it bare; a partial of this function pickles, as a system must)."""
+    return (out[s],)
+
+
 def split_by_arm(v: np.ndarray, sizes) -> tuple[np.ndarray, ...]:
     """Views of a joint vector ``v (N,)``, one per arm of ``sizes`` (links per arm)."""
     out, s = [], 0
@@ -244,7 +251,7 @@ class CooperativeSystem:
         qdd = [slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)]
         object.__setattr__(self, "_dynamics_views", (
             (N,), (6 + 2 * N,), 3 + N + 3 * K + 9,
-            operator.itemgetter(*qdd) if K > 1 else (lambda out, s=qdd[0]: (out[s],)),
+            operator.itemgetter(*qdd) if K > 1 else functools.partial(_one_view, qdd[0]),
             slice(3 + N, 3 + N + 3 * K), (K, 3)))
 
     def _check_grasp_reach(self) -> None:
