@@ -230,3 +230,29 @@ def test_full_reproduce_matches_the_papers_findings(tmp_path):
                 rows[(q, "adaptive")][f"rms_{c}"])
             assert fixed / adaptive > 3.0, (q, c)
     assert all(math.isfinite(float(r["rms_x"])) for r in rows.values())
+
+
+@pytest.mark.parametrize("body, code, lines", [
+    # success: the exit without the interpreter's teardown flushes the (piped, so
+    # block-buffered) output and runs the atexit handlers first
+    ("print('made it'); return 0", 0, ["made it", "atexit ran"]),
+    ("print('failed'); return 2", 2, ["failed", "atexit ran"]),  # Python's usual exit
+    # a thread that is still running: Python's usual exit, which waits for it (its line
+    # comes before or after atexit's)
+    ("threading.Thread(target=lambda: (time.sleep(0.3), print('thread done'))).start(); "
+     "return 0", 0, ["atexit ran", "thread done"]),
+])
+def test_the_command_exits_with_its_code_and_its_output(body, code, lines):
+    script = (
+        "import atexit, sys, threading, time\n"
+        "from dualarm import cli\n"
+        "atexit.register(lambda: print('atexit ran'))\n"
+        f"def main():\n    {body}\n"
+        "cli.main = main\n"
+        "cli.run()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == code, proc.stderr
+    got = proc.stdout.splitlines()
+    assert (sorted(got) if "thread" in body else got) == lines

@@ -7,6 +7,7 @@ on each command shows examples.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import math
 import os
@@ -659,5 +660,29 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``dualarm`` command and ``python -m dualarm``: `main`, and its exit code.
+
+    After a command that succeeded, the process ends without Python's interpreter
+    teardown, which frees every module and object one by one: numba's, LLVM's and
+    matplotlib's took 0.1-0.2 s of a 2-s ``dualarm reproduce`` here. By then every
+    file is written and closed (atomically), the worker processes have been joined,
+    and the output streams are flushed and the ``atexit`` handlers run here first.
+    Any other exit (an error, Ctrl-C, a thread still running) is Python's usual one.
+    """
+    code = main()
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)  # (CPython's)
+    if code == 0 and run_exitfuncs is not None and all(
+            t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError):  # a closed pipe: Python's exit says so
+            sys.exit(code)
+        run_exitfuncs()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
