@@ -251,8 +251,9 @@ def test_the_command_exits_with_its_code_and_its_output(body, code, lines):
         "cli.main = main\n"
         "cli.run()\n"
     )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, env=env)
     assert proc.returncode == code, proc.stderr
     got = proc.stdout.splitlines()
     assert (sorted(got) if "thread" in body else got) == lines

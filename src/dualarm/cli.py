@@ -666,20 +666,21 @@ def run() -> None:
     After a command that succeeded, the process ends without Python's interpreter
     teardown, which frees every module and object one by one: numba's, LLVM's and
     matplotlib's took 0.1-0.2 s of a 2-s ``dualarm reproduce`` here. By then every
-    file is written and closed (atomically), the worker processes have been joined,
-    and the output streams are flushed and the ``atexit`` handlers run here first.
-    Any other exit (an error, Ctrl-C, a thread still running) is Python's usual one.
+    file is written and closed (atomically) and the worker processes have been
+    joined; the ``atexit`` handlers run here first (and are cleared), then the output
+    streams are flushed. Any other exit (an error, Ctrl-C, a thread still running) is
+    Python's usual one.
     """
     code = main()
     run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)  # (CPython's)
     if code == 0 and run_exitfuncs is not None and all(
             t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        run_exitfuncs()
         try:
             sys.stdout.flush()
             sys.stderr.flush()
         except (OSError, ValueError):  # a closed pipe: Python's exit says so
             sys.exit(code)
-        run_exitfuncs()
         os._exit(code)
     sys.exit(code)
 
