@@ -531,8 +531,11 @@ def test_sweep_figure_drawn_by_two_figure_workers_is_the_same_figure(reference, 
     kw = {"where": [("controller.lam", "3")]}
     one = write_sweep_figure(tmp_path / "one", table, axes, **kw)
     with figure_workers(2) as workers:
-        pids = {p.pid for p in workers._procs}
-        assert os.getpid() not in pids and len(pids) == 2
+        # two processes (one started, one forked from it after its imports), jobs in turn
+        pids = [workers.apply_async(os.getpid, ()) for _ in range(4)]
+        pids = [j.get() for j in pids]
+        assert pids[0] == pids[2] != pids[1] == pids[3] and os.getpid() not in pids
+        assert len(workers._procs) == 1 and workers._procs[0].pid == pids[0]
         two = write_sweep_figure(tmp_path / "two", table, axes, pool=workers, **kw)
         assert Path(two[0]).read_bytes() == Path(one[0]).read_bytes()
         assert Path(two[1]).read_bytes()[:5] == b"%PDF-"
@@ -543,11 +546,40 @@ def test_sweep_figure_drawn_by_two_figure_workers_is_the_same_figure(reference, 
         jobs = [workers.apply_async(divmod, (n, 3)) for n in range(5)]
         assert [j.get() for j in reversed(jobs)] == [divmod(n, 3) for n in reversed(range(5))]
     assert not any(p.is_alive() for p in workers._procs)
+    for pid in set(pids):  # both ended (the forked one reaped by the first)
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
     with figure_workers(1) as workers:
         os.kill(workers._procs[0].pid, signal.SIGKILL)
         workers._procs[0].join()
         with pytest.raises(DualarmError, match="figure process died"):
             workers.apply_async(divmod, (1, 1)).get()
+    # the forked worker dying is the same error, and killing the first ends the forks
+    with figure_workers(2) as workers:
+        forked = [workers.apply_async(os.getpid, ()).get() for _ in range(2)][1]  # jobs 0, 1
+        os.kill(forked, signal.SIGKILL)
+        assert workers.apply_async(divmod, (7, 2)).get() == (3, 1)  # job 2: the first one
+        with pytest.raises(DualarmError, match="figure process died"):
+            workers.apply_async(divmod, (1, 1)).get()  # job 3: the dead fork
+    with figure_workers(2) as workers:
+        forked = [workers.apply_async(os.getpid, ()).get() for _ in range(2)][1]
+        workers.close(kill=True)
+    deadline = time.monotonic() + 10
+    while _running(forked):
+        assert time.monotonic() < deadline, "the forked figure process outlived the first"
+        time.sleep(0.05)
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 def test_cli_sends_the_sweep_figure_by_name_without_importing_matplotlib(tmp_path):

@@ -315,12 +315,14 @@ _DIED = "a figure process died before it drew its figure"
 class FigureWorkers:
     """``n`` processes that draw figures, started early (`figure_workers`).
 
-    Each imports matplotlib and `dualarm.plotting` as it starts, on the core this
-    process leaves idle while it imports and loads the kernels, so that the figures
-    at the end pay for drawing only. They are plain processes with a pipe each (no
-    thread in this process, which forks its case workers after them). Jobs go to the
-    workers in turn: ``apply_async(fn, args)`` returns a handle whose ``get()`` is
-    ``fn(*args)`` from the worker, or raises what it raised.
+    One process imports matplotlib and `dualarm.plotting` as it starts, on the core
+    this process leaves idle while it imports and loads the kernels, and then forks
+    the others (with fork; else each starts on its own): n imports at once took that
+    core from this process's start-up (0.29 s of the mass-ratio sweep's 1.8 s). The
+    figures at the end pay for drawing only. They are plain processes with a pipe
+    each (no thread in this process, which forks its case workers after them). Jobs
+    go to the workers in turn: ``apply_async(fn, args)`` returns a handle whose
+    ``get()`` is ``fn(*args)`` from the worker, or raises what it raised.
     """
 
     def __init__(self, n: int):
@@ -328,17 +330,19 @@ class FigureWorkers:
         self.n_workers = n
         self._conns: list[Any] = []
         self._procs: list[Any] = []
-        self._replies: list[dict] = []
+        self._replies: list[dict] = [{} for _ in range(n)]
         self._jobs = itertools.count()
-        for _ in range(n):
-            mine, theirs = ctx.Pipe()
-            proc = ctx.Process(target=_figure_worker, args=(theirs, os.getpid()), daemon=True,
-                               name="dualarm-figures")
+        pipes = [ctx.Pipe() for _ in range(n)]
+        groups = ([pipes] if ctx.get_start_method() == "fork" and hasattr(os, "fork")
+                  else [[p] for p in pipes])
+        for group in groups:
+            proc = ctx.Process(target=_figure_worker, args=([p[1] for p in group], os.getpid()),
+                               daemon=True, name="dualarm-figures")
             proc.start()
+            self._procs.append(proc)
+        for mine, theirs in pipes:
             theirs.close()
             self._conns.append(mine)
-            self._procs.append(proc)
-            self._replies.append({})
 
     def apply_async(self, fn: Callable, args: tuple) -> _FigureJob:
         job = next(self._jobs)
@@ -363,12 +367,14 @@ class FigureWorkers:
         return value
 
     def close(self, kill: bool = False) -> None:
-        """Let the workers finish and end (``kill``: end them now)."""
-        for conn, proc in zip(self._conns, self._procs, strict=True):
+        """Let the workers finish and end (``kill``: end them now; the forked ones die
+        with the process they forked from)."""
+        for conn in self._conns:  # every worker told first: the first waits for its forks
             if not kill:
                 with contextlib.suppress(OSError):
                     conn.send(None)
             conn.close()
+        for proc in self._procs:
             proc.join(timeout=0 if kill else None)
             if proc.is_alive():
                 proc.kill()
@@ -385,15 +391,38 @@ class _FigureJob:
         return self.workers._result(self.k, self.job)
 
 
-def _figure_worker(conn, parent: int) -> None:
+def _figure_worker(conns: list, parent: int) -> None:
     """A `FigureWorkers` process: matplotlib and dualarm's figures imported (both
-    renderers too), then the jobs from ``conn`` until it closes or sends None."""
+    renderers too); then a fork for each pipe after the first, which dies with this
+    process; then the jobs from the first pipe until it closes or sends None."""
     _worker_init(parent)
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.backends.backend_pdf  # noqa: F401
 
     from .. import plotting  # noqa: F401
 
+    me, children = os.getpid(), []
+    for conn in conns[1:]:
+        pid = os.fork()
+        if pid == 0:  # the copy serves this pipe only
+            try:
+                _die_with_parent(me)
+                for other in conns:
+                    if other is not conn:
+                        other.close()
+                _serve_figures(conn)
+            finally:
+                os._exit(0)
+        children.append(pid)
+        conn.close()
+    _serve_figures(conns[0])
+    for pid in children:
+        with contextlib.suppress(ChildProcessError):
+            os.waitpid(pid, 0)
+
+
+def _serve_figures(conn) -> None:
+    """The jobs from ``conn``, each answered on it, until it closes or sends None."""
     while True:
         try:
             msg = conn.recv()
