@@ -254,8 +254,9 @@ def _sweep(args) -> int:
         return 0
     from .study.executors import figure_workers
 
-    # two processes for the figure start first: they import matplotlib while this one
-    # loads the kernels and checks the cases, and then draw the PNG and the PDF
+    # two processes for the figure start first: one imports matplotlib while this one
+    # loads the kernels and checks the cases, and forks the other; they draw the PNG
+    # and the PDF
     two = (os.cpu_count() or 1) > 1 and args.jobs != 1
     with (figure_workers(2) if two and not args.no_figures
           else contextlib.nullcontext(None)) as workers:
