@@ -640,7 +640,7 @@ def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tupl
         png, pdf = _save(plot(*args, **kw), stem)
         return png, pdf
     png_job, pdf_job = save_formats_async(pool, stem, plot, args, kw)
-    png = _save_format(stem, plot, args, kw, "png") if png_job is None else png_job.get()
+    png = _png_of(png_job, stem, plot, args, kw)
     return png, pdf_job.get()
 
 
@@ -650,6 +650,12 @@ def save_formats_async(pool, stem: Path, plot, args: tuple, kw: dict):
     pdf = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf"))
     both = getattr(pool, "n_workers", 1) >= 2
     return (pool.apply_async(_save_format, (stem, plot, args, kw, "png")) if both else None), pdf
+
+
+def _png_of(png_job, stem: Path, plot, args: tuple, kw: dict) -> Path:
+    """The PNG of `save_formats_async`'s jobs: its job's, or drawn here when the pool
+    had no worker for it (``png_job`` None)."""
+    return _save_format(stem, plot, args, kw, "png") if png_job is None else png_job.get()
 
 
 def _save_format(stem: Path, plot, args: tuple, kw: dict, ext: str) -> Path:

@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import DualarmError
-from . import ERROR_SCALE, STYLE, _save_format, ratio_label, save_formats_async, save_png_and_pdf
+from . import ERROR_SCALE, STYLE, _png_of, ratio_label, save_formats_async, save_png_and_pdf
 
 __all__ = ["plot_each", "write_each_figures"]
 
@@ -137,10 +137,9 @@ def write_each_figures(folder: str | os.PathLike, table: dict, axes: list[dict],
         saved = [save_png_and_pdf(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {})
                  for r in ratios]
     else:  # every ratio's figures queued on the pool first, then the rest drawn here
-        jobs = [save_formats_async(pool, folder / f"sweep-r{r:g}", plot_each, (table, axes, r),
-                                   {}) for r in ratios]
-        saved = [(png.get() if png is not None else
-                  _save_format(folder / f"sweep-r{r:g}", plot_each, (table, axes, r), {}, "png"),
-                  pdf) for r, (png, pdf) in zip(ratios, jobs, strict=True)]
-        saved = [(png, job.get()) for png, job in saved]
+        figs = [(folder / f"sweep-r{r:g}", (table, axes, r)) for r in ratios]
+        jobs = [save_formats_async(pool, stem, plot_each, a, {}) for stem, a in figs]
+        saved = [(_png_of(png, stem, plot_each, a, {}), pdf)
+                 for (stem, a), (png, pdf) in zip(figs, jobs, strict=True)]
+        saved = [(png, pdf.get()) for png, pdf in saved]
     return [str(png) for png, _ in saved] + [str(pdf) for _, pdf in saved]

@@ -333,8 +333,7 @@ class FigureWorkers:
         self._replies: list[dict] = [{} for _ in range(n)]
         self._jobs = itertools.count()
         pipes = [ctx.Pipe() for _ in range(n)]
-        groups = ([pipes] if ctx.get_start_method() == "fork" and hasattr(os, "fork")
-                  else [[p] for p in pipes])
+        groups = [pipes] if ctx.get_start_method() == "fork" else [[p] for p in pipes]
         for group in groups:
             proc = ctx.Process(target=_figure_worker, args=([p[1] for p in group], os.getpid()),
                                daemon=True, name="dualarm-figures")
