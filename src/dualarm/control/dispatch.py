@@ -65,11 +65,10 @@ from .kernels import (
     LAW_FULL_ORDER,
     LAW_REDUCED_ORDER,
     STATUS_UNKNOWN_LAW,
-    full_regressor_into,
+    full_order_terms_into,
     full_work,
     grasp_metric_length2,
     internal_part_into,
-    model_terms_p_into,
     motion_projection_into,
     payload_regressor_into,
     payload_wrench_into,
@@ -500,9 +499,10 @@ def compensation_rate_into(P, Lw, sth, cth, thd, chi, chid):
 @inline_kernel
 def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
-    dp^/dt = -Gamma^-1 Y^T s (`kernels.full_regressor_into`, with the `FullWork` ``F``
-    as scratch); `control_law_into` distributes f with the current arm estimates
-    (``model_terms_p_into``)."""
+    dp^/dt = -Gamma^-1 Y^T s, with the regressor of `kernels.full_order_terms_into`
+    (the `FullWork` ``F`` as scratch), which also leaves in ``T`` the model arms as
+    currently estimated, with which `control_law_into` distributes f. ``T`` holds the
+    model arms' kinematics at the plant's joint state (`model.chain.kinematics_into`)."""
     Sm = P.model
     slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
     m = phat.shape[0]
@@ -510,8 +510,7 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
         Lw.pe[j] = phat[m - 4 + j]
     for j in range(m):
         Lw.cdot[j] = 0.0
-    if not full_regressor_into(Sm, F, x, xd, T.q, T.qd, Lw.v, Lw.a, P.shared, T.trig[0],
-                               T.trig[1]):
+    if not full_order_terms_into(Sm, T, F, xd, phat, Lw.v, Lw.a, P.shared):
         for i in range(3):
             Lw.f[i] = 0.0
         return STATUS_SINGULAR
@@ -520,6 +519,23 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     if P.adapt:
         adaptation_rate_into(P, Y, Lw.s, phat, Lw.cdot)
     return STATUS_OK
+
+
+@hot_kernel
+def _full_order_into(P, Lw, T, F, q, qd, x, xd, xr, xdr, xddr, c):
+    """The full-order law with its model arms ``T`` (a `model.chain.PlantWork`) at the
+    plant's joint state ``q``, ``qd`` (N,), and their maps A'_k, A_k^T
+    (`wrench_maps_into`); returns ``(ok, status)`` as `control_law_into` uses them.
+
+    One compiled call, not inlined into the right-hand side: the other laws' code in
+    the integrator then stays as small as without the full-order law (inlined, the
+    larger function slowed the paper's reduced-order runs by about 8 %)."""
+    Sm = P.model
+    kinematics_into(Sm, T, x, q, qd)
+    st = full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, c)
+    if st != STATUS_OK:
+        return False, st
+    return wrench_maps_into(Sm.n, T, Lw, P.dist_rule == DIST_INTERNAL), st
 
 
 @inline_kernel
@@ -594,33 +610,34 @@ def control_law_into(P, Lw, Xw, W, x, xd, xr, xdr, xddr, c):
     `model.chain.plant_terms_into` (its joint state, and its arm terms, which are the
     model's when ``Lw.shared``). The model arms' terms ``T``: the plant's, the
     model's own (`model.chain.plant_terms_into` on ``Xw.model``), or the full-order
-    law's current estimates (`kernels.model_terms_p_into`). The law gives the wrench
-    ``f`` the payload is to feel; the rule ``P.dist_rule`` turns it into torques (eqs.
-    11, 15) with the payload model ``Lw.pe``. ``Xw`` (`LawExtra`) is passed on only
-    to the laws and rules that use it. An identifier that is not a `Law` gives
+    law's current estimates (`kernels.full_order_terms_into` on ``Xw.model``, in one
+    compiled call, `_full_order_into`). The law gives the wrench ``f`` the payload is
+    to feel; the rule ``P.dist_rule`` turns it into torques (eqs. 11, 15) with the
+    payload model ``Lw.pe``. ``Xw`` (`LawExtra`) is passed on only to the laws and
+    rules that use it. An identifier that is not a `Law` gives
     ``STATUS_UNKNOWN_LAW`` (and zero torques).
     """
     Sm = P.model
-    if Lw.shared[0] == 1:
-        T = W
-    else:
-        T = Xw.model
-        kinematics_into(Sm, T, x, W.q, W.qd)
-        if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
-            model_terms_p_into(Sm, T, Xw.full, x, xd, c, P.shared)
-        else:
-            plant_terms_into(Sm, T, xd)
     rule = P.dist_rule
-    need_qd = P.law == LAW_COMPUTED_TORQUE or rule == DIST_INTERNAL
-    ok = wrench_maps_into(Sm.n, T, Lw, need_qd)
-    if P.law == LAW_REDUCED_ORDER:
-        st = reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
-    elif P.law == LAW_FULL_ORDER:
-        st = full_order_law(P, Lw, T, Xw.full, x, xd, xr, xdr, xddr, c)
-    elif P.law == LAW_COMPUTED_TORQUE:
-        st = computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c) if ok else STATUS_SINGULAR
+    if P.law == LAW_FULL_ORDER:  # the arms as currently estimated
+        T = Xw.model
+        ok, st = _full_order_into(P, Lw, T, Xw.full, W.q, W.qd, x, xd, xr, xdr, xddr, c)
     else:
-        st = STATUS_UNKNOWN_LAW
+        if Lw.shared[0] == 1:
+            T = W
+        else:
+            T = Xw.model
+            kinematics_into(Sm, T, x, W.q, W.qd)
+            plant_terms_into(Sm, T, xd)
+        need_qd = P.law == LAW_COMPUTED_TORQUE or rule == DIST_INTERNAL
+        ok = wrench_maps_into(Sm.n, T, Lw, need_qd)
+        if P.law == LAW_REDUCED_ORDER:
+            st = reduced_order_law(P, Lw, T, x, xd, xr, xdr, xddr, c)
+        elif P.law == LAW_COMPUTED_TORQUE:
+            st = (computed_torque_law(P, Lw, T, x, xd, xr, xdr, xddr, c) if ok
+                  else STATUS_SINGULAR)
+        else:
+            st = STATUS_UNKNOWN_LAW
     if st == STATUS_OK and not ok:
         st = STATUS_SINGULAR
     if st != STATUS_OK:

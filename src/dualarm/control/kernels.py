@@ -18,16 +18,16 @@ from collections import namedtuple
 
 import numpy as np
 
+from ..model.chain import kinematics_into, plant_work
 from ..model.kernels import (
     arm_jdot_qd_into,
-    arm_kinematics_into,
+    arm_link_kinematics,
     christoffel_matrix_into,
-    grasp_jacobian_into,
     grasp_jdot_xd_into,
     hot_kernel,
+    inline_kernel,
     kernel,
     payload_mass_matrix_into,
-    tip_jacobian_into,
 )
 from ..model.linalg import inv3_into, matmul_into, matmul_tn_into, matvec_into
 
@@ -210,20 +210,30 @@ def arm3_regressor(L, q, qd, v, a):
     """Y (3, 5) with Y p_arm = M(q) a + C(q, qd) v for a 3-link arm
     (Appendix A; C from Christoffel symbols)."""
     F = full_work(0)
-    arm3_regressor_into(L, q, qd, v, a, F, F.Ya)
+    arm3_coriolis_parts_into(L, q, qd, F)
+    arm3_regressor_from_parts_into(F, v, a, F.Ya)
     return F.Ya
 
 
-@hot_kernel
-def arm3_regressor_into(L, q, qd, v, a, F, Y):
-    """`arm3_regressor` into ``Y`` (3, 5), with the `FullWork` ``F`` as scratch."""
+@inline_kernel
+def arm3_coriolis_parts_into(L, q, qd, F):
+    """Appendix A's q-dependent parts of a 3-link arm at (q, qd), into the `FullWork`
+    ``F``: ``M4``, ``M5`` (`arm3_mass_parts_into`, erratum 1) and their Christoffel
+    matrices ``C4``, ``C5`` (C = p4 C4 + p5 C5), which are all that M(q), C(q, qd) qd
+    and the arm regressor need besides the parameters."""
+    arm3_mass_parts_into(L, q, F.M4, F.M5, F.D4, F.D5)
+    christoffel_matrix_into(F.D4, qd, F.C4)
+    christoffel_matrix_into(F.D5, qd, F.C5)
+
+
+@inline_kernel
+def arm3_regressor_from_parts_into(F, v, a, Y):
+    """`arm3_regressor` into ``Y`` (3, 5), from the parts `arm3_coriolis_parts_into`
+    left in ``F``."""
     M4 = F.M4
     M5 = F.M5
-    arm3_mass_parts_into(L, q, M4, M5, F.D4, F.D5)
     C4 = F.C4
     C5 = F.C5
-    christoffel_matrix_into(F.D4, qd, C4)
-    christoffel_matrix_into(F.D5, qd, C5)
     for i in range(3):
         for j in range(5):
             Y[i, j] = 0.0
@@ -247,25 +257,25 @@ def arm3_regressor_into(L, q, qd, v, a, F, Y):
 def arm_jacobian_dot(L, base, q, qd):
     """dJ/dt (3, n) of the tip Jacobian along (q, qd)."""
     n = L.shape[0]
+    _, cs, sn, _, _ = arm_link_kinematics(L, base, q)
     Jd = np.empty((3, n))
-    arm_jacobian_dot_into(L, base, q, qd, np.empty(n + 1), np.empty(n + 1), Jd)
+    arm_jacobian_dot_into(L, cs, sn, qd, np.empty(n + 1), np.empty(n + 1), Jd)
     return Jd
 
 
-@hot_kernel
-def arm_jacobian_dot_into(L, base, q, qd, vx, vy, Jd):
-    """`arm_jacobian_dot` into ``Jd`` (3, n), with ``vx``, ``vy`` (n + 1,) as scratch:
-    the velocities of the joints (``[n]``: the tip)."""
+@inline_kernel
+def arm_jacobian_dot_into(L, cs, sn, qd, vx, vy, Jd):
+    """`arm_jacobian_dot` into ``Jd`` (3, n), from the links' absolute-angle cosines
+    ``cs`` and sines ``sn`` (n,) of `arm_kinematics_into`, with ``vx``, ``vy`` (n + 1,)
+    as scratch: the velocities of the joints (``[n]``: the tip)."""
     n = L.shape[0]
     vx[0] = 0.0
     vy[0] = 0.0
-    a = base[2]
     w = 0.0
     for i in range(n):
-        a += q[i]
         w += qd[i]
-        vx[i + 1] = vx[i] - L[i] * w * math.sin(a)
-        vy[i + 1] = vy[i] + L[i] * w * math.cos(a)
+        vx[i + 1] = vx[i] - L[i] * w * sn[i]
+        vy[i + 1] = vy[i] + L[i] * w * cs[i]
     for j in range(n):
         Jd[0, j] = -(vy[n] - vy[j])
         Jd[1, j] = vx[n] - vx[j]
@@ -414,13 +424,13 @@ def slotine_li_errors_into(x, xd, xr, xdr, xddr, lam, s, a, v):
 # --------------------------------------------------------------------------
 
 
-#: The full-order law's scratch (``LawExtra.full``): Appendix A's parts and their
-#: Christoffel matrices, the 3x3 maps of `full_regressor_into` and its regressor
-#: ``Y`` (3, m).
+#: The full-order law's scratch (``LawExtra.full``): an arm's Appendix A parts and their
+#: Christoffel matrices, the 3x3 maps of `full_order_terms_into`, the velocities of the
+#: joints and its regressor ``Y`` (3, m).
 FullWork = namedtuple(
     "FullWork",
-    ["M4", "M5", "D4", "D5", "C4", "C5", "J", "Jinv", "Je", "T", "Jd", "Jed", "Ya", "TY",
-     "Y", "Ye", "phi", "cs", "sn", "px", "py", "v1", "v2", "v3", "v4", "v5"])
+    ["M4", "M5", "D4", "D5", "C4", "C5", "T", "Jd", "Jed", "Ya", "TY", "Y", "Ye", "px",
+     "py", "v1", "v2", "v3", "v4", "v5"])
 
 
 @kernel
@@ -429,17 +439,9 @@ def full_work(m):
     return FullWork(
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3, 3)), np.zeros((3, 3, 3)),
         np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
-        np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)),
-        np.zeros((3, 5)), np.zeros((3, 5)), np.zeros((3, m)), np.zeros((3, 4)), np.zeros(3),
-        np.zeros(3), np.zeros(3), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3),
-        np.zeros(3), np.zeros(3), np.zeros(3))
-
-
-@hot_kernel
-def _jacobian3(L, base, q, F, J):
-    """Tip Jacobian J (3, 3) of a 3-link arm, with the `FullWork` ``F`` as scratch."""
-    arm_kinematics_into(L, base, q, 0, F.phi, F.cs, F.sn, F.px, F.py)
-    tip_jacobian_into(F.px, F.py, J)
+        np.zeros((3, 3)), np.zeros((3, 5)), np.zeros((3, 5)), np.zeros((3, m)),
+        np.zeros((3, 4)), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), np.zeros(3),
+        np.zeros(3), np.zeros(3))
 
 
 @kernel
@@ -455,19 +457,33 @@ def full_regressor(Sm, x, xd, q, qd, v, a, shared):
     Returns ``(Y, ok)``.
     """
     K = Sm.n.shape[0]
-    F = full_work((5 if shared else 5 * K) + 4)
-    ok = full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, math.sin(x[2]),
-                             math.cos(x[2]))
+    m = (5 if shared else 5 * K) + 4
+    F = full_work(m)
+    T = plant_work(Sm)
+    kinematics_into(Sm, T, x, q, qd)
+    ok = full_order_terms_into(Sm, T, F, xd, np.zeros(m), v, a, shared)
     return F.Y, ok
 
 
-@hot_kernel
-def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
-    """`full_regressor` into ``F.Y`` (the `FullWork` ``F``), from the sine ``sth`` and
-    cosine ``cth`` of the payload angle; returns ok (False: an arm Jacobian is
-    singular)."""
+@inline_kernel
+def full_order_terms_into(Sm, T, F, xd, phat, v, a, shared):
+    """The full-order law's model of the arms and its regressor, for square 3-link arms,
+    from the arms' kinematics in the `model.chain.PlantWork` ``T`` (what
+    `model.chain.kinematics_into` leaves there: joint state, link cosines and sines, J,
+    J^-1, its determinant, J_e, the payload angle's sine and cosine), with the
+    `FullWork` ``F`` as scratch. Each arm's Appendix A parts are computed once, for both:
+
+    * the model arms with the parameters ``phat`` (m,) (the estimates: 5 shared, or 5
+      per arm, then the payload's 4), into ``T``: ``M`` (Appendix A, erratum 1),
+      ``h = C qd``, ``jdqd``, ``jed``;
+    * `full_regressor`'s ``Y`` (3, m) at (``v``, ``a``), into ``F.Y``.
+
+    ``xd`` (3,): the payload velocity. Returns ok (False: an arm Jacobian is singular).
+    """
     K = Sm.n.shape[0]
     na = 5 if shared else 5 * K
+    sth = T.trig[0]
+    cth = T.trig[1]
     Y = F.Y
     for i in range(3):
         for j in range(na + 4):
@@ -475,21 +491,32 @@ def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
     for k in range(K):
         s0 = Sm.start[k]
         L = Sm.L[s0:s0 + 3]
-        base = Sm.base[k]
-        qk = q[s0:s0 + 3]
-        qdk = qd[s0:s0 + 3]
-        _jacobian3(L, base, qk, F, F.J)
-        Jinv = F.Jinv
-        det = inv3_into(F.J, Jinv)
-        if det == 0.0:
+        qk = T.q[s0:s0 + 3]
+        qdk = T.qd[s0:s0 + 3]
+        cs = T.cs[s0:s0 + 3]
+        sn = T.sn[s0:s0 + 3]
+        off = 0 if shared else 5 * k
+        p = phat[off:off + 5]
+        arm3_coriolis_parts_into(L, qk, qdk, F)
+        arm3_mass_from_parts_into(p, F.M4, F.M5, T.M[k])
+        h = T.h[k]
+        for i in range(3):
+            h[i] = 0.0
+            for j in range(3):
+                h[i] += (p[3] * F.C4[i, j] + p[4] * F.C5[i, j]) * qdk[j]
+        arm_jdot_qd_into(L, cs, sn, qdk, T.jdqd[k])
+        Je = T.Je[k]
+        grasp_jdot_xd_into(Sm.grasp[k], sth, cth, xd[2], T.jed[k])
+        if T.jdet[k] == 0.0:
             return False
-        grasp_jacobian_into(Sm.grasp[k], sth, cth, F.Je)
-        T = F.T
-        matmul_into(Jinv, F.Je, T)
-        arm_jacobian_dot_into(L, base, qk, qdk, F.px, F.py, F.Jd)
+        # the regressor's columns of arm k
+        Jinv = T.Jinv[k]
+        Tk = F.T
+        matmul_into(Jinv, Je, Tk)
+        arm_jacobian_dot_into(L, cs, sn, qdk, F.px, F.py, F.Jd)
         grasp_jacobian_dot_into(Sm.grasp[k], sth, cth, xd[2], F.Jed)
         Tv = F.v1
-        matvec_into(T, v, Tv)
+        matvec_into(Tk, v, Tv)
         # dT/dt v = J^-1 (dJe/dt v - dJ/dt T v)
         r1 = F.v2
         r2 = F.v3
@@ -500,12 +527,11 @@ def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
         Tdv = F.v4
         matvec_into(Jinv, r1, Tdv)
         aq = F.v5
-        matvec_into(T, a, aq)
+        matvec_into(Tk, a, aq)
         for i in range(3):
             aq[i] += Tdv[i]
-        arm3_regressor_into(L, qk, qdk, Tv, aq, F, F.Ya)
-        matmul_tn_into(T, F.Ya, F.TY)
-        off = 0 if shared else 5 * k
+        arm3_regressor_from_parts_into(F, Tv, aq, F.Ya)
+        matmul_tn_into(Tk, F.Ya, F.TY)
         for i in range(3):
             for j in range(5):
                 Y[i, off + j] += F.TY[i, j]
@@ -514,36 +540,3 @@ def full_regressor_into(Sm, F, x, xd, q, qd, v, a, shared, sth, cth):
         for j in range(4):
             Y[i, na + j] = F.Ye[i, j]
     return True
-
-
-@hot_kernel
-def model_terms_p_into(Sm, T, F, x, xd, phat, shared):
-    """Per-arm model quantities of square 3-link arms from Appendix A parameters
-    ``phat`` (the full-order law's estimates), into the `model.chain.PlantWork` ``T``
-    (``M``, ``h``, ``J``, ``jdqd``, ``Je``, ``jed``) at its joint state ``T.q``, ``T.qd``
-    and payload angle ``T.trig``, with the `FullWork` ``F`` as scratch."""
-    K = Sm.n.shape[0]
-    sth = T.trig[0]
-    cth = T.trig[1]
-    for k in range(K):
-        s0 = Sm.start[k]
-        L = Sm.L[s0:s0 + 3]
-        base = Sm.base[k]
-        qk = T.q[s0:s0 + 3]
-        qdk = T.qd[s0:s0 + 3]
-        off = 0 if shared else 5 * k
-        p = phat[off:off + 5]
-        arm3_mass_parts_into(L, qk, F.M4, F.M5, F.D4, F.D5)
-        arm3_mass_from_parts_into(p, F.M4, F.M5, T.M[k])
-        christoffel_matrix_into(F.D4, qdk, F.C4)
-        christoffel_matrix_into(F.D5, qdk, F.C5)
-        h = T.h[k]
-        for i in range(3):
-            h[i] = 0.0
-            for j in range(3):
-                h[i] += (p[3] * F.C4[i, j] + p[4] * F.C5[i, j]) * qdk[j]
-        _jacobian3(L, base, qk, F, T.J[k])
-        T.jdet[k] = inv3_into(T.J[k], T.Jinv[k])
-        arm_jdot_qd_into(L, base, qk, qdk, T.jdqd[k])
-        grasp_jacobian_into(Sm.grasp[k], sth, cth, T.Je[k])
-        grasp_jdot_xd_into(Sm.grasp[k], sth, cth, xd[2], T.jed[k])

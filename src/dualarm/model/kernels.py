@@ -100,7 +100,7 @@ def arm_points(L, base, q):
     """
     n = L.shape[0]
     P = np.empty((n + 1, 2))
-    phi, _, _, Px, Py = _kinematics(L, base, q)
+    phi, _, _, Px, Py = arm_link_kinematics(L, base, q)
     for i in range(n + 1):
         P[i, 0] = Px[i]
         P[i, 1] = Py[i]
@@ -108,7 +108,7 @@ def arm_points(L, base, q):
 
 
 @kernel
-def _kinematics(L, base, q):
+def arm_link_kinematics(L, base, q):
     """`arm_kinematics_into` into fresh arrays: ``(phi, cs, sn, Px, Py)``."""
     n = L.shape[0]
     phi = np.empty(n)
@@ -176,7 +176,7 @@ def arm_tip(L, base, q):
 @kernel
 def arm_jacobian(L, base, q):
     """Tip Jacobian J = d(x, y, phi)/dq, shape (3, n) (Appendix A, J)."""
-    _, _, _, Px, Py = _kinematics(L, base, q)
+    _, _, _, Px, Py = arm_link_kinematics(L, base, q)
     J = np.empty((3, L.shape[0]))
     tip_jacobian_into(Px, Py, J)
     return J
@@ -185,24 +185,25 @@ def arm_jacobian(L, base, q):
 @kernel
 def arm_jdot_qd(L, base, q, qd):
     """Tip bias acceleration Jdot(q, qd) qd, shape (3,)."""
+    _, cs, sn, _, _ = arm_link_kinematics(L, base, q)
     out = np.empty(3)
-    arm_jdot_qd_into(L, base, q, qd, out)
+    arm_jdot_qd_into(L, cs, sn, qd, out)
     return out
 
 
-@hot_kernel
-def arm_jdot_qd_into(L, base, q, qd, out):
-    """`arm_jdot_qd` into ``out`` (3,)."""
+@inline_kernel
+def arm_jdot_qd_into(L, cs, sn, qd, out):
+    """`arm_jdot_qd` into ``out`` (3,), from the links' absolute-angle cosines ``cs`` and
+    sines ``sn`` (n,) of `arm_kinematics_into`: -sum_i L_i (sum_{j<=i} qd_j)^2
+    (cos phi_i, sin phi_i)."""
     n = L.shape[0]
-    a = base[2]
     w = 0.0
     for r in range(3):
         out[r] = 0.0
     for i in range(n):
-        a += q[i]
         w += qd[i]
-        out[0] -= L[i] * w * w * math.cos(a)
-        out[1] -= L[i] * w * w * math.sin(a)
+        out[0] -= L[i] * w * w * cs[i]
+        out[1] -= L[i] * w * w * sn[i]
 
 
 @kernel
@@ -355,7 +356,7 @@ def arm_terms(L, m, c, Ic, base, q, qd):
     and `arm_jdot_qd`, sharing the trigonometry. Returns ``(M, h, J, jdqd)``.
     """
     n = L.shape[0]
-    _, cs, sn, Px, Py = _kinematics(L, base, q)
+    _, cs, sn, Px, Py = arm_link_kinematics(L, base, q)
     M = np.empty((n, n))
     h = np.empty(n)
     J = np.empty((3, n))
