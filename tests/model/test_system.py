@@ -273,6 +273,61 @@ def test_workspace_views_are_numpy_reshapes():
         views(*system.packed, buf[:-1])
 
 
+def test_square_arm_eq9_terms_in_scalars_are_the_matrix_products(rng):
+    """`square_wrench_terms_into` and `grasp_terms_into` write eq. (9)'s Q_k = J^-T M J^-1,
+    c_k = Q_k (Jdot_e xd - Jdot qd) - J^-T (tau - h), Ms + J_e^T Q_k J_e and
+    rhs - J_e^T c_k out in scalars: the same bits as `matmul_into` / `matvec_into` on
+    the same inputs, and those products to 1e-13 of numpy's."""
+    import numba
+
+    from dualarm.model import chain
+    from dualarm.model.linalg import matmul_into, matmul_tn_into, matvec_into
+
+    @numba.njit
+    def scalars(Jinv, M, jed, jdqd, r, Je, Ms, rhs):
+        Q = np.empty((3, 3))
+        c = np.empty(3)
+        chain.square_wrench_terms_into(Jinv, M, jed, jdqd, r, Q, c)
+        chain.grasp_terms_into(Je, Q, c, Ms, rhs)
+        return Q, c
+
+    @numba.njit
+    def products(Jinv, M, jed, jdqd, r, Je, Ms, rhs):
+        A = np.empty((3, 3))
+        Q = np.empty((3, 3))
+        c = np.empty(3)
+        matmul_tn_into(Jinv, M, A)
+        matmul_into(A, Jinv, Q)
+        matvec_into(Q, jed - jdqd, c)
+        for i in range(3):
+            for j in range(3):
+                c[i] -= Jinv[j, i] * r[j]
+        matmul_tn_into(Je, Q, A)
+        B = np.empty((3, 3))
+        matmul_into(A, Je, B)
+        for i in range(3):
+            for j in range(3):
+                rhs[i] -= Je[j, i] * c[j]
+                Ms[i, j] += B[i, j]
+        return Q, c
+
+    for _ in range(50):
+        Jinv, M, Je, Ms = (rng.standard_normal((3, 3)) for _ in range(4))
+        jed, jdqd, r, rhs = (rng.standard_normal(3) for _ in range(4))
+        a = (Ms.copy(), rhs.copy())
+        b = (Ms.copy(), rhs.copy())
+        got = scalars(Jinv, M, jed, jdqd, r, Je, *a) + a
+        want = products(Jinv, M, jed, jdqd, r, Je, *b) + b
+        for g, w in zip(got, want, strict=True):
+            assert np.array_equal(g, w)
+        Q = Jinv.T @ M @ Jinv
+        np.testing.assert_allclose(got[0], Q, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(got[1], Q @ (jed - jdqd) - Jinv.T @ r, rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(got[2], Ms + Je.T @ Q @ Je, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got[3], rhs - Je.T @ got[1], rtol=1e-12, atol=1e-12)
+
+
 def test_dynamics_kernels_refuse_sizes_that_are_not_the_systems():
     """The eq. (9) kernels called from Python read and write their arrays unchecked
     inside: a state, torque or output of another size is a ValueError first."""
