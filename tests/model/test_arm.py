@@ -137,6 +137,35 @@ def test_paper_arm_mass_matrix_positive_definite_over_joint_space():
 # inverse kinematics
 
 
+def test_three_link_arm_terms_in_scalars_are_the_general_loops(rng):
+    """`arm_dynamics_into` writes a 3-link arm's M and h out in scalars: the same bits as
+    its general loops (`_arm_mass_coriolis_into`) on the same c.m. positions and bias
+    accelerations, and the same M and h as `arm_terms` to 1e-12."""
+    import numba
+
+    from dualarm.model import kernels as kern
+
+    @numba.njit
+    def both(m, Ic, G, Px, Py):
+        M3, h3 = np.empty((3, 3)), np.empty(3)
+        M, h = np.empty((3, 3)), np.empty(3)
+        kern._arm3_mass_coriolis_into(m, Ic, G[0], G[1], G[2], G[3], Px, Py, M3, h3)
+        kern._arm_mass_coriolis_into(3, m, Ic, G[0], G[1], G[2], G[3], Px, Py, M, h)
+        return M3, h3, M, h
+
+    for _ in range(50):
+        m, Ic = rng.uniform(0.2, 2.0, 3), rng.uniform(-0.1, 0.5, 3)
+        G, Px, Py = rng.standard_normal((4, 3)), rng.standard_normal(4), rng.standard_normal(4)
+        M3, h3, M, h = both(m, Ic, G, Px, Py)
+        np.testing.assert_array_equal(M3, M)
+        np.testing.assert_array_equal(h3, h)
+    arm = random_arm(rng, 3)
+    q, qd = rng.uniform(-np.pi, np.pi, 3), rng.standard_normal(3)
+    M, h, _, _ = kern.arm_terms(*arm._arrays, q, qd)
+    np.testing.assert_allclose(M, arm.mass_matrix(q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(h, arm.coriolis_force(q, qd), rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("elbow", [1, -1])
 def test_ik3_round_trip_both_branches(rng, elbow):
     arm = random_arm(rng, 3)

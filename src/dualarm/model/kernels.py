@@ -392,6 +392,21 @@ def arm_dynamics_into(L, m, c, Ic, cs, sn, Px, Py, qd, M, h, jdqd, G):
         ay[i] = sy - c[i] * w * w * sa
         sx -= L[i] * w * w * ca
         sy -= L[i] * w * w * sa
+    if n == 3:
+        _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h)
+    else:
+        _arm_mass_coriolis_into(n, m, Ic, Gx, Gy, ax, ay, Px, Py, M, h)
+    jdqd[0] = sx
+    jdqd[1] = sy
+    jdqd[2] = 0.0
+
+
+@inline_kernel
+def _arm_mass_coriolis_into(n, m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
+    """`arm_dynamics_into`'s M (n, n) and h (n,), from the links' c.m. positions
+    ``Gx``, ``Gy``, their bias accelerations ``ax``, ``ay`` and the joints' positions
+    ``Px``, ``Py``: M_ij = sum_{k >= i, j} m_k (d_ki . d_kj) + Ic_k with
+    d_ki = G_k - P_i, h_i = sum_{k >= i} m_k (d_ki x a_k)."""
     for i in range(n):
         h[i] = 0.0
         for j in range(n):
@@ -406,9 +421,57 @@ def arm_dynamics_into(L, m, c, Ic, cs, sn, Px, Py, qd, M, h, jdqd, G):
     for i in range(n):
         for j in range(i):
             M[i, j] = M[j, i]
-    jdqd[0] = sx
-    jdqd[1] = sy
-    jdqd[2] = 0.0
+
+
+@inline_kernel
+def _mass_term(mk, Ick, gx, gy, pxi, pyi, pxj, pyj):
+    """Link k's term m_k (d_ki . d_kj) + Ic_k of M_ij (`_arm_mass_coriolis_into`)."""
+    return mk * ((gx - pxi) * (gx - pxj) + (gy - pyi) * (gy - pyj)) + Ick
+
+
+@inline_kernel
+def _bias_term(mk, gx, gy, pxi, pyi, axk, ayk):
+    """Link k's term m_k (d_ki x a_k) of h_i (`_arm_mass_coriolis_into`)."""
+    return mk * (-(gy - pyi) * axk + (gx - pxi) * ayk)
+
+
+@inline_kernel
+def _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
+    """`_arm_mass_coriolis_into` for a 3-link arm, written out in scalars (the same
+    terms summed in the same order: the same bits)."""
+    m0, m1, m2 = m[0], m[1], m[2]
+    I0, I1, I2 = Ic[0], Ic[1], Ic[2]
+    g0x, g1x, g2x = Gx[0], Gx[1], Gx[2]
+    g0y, g1y, g2y = Gy[0], Gy[1], Gy[2]
+    p0x, p1x, p2x = Px[0], Px[1], Px[2]
+    p0y, p1y, p2y = Py[0], Py[1], Py[2]
+    a0x, a1x, a2x = ax[0], ax[1], ax[2]
+    a0y, a1y, a2y = ay[0], ay[1], ay[2]
+    M00 = (0.0 + _mass_term(m0, I0, g0x, g0y, p0x, p0y, p0x, p0y)
+           + _mass_term(m1, I1, g1x, g1y, p0x, p0y, p0x, p0y)
+           + _mass_term(m2, I2, g2x, g2y, p0x, p0y, p0x, p0y))
+    M01 = (0.0 + _mass_term(m1, I1, g1x, g1y, p0x, p0y, p1x, p1y)
+           + _mass_term(m2, I2, g2x, g2y, p0x, p0y, p1x, p1y))
+    M02 = 0.0 + _mass_term(m2, I2, g2x, g2y, p0x, p0y, p2x, p2y)
+    M11 = (0.0 + _mass_term(m1, I1, g1x, g1y, p1x, p1y, p1x, p1y)
+           + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p1x, p1y))
+    M12 = 0.0 + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p2x, p2y)
+    M22 = 0.0 + _mass_term(m2, I2, g2x, g2y, p2x, p2y, p2x, p2y)
+    M[0, 0] = M00
+    M[0, 1] = M01
+    M[0, 2] = M02
+    M[1, 0] = M01
+    M[1, 1] = M11
+    M[1, 2] = M12
+    M[2, 0] = M02
+    M[2, 1] = M12
+    M[2, 2] = M22
+    h[0] = (0.0 + _bias_term(m0, g0x, g0y, p0x, p0y, a0x, a0y)
+            + _bias_term(m1, g1x, g1y, p0x, p0y, a1x, a1y)
+            + _bias_term(m2, g2x, g2y, p0x, p0y, a2x, a2y))
+    h[1] = (0.0 + _bias_term(m1, g1x, g1y, p1x, p1y, a1x, a1y)
+            + _bias_term(m2, g2x, g2y, p1x, p1y, a2x, a2y))
+    h[2] = 0.0 + _bias_term(m2, g2x, g2y, p2x, p2y, a2x, a2y)
 
 
 # --------------------------------------------------------------------------
