@@ -119,3 +119,17 @@ def test_rule_validation():
         WeightedLeastSquares((1.0, -2.0))
     with pytest.raises(ValueError, match=r"shape \(2, 3\)"):
         InternalForce(((0, 0, 0),)).pack(system)
+
+
+def test_unweighted_square_arms_in_scalars_are_the_general_sums(case, rng):
+    """Least squares writes a square arm's A_k^T and normal-matrix share out in scalars
+    (`_square_normal_into`); weighted least squares with unit weights takes the general
+    loops, whose products by 1.0 change no bit: the two give the same torques bit for
+    bit (a redundant arm takes the general loops in both)."""
+    system, state = case
+    N = sum(system.n_joints)
+    for _ in range(10):
+        f = rng.normal(size=3)
+        np.testing.assert_array_equal(
+            distribute(system, state, f, LeastSquares()),
+            distribute(system, state, f, WeightedLeastSquares((1.0,) * N)))
