@@ -403,7 +403,7 @@ def arm_dynamics_into(L, m, c, Ic, cs, sn, Px, Py, qd, M, h, jdqd, G):
 
 @inline_kernel
 def _arm_mass_coriolis_into(n, m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
-    """`arm_dynamics_into`'s M (n, n) and h (n,), from the links' c.m. positions
+    """`arm_dynamics_into`'s M (n, n) and h (n,) of eq. (1), from the links' c.m. positions
     ``Gx``, ``Gy``, their bias accelerations ``ax``, ``ay`` and the joints' positions
     ``Px``, ``Py``: M_ij = sum_{k >= i, j} m_k (d_ki . d_kj) + Ic_k with
     d_ki = G_k - P_i, h_i = sum_{k >= i} m_k (d_ki x a_k)."""
