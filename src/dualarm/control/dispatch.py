@@ -53,6 +53,8 @@ from ..model.linalg import (
     matmul_into,
     matmul_tn_into,
     matvec_into,
+    store3,
+    tn3,
 )
 from .bounded import bounded_distribution_into
 from .kernels import (
@@ -322,32 +324,11 @@ def least_squares_into(n, Je, Ap, AT, H, Hinv, lam, kind, weights, f, tau, limit
 def _square_normal_into(Je, Ap, AT, H):
     """`least_squares_into`'s share of a square (3-link) arm, unweighted:
     ``AT[:, :3] = J_e^T A'`` (A_k^T, eq. 11) and ``H += A_k^T A_k`` (its upper triangle),
-    written out in scalars: the sums of `matmul_tn_into` and of the general loop, in
-    their order (the same bits)."""
-    e00, e01, e02 = Je[0, 0], Je[0, 1], Je[0, 2]
-    e10, e11, e12 = Je[1, 0], Je[1, 1], Je[1, 2]
-    e20, e21, e22 = Je[2, 0], Je[2, 1], Je[2, 2]
-    p00, p01, p02 = Ap[0, 0], Ap[0, 1], Ap[0, 2]
-    p10, p11, p12 = Ap[1, 0], Ap[1, 1], Ap[1, 2]
-    p20, p21, p22 = Ap[2, 0], Ap[2, 1], Ap[2, 2]
-    t00 = e00 * p00 + e10 * p10 + e20 * p20
-    t01 = e00 * p01 + e10 * p11 + e20 * p21
-    t02 = e00 * p02 + e10 * p12 + e20 * p22
-    t10 = e01 * p00 + e11 * p10 + e21 * p20
-    t11 = e01 * p01 + e11 * p11 + e21 * p21
-    t12 = e01 * p02 + e11 * p12 + e21 * p22
-    t20 = e02 * p00 + e12 * p10 + e22 * p20
-    t21 = e02 * p01 + e12 * p11 + e22 * p21
-    t22 = e02 * p02 + e12 * p12 + e22 * p22
-    AT[0, 0] = t00
-    AT[0, 1] = t01
-    AT[0, 2] = t02
-    AT[1, 0] = t10
-    AT[1, 1] = t11
-    AT[1, 2] = t12
-    AT[2, 0] = t20
-    AT[2, 1] = t21
-    AT[2, 2] = t22
+    in scalars (`model.linalg.tn3`): the sums of `matmul_tn_into` and of the general
+    loop, in their order (the same bits)."""
+    t = tn3(Je, Ap)
+    store3(t, AT)
+    t00, t01, t02, t10, t11, t12, t20, t21, t22 = t
     H[0, 0] += 0.0 + t00 * t00 + t01 * t01 + t02 * t02
     H[0, 1] += 0.0 + t00 * t10 + t01 * t11 + t02 * t12
     H[0, 2] += 0.0 + t00 * t20 + t01 * t21 + t02 * t22

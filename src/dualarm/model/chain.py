@@ -41,6 +41,7 @@ from .kernels import (
     unpack_system,
 )
 from .linalg import (
+    add3,
     cho_solve_into,
     cho_solve_jt_into,
     cholesky_into,
@@ -48,7 +49,10 @@ from .linalg import (
     inv3_into,
     matmul_into,
     matvec_into,
+    mm3,
     nan_fill1,
+    store3,
+    tn3,
 )
 
 __all__ = ["PlantWork", "plant_work", "plant_views", "plant_work_size", "joint_state",
@@ -442,51 +446,19 @@ def square_wrench_terms_into(Jinv, M, jed, jdqd, r, Q, c):
     """A square (3-link) arm's terms of eq. (9) (`reduced_dynamics_into`):
     ``Q = J^-T M J^-1`` (3, 3) (eq. 5) and ``c = Q (Jdot_e xd - Jdot qd) - J^-T r``
     (3,) (eqs. 7-8) from ``Jinv`` = J^-1, M (3, 3), ``jed`` = Jdot_e xd, ``jdqd`` =
-    Jdot qd and ``r = tau - h`` (3,). Written out in scalars, so that the products stay
-    in registers: the sums of `matmul_into` and `matvec_into`, in their order (the same
-    bits)."""
-    j00, j01, j02 = Jinv[0, 0], Jinv[0, 1], Jinv[0, 2]
-    j10, j11, j12 = Jinv[1, 0], Jinv[1, 1], Jinv[1, 2]
-    j20, j21, j22 = Jinv[2, 0], Jinv[2, 1], Jinv[2, 2]
-    m00, m01, m02 = M[0, 0], M[0, 1], M[0, 2]
-    m10, m11, m12 = M[1, 0], M[1, 1], M[1, 2]
-    m20, m21, m22 = M[2, 0], M[2, 1], M[2, 2]
-    # A = J^-T M
-    a00 = j00 * m00 + j10 * m10 + j20 * m20
-    a01 = j00 * m01 + j10 * m11 + j20 * m21
-    a02 = j00 * m02 + j10 * m12 + j20 * m22
-    a10 = j01 * m00 + j11 * m10 + j21 * m20
-    a11 = j01 * m01 + j11 * m11 + j21 * m21
-    a12 = j01 * m02 + j11 * m12 + j21 * m22
-    a20 = j02 * m00 + j12 * m10 + j22 * m20
-    a21 = j02 * m01 + j12 * m11 + j22 * m21
-    a22 = j02 * m02 + j12 * m12 + j22 * m22
-    # Q = A J^-1
-    q00 = a00 * j00 + a01 * j10 + a02 * j20
-    q01 = a00 * j01 + a01 * j11 + a02 * j21
-    q02 = a00 * j02 + a01 * j12 + a02 * j22
-    q10 = a10 * j00 + a11 * j10 + a12 * j20
-    q11 = a10 * j01 + a11 * j11 + a12 * j21
-    q12 = a10 * j02 + a11 * j12 + a12 * j22
-    q20 = a20 * j00 + a21 * j10 + a22 * j20
-    q21 = a20 * j01 + a21 * j11 + a22 * j21
-    q22 = a20 * j02 + a21 * j12 + a22 * j22
-    Q[0, 0] = q00
-    Q[0, 1] = q01
-    Q[0, 2] = q02
-    Q[1, 0] = q10
-    Q[1, 1] = q11
-    Q[1, 2] = q12
-    Q[2, 0] = q20
-    Q[2, 1] = q21
-    Q[2, 2] = q22
+    Jdot qd and ``r = tau - h`` (3,). In scalars (`linalg.mm3`), so that the products
+    stay in registers: the sums of `matmul_into` and `matvec_into`, in their order (the
+    same bits)."""
+    q = mm3(tn3(Jinv, M), Jinv)
+    store3(q, Q)
+    q00, q01, q02, q10, q11, q12, q20, q21, q22 = q
     v0 = jed[0] - jdqd[0]
     v1 = jed[1] - jdqd[1]
     v2 = jed[2] - jdqd[2]
     r0, r1, r2 = r[0], r[1], r[2]
-    c[0] = q00 * v0 + q01 * v1 + q02 * v2 - j00 * r0 - j10 * r1 - j20 * r2
-    c[1] = q10 * v0 + q11 * v1 + q12 * v2 - j01 * r0 - j11 * r1 - j21 * r2
-    c[2] = q20 * v0 + q21 * v1 + q22 * v2 - j02 * r0 - j12 * r1 - j22 * r2
+    c[0] = q00 * v0 + q01 * v1 + q02 * v2 - Jinv[0, 0] * r0 - Jinv[1, 0] * r1 - Jinv[2, 0] * r2
+    c[1] = q10 * v0 + q11 * v1 + q12 * v2 - Jinv[0, 1] * r0 - Jinv[1, 1] * r1 - Jinv[2, 1] * r2
+    c[2] = q20 * v0 + q21 * v1 + q22 * v2 - Jinv[0, 2] * r0 - Jinv[1, 2] * r1 - Jinv[2, 2] * r2
 
 
 @inline_kernel
@@ -495,35 +467,11 @@ def grasp_terms_into(Je, Q, c, Ms, rhs):
     (3,), from its grasp Jacobian ``Je``, Q_k (3, 3) and c_k (3,)
     (`reduced_dynamics_into`). In scalars, as `square_wrench_terms_into` (the sums of
     `matmul_tn_into` and `matmul_into` in their order)."""
-    e00, e01, e02 = Je[0, 0], Je[0, 1], Je[0, 2]
-    e10, e11, e12 = Je[1, 0], Je[1, 1], Je[1, 2]
-    e20, e21, e22 = Je[2, 0], Je[2, 1], Je[2, 2]
-    q00, q01, q02 = Q[0, 0], Q[0, 1], Q[0, 2]
-    q10, q11, q12 = Q[1, 0], Q[1, 1], Q[1, 2]
-    q20, q21, q22 = Q[2, 0], Q[2, 1], Q[2, 2]
-    # T = J_e^T Q
-    t00 = e00 * q00 + e10 * q10 + e20 * q20
-    t01 = e00 * q01 + e10 * q11 + e20 * q21
-    t02 = e00 * q02 + e10 * q12 + e20 * q22
-    t10 = e01 * q00 + e11 * q10 + e21 * q20
-    t11 = e01 * q01 + e11 * q11 + e21 * q21
-    t12 = e01 * q02 + e11 * q12 + e21 * q22
-    t20 = e02 * q00 + e12 * q10 + e22 * q20
-    t21 = e02 * q01 + e12 * q11 + e22 * q21
-    t22 = e02 * q02 + e12 * q12 + e22 * q22
-    Ms[0, 0] += t00 * e00 + t01 * e10 + t02 * e20
-    Ms[0, 1] += t00 * e01 + t01 * e11 + t02 * e21
-    Ms[0, 2] += t00 * e02 + t01 * e12 + t02 * e22
-    Ms[1, 0] += t10 * e00 + t11 * e10 + t12 * e20
-    Ms[1, 1] += t10 * e01 + t11 * e11 + t12 * e21
-    Ms[1, 2] += t10 * e02 + t11 * e12 + t12 * e22
-    Ms[2, 0] += t20 * e00 + t21 * e10 + t22 * e20
-    Ms[2, 1] += t20 * e01 + t21 * e11 + t22 * e21
-    Ms[2, 2] += t20 * e02 + t21 * e12 + t22 * e22
+    add3(mm3(tn3(Je, Q), Je), Ms)
     c0, c1, c2 = c[0], c[1], c[2]
-    rhs[0] = rhs[0] - e00 * c0 - e10 * c1 - e20 * c2
-    rhs[1] = rhs[1] - e01 * c0 - e11 * c1 - e21 * c2
-    rhs[2] = rhs[2] - e02 * c0 - e12 * c1 - e22 * c2
+    rhs[0] = rhs[0] - Je[0, 0] * c0 - Je[1, 0] * c1 - Je[2, 0] * c2
+    rhs[1] = rhs[1] - Je[0, 1] * c0 - Je[1, 1] * c1 - Je[2, 1] * c2
+    rhs[2] = rhs[2] - Je[0, 2] * c0 - Je[1, 2] * c1 - Je[2, 2] * c2
 
 
 @inline_kernel

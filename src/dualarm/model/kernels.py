@@ -25,7 +25,7 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import hot_kernel, inline_kernel, kernel  # re-exported: every kernel module uses them
-from .linalg import nan_fill1
+from .linalg import nan_fill1, store3
 
 # Status codes shared by the kernels and the Python layer.
 STATUS_OK = 0
@@ -457,15 +457,7 @@ def _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
            + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p1x, p1y))
     M12 = 0.0 + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p2x, p2y)
     M22 = 0.0 + _mass_term(m2, I2, g2x, g2y, p2x, p2y, p2x, p2y)
-    M[0, 0] = M00
-    M[0, 1] = M01
-    M[0, 2] = M02
-    M[1, 0] = M01
-    M[1, 1] = M11
-    M[1, 2] = M12
-    M[2, 0] = M02
-    M[2, 1] = M12
-    M[2, 2] = M22
+    store3((M00, M01, M02, M01, M11, M12, M02, M12, M22), M)
     h[0] = (0.0 + _bias_term(m0, g0x, g0y, p0x, p0y, a0x, a0y)
             + _bias_term(m1, g1x, g1y, p0x, p0y, a1x, a1y)
             + _bias_term(m2, g2x, g2y, p0x, p0y, a2x, a2y))

@@ -12,11 +12,12 @@ import math
 
 import numpy as np
 
-from .jit import hot_kernel, kernel
+from .jit import hot_kernel, inline_kernel, kernel
 
 __all__ = ["cholesky", "cholesky_into", "cho_solve", "cho_solve_into", "cho_solve_jt",
            "cho_solve_jt_into", "matvec", "matvec_into", "matmul_tn", "matmul_tn_into",
-           "nan_fill1", "nan_fill2", "copy1", "matmul", "matmul_into", "inv3", "inv3_into"]
+           "nan_fill1", "nan_fill2", "copy1", "matmul", "matmul_into", "inv3", "inv3_into",
+           "mm3", "tn3", "store3", "add3"]
 
 
 @kernel
@@ -214,3 +215,62 @@ def inv3_into(A, R):
     R[2, 1] = (b * g - a * h) * r
     R[2, 2] = (a * e - b * d) * r
     return det
+
+
+# --------------------------------------------------------------------------
+# 3x3 products as nine scalars (row-major tuples), which the caller keeps in registers
+# --------------------------------------------------------------------------
+
+
+@inline_kernel
+def mm3(a, B):
+    """``a B`` for ``a`` a 3x3 matrix as nine scalars and ``B`` a (3, >= 3) array (its
+    first three columns), as nine scalars: the sums of `matmul_into` in its order (the
+    same bits)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = a
+    b00, b01, b02 = B[0, 0], B[0, 1], B[0, 2]
+    b10, b11, b12 = B[1, 0], B[1, 1], B[1, 2]
+    b20, b21, b22 = B[2, 0], B[2, 1], B[2, 2]
+    return (a00 * b00 + a01 * b10 + a02 * b20, a00 * b01 + a01 * b11 + a02 * b21,
+            a00 * b02 + a01 * b12 + a02 * b22, a10 * b00 + a11 * b10 + a12 * b20,
+            a10 * b01 + a11 * b11 + a12 * b21, a10 * b02 + a11 * b12 + a12 * b22,
+            a20 * b00 + a21 * b10 + a22 * b20, a20 * b01 + a21 * b11 + a22 * b21,
+            a20 * b02 + a21 * b12 + a22 * b22)
+
+
+@inline_kernel
+def tn3(A, B):
+    """``A^T B`` for a (3, 3) ``A`` and a (3, >= 3) ``B`` (its first three columns), as
+    nine scalars: the sums of `matmul_tn_into` in its order (the same bits)."""
+    return mm3((A[0, 0], A[1, 0], A[2, 0], A[0, 1], A[1, 1], A[2, 1], A[0, 2], A[1, 2],
+                A[2, 2]), B)
+
+
+@inline_kernel
+def store3(a, out):
+    """The nine scalars ``a`` (`mm3`) into ``out[:3, :3]``."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = a
+    out[0, 0] = a00
+    out[0, 1] = a01
+    out[0, 2] = a02
+    out[1, 0] = a10
+    out[1, 1] = a11
+    out[1, 2] = a12
+    out[2, 0] = a20
+    out[2, 1] = a21
+    out[2, 2] = a22
+
+
+@inline_kernel
+def add3(a, out):
+    """``out[:3, :3] += a`` for the nine scalars ``a`` (`mm3`)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = a
+    out[0, 0] += a00
+    out[0, 1] += a01
+    out[0, 2] += a02
+    out[1, 0] += a10
+    out[1, 1] += a11
+    out[1, 2] += a12
+    out[2, 0] += a20
+    out[2, 1] += a21
+    out[2, 2] += a22
