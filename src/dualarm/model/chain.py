@@ -663,8 +663,7 @@ def reduced_dynamics(Si, Sf, s, tau):
     """
     N = (s.shape[0] - 6) // 2
     out = np.empty(3 + N + Si.shape[0] + 9)
-    _check_dynamics_sizes(Si, Sf, s, tau, out)
-    st, arm = _dynamics_body(Si, Sf, _plant_buffer(Si), s, tau, out)
+    st, arm = reduced_dynamics_to(Si, Sf, s, tau, out)
     return out, st, arm
 
 
