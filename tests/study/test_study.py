@@ -426,7 +426,8 @@ def test_a_fresh_process_loads_a_studys_kernels_from_the_cache_without_compiling
         "assert not missed, missed\n"
         "for f in (dop853.dop853_closed_loop, signals.closed_loop_signals):\n"
         "    assert f.stats.cache_hits, f\n")
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=600)  # fills the cache
+    # fills the cache if it is empty (that process then compiles: its check fails)
+    subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=600)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr
