@@ -10,11 +10,12 @@ controllers' steps) as long as those match; if one does not (another numba at ru
 time, another CPU), numba compiles as before.
 
 numba compiles on one core. With two or more, `build` compiles the spatial kernels
-in a second process while this one compiles the planar study's: that process works
-in a cache folder of its own (``NUMBA_CACHE_DIR``, seeded with the package's
-cache), whose entries are then merged into the package's (`merge_cache`), so that
-the two processes never write the same index file. This process then loads the
-spatial kernels from the package's cache, compiling any that did not merge.
+(and the public physics calls') in a second process while this one compiles the
+planar study's. That process works in a cache folder of its own (``NUMBA_CACHE_DIR``,
+seeded with the package's cache), whose entries are then merged into the package's
+(`merge_cache`), so that the two processes never write the same index file. This
+process then loads the spatial kernels from the package's cache, compiling any that
+did not merge.
 """
 
 from __future__ import annotations
@@ -38,11 +39,13 @@ def build(log=print, jobs: int | None = None) -> float:
     closed-loop run with full outputs, and a tracking-only run), the public physics
     calls (`_physics_api`), and the spatial controllers' steps; returns seconds.
 
-    ``jobs``: processes to compile in (default: the machine's cores); with 2 or more
-    the spatial half compiles in a second process at the same time (see the module
-    docstring)."""
+    ``jobs``: processes to compile in (default: the cores this process may use); with 2
+    or more the spatial half compiles in a second process at the same time (see the
+    module docstring)."""
     t0 = time.perf_counter()
-    jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    if jobs is None:
+        jobs = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
     if jobs > 1:
         _planar_beside_spatial(log)
     else:
@@ -106,14 +109,13 @@ def _planar_beside_spatial(log) -> None:
             _planar()
         finally:
             rc = child.wait()
-        if rc == 0:
-            try:
-                merge_cache(Path(tmp), pkg)
-            except Exception:  # noqa: BLE001 (what did not merge compiles in `_spatial`)
-                pass
-        else:
-            log(f"dualarm: the second compiling process failed (exit code {rc}); its "
-                "kernels compile here")
+        if rc != 0:
+            log(f"dualarm: the second compiling process failed (exit code {rc}); what it "
+                "did not compile compiles here")
+        try:  # (numba writes each cache file whole: what it wrote merges)
+            merge_cache(Path(tmp), pkg)
+        except Exception:  # noqa: BLE001 (what did not merge compiles in `_spatial`)
+            pass
 
 
 def _package_dirs(pkg: Path):
@@ -129,7 +131,7 @@ def _seed(pkg: Path, cache_dir: Path) -> None:
     """Copy the package's numba cache into ``cache_dir`` (a NUMBA_CACHE_DIR's layout), so
     that a process compiling there loads what is already compiled."""
     for d, sub in _package_dirs(pkg):
-        files = [p for p in (d / "__pycache__").glob("*.nb[ic]")]
+        files = list((d / "__pycache__").glob("*.nb[ic]"))
         if files:
             (cache_dir / sub).mkdir(parents=True, exist_ok=True)
             for p in files:
@@ -142,9 +144,10 @@ def merge_cache(cache_dir: Path, pkg: Path) -> int:
 
     An index file (``.nbi``) maps each compiled signature to a data file (``.nbc``);
     an entry the package already has is kept, a new one gets the first free data file
-    number, and the index is rewritten (atomically, as numba writes it). An index that
-    cannot be read, or was made by another numba or from another source, is skipped:
-    its kernels then compile at first use, as without a cache."""
+    number, and the index is rewritten (atomically, as numba writes it; a package index
+    numba would not use, another version's or another source's, is replaced). An index
+    that cannot be read, or that another numba wrote, is skipped: its kernels then
+    compile at first use, as without a cache."""
     added = 0
     for d, sub in _package_dirs(pkg):
         src = cache_dir / sub
@@ -179,7 +182,6 @@ def _merge_index(index: Path, dest: Path) -> int:
     base = index.name[: -len(".nbi")]
     target = IndexDataCacheFile(str(dest), base, stamp)
     ours = dict(target._load_index()) if (dest / index.name).exists() else {}
-    # (empty when the package's index is another version's or another source's)
     new = {k: v for k, v in theirs.items() if k not in ours}
     if not new:
         return 0
