@@ -441,3 +441,5 @@ def test_the_installed_package_ships_the_compiled_kernels():
         pytest.skip("dualarm is imported from a source tree, not an installed wheel")
     cached = {p.name.split("-")[0] for p in (pkg / "sim" / "__pycache__").glob("*.nbi")}
     assert "dop853.dop853_closed_loop" in cached
+    # the spatial loop's, compiled in the build's second process and merged in
+    assert {"spatial_loop.close_loop", "spatial_dop853.dop853_piece"} <= cached
