@@ -23,7 +23,6 @@ import toypkg.k as k
 assert k.f(1) == 2 and k.f(1.5) == 2.5
 hits = sorted(str(s) for s in k.f.stats.cache_hits)
 misses = sorted(str(s) for s in k.f.stats.cache_misses)
-print(hits, misses)
 assert not misses and len(hits) == 2, (hits, misses)
 """
 
