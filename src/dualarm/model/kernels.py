@@ -412,12 +412,12 @@ def _arm_mass_coriolis_into(n, m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
         for j in range(n):
             M[i, j] = 0.0
     for k in range(n):
+        gx = Gx[k]
+        gy = Gy[k]
         for i in range(k + 1):
-            dix = Gx[k] - Px[i]
-            diy = Gy[k] - Py[i]
-            h[i] += m[k] * (-diy * ax[k] + dix * ay[k])
+            h[i] += _bias_term(m[k], gx, gy, Px[i], Py[i], ax[k], ay[k])
             for j in range(i, k + 1):
-                M[i, j] += m[k] * (dix * (Gx[k] - Px[j]) + diy * (Gy[k] - Py[j])) + Ic[k]
+                M[i, j] += _mass_term(m[k], Ic[k], gx, gy, Px[i], Py[i], Px[j], Py[j])
     for i in range(n):
         for j in range(i):
             M[i, j] = M[j, i]

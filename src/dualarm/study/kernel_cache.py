@@ -181,7 +181,7 @@ def _merge_index(index: Path, dest: Path) -> int:
         return 0
     base = index.name[: -len(".nbi")]
     target = IndexDataCacheFile(str(dest), base, stamp)
-    ours = dict(target._load_index()) if (dest / index.name).exists() else {}
+    ours = dict(target._load_index())  # ({} when missing, another version's or source's)
     new = {k: v for k, v in theirs.items() if k not in ours}
     if not new:
         return 0
