@@ -125,3 +125,16 @@ def test_busy_says_what_it_does_and_how_long_it_took(tty):
     assert "drawing" in text and "done in" in text
     if tty:
         assert "\r| drawing... 0 s" in text
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3, 7])
+def test_figure_shares_give_each_study_figure_to_one_process_and_balance_the_cost(parts):
+    names = list(plotting.STUDY_FIGURES)
+    shares = plotting.figure_shares(names, parts)
+    assert len(shares) == parts
+    assert sorted(n for s in shares for n in s) == sorted(names)  # each once, none lost
+    costs = [sum(plotting.FIGURE_COST[n] for n in s) for s in shares]
+    if parts == 2:  # the greedy split of 0.42, 0.31, 0.30, 0.27, 0.22: 0.69 against 0.83
+        assert max(costs) <= 0.6 * sum(costs)
+    no_rho = [n for n in names if n != "fig4_rho"]
+    assert sorted(n for s in plotting.figure_shares(no_rho, parts) for n in s) == sorted(no_rho)

@@ -34,6 +34,7 @@ __all__ = [
     "ratio_label",
     "write_study_figures",
     "write_study_figure",
+    "write_study_figures_share",
     "plot_sweep",
     "write_sweep_figure",
     "save_sweep_format",
@@ -235,8 +236,11 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
 
 #: The figures of a study, in order (each a PNG and a PDF in ``figures/``).
 STUDY_FIGURES = ("fig3_configurations", "fig4_rho", *(stem for _, _, stem in COORDS))
-#: The study figure that takes longest to draw (`write_study_figures` starts it first).
-SLOWEST_FIGURE = "fig7_error_theta"
+#: What each study figure takes to draw and save as PNG and PDF, relative (measured on
+#: 2 cores: 0.22-0.42 s for Fig. 3 to 0.41-0.46 s for Fig. 5); `write_study_figures`
+#: starts the slowest first, and `write_study_figures_share` balances the shares by it.
+FIGURE_COST = {"fig3_configurations": 0.22, "fig4_rho": 0.27, "fig5_error_x": 0.42,
+               "fig6_error_y": 0.31, "fig7_error_theta": 0.30}
 
 
 def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[str]:
@@ -244,21 +248,59 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[
     study folder. ``map`` draws them (one call per figure, any order: a process
     pool's ``map`` draws them in parallel)."""
     fig_dir = Path(fig_dir)
-    by: dict[float, dict[str, ClosedLoopResult]] = {}
-    for o in outcomes:
-        if o.result is not None:
-            by.setdefault(o.case.ratio, {})[o.case.controller] = o.result
-    if not by:
-        return []
-    has_rho = any(v.rho is not None for d in by.values() for v in d.values())
-    names = [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
-    # the slowest figure first, so that a pool's workers finish together (Fig. 7 takes
-    # about twice as long as each of the others: 0.83 s against 0.27-0.40 s here)
-    order = sorted(names, key=lambda n: n != SLOWEST_FIGURE)
+    by = _by_ratio((o.case.ratio, o.case.controller, o.result) for o in outcomes
+                   if o.result is not None)
+    names = _study_figure_names(by)
+    # the slowest figure first, so that a pool's workers finish together
+    order = sorted(names, key=lambda n: -FIGURE_COST[n])
     drawn = dict(zip(order, map(functools.partial(write_study_figure, fig_dir, by=by), order),
                      strict=True))
     written = [p for n in names for p in drawn[n]]
     return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
+
+
+def _by_ratio(runs) -> dict[float, dict[str, ClosedLoopResult]]:
+    """``(ratio, controller, result)`` triples by ratio and controller (``by`` of
+    `write_study_figure`)."""
+    by: dict[float, dict[str, ClosedLoopResult]] = {}
+    for ratio, controller, result in runs:
+        by.setdefault(ratio, {})[controller] = result
+    return by
+
+
+def _study_figure_names(by: dict) -> list[str]:
+    """The figures of `STUDY_FIGURES` that the results ``by`` (ratio -> controller ->
+    result) have data for: Fig. 4 only with an adaptive run; none without results."""
+    if not by:
+        return []
+    has_rho = any(v.rho is not None for d in by.values() for v in d.values())
+    return [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
+
+
+def write_study_figures_share(fig_dir: Path, runs: list, part: int, parts: int) -> list[str]:
+    """Share ``part`` (0 to ``parts - 1``) of a study's figures (`write_study_figures`),
+    for ``parts`` processes that draw them at once. ``runs``: the cases' results as
+    ``(ratio, controller, result)`` triples. The shares are balanced by `FIGURE_COST`
+    (the slowest figure first, each to the share with the least so far). Returns the
+    paths written, relative to the study folder.
+    """
+    fig_dir = Path(fig_dir)
+    by = _by_ratio(runs)
+    mine = figure_shares(_study_figure_names(by), parts)[part]
+    written = [p for n in mine for p in write_study_figure(fig_dir, n, by=by)]
+    return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
+
+
+def figure_shares(names: list[str], parts: int) -> list[list[str]]:
+    """The study figures ``names`` in ``parts`` shares of about equal cost
+    (`FIGURE_COST`): the slowest first, each to the share with the least so far."""
+    load = [0.0] * parts
+    shares: list[list[str]] = [[] for _ in range(parts)]
+    for n in sorted(names, key=lambda n: -FIGURE_COST[n]):
+        k = load.index(min(load))
+        load[k] += FIGURE_COST[n]
+        shares[k].append(n)
+    return shares
 
 
 def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:

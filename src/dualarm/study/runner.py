@@ -69,8 +69,9 @@ from .build import (
 from .executors import (
     Backend,
     _lock,
+    call_named,
     drive,
-    figure_pool,
+    figure_workers,
     open_backend,
     require_dask,
     write_manifest,
@@ -427,15 +428,28 @@ def run_study(
     started = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     require_dask(dask)  # before the kernels compile
     check_timeout(case_timeout)
-    cases = check_scenario(scn)
-    out = Path(out_dir)
-    check_folder(out, "study", force=force)
-    busy = busy or _quiet
+    n_jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    # two processes for the figures start first, before any thread (a spinner's) and the
+    # case workers: one imports matplotlib while this process checks the cases, loads
+    # the kernels and runs them, then forks the other (they die if a check fails)
+    early = figures and dask is None and n_jobs > 1
+    with figure_workers(2) if early else contextlib.nullcontext(None) as drawers:
+        cases = check_scenario(scn)
+        out = Path(out_dir)
+        check_folder(out, "study", force=force)
+        return _run_checked(scn, cases, out, min(n_jobs, len(cases)), dask, command,
+                            figures, case_timeout, progress, log, busy or _quiet, drawers,
+                            t_start, started)
+
+
+def _run_checked(scn, cases, out, n_workers, dask, command, figures, case_timeout, progress,
+                 log, busy, drawers, t_start, started) -> StudyOutcome:
+    """`run_study` after its checks, with the figure processes ``drawers``
+    (`executors.FigureWorkers`, or None: a pool forked at the end, or this process)."""
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
             f"{out}/")
     compile_time = load_kernels(scn, log, busy)
-    n_workers = min((os.cpu_count() or 1) if jobs is None else jobs, len(cases))
     # before any file is written: a cluster that cannot be reached changes nothing
     backend = open_backend(n_workers, dask, log, warm_up)
     lock = None
@@ -463,14 +477,15 @@ def run_study(
         backend.close()
     try:
         return _write_study(scn, out, cases, outcomes, stop, previous, command, figures,
-                            started, compile_time, t_start, busy, n_workers if dask is None else 1)
+                            started, compile_time, t_start, busy, drawers)
     finally:
         lock.close()
 
 
 def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, started,
-                 compile_time, t_start, busy, jobs) -> StudyOutcome:
-    """Write the summary, scenario, figures and (last) the manifest of a study."""
+                 compile_time, t_start, busy, drawers) -> StudyOutcome:
+    """Write the summary, scenario, figures (by ``drawers``, if any) and (last) the
+    manifest of a study."""
     files = [f"runs/{o.case.id}.csv" for o in outcomes if o.result is not None]
     rows = summary_rows(outcomes)
     atomic_write(out / "summary.csv", summary_csv(rows))
@@ -480,14 +495,22 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
         f"command: {command or '(library call)'}")))
     files += ["summary.csv", "summary.md", "scenario.toml"]
     complete = stop is None
-    if figures and complete:
+    if figures and complete and drawers is not None:
+        # a share of the figures each, the job named (this process need not import
+        # matplotlib)
+        runs = [(o.case.ratio, o.case.controller, o.result) for o in outcomes
+                if o.result is not None]
+        n = drawers.n_workers
+        with busy("drawing Figures 3-7"):
+            shares = [drawers.apply_async(call_named, (
+                "dualarm.plotting", "write_study_figures_share", (out / "figures", runs, i, n)))
+                for i in range(n)]
+            files += [f for job in shares for f in job.get()]
+    elif figures and complete:  # one process (or a Dask cluster's client): all here
         from .. import plotting
 
-        # one figure a process (the pool starts before the spinner's thread)
-        pool = figure_pool(jobs) if jobs > 1 else contextlib.nullcontext(None)
-        with pool as p, busy("drawing Figures 3-7"):
-            files += plotting.write_study_figures(out / "figures", outcomes, scn,
-                                                  map=map if p is None else p.map)
+        with busy("drawing Figures 3-7"):
+            files += plotting.write_study_figures(out / "figures", outcomes, scn)
     files.append("manifest.json")
     write_manifest(out / "manifest.json", {
         "command": command,
