@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import ERROR_SCALE, animation_frames, save_gif, save_png_and_pdf
+from . import ERROR_SCALE, _save_format, animation_frames, save_gif, save_png_and_pdf
 
-__all__ = ["plot_spatial", "write_spatial_figure", "SPATIAL_STYLE", "animate_spatial",
-           "box_sides", "plot_spatial_sweep", "write_spatial_sweep_figure",
+__all__ = ["plot_spatial", "write_spatial_figure", "save_spatial_format", "SPATIAL_STYLE",
+           "animate_spatial", "box_sides", "plot_spatial_sweep", "write_spatial_sweep_figure",
            "SPATIAL_SWEEP_METRICS"]
 
 #: The metrics a spatial sweep's figure can draw (`sweep.csv`'s columns) and their
@@ -94,6 +94,13 @@ def write_spatial_figure(stem: Path, runs: dict, truth: np.ndarray, title: str =
                          ) -> tuple[Path, Path]:
     """`plot_spatial` saved as ``stem.png`` and ``stem.pdf`` (atomically)."""
     return save_png_and_pdf(Path(stem), plot_spatial, (runs, np.asarray(truth), title), {})
+
+
+def save_spatial_format(stem: Path, runs: dict, truth: np.ndarray, title: str, ext: str
+                        ) -> Path:
+    """`write_spatial_figure`'s figure in one format, ``ext`` ("png" or "pdf"): a figure
+    process's job, sent by name (`dualarm.study.executors.call_named`)."""
+    return _save_format(Path(stem), plot_spatial, (runs, np.asarray(truth), title), {}, ext)
 
 
 def box_sides(mass: float, inertia) -> np.ndarray:

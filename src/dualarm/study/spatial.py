@@ -23,6 +23,7 @@ keeps the runs already finished.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -413,12 +414,18 @@ def run_spatial(spec: SpatialSpec, out: Path, *, jobs: int | None = None, force:
     Ctrl-C lets the running controllers finish and keeps them (a second one stops at
     once), then raises ``KeyboardInterrupt``: the folder holds the finished runs and
     a rerun of the same scenario runs the rest."""
-    from .executors import require_dask
+    from .executors import figure_workers, require_dask
 
     require_dask(dask)
-    folder = RunFolder.open(spec, out, force=force, text=text, checked=checked, quiet=quiet)
-    run_folders([folder], jobs=jobs, dask=dask, quiet=quiet)
-    return folder.finish(figures=figures)
+    n_jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    # two figure processes start first (before the case workers and any thread): one
+    # imports matplotlib while this process checks and runs; they draw the PNG and PDF
+    early = figures and dask is None and n_jobs > 1
+    with figure_workers(2) if early else contextlib.nullcontext(None) as drawers:
+        folder = RunFolder.open(spec, out, force=force, text=text, checked=checked,
+                                quiet=quiet)
+        run_folders([folder], jobs=jobs, dask=dask, quiet=quiet)
+        return folder.finish(figures=figures, drawers=drawers)
 
 
 @dataclass(eq=False)
@@ -486,25 +493,36 @@ class RunFolder:
             print(f"  {name:18s} {metrics['rms_position_mm']:9.3g} mm "
                   f"{metrics['rms_angle_mrad']:9.3g} mrad  {metrics['status']}", flush=True)
 
-    def finish(self, *, figures: bool = True) -> list[dict]:
+    def finish(self, *, figures: bool = True, drawers=None) -> list[dict]:
         """The summary rows; writes ``summary.csv``, ``summary.md``, the figures (one
-        per payload ratio) and the manifest, complete unless a worker failed."""
+        per payload ratio; drawn by ``drawers``, `executors.FigureWorkers`, if given)
+        and the manifest, complete unless a worker failed."""
         spec, out, done, runs = self.spec, self.out, self.done, self.runs
         rows = [done.get(n) or self.failed[n] for n, _, _ in runs]
         _write_summary(out, rows, "cases" in spec.data)
         if figures:
-            from ..plotting.spatial import write_spatial_figure
-
+            jobs = []
             for ratio in dict.fromkeys(r for _, _, r in runs):  # one figure per ratio
                 these = {ctl: {**_read_run(out / "runs" / f"{i}.csv"),
                                "stopped": done[i]["status"] != "completed"}
                          for i, ctl, r in runs if r == ratio and i in done}
                 cases = "cases" in spec.data
-                stem = f"spatial_errors_r{ratio:g}" if cases else "spatial_errors"
-                write_spatial_figure(
-                    out / "figures" / stem, these,
-                    _payload(spec.data["payload"], ratio).parameters(),
-                    f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
+                stem = out / "figures" / (f"spatial_errors_r{ratio:g}" if cases
+                                          else "spatial_errors")
+                args = (stem, these, _payload(spec.data["payload"], ratio).parameters(),
+                        f"{spec.name}, payload ratio {ratio:g}" if cases else spec.name)
+                if drawers is None:
+                    from ..plotting.spatial import write_spatial_figure
+
+                    write_spatial_figure(*args)
+                else:  # both formats at once, the job named (no matplotlib here)
+                    from .executors import call_named
+
+                    jobs += [drawers.apply_async(call_named, (
+                        "dualarm.plotting.spatial", "save_spatial_format", (*args, ext)))
+                        for ext in ("png", "pdf")]
+            for job in jobs:
+                job.get()
         _write_manifest(out, spec, done, complete=not self.failed)
         return rows
 
