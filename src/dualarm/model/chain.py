@@ -33,6 +33,8 @@ from .kernels import (
     grasp_jacobian_into,
     grasp_jdot_xd_into,
     grasp_pose_into,
+    ik3_angles,
+    ik3_trig,
     ik3_trig_into,
     kernel,
     payload_coriolis_force_into,
@@ -47,6 +49,7 @@ from .linalg import (
     cholesky_into,
     copy1,
     inv3_into,
+    inv3_scalars,
     matmul_into,
     matvec_into,
     mm3,
@@ -221,6 +224,13 @@ def joint_state_into(S, W, x, z, xd, zd, angles):
     cth = math.cos(x[2])
     W.trig[0] = sth
     W.trig[1] = cth
+    if z.shape[0] == 0:  # every arm square (3-link): in scalars, no per-arm views
+        for k in range(K):
+            st = _square_joint_state(S, W, k, x, xd, sth, cth, angles)
+            if st != STATUS_OK and status == STATUS_OK:
+                status = st
+                bad = k
+        return status, bad
     tip = W.t3
     v = W.v3
     J3 = W.A3
@@ -292,6 +302,93 @@ def joint_state_into(S, W, x, z, xd, zd, angles):
             continue
         matvec_into(W.Jinv[k], v, qd[nz:])
     return status, bad
+
+
+@inline_kernel
+def _square_joint_state(S, W, k, x, xd, sth, cth, angles):
+    """`joint_state_into` for arm ``k`` when every arm is square (3 links, no
+    self-motion): the same operations in the same order (the same bits), in scalars.
+    The loop over views of each arm's rows kept a dozen pointers per arm in step,
+    which LLVM spilled to the stack; here the arm's rows are indexed. Returns the
+    arm's status."""
+    s0 = S.start[k]
+    l1 = S.L[s0]
+    l2 = S.L[s0 + 1]
+    l3 = S.L[s0 + 2]
+    bx = S.base[k, 0]
+    by = S.base[k, 1]
+    W.Px[k, 0] = bx
+    W.Py[k, 0] = by
+    g0 = S.grasp[k, 0]
+    g1 = S.grasp[k, 1]
+    ca = S.trig[k, 2]  # the tip's angle theta + alpha_k
+    sa = S.trig[k, 3]
+    ct = cth * ca - sth * sa
+    st = sth * ca + cth * sa
+    status, s2, c1, s1, c2, cs0, sn0, cs1, sn1 = ik3_trig(  # the grasp's pose (eq. 3)
+        l1, l2, l3, bx, by, S.trig[k, 0], S.trig[k, 1], x[0] + cth * g0 - sth * g1,
+        x[1] + sth * g0 + cth * g1, ct, st, S.elbow[k])
+    W.margin[k] = abs(s2)
+    W.jdet[k] = 0.0
+    if status != STATUS_OK:
+        for i in range(3):
+            W.q[s0 + i] = np.nan
+            W.qd[s0 + i] = np.nan
+        return status
+    W.cs[s0] = cs0
+    W.sn[s0] = sn0
+    W.cs[s0 + 1] = cs1
+    W.sn[s0 + 1] = sn1
+    W.cs[s0 + 2] = ct
+    W.sn[s0 + 2] = st
+    nan = np.nan
+    q1, q2, q3 = ik3_angles(s1, c1, s2, c2, cs1, sn1, ct, st) if angles else (nan, nan, nan)
+    W.q[s0] = q1
+    W.q[s0 + 1] = q2
+    W.q[s0 + 2] = q3
+    a = S.base[k, 2] + q1  # the link angles and joint positions
+    W.phi[s0] = a
+    a += q2
+    W.phi[s0 + 1] = a
+    W.phi[s0 + 2] = a + q3
+    x1 = bx + l1 * cs0
+    y1 = by + l1 * sn0
+    x2 = x1 + l2 * cs1
+    y2 = y1 + l2 * sn1
+    x3 = x2 + l3 * ct
+    y3 = y2 + l3 * st
+    W.Px[k, 1] = x1
+    W.Py[k, 1] = y1
+    W.Px[k, 2] = x2
+    W.Py[k, 2] = y2
+    W.Px[k, 3] = x3
+    W.Py[k, 3] = y3
+    j00 = -(y3 - by)  # the tip Jacobian (`tip_jacobian_into`)
+    j01 = -(y3 - y1)
+    j02 = -(y3 - y2)
+    j10 = x3 - bx
+    j11 = x3 - x1
+    j12 = x3 - x2
+    store3((j00, j01, j02, j10, j11, j12, 1.0, 1.0, 1.0), W.J[k])
+    e02 = -sth * g0 - cth * g1  # the grasp Jacobian (`grasp_jacobian_into`)
+    e12 = cth * g0 - sth * g1
+    store3((1.0, 0.0, e02, 0.0, 1.0, e12, 0.0, 0.0, 1.0), W.Je[k])
+    xd0, xd1, xd2 = xd[0], xd[1], xd[2]
+    v0 = 1.0 * xd0 + 0.0 * xd1 + e02 * xd2  # J_e xd, as `matvec_into` sums it
+    v1 = 0.0 * xd0 + 1.0 * xd1 + e12 * xd2
+    v2 = 0.0 * xd0 + 0.0 * xd1 + 1.0 * xd2
+    det, ji = inv3_scalars(j00, j01, j02, j10, j11, j12, 1.0, 1.0, 1.0)
+    W.jdet[k] = det
+    store3(ji, W.Jinv[k])
+    if det == 0.0:
+        for i in range(3):
+            W.qd[s0 + i] = np.nan
+        return STATUS_SINGULAR
+    i00, i01, i02, i10, i11, i12, i20, i21, i22 = ji
+    W.qd[s0] = i00 * v0 + i01 * v1 + i02 * v2  # J^-1 J_e xd
+    W.qd[s0 + 1] = i10 * v0 + i11 * v1 + i12 * v2
+    W.qd[s0 + 2] = i20 * v0 + i21 * v1 + i22 * v2
+    return STATUS_OK
 
 
 @inline_kernel

@@ -539,9 +539,29 @@ def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn, angles):
     only the links' cosines and sines. Returns ``(status, s2)`` (``s2``: sin q2; NaN
     angles when out of reach).
     """
-    l1 = L[0]
-    l2 = L[1]
-    l3 = L[2]
+    st_, s2, c1, s1, c2, cs0, sn0, cs1, sn1 = ik3_trig(L[0], L[1], L[2], bx, by, cb, sb, tx,
+                                                       ty, ct, st, elbow)
+    if st_ != STATUS_OK:
+        nan_fill1(q)
+        return st_, s2
+    cs[0] = cs0  # link 1: phi0 + q1
+    sn[0] = sn0
+    cs[1] = cs1  # link 2: + q2
+    sn[1] = sn1
+    cs[2] = ct  # link 3: the tip's angle
+    sn[2] = st
+    if angles:
+        q[0], q[1], q[2] = ik3_angles(s1, c1, s2, c2, cs1, sn1, ct, st)
+    else:
+        nan_fill1(q)
+    return STATUS_OK, s2
+
+
+@inline_kernel
+def ik3_trig(l1, l2, l3, bx, by, cb, sb, tx, ty, ct, st, elbow):
+    """`ik3_trig_into`'s algebra in scalars: ``(status, s2, c1, s1, c2, cs0, sn0, cs1,
+    sn1)``, the cosines and sines of q2, q1 and of links 1 and 2 (link 3's are
+    ``ct``, ``st``); out of reach: the status, ``s2`` 0 and the rest NaN."""
     wx = tx - l3 * ct - bx
     wy = ty - l3 * st - by
     rx = cb * wx + sb * wy
@@ -549,8 +569,9 @@ def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn, angles):
     d2 = rx * rx + ry * ry
     c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
     if c2 > 1.0 or c2 < -1.0:
-        nan_fill1(q)
-        return STATUS_OUT_OF_REACH if c2 > 1.0 else STATUS_TOO_CLOSE, 0.0
+        nan = np.nan
+        return (STATUS_OUT_OF_REACH if c2 > 1.0 else STATUS_TOO_CLOSE, 0.0, nan, nan, nan,
+                nan, nan, nan, nan)
     s2 = elbow * math.sqrt(max(0.0, 1.0 - c2 * c2))
     k1 = l1 + l2 * c2
     k2 = l2 * s2
@@ -560,19 +581,17 @@ def ik3_trig_into(L, bx, by, cb, sb, tx, ty, ct, st, elbow, q, cs, sn, angles):
     else:  # wrist on the base (l1 = l2, folded): atan2(0, 0) - atan2(0, 0) = 0
         c1 = 1.0
         s1 = 0.0
-    cs[0] = cb * c1 - sb * s1  # link 1: phi0 + q1
-    sn[0] = sb * c1 + cb * s1
-    cs[1] = cs[0] * c2 - sn[0] * s2  # link 2: + q2
-    sn[1] = sn[0] * c2 + cs[0] * s2
-    cs[2] = ct  # link 3: the tip's angle
-    sn[2] = st
-    if angles:
-        q[0] = math.atan2(s1, c1)
-        q[1] = math.atan2(s2, c2)
-        q[2] = math.atan2(st * cs[1] - ct * sn[1], ct * cs[1] + st * sn[1])
-    else:
-        nan_fill1(q)
-    return STATUS_OK, s2
+    cs0 = cb * c1 - sb * s1  # link 1: phi0 + q1
+    sn0 = sb * c1 + cb * s1
+    return STATUS_OK, s2, c1, s1, c2, cs0, sn0, cs0 * c2 - sn0 * s2, sn0 * c2 + cs0 * s2
+
+
+@inline_kernel
+def ik3_angles(s1, c1, s2, c2, cs1, sn1, ct, st):
+    """The joint angles (q1, q2, q3), in (-pi, pi], from `ik3_trig`'s cosines and
+    sines: one ``atan2`` each."""
+    return (math.atan2(s1, c1), math.atan2(s2, c2),
+            math.atan2(st * cs1 - ct * sn1, ct * cs1 + st * sn1))
 
 
 # --------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from .jit import hot_kernel, inline_kernel, kernel
 __all__ = ["cholesky", "cholesky_into", "cho_solve", "cho_solve_into", "cho_solve_jt",
            "cho_solve_jt_into", "matvec", "matvec_into", "matmul_tn", "matmul_tn_into",
            "nan_fill1", "nan_fill2", "copy1", "matmul", "matmul_into", "inv3", "inv3_into",
-           "mm3", "tn3", "store3", "add3"]
+           "inv3_scalars", "mm3", "tn3", "store3", "add3"]
 
 
 @kernel
@@ -194,27 +194,24 @@ def inv3(A):
 @hot_kernel
 def inv3_into(A, R):
     """`inv3` into ``R`` (3, 3) (not ``A``); returns det (``R`` NaN when it is 0)."""
-    a, b, c = A[0, 0], A[0, 1], A[0, 2]
-    d, e, f = A[1, 0], A[1, 1], A[1, 2]
-    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+    det, r = inv3_scalars(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0],
+                          A[2, 1], A[2, 2])
+    store3(r, R)
+    return det
+
+
+@inline_kernel
+def inv3_scalars(a, b, c, d, e, f, g, h, i):
+    """The inverse of the 3x3 matrix of rows ``(a, b, c)``, ``(d, e, f)``, ``(g, h, i)``
+    by cofactors, as ``(det, nine scalars)`` (`mm3`'s order); all NaN when det is 0."""
     co00 = e * i - f * h
     co01 = f * g - d * i
     co02 = d * h - e * g
     det = a * co00 + b * co01 + c * co02
-    if det == 0.0:
-        nan_fill2(R)
-        return det
-    r = 1.0 / det
-    R[0, 0] = co00 * r
-    R[0, 1] = (c * h - b * i) * r
-    R[0, 2] = (b * f - c * e) * r
-    R[1, 0] = co01 * r
-    R[1, 1] = (a * i - c * g) * r
-    R[1, 2] = (c * d - a * f) * r
-    R[2, 0] = co02 * r
-    R[2, 1] = (b * g - a * h) * r
-    R[2, 2] = (a * e - b * d) * r
-    return det
+    r = 1.0 / det if det != 0.0 else np.nan
+    return det, (co00 * r, (c * h - b * i) * r, (b * f - c * e) * r,
+                 co01 * r, (a * i - c * g) * r, (c * d - a * f) * r,
+                 co02 * r, (b * g - a * h) * r, (a * e - b * d) * r)
 
 
 # --------------------------------------------------------------------------
