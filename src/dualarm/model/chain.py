@@ -28,6 +28,7 @@ from .kernels import (
     STATUS_NOT_PD,
     STATUS_OK,
     STATUS_SINGULAR,
+    arm3_terms,
     arm_dynamics_into,
     arm_kinematics_into,
     grasp_jacobian_into,
@@ -37,6 +38,7 @@ from .kernels import (
     ik3_trig,
     ik3_trig_into,
     kernel,
+    link_terms,
     payload_coriolis_force_into,
     payload_mass_matrix_into,
     tip_jacobian_into,
@@ -429,12 +431,43 @@ def plant_terms_into(S, W, xd):
     (with the grasp Jacobians J_e). ``xd`` (3,): the payload velocity."""
     sth = W.trig[0]
     cth = W.trig[1]
+    if S.n.shape[0] * 3 == S.L.shape[0]:  # every arm square (3-link): in scalars
+        for k in range(S.n.shape[0]):
+            _square_plant_terms(S, W, k, xd[2], sth, cth)
+        return
     for k in range(S.n.shape[0]):
         n = S.n[k]
         L, m, c, Ic, _, _, qd, _, cs, sn = _arm(S, W, k)
         arm_dynamics_into(L, m, c, Ic, cs, sn, W.Px[k], W.Py[k], qd, W.M[k, :n, :n],
                           W.h[k, :n], W.jdqd[k], W.G[:, :n])
         grasp_jdot_xd_into(S.grasp[k], sth, cth, xd[2], W.jed[k])
+
+
+@inline_kernel
+def _square_plant_terms(S, W, k, thd, sth, cth):
+    """`plant_terms_into` for arm ``k`` when every arm is square (3 links): the links'
+    terms (`link_terms`) and M, h (`arm3_terms`) in scalars, the arm's rows indexed (as
+    `_square_joint_state`); the same operations in the same order."""
+    s0 = S.start[k]
+    Px = W.Px[k]
+    Py = W.Py[k]
+    g0x, g0y, a0x, a0y, w, sx, sy = link_terms(S.L[s0], S.c[s0], W.cs[s0], W.sn[s0], Px[0],
+                                               Py[0], W.qd[s0], 0.0, 0.0, 0.0)
+    g1x, g1y, a1x, a1y, w, sx, sy = link_terms(S.L[s0 + 1], S.c[s0 + 1], W.cs[s0 + 1],
+                                               W.sn[s0 + 1], Px[1], Py[1], W.qd[s0 + 1],
+                                               w, sx, sy)
+    g2x, g2y, a2x, a2y, w, sx, sy = link_terms(S.L[s0 + 2], S.c[s0 + 2], W.cs[s0 + 2],
+                                               W.sn[s0 + 2], Px[2], Py[2], W.qd[s0 + 2],
+                                               w, sx, sy)
+    Mt, ht = arm3_terms(S.m[s0], S.m[s0 + 1], S.m[s0 + 2], S.Ic[s0], S.Ic[s0 + 1],
+                        S.Ic[s0 + 2], g0x, g1x, g2x, g0y, g1y, g2y, Px[0], Px[1], Px[2],
+                        Py[0], Py[1], Py[2], a0x, a1x, a2x, a0y, a1y, a2y)
+    store3(Mt, W.M[k])
+    W.h[k, 0], W.h[k, 1], W.h[k, 2] = ht
+    W.jdqd[k, 0] = sx
+    W.jdqd[k, 1] = sy
+    W.jdqd[k, 2] = 0.0
+    grasp_jdot_xd_into(S.grasp[k], sth, cth, thd, W.jed[k])
 
 
 @inline_kernel

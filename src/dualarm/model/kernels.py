@@ -383,15 +383,8 @@ def arm_dynamics_into(L, m, c, Ic, cs, sn, Px, Py, qd, M, h, jdqd, G):
     sx = 0.0
     sy = 0.0
     for i in range(n):
-        w += qd[i]
-        ca = cs[i]
-        sa = sn[i]
-        Gx[i] = Px[i] + c[i] * ca
-        Gy[i] = Py[i] + c[i] * sa
-        ax[i] = sx - c[i] * w * w * ca
-        ay[i] = sy - c[i] * w * w * sa
-        sx -= L[i] * w * w * ca
-        sy -= L[i] * w * w * sa
+        Gx[i], Gy[i], ax[i], ay[i], w, sx, sy = link_terms(L[i], c[i], cs[i], sn[i], Px[i],
+                                                           Py[i], qd[i], w, sx, sy)
     if n == 3:
         _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h)
     else:
@@ -399,6 +392,18 @@ def arm_dynamics_into(L, m, c, Ic, cs, sn, Px, Py, qd, M, h, jdqd, G):
     jdqd[0] = sx
     jdqd[1] = sy
     jdqd[2] = 0.0
+
+
+@inline_kernel
+def link_terms(Li, ci, ca, sa, px, py, qdi, w, sx, sy):
+    """One link of `arm_dynamics_into`'s loop: with the running sums ``w`` (the link's
+    absolute rate, before this joint's ``qdi``) and ``sx``, ``sy`` (the bias acceleration
+    of the joint, sum over earlier links of -L w^2 (cos, sin)), returns the link's
+    c.m. position and bias acceleration and the sums after it:
+    ``(gx, gy, ax, ay, w, sx, sy)``."""
+    w = w + qdi
+    return (px + ci * ca, py + ci * sa, sx - ci * w * w * ca, sy - ci * w * w * sa, w,
+            sx - Li * w * w * ca, sy - Li * w * w * sa)
 
 
 @inline_kernel
@@ -437,16 +442,21 @@ def _bias_term(mk, gx, gy, pxi, pyi, axk, ayk):
 
 @inline_kernel
 def _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
-    """`_arm_mass_coriolis_into` for a 3-link arm, written out in scalars (the same
-    terms summed in the same order: the same bits)."""
-    m0, m1, m2 = m[0], m[1], m[2]
-    I0, I1, I2 = Ic[0], Ic[1], Ic[2]
-    g0x, g1x, g2x = Gx[0], Gx[1], Gx[2]
-    g0y, g1y, g2y = Gy[0], Gy[1], Gy[2]
-    p0x, p1x, p2x = Px[0], Px[1], Px[2]
-    p0y, p1y, p2y = Py[0], Py[1], Py[2]
-    a0x, a1x, a2x = ax[0], ax[1], ax[2]
-    a0y, a1y, a2y = ay[0], ay[1], ay[2]
+    """`_arm_mass_coriolis_into` for a 3-link arm, in scalars (`arm3_terms`)."""
+    Mt, ht = arm3_terms(m[0], m[1], m[2], Ic[0], Ic[1], Ic[2], Gx[0], Gx[1], Gx[2], Gy[0],
+                        Gy[1], Gy[2], Px[0], Px[1], Px[2], Py[0], Py[1], Py[2], ax[0],
+                        ax[1], ax[2], ay[0], ay[1], ay[2])
+    store3(Mt, M)
+    h[0], h[1], h[2] = ht
+
+
+@inline_kernel
+def arm3_terms(m0, m1, m2, I0, I1, I2, g0x, g1x, g2x, g0y, g1y, g2y, p0x, p1x, p2x, p0y,
+               p1y, p2y, a0x, a1x, a2x, a0y, a1y, a2y):
+    """A 3-link arm's M (nine scalars, `mm3`'s order) and h (three) of eq. (1), as
+    `_arm_mass_coriolis_into` sums them (the same terms in the same order: the same
+    bits), from the links' masses, inertias, c.m. positions ``g`` and bias
+    accelerations ``a`` and the joints' positions ``p``."""
     M00 = (0.0 + _mass_term(m0, I0, g0x, g0y, p0x, p0y, p0x, p0y)
            + _mass_term(m1, I1, g1x, g1y, p0x, p0y, p0x, p0y)
            + _mass_term(m2, I2, g2x, g2y, p0x, p0y, p0x, p0y))
@@ -457,13 +467,13 @@ def _arm3_mass_coriolis_into(m, Ic, Gx, Gy, ax, ay, Px, Py, M, h):
            + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p1x, p1y))
     M12 = 0.0 + _mass_term(m2, I2, g2x, g2y, p1x, p1y, p2x, p2y)
     M22 = 0.0 + _mass_term(m2, I2, g2x, g2y, p2x, p2y, p2x, p2y)
-    store3((M00, M01, M02, M01, M11, M12, M02, M12, M22), M)
-    h[0] = (0.0 + _bias_term(m0, g0x, g0y, p0x, p0y, a0x, a0y)
-            + _bias_term(m1, g1x, g1y, p0x, p0y, a1x, a1y)
-            + _bias_term(m2, g2x, g2y, p0x, p0y, a2x, a2y))
-    h[1] = (0.0 + _bias_term(m1, g1x, g1y, p1x, p1y, a1x, a1y)
-            + _bias_term(m2, g2x, g2y, p1x, p1y, a2x, a2y))
-    h[2] = 0.0 + _bias_term(m2, g2x, g2y, p2x, p2y, a2x, a2y)
+    h0 = (0.0 + _bias_term(m0, g0x, g0y, p0x, p0y, a0x, a0y)
+          + _bias_term(m1, g1x, g1y, p0x, p0y, a1x, a1y)
+          + _bias_term(m2, g2x, g2y, p0x, p0y, a2x, a2y))
+    h1 = (0.0 + _bias_term(m1, g1x, g1y, p1x, p1y, a1x, a1y)
+          + _bias_term(m2, g2x, g2y, p1x, p1y, a2x, a2y))
+    h2 = 0.0 + _bias_term(m2, g2x, g2y, p2x, p2y, a2x, a2y)
+    return (M00, M01, M02, M01, M11, M12, M02, M12, M22), (h0, h1, h2)
 
 
 # --------------------------------------------------------------------------
