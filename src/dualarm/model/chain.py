@@ -502,9 +502,15 @@ def reduced_dynamics_into(S, W, xd, tau):
     payload_coriolis_force_into(S.pe, sth, cth, xd[2], rhs)
     for r in range(3):
         rhs[r] = -rhs[r]
+    square = K * 3 == S.L.shape[0]  # every arm square (3-link): indexed rows
     A = W.B3
     v = W.v3
     for k in range(K):
+        if square:
+            st = _square_wrench_share(S, W, k, tau, Ms, rhs)
+            if st != STATUS_OK:
+                return st, k
+            continue
         s0 = S.start[k]
         n = S.n[k]
         M = W.M[k, :n, :n]
@@ -548,6 +554,10 @@ def reduced_dynamics_into(S, W, xd, tau):
         return STATUS_SINGULAR, -1
     xdd = W.xdd
     matvec_into(W.Minv, rhs, xdd)
+    if square:
+        for k in range(K):
+            _square_accelerations(S, W, k, xdd)
+        return STATUS_OK, -1
     a = W.v3
     for k in range(K):
         s0 = S.start[k]
@@ -569,6 +579,53 @@ def reduced_dynamics_into(S, W, xd, tau):
                     s_ += W.X[k, i, j] * W.f[k, j]
                 W.qdd[s0 + i] = s_
     return STATUS_OK, -1
+
+
+@inline_kernel
+def _square_wrench_share(S, W, k, tau, Ms, rhs):
+    """`reduced_dynamics_into`'s terms of arm ``k`` when every arm is square: its
+    saturated torques less h, the checks, Q_k and c_k (`square_wrench_terms_into`) and
+    its share of eq. (9) (`grasp_terms_into`), the rows indexed. Returns a status."""
+    s0 = S.start[k]
+    r_ = W.r
+    for i in range(3):  # the actuators saturate at their limits
+        t = tau[s0 + i]
+        lim = S.tau_max[s0 + i]
+        if t > lim:
+            t = lim
+        elif t < -lim:
+            t = -lim
+        r_[i] = t - W.h[k, i]
+    if W.jdet[k] == 0.0:
+        return STATUS_SINGULAR
+    M = W.M[k]
+    if not positive_definite3(M):
+        return STATUS_NOT_PD
+    square_wrench_terms_into(W.Jinv[k], M, W.jed[k], W.jdqd[k], r_, W.Q[k], W.b[k])
+    grasp_terms_into(W.Je[k], W.Q[k], W.b[k], Ms, rhs)
+    return STATUS_OK
+
+
+@inline_kernel
+def _square_accelerations(S, W, k, xdd):
+    """Arm ``k``'s wrench f_k = Q_k J_ek xdd + c_k and joint accelerations
+    qdd_k = J_k^-1 (J_ek xdd + Jdot_ek xd - Jdot_k qd_k) (`reduced_dynamics_into`, every
+    arm square), in scalars: the sums of `matvec_into` in its order."""
+    Je = W.Je[k]
+    Q = W.Q[k]
+    x0, x1, x2 = xdd[0], xdd[1], xdd[2]
+    a0 = Je[0, 0] * x0 + Je[0, 1] * x1 + Je[0, 2] * x2  # the grasp's acceleration
+    a1 = Je[1, 0] * x0 + Je[1, 1] * x1 + Je[1, 2] * x2
+    a2 = Je[2, 0] * x0 + Je[2, 1] * x1 + Je[2, 2] * x2
+    for i in range(3):
+        W.f[k, i] = W.b[k, i] + Q[i, 0] * a0 + Q[i, 1] * a1 + Q[i, 2] * a2
+    a0 += W.jed[k, 0] - W.jdqd[k, 0]
+    a1 += W.jed[k, 1] - W.jdqd[k, 1]
+    a2 += W.jed[k, 2] - W.jdqd[k, 2]
+    Ji = W.Jinv[k]
+    s0 = S.start[k]
+    for i in range(3):
+        W.qdd[s0 + i] = Ji[i, 0] * a0 + Ji[i, 1] * a1 + Ji[i, 2] * a2
 
 
 @inline_kernel
