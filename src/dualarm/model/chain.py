@@ -51,6 +51,7 @@ from .linalg import (
     nan_fill1,
 )
 from .square import (
+    all_square,
     grasp_terms_into,
     positive_definite3,
     square_accelerations,
@@ -226,7 +227,7 @@ def joint_state_into(S, W, x, z, xd, zd, angles):
     cth = math.cos(x[2])
     W.trig[0] = sth
     W.trig[1] = cth
-    if z.shape[0] == 0:  # every arm square (3-link): in scalars, no per-arm views
+    if all_square(S):  # in scalars, no per-arm views (`model.square`)
         for k in range(K):
             st = square_joint_state(S, W, k, x, xd, sth, cth, angles)
             if st != STATUS_OK and status == STATUS_OK:
@@ -344,7 +345,7 @@ def plant_terms_into(S, W, xd):
     (with the grasp Jacobians J_e). ``xd`` (3,): the payload velocity."""
     sth = W.trig[0]
     cth = W.trig[1]
-    if S.n.shape[0] * 3 == S.L.shape[0]:  # every arm square (3-link): in scalars
+    if all_square(S):  # in scalars (`model.square`)
         for k in range(S.n.shape[0]):
             square_plant_terms(S, W, k, xd[2], sth, cth)
         return
@@ -388,7 +389,7 @@ def reduced_dynamics_into(S, W, xd, tau):
     payload_coriolis_force_into(S.pe, sth, cth, xd[2], rhs)
     for r in range(3):
         rhs[r] = -rhs[r]
-    square = K * 3 == S.L.shape[0]  # every arm square (3-link): indexed rows
+    square = all_square(S)  # in scalars (`model.square`)
     A = W.B3
     v = W.v3
     for k in range(K):

@@ -27,9 +27,15 @@ from .kernels import (
 )
 from .linalg import add3, inv3_scalars, mm3, store3, tn3
 
-__all__ = ["square_joint_state", "square_plant_terms", "square_wrench_share",
+__all__ = ["all_square", "square_joint_state", "square_plant_terms", "square_wrench_share",
            "square_accelerations", "square_wrench_terms_into", "grasp_terms_into",
            "positive_definite3"]
+
+
+@inline_kernel
+def all_square(S):
+    """Whether every arm of the system ``S`` has three links (this module's case)."""
+    return S.n.shape[0] * 3 == S.L.shape[0]
 
 
 @inline_kernel
