@@ -445,7 +445,7 @@ def run_study(
 def _run_checked(scn, cases, out, n_workers, dask, command, figures, case_timeout, progress,
                  log, busy, drawers, t_start, started) -> StudyOutcome:
     """`run_study` after its checks, with the figure processes ``drawers``
-    (`executors.FigureWorkers`, or None: a pool forked at the end, or this process)."""
+    (`executors.FigureWorkers`; None: the figures are drawn in this process)."""
     if log:
         log(f"dualarm {__version__}: {len(cases)} cases of '{scn['scenario']['name']}' -> "
             f"{out}/")
