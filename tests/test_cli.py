@@ -257,3 +257,26 @@ def test_the_command_exits_with_its_code_and_its_output(body, code, lines):
     assert proc.returncode == code, proc.stderr
     got = proc.stdout.splitlines()
     assert (sorted(got) if "thread" in body else got) == lines
+
+
+@pytest.mark.parametrize("given, seen", [(None, "1"), ("3", "3")])
+def test_the_command_uses_one_blas_thread_unless_told(given, seen):
+    # read by OpenBLAS when numpy loads: the command's main imports numpy, after
+    # run() set them (the worker processes it forks inherit them)
+    script = (
+        "import os, sys\n"
+        "from dualarm import cli\n"
+        "def main():\n"
+        "    assert 'numpy' not in sys.modules\n"
+        "    print(*(os.environ[v] for v in cli.BLAS_THREADS))\n"
+        "    return 0\n"
+        "cli.main = main\n"
+        "cli.run()\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in cli.BLAS_THREADS}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == [seen, "1", "1"]

@@ -661,6 +661,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+#: The environment variables that set the BLAS libraries' threads (`run` sets them to 1).
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def run() -> None:
     """The ``dualarm`` command and ``python -m dualarm``: `main`, and its exit code.
 
@@ -671,7 +675,15 @@ def run() -> None:
     joined; the ``atexit`` handlers run here first (and are cleared), then the output
     streams are flushed. Any other exit (an error, Ctrl-C, a thread still running) is
     Python's usual one.
+
+    The command, and the worker processes it starts, use one BLAS thread unless the
+    environment says otherwise (``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS``,
+    ``MKL_NUM_THREADS``; as Dask's workers do): dualarm's matrices are 3x3 to 14x14 and
+    a study runs one case per core, so more threads only compete for the cores
+    (OpenBLAS's, numpy's and scipy's, spun for 0.2 CPU-s of a 1.5-s sweep here).
     """
+    for var in BLAS_THREADS:  # read when numpy loads: main imports it
+        os.environ.setdefault(var, "1")
     code = main()
     run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)  # (CPython's)
     if code == 0 and run_exitfuncs is not None and all(
