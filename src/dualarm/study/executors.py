@@ -581,11 +581,29 @@ def batch_size(n_items: int, slots: int, max_batch: int = MAX_BATCH) -> int:
     return max(1, min(max_batch, -(-n_items // (slots * TASKS_PER_SLOT))))
 
 
-def run_batch(calls: list[tuple]) -> tuple[list, float]:
+class Batch:
+    """One task's ``(fn, args)`` calls, held in one object: Dask walks a task's list,
+    tuple and dict arguments looking for its own futures, which for the cases' scenario
+    dicts took 13 000 calls (40 ms of the mass-ratio sweep's 0.4 s); an object of
+    another type it passes through."""
+
+    __slots__ = ("calls",)
+
+    def __init__(self, calls: list[tuple]):
+        self.calls = calls
+
+    def __len__(self) -> int:
+        return len(self.calls)
+
+    def __reduce__(self):
+        return Batch, (self.calls,)
+
+
+def run_batch(batch: Batch) -> tuple[list, float]:
     """Run ``fn(*args)`` for each ``(fn, args)`` of a batch (in a worker): the results
     in order, and the seconds they took."""
     t0 = time.perf_counter()
-    results = [fn(*args) for fn, args in calls]
+    results = [fn(*args) for fn, args in batch.calls]
     return results, time.perf_counter() - t0
 
 
@@ -667,7 +685,7 @@ def drive(backend: Backend, items: Iterable[Any], call: Callable[[Any], tuple],
             batch = list(itertools.islice(queue, next_size()))
             if not batch:
                 return
-            inflight[backend.executor.submit(run_batch, [call(b) for b in batch])] = batch
+            inflight[backend.executor.submit(run_batch, Batch([call(b) for b in batch]))] = batch
 
     def finish(fut, draining=False):
         batch = inflight.pop(fut)
