@@ -67,6 +67,18 @@ def _rhs_loop(S, P, ref, work, y, ydot, n):
     return acc
 
 
+def rhs_us(system, ctrl, state, n: int = 20000) -> float:
+    """Microseconds per closed-loop right-hand side (`closed_loop_rhs_into`: joint state,
+    arm terms, the compiled law of ``ctrl``, eq. 9) at ``state`` and t = 2.5 s of `TRAJ`,
+    in a compiled loop (best of 5 loops of ``n``)."""
+    law = ctrl.compiled_law()
+    work = dop853.loop_work(system.arrays, law)
+    y = np.concatenate([system.minimal(state), ctrl.initial_state()])
+    rargs = (system.arrays, law, TRAJ.tables, work, y, np.empty(y.size))
+    _rhs_loop(*rargs, 10)
+    return min(timeit.repeat(lambda: _rhs_loop(*rargs, n), number=1, repeat=5)) / n * 1e6
+
+
 def bench_steps() -> None:
     system = da.paper_system(1.0)
     ref = TRAJ(2.5)
@@ -90,11 +102,7 @@ def bench_steps() -> None:
         n = 20000
         inner = min(timeit.repeat(lambda args=args, n=n: _loop(*args, n), number=1,
                                   repeat=5)) / n * 1e6
-        y = np.concatenate([system.minimal(state), c])
-        rargs = (system.arrays, law, TRAJ.tables, work, y, np.empty(y.size))
-        _rhs_loop(*rargs, 10)
-        rhs = min(timeit.repeat(lambda rargs=rargs, n=n: _rhs_loop(*rargs, n), number=1,
-                                repeat=5)) / n * 1e6
+        rhs = rhs_us(system, ctrl, state, n)
         results[name] = inner
         print(f"  {name:30s}: {inner:6.2f} us compiled, {py:6.2f} us via Controller.compute; "
               f"whole right-hand side {rhs:5.2f} us")

@@ -22,10 +22,12 @@ import time
 import timeit
 import warnings
 
+import numba
 import numpy as np
 from _common import per_call_us
 
 import dualarm as da
+from dualarm.model import chain
 
 warnings.simplefilter("ignore", da.NonPhysicalParameterWarning)
 
@@ -49,32 +51,35 @@ def bench_forward_dynamics() -> None:
     print(f"  hot path    system.derivative(y, tau) (IK + eq. 9):  "
           f"{per_call_us(lambda: system.derivative(y, TAU), 20000):7.2f} us")
     mj_forward_from_python(system, state)
-    import numba
+    print(f"  compiled    inside a numba loop (IK + eq. 9, no call overhead): "
+          f"{compiled_forward_dynamics_us(system, y):7.2f} us")
 
-    from dualarm.model import chain
 
-    @numba.njit(_nrt=False, error_model="numpy")
-    def loop(S, W, y, tau, ydot, n):
-        """IK + eq. (9) as a compiled simulation evaluates them: on a workspace, without
-        numba's runtime (as the hot path's kernels run)."""
-        acc = 0.0
-        for i in range(n):
-            y[0] += 1e-12 if i % 2 == 0 else -1e-12  # a new input each time (no hoisting)
-            chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6], True)
-            chain.plant_terms_into(S, W, y[3:6])
-            chain.reduced_dynamics_into(S, W, y[3:6], tau)
-            chain.minimal_derivative_into(S, W, y, 6, ydot)
-            acc += ydot[3]
-        return acc
+@numba.njit(_nrt=False, error_model="numpy")
+def _fd_loop(S, W, y, tau, ydot, n):
+    """IK + eq. (9) as a compiled simulation evaluates them: on a workspace, without
+    numba's runtime (as the hot path's kernels run)."""
+    acc = 0.0
+    for i in range(n):
+        y[0] += 1e-12 if i % 2 == 0 else -1e-12  # a new input each time (no hoisting)
+        chain.joint_state_into(S, W, y[0:3], y[3:3], y[3:6], y[6:6], True)
+        chain.plant_terms_into(S, W, y[3:6])
+        chain.reduced_dynamics_into(S, W, y[3:6], tau)
+        chain.minimal_derivative_into(S, W, y, 6, ydot)
+        acc += ydot[3]
+    return acc
 
-    n = 20000
+
+def compiled_forward_dynamics_us(system, y, n: int = 20000) -> float:
+    """Microseconds per IK + eq. (9) evaluation of a planar `system` at minimal state
+    ``y`` (6,) in a compiled loop (best of 5 loops of ``n``), torques `TAU`."""
+    y = np.array(y, dtype=float)
     W = chain.plant_work(system.arrays)
     ydot = np.empty(6)
-    loop(system.arrays, W, y, TAU, ydot, 10)
-    t = min(timeit.repeat(lambda: loop(system.arrays, W, y, TAU, ydot, n), number=1,
+    _fd_loop(system.arrays, W, y, TAU, ydot, 10)
+    t = min(timeit.repeat(lambda: _fd_loop(system.arrays, W, y, TAU, ydot, n), number=1,
                           repeat=5))
-    print(f"  compiled    inside a numba loop (IK + eq. 9, no call overhead): "
-          f"{t / n * 1e6:7.2f} us")
+    return t / n * 1e6
 
 
 def mj_forward_from_python(system, state) -> None:

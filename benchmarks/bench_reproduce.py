@@ -1,7 +1,8 @@
 """Wall time of `dualarm reproduce` (issue: reproduce the paper from the command line).
 
-* cold: a fresh numba cache (as after `pip install`): every kernel is compiled;
-* warm: the cache from the cold run is reused.
+* cold: an empty numba cache (as an editable install's first run; `pip install .`
+  builds the cache into the package, see `bench_first_run`): every kernel is compiled;
+* warm: the cache from the cold run is reused (target: at most 2 s).
 
 Both include running all nine cases on the machine's cores and writing every
 file, figures included.
@@ -31,5 +32,5 @@ if __name__ == "__main__":
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "numba-cache"))
         cold = timed(env, os.path.join(tmp, "cold"))
         warm = [timed(env, os.path.join(tmp, f"warm{i}")) for i in range(3)]
-    print(f"dualarm reproduce, cold (compiles the kernels): {cold:6.1f} s   (target <= 60 s)")
-    print(f"dualarm reproduce, warm (best of 3):            {min(warm):6.1f} s   (target <= 15 s)")
+    print(f"dualarm reproduce, cold (compiles the kernels): {cold:6.1f} s")
+    print(f"dualarm reproduce, warm (best of 3):            {min(warm):6.1f} s   (target <= 2 s)")

@@ -10,9 +10,10 @@
 * The built-in robustness study (432 sampled-data runs at 1 kHz to 5 Hz): runs
   per minute, the same way.
 * The Dask path: the same study on a `LocalCluster` with as many workers
-  (cluster start-up included), and the overhead per case against the local
-  pool: cases that do almost no work (t_final = 0.01 s) mapped on a warm pool
-  and a warm cluster.
+  (cluster start-up included); on a running cluster, in alternation with the
+  local pool (target: within 1.2 times its time); and the overhead per case
+  against the local pool: cases that do almost no work (t_final = 0.01 s)
+  mapped on a warm pool and a warm cluster.
 
 Run:  python benchmarks/bench_sweep.py
 """
@@ -139,12 +140,19 @@ if __name__ == "__main__":
             # a sweep of thousands of cases sees; cases are batched per task
             from distributed import LocalCluster as _LC
 
+            # (its workers warmed by one sweep first; then the local pool and the cluster
+            # run by run in alternation, so that both see the same state of the machine)
             with _LC(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc:
-                warm = [timed_sweep(sweep, os.path.join(tmp, f"dask-warm{i}"), jobs=jobs,
-                                    dask=lc.scheduler_address)[0] for i in range(3)]
-            print(f"the same on a running LocalCluster of {jobs} (best of 3): {min(warm):.2f} s "
-                  f"-> {n / min(warm) * 60:.0f} runs/min, {min(warm) / best:.2f}x the local "
-                  "pool's time (target <= 1.2x)")
+                timed_sweep(sweep, os.path.join(tmp, "dask-warm"), jobs=jobs,
+                            dask=lc.scheduler_address)
+                pairs = [(timed_sweep(sweep, os.path.join(tmp, f"alt-local{i}"), jobs=jobs)[0],
+                          timed_sweep(sweep, os.path.join(tmp, f"alt-dask{i}"), jobs=jobs,
+                                      dask=lc.scheduler_address)[0]) for i in range(5)]
+            t_loc, t_dsk = (sorted(p[i] for p in pairs) for i in (0, 1))
+            print(f"the same on a running LocalCluster of {jobs}, in alternation with the local "
+                  f"pool (5 each): {t_dsk[0]:.2f}-{t_dsk[-1]:.2f} s against {t_loc[0]:.2f}-"
+                  f"{t_loc[-1]:.2f} s; {t_dsk[0] / t_loc[0]:.2f}x the local pool's time best "
+                  f"to best, {t_dsk[2] / t_loc[2]:.2f}x median to median (target <= 1.2x)")
             # the overhead per case: the same tiny cases mapped on both executors,
             # cluster and pool already started and warm
             from distributed import Client, LocalCluster
