@@ -581,22 +581,17 @@ def batch_size(n_items: int, slots: int, max_batch: int = MAX_BATCH) -> int:
     return max(1, min(max_batch, -(-n_items // (slots * TASKS_PER_SLOT))))
 
 
+@dataclass(frozen=True, slots=True)
 class Batch:
     """One task's ``(fn, args)`` calls, held in one object: Dask walks a task's list,
     tuple and dict arguments looking for its own futures, which for the cases' scenario
-    dicts took 13 000 calls (40 ms of the mass-ratio sweep's 0.4 s); an object of
-    another type it passes through."""
+    dicts took 13 300 calls (about 40 ms under a profiler, of the mass-ratio sweep's
+    0.4 s on a running cluster); an object of another type it passes through."""
 
-    __slots__ = ("calls",)
-
-    def __init__(self, calls: list[tuple]):
-        self.calls = calls
+    calls: list[tuple]
 
     def __len__(self) -> int:
         return len(self.calls)
-
-    def __reduce__(self):
-        return Batch, (self.calls,)
 
 
 def run_batch(batch: Batch) -> tuple[list, float]:
