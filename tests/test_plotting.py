@@ -138,3 +138,24 @@ def test_figure_shares_give_each_study_figure_to_one_process_and_balance_the_cos
         assert max(costs) <= 0.6 * sum(costs)
     no_rho = [n for n in names if n != "fig4_rho"]
     assert sorted(n for s in plotting.figure_shares(no_rho, parts) for n in s) == sorted(no_rho)
+
+
+def test_a_figure_is_laid_out_once_for_both_formats(tmp_path, monkeypatch):
+    """`_save` lays a constrained figure out in its first format's save and drops the
+    engine, so the PDF's save draws once (matplotlib draws a figure with any layout
+    engine, even ``"none"``'s placeholder, twice); the axes keep their positions."""
+    from pathlib import Path
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4, 3), layout="constrained")
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1])
+    ax.set_xlabel("a long label, so that the layout moves the axes")
+    draws = []
+    real = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, r: (draws.append(1), real(self, r))[1])
+    paths = plotting._save(fig, tmp_path / "f")
+    assert [Path(p).suffix for p in paths] == [".png", ".pdf"]
+    assert len(draws) == 3 and fig.get_layout_engine() is None
+    assert ax.get_position().y0 > 0.11  # laid out: above the default subplot's bottom

@@ -16,6 +16,7 @@ import os
 import tempfile
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -197,10 +198,20 @@ def _save(fig: Figure, stem: Path, formats=FORMATS) -> list[Path]:
     for ext in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, dpi=150)
-        # the layout the first format computed holds for the second (saves 0.05 s)
-        fig.set_layout_engine("none")
+        # the layout the first format computed holds for the next ones
+        _drop_layout_engine(fig)
         paths.append(atomic_write(stem.parent / f"{stem.name}.{ext}", buf.getvalue()))
     return paths
+
+
+def _drop_layout_engine(fig: Figure) -> None:
+    """Remove ``fig``'s layout engine, keeping the positions it computed: a save draws
+    a figure that has one twice, once only to lay it out (even with ``"none"``'s
+    placeholder engine), so the next format's save takes 0.05-0.15 s less; its bytes
+    are the same. (None removes it whatever the user's matplotlibrc says.)"""
+    with matplotlib.rc_context({"figure.autolayout": False,
+                                "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
 
 
 def _panel_title(ax, letter: str, ratio: float) -> None:
