@@ -198,17 +198,15 @@ def _save(fig: Figure, stem: Path, formats=FORMATS) -> list[Path]:
     for ext in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, dpi=150)
-        # the layout the first format computed holds for the next ones
-        _drop_layout_engine(fig)
+        _drop_layout_engine(fig)  # the first format's layout holds for the next ones
         paths.append(atomic_write(stem.parent / f"{stem.name}.{ext}", buf.getvalue()))
     return paths
 
 
 def _drop_layout_engine(fig: Figure) -> None:
-    """Remove ``fig``'s layout engine, keeping the positions it computed: a save draws
-    a figure that has one twice, once only to lay it out (even with ``"none"``'s
-    placeholder engine), so the next format's save takes 0.05-0.15 s less; its bytes
-    are the same. (None removes it whatever the user's matplotlibrc says.)"""
+    """Remove ``fig``'s layout engine, keeping its positions: a save draws a figure with
+    any engine (even ``"none"``'s placeholder) twice, once to lay it out, so the next
+    format's save takes 0.05-0.15 s less, with the same bytes (whatever the rc says)."""
     with matplotlib.rc_context({"figure.autolayout": False,
                                 "figure.constrained_layout.use": False}):
         fig.set_layout_engine(None)
