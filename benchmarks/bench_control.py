@@ -67,6 +67,13 @@ def _rhs_loop(S, P, ref, work, y, ydot, n):
     return acc
 
 
+def bench_state(system):
+    """The state the step and right-hand-side figures are taken at: `TRAJ`'s reference
+    at t = 2.5 s, its pose off by (1, -2, 3) mm / mrad."""
+    ref = TRAJ(2.5)
+    return system.state(ref.x + np.array([1e-3, -2e-3, 3e-3]), ref.xd)
+
+
 def rhs_us(system, ctrl, state, n: int = 20000) -> float:
     """Microseconds per closed-loop right-hand side (`closed_loop_rhs_into`: joint state,
     arm terms, the compiled law of ``ctrl``, eq. 9) at ``state`` and t = 2.5 s of `TRAJ`,
@@ -82,7 +89,7 @@ def rhs_us(system, ctrl, state, n: int = 20000) -> float:
 def bench_steps() -> None:
     system = da.paper_system(1.0)
     ref = TRAJ(2.5)
-    state = system.state(ref.x + np.array([1e-3, -2e-3, 3e-3]), ref.xd)
+    state = bench_state(system)
     red = ReducedOrderAdaptive(system)
     full = FullOrderAdaptive(system, gamma=(0.01,) * 9)
     ct = da.ComputedTorque(system)

@@ -27,9 +27,9 @@ def timed(cmd, **kw) -> float:
     return time.perf_counter() - t0
 
 
-if __name__ == "__main__":
-    print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores; "
-          f"kernel cache at build: {'off' if os.environ.get('DUALARM_NO_KERNEL_CACHE') else 'on'}")
+def measure() -> tuple[float, float, float]:
+    """Seconds of ``pip install .`` into a fresh venv, then of the first and the second
+    ``dualarm reproduce`` there."""
     with tempfile.TemporaryDirectory() as tmp:
         venv = pathlib.Path(tmp) / "venv"
         subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
@@ -41,6 +41,13 @@ if __name__ == "__main__":
         first = timed([tool, "reproduce", "--out", f"{tmp}/first", "--quiet"], env=env, cwd=tmp)
         second = timed([tool, "reproduce", "--out", f"{tmp}/second", "--quiet"], env=env,
                        cwd=tmp)
+    return install, first, second
+
+
+if __name__ == "__main__":
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} cores; "
+          f"kernel cache at build: {'off' if os.environ.get('DUALARM_NO_KERNEL_CACHE') else 'on'}")
+    install, first, second = measure()
     print(f"pip install . (fresh venv, wheel build included): {install:6.1f} s")
     print(f"first dualarm reproduce after the install:        {first:6.1f} s   (target <= 10 s)")
     print(f"second dualarm reproduce:                         {second:6.1f} s")

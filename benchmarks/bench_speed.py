@@ -31,7 +31,6 @@ import tempfile
 import time
 import warnings
 
-import numpy as np
 from _common import per_call_us
 
 import dualarm as da
@@ -58,12 +57,11 @@ def _command(args, out) -> float:
 
 def kernels() -> list[tuple]:
     """The compiled rows: (measure, unit, before, target, [figures])."""
-    from bench_control import TRAJ, rhs_us
+    from bench_control import TRAJ, bench_state, rhs_us
     from bench_physics import TAU, X_MID, XD_MID, compiled_forward_dynamics_us
 
     system = da.paper_system(1.0)
-    ref = TRAJ(2.5)
-    state = system.state(ref.x + np.array([1e-3, -2e-3, 3e-3]), ref.xd)
+    state = bench_state(system)
     rhs = [rhs_us(system, da.ReducedOrderAdaptive(system), state) for _ in range(3)]
     mid = system.state(X_MID, XD_MID)
     y = system.minimal(mid)
@@ -93,7 +91,7 @@ def commands(tmp: str) -> list[tuple]:
 
 def sweeps(tmp: str) -> list[tuple]:
     """The 10 000-run sweep's rate, and Dask against the local pool."""
-    from bench_sweep import timed_sweep
+    from bench_sweep import dask_against_local, timed_sweep
     from bench_sweep_10k import sweep_10k
 
     from dualarm.study import sweep as swp
@@ -105,17 +103,10 @@ def sweeps(tmp: str) -> list[tuple]:
     t, res = timed_sweep(big, f"{tmp}/10k", jobs=jobs)
     rows = [("10 002-run sweep (sweep preset), local pool", "runs/min", "1 300", -20000.0,
              [res.n_run / t * 60])]
-    try:
-        from distributed import LocalCluster
-    except ImportError:
+    if importlib.util.find_spec("distributed") is None:
         print("Dask: not installed (pip install 'dualarm[dask]'); its row is skipped")
         return rows
-    sweep = swp.builtin_sweep("mass-ratio")
-    with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc:
-        timed_sweep(sweep, f"{tmp}/dask-warm", jobs=jobs, dask=lc.scheduler_address)
-        pairs = [(timed_sweep(sweep, f"{tmp}/local{i}", jobs=jobs)[0],
-                  timed_sweep(sweep, f"{tmp}/dask{i}", jobs=jobs, dask=lc.scheduler_address)[0])
-                 for i in range(5)]
+    pairs = dask_against_local(swp.builtin_sweep("mass-ratio"), tmp, jobs)
     rows.append(("Dask LocalCluster / local pool, mass-ratio sweep", "x", "1.5", 1.2,
                  [d / loc for loc, d in pairs]))
     return rows
@@ -123,12 +114,10 @@ def sweeps(tmp: str) -> list[tuple]:
 
 def first_run() -> list[tuple]:
     """The first ``dualarm reproduce`` after ``pip install .`` (`bench_first_run`)."""
-    out = subprocess.run([sys.executable, os.path.join(os.path.dirname(__file__),
-                                                       "bench_first_run.py")],
-                         check=True, capture_output=True, text=True).stdout
-    line = next(x for x in out.splitlines() if x.startswith("first dualarm reproduce"))
+    from bench_first_run import measure
+
     return [("first dualarm reproduce after pip install .", "s", "~40", 10.0,
-             [float(line.split(":")[1].split()[0])])]
+             [measure()[1]])]
 
 
 def main() -> None:

@@ -42,6 +42,19 @@ def timed_sweep(sweep, out, **kw) -> tuple[float, swp.SweepOutcome]:
     return time.perf_counter() - t0, res
 
 
+def dask_against_local(sweep, tmp: str, jobs: int, n: int = 5) -> list[tuple[float, float]]:
+    """``n`` pairs ``(local pool, running Dask LocalCluster)`` of `timed_sweep` seconds,
+    run by run in alternation so that both see the same state of the machine; the
+    cluster's workers are warmed by one sweep first (its start-up left out)."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc:
+        timed_sweep(sweep, os.path.join(tmp, "dask-warm"), jobs=jobs, dask=lc.scheduler_address)
+        return [(timed_sweep(sweep, os.path.join(tmp, f"alt-local{i}"), jobs=jobs)[0],
+                 timed_sweep(sweep, os.path.join(tmp, f"alt-dask{i}"), jobs=jobs,
+                             dask=lc.scheduler_address)[0]) for i in range(n)]
+
+
 def tiny(sweep: swp.Sweep) -> swp.Sweep:
     base = copy.deepcopy(sweep.base)
     base["cases"]["t_final"] = 0.01
@@ -136,18 +149,9 @@ if __name__ == "__main__":
             print(f"mass-ratio study, Dask LocalCluster of {jobs}: {res.n_run} runs in "
                   f"{t_dask:.2f} s (cluster start-up included) -> "
                   f"{res.n_run / t_dask * 60:.0f} runs/min")
-            # the same sweep on a cluster already running (its start-up left out): what
-            # a sweep of thousands of cases sees; cases are batched per task
-            from distributed import LocalCluster as _LC
-
-            # (its workers warmed by one sweep first; then the local pool and the cluster
-            # run by run in alternation, so that both see the same state of the machine)
-            with _LC(n_workers=jobs, threads_per_worker=1, dashboard_address=None) as lc:
-                timed_sweep(sweep, os.path.join(tmp, "dask-warm"), jobs=jobs,
-                            dask=lc.scheduler_address)
-                pairs = [(timed_sweep(sweep, os.path.join(tmp, f"alt-local{i}"), jobs=jobs)[0],
-                          timed_sweep(sweep, os.path.join(tmp, f"alt-dask{i}"), jobs=jobs,
-                                      dask=lc.scheduler_address)[0]) for i in range(5)]
+            # the same sweep on a cluster already running: what a sweep of thousands of
+            # cases sees; cases are batched per task
+            pairs = dask_against_local(sweep, tmp, jobs)
             t_loc, t_dsk = (sorted(p[i] for p in pairs) for i in (0, 1))
             print(f"the same on a running LocalCluster of {jobs}, in alternation with the local "
                   f"pool (5 each): {t_dsk[0]:.2f}-{t_dsk[-1]:.2f} s against {t_loc[0]:.2f}-"
