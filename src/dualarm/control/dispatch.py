@@ -337,9 +337,14 @@ def _square_normal_into(Je, Ap, AT, H):
     H[2, 2] += 0.0 + t20 * t20 + t21 * t21 + t22 * t22
 
 
-@hot_kernel
+@inline_kernel
 def _internal_rule(n, T, Lw, iw, grasp, th, target, f):
-    """`distribute_into`'s internal-wrench rule, with ``iw`` (`InternalWork`) as scratch."""
+    """`distribute_into`'s internal-wrench rule, with ``iw`` (`InternalWork`) as scratch.
+
+    Inlined, although only the internal rule runs it: as a compiled call on a branch
+    the paper's runs never take, it made every right-hand side slower (the paper's
+    5-s run 3.95-4.84 ms against 3.28-3.72 inlined, in alternation; the call passes
+    ``T`` and ``Lw``, 70 arrays, field by field)."""
     K = n.shape[0]
     tau = Lw.tau
     for i in range(tau.shape[0]):
