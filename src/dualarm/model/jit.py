@@ -7,6 +7,10 @@ import time
 from numba import njit, types
 from numba.extending import intrinsic
 
+from .jit_load import install
+
+install()  # cached kernels load without parsing their bitcode for linking (jit_load)
+
 __all__ = ["kernel", "hot_kernel", "inline_kernel", "monotonic", "c_view"]
 
 #: Every kernel: cached to disk; IEEE arithmetic (x / 0 gives inf or nan instead
