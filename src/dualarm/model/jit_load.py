@@ -8,7 +8,7 @@ loaded, and never compiled against, does not need:
 * **It prepares its compiler.** Before the first load it imports and registers every
   typing and lowering implementation it has (``target_context.refresh()``: numpy's
   array functions, linear algebra, which imports ``scipy.linalg``, typed containers,
-  random generators...): 0.3-0.45 s. Loading needs only numba's runtime (``NRT_*``)
+  random generators...): 0.3-0.45 s here. Loading needs only numba's runtime (``NRT_*``)
   and the symbols the machine code refers to; compiling something later refreshes
   the context there and then, as numba's compiler always does.
 * **It parses the bitcode**, to list the symbols the kernel defines and so that a
@@ -21,8 +21,8 @@ code's ELF symbol table (the defined ones are the bitcode's: a test compares the
 and parses the bitcode only if another function links the kernel in
 (`_get_module_for_linking`). If the machine code refers to a symbol that is not
 registered yet, it refreshes the context first, as numba would have. The machine code
-that runs, and so every result, is the same. Together the two saved 0.5-0.8 s of the
-1.8 s a warm ``dualarm reproduce`` took.
+that runs, and so every result, is the same. Together the two took a one-process
+``dualarm reproduce --no-figures --jobs 1`` from 1.11 to 0.72 s here (medians of 6).
 
 It applies to numba 0.59 to 0.68, whose loader (``Cache.load_overload``,
 ``CPUCodeLibrary._unserialize``) it mirrors line for line, and to ELF objects
