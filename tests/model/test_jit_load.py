@@ -90,9 +90,9 @@ def _probe(**env) -> dict:
 
 @pytest.fixture(scope="module")
 def probe() -> dict:
-    got = _probe()
+    got = _probe(DUALARM_LAZY_KERNEL_LOAD="1")
     if got["installed"] and not got["loads"]:  # nothing was cached yet: now it is
-        got = _probe()
+        got = _probe(DUALARM_LAZY_KERNEL_LOAD="1")
     return got
 
 
@@ -125,7 +125,8 @@ def test_loading_does_not_prepare_the_compiler_unless_a_symbol_needs_it(probe):
         pytest.skip("the lazy loader does not apply to this numba")
     assert probe["refreshed_to_load"] == 0
     assert probe["refreshed_to_compile"] > 0  # compiling `twice` refreshes, as ever
-    hidden = _probe(PROBE_HIDE="NRT_MemInfo_alloc_aligned")  # arm_mass_matrix allocates
+    hidden = _probe(DUALARM_LAZY_KERNEL_LOAD="1",
+                    PROBE_HIDE="NRT_MemInfo_alloc_aligned")  # arm_mass_matrix allocates
     assert hidden["loads"] and hidden["refreshed_to_load"] > 0
     assert hidden["linked_ok"]
 

@@ -9,7 +9,7 @@ from numba.extending import intrinsic
 
 from .jit_load import install
 
-install()  # cached kernels load without parsing their bitcode for linking (jit_load)
+install()  # cached kernels load without numba's compiler set-up and bitcode parse (jit_load)
 
 __all__ = ["kernel", "hot_kernel", "inline_kernel", "monotonic", "c_view"]
 

@@ -1,16 +1,17 @@
 """Loading cached kernels quickly: numba's cache loader without its two start-up costs.
 
 numba's disk cache holds, for each compiled kernel, its machine code and the LLVM
-bitcode of its whole module (every function it calls). Loading the first kernel of a
-process, and then each kernel, numba does two things that a kernel which is only
-loaded, and never compiled against, does not need:
+bitcode of its whole module (every function it calls). To load a kernel, numba does
+two things that a kernel which is only loaded, and never compiled against, does not
+need:
 
-* **It prepares its compiler.** Before the first load it imports and registers every
-  typing and lowering implementation it has (``target_context.refresh()``: numpy's
-  array functions, linear algebra, which imports ``scipy.linalg``, typed containers,
-  random generators...): 0.3-0.45 s here. Loading needs only numba's runtime (``NRT_*``)
-  and the symbols the machine code refers to; compiling something later refreshes
-  the context there and then, as numba's compiler always does.
+* **It prepares its compiler.** Before a process's first load it imports and
+  registers every typing and lowering implementation it has
+  (``target_context.refresh()``: numpy's array functions, linear algebra, which
+  imports ``scipy.linalg``, typed containers, random generators...): 0.3-0.45 s here.
+  Loading needs only numba's runtime (``NRT_*``) and the symbols the machine code
+  refers to; compiling something later refreshes the context there and then, as
+  numba's compiler always does.
 * **It parses the bitcode**, to list the symbols the kernel defines and so that a
   function compiled later can link the kernel's code into its own. The closed-loop
   integrator's and the signals' bitcode (1.5 and 1.3 MB) took 0.25-0.35 s to parse.
