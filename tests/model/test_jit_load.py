@@ -88,6 +88,9 @@ def _probe(**env) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+LINUX = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF objects: Linux")
+
+
 @pytest.fixture(scope="module")
 def probe() -> dict:
     got = _probe(DUALARM_LAZY_KERNEL_LOAD="1")
@@ -96,48 +99,43 @@ def probe() -> dict:
     return got
 
 
-def _supported() -> bool:
-    import numba
-
-    version = tuple(int(x) for x in numba.__version__.split(".")[:2])
-    return jit_load.NUMBA_VERSIONS[0] <= version <= jit_load.NUMBA_VERSIONS[1]
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF objects: Linux")
-def test_the_loader_is_installed_for_this_numba(probe):
-    assert probe["installed"] == _supported()
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF objects: Linux")
-def test_the_symbols_read_from_the_machine_code_are_the_bitcodes(probe):
+@pytest.fixture(scope="module")
+def lazy(probe) -> dict:
+    """`probe`'s report, or a skip where the loader does not apply."""
     if not probe["installed"]:
         pytest.skip("the lazy loader does not apply to this numba")
-    assert probe["loads"], "no kernel was loaded from numba's cache"
-    for load in probe["loads"]:
+    return probe
+
+
+@LINUX
+def test_the_loader_is_installed_for_this_numba(probe):
+    assert probe["installed"] == jit_load.supported()
+
+
+@LINUX
+def test_the_symbols_read_from_the_machine_code_are_the_bitcodes(lazy):
+    assert lazy["loads"], "no kernel was loaded from numba's cache"
+    for load in lazy["loads"]:
         assert load["lazy"], load["name"]
         assert load["n"] > 0 and load["same"], load["name"]
         assert load["registered"], load["name"]
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF objects: Linux")
-def test_loading_does_not_prepare_the_compiler_unless_a_symbol_needs_it(probe):
-    if not probe["installed"]:
-        pytest.skip("the lazy loader does not apply to this numba")
-    assert probe["refreshed_to_load"] == 0
-    assert probe["refreshed_to_compile"] > 0  # compiling `twice` refreshes, as ever
+@LINUX
+def test_loading_does_not_prepare_the_compiler_unless_a_symbol_needs_it(lazy):
+    assert lazy["refreshed_to_load"] == 0
+    assert lazy["refreshed_to_compile"] > 0  # compiling `twice` refreshes, as ever
     hidden = _probe(DUALARM_LAZY_KERNEL_LOAD="1",
                     PROBE_HIDE="NRT_MemInfo_alloc_aligned")  # arm_mass_matrix allocates
     assert hidden["loads"] and hidden["refreshed_to_load"] > 0
     assert hidden["linked_ok"]
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ELF objects: Linux")
-def test_a_lazily_loaded_kernel_links_into_a_new_function(probe):
-    if not probe["installed"]:
-        pytest.skip("the lazy loader does not apply to this numba")
-    assert probe["was_lazy"]  # its bitcode was left unparsed at the load...
-    assert probe["parsed"]  # ...and parsed when `twice` linked it in
-    assert probe["linked_ok"]
+@LINUX
+def test_a_lazily_loaded_kernel_links_into_a_new_function(lazy):
+    assert lazy["was_lazy"]  # its bitcode was left unparsed at the load...
+    assert lazy["parsed"]  # ...and parsed when `twice` linked it in
+    assert lazy["linked_ok"]
 
 
 def test_the_loader_can_be_turned_off():

@@ -36,7 +36,7 @@ from __future__ import annotations
 import os
 import struct
 
-__all__ = ["install", "installed", "elf_symbols"]
+__all__ = ["install", "installed", "supported", "elf_symbols"]
 
 #: The numba releases whose loader this mirrors (their code of it is the same).
 NUMBA_VERSIONS = ((0, 59), (0, 68))
@@ -78,19 +78,25 @@ def installed() -> bool:
     return getattr(codegen.CPUCodeLibrary, "_dualarm_lazy_load", False)
 
 
+def supported() -> bool:
+    """Whether this process's numba is one of `NUMBA_VERSIONS`, whose loader `install`
+    mirrors."""
+    import numba
+
+    version = tuple(int(x) for x in numba.__version__.split(".")[:2] if x.isdigit())
+    return NUMBA_VERSIONS[0] <= version <= NUMBA_VERSIONS[1]
+
+
 def install() -> bool:
     """Give numba the loader of this module's docstring (once per process); returns
     whether it is installed (False: another numba, or ``DUALARM_LAZY_KERNEL_LOAD=0``)."""
-    import numba
     from llvmlite import binding as ll
     from numba.core import caching, codegen
     from numba.core.runtime import nrt
 
     if installed():
         return True
-    version = tuple(int(x) for x in numba.__version__.split(".")[:2] if x.isdigit())
-    if (os.environ.get("DUALARM_LAZY_KERNEL_LOAD", "1") == "0"
-            or not NUMBA_VERSIONS[0] <= version <= NUMBA_VERSIONS[1]):
+    if os.environ.get("DUALARM_LAZY_KERNEL_LOAD", "1") == "0" or not supported():
         return False
     library = codegen.CPUCodeLibrary
     eager_unserialize = library._unserialize.__func__
