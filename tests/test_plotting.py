@@ -140,22 +140,37 @@ def test_figure_shares_give_each_study_figure_to_one_process_and_balance_the_cos
     assert sorted(n for s in plotting.figure_shares(no_rho, parts) for n in s) == sorted(no_rho)
 
 
-def test_a_figure_is_laid_out_once_for_both_formats(tmp_path, monkeypatch):
-    """`_save` lays a constrained figure out in its first format's save and drops the
-    engine, so the PDF's save draws once (matplotlib draws a figure with any layout
-    engine, even ``"none"``'s placeholder, twice); the axes keep their positions."""
+def test_a_figure_is_laid_out_once_and_drawn_once_per_format(tmp_path, monkeypatch):
+    """`_save` runs a constrained figure's layout itself and drops the engine, so each
+    format's save draws the figure once (matplotlib draws a figure that has a layout
+    engine, even ``"none"``'s placeholder, twice: once without output to lay it out);
+    the axes get the positions, and the PNG the pixels, of matplotlib's own save."""
+    import io
     from pathlib import Path
 
     from matplotlib.figure import Figure
+    from PIL import Image
 
-    fig = Figure(figsize=(4, 3), layout="constrained")
-    ax = fig.subplots()
-    ax.plot([0, 1], [0, 1])
-    ax.set_xlabel("a long label, so that the layout moves the axes")
+    def figure():
+        fig = Figure(figsize=(4, 3), layout="constrained")
+        ax = fig.subplots()
+        ax.plot([0, 1], [0, 1])
+        ax.set_xlabel(r"a long label with $\theta_e$, so that the layout moves the axes")
+        fig.suptitle("a title")
+        return fig
+
+    theirs = figure()
+    buf = io.BytesIO()
+    theirs.savefig(buf, format="png", dpi=plotting.DPI)
+    fig = figure()
     draws = []
     real = Figure.draw
     monkeypatch.setattr(Figure, "draw", lambda self, r: (draws.append(1), real(self, r))[1])
     paths = plotting._save(fig, tmp_path / "f")
     assert [Path(p).suffix for p in paths] == [".png", ".pdf"]
-    assert len(draws) == 3 and fig.get_layout_engine() is None
-    assert ax.get_position().y0 > 0.11  # laid out: above the default subplot's bottom
+    assert len(draws) == 2 and fig.get_layout_engine() is None
+    assert fig.axes[0].get_position().y0 > 0.11  # laid out: above the default subplot's
+    assert np.array_equal(fig.axes[0].get_position().get_points(),
+                          theirs.axes[0].get_position().get_points())
+    mine = np.asarray(Image.open(paths[0]))
+    assert np.array_equal(mine, np.asarray(Image.open(io.BytesIO(buf.getvalue()))))

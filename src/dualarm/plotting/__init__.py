@@ -193,20 +193,43 @@ def plot_rho(result: ClosedLoopResult, *, ax=None):
 FORMATS = ("png", "pdf")
 
 
+#: The resolution of the saved figures (dots per inch; the PDFs' images and layout too).
+DPI = 150
+
+
 def _save(fig: Figure, stem: Path, formats=FORMATS) -> list[Path]:
+    _lay_out(fig, DPI)
     paths = []
     for ext in formats:
         buf = io.BytesIO()
-        fig.savefig(buf, format=ext, dpi=150)
-        _drop_layout_engine(fig)  # the first format's layout holds for the next ones
+        fig.savefig(buf, format=ext, dpi=DPI)
         paths.append(atomic_write(stem.parent / f"{stem.name}.{ext}", buf.getvalue()))
     return paths
 
 
-def _drop_layout_engine(fig: Figure) -> None:
-    """Remove ``fig``'s layout engine, keeping its positions: a save draws a figure with
-    any engine (even ``"none"``'s placeholder) twice, once to lay it out, so the next
-    format's save takes 0.05-0.15 s less, with the same bytes (whatever the rc says)."""
+def _lay_out(fig: Figure, dpi: float) -> None:
+    """Run ``fig``'s layout engine once, as a PNG's save at ``dpi`` would, then remove
+    the engine, keeping the positions.
+
+    A save draws a figure that has a layout engine (even ``"none"``'s placeholder)
+    twice: once without output, to lay it out, then for the file. Laid out here, every
+    format's save draws it once, with the same pixels: Figures 3-7 took 0.13-0.34 s
+    less of 1.7-2.9 s in one process (5 runs each, in alternation). Every format gets
+    the PNG's layout, a PDF drawn alone too.
+    """
+    engine = fig.get_layout_engine()
+    if engine is not None and fig.axes:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        before = fig.dpi
+        FigureCanvasAgg(fig)  # the renderer the layout measures text with: a PNG's
+        fig.dpi = dpi
+        try:
+            engine.execute(fig)
+        except ValueError:  # as matplotlib's draw: the layout cannot be made; kept as is
+            pass
+        finally:
+            fig.dpi = before
     with matplotlib.rc_context({"figure.autolayout": False,
                                 "figure.constrained_layout.use": False}):
         fig.set_layout_engine(None)
