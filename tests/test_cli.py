@@ -78,6 +78,74 @@ def test_summary_equals_metrics_recomputed_from_run_csvs(short_study):
     assert "| r1_fixed | 1 | fixed |" in md and "fixed parameters divided by" in md
 
 
+#: Runs the command line with every figure process noting, when it ends, whether it
+#: imported numba (``PROBE_OUT``: the file the notes go to).
+PROBE = """
+import os, sys
+from dualarm import cli
+from dualarm.study import executors
+serve = executors._serve_figures
+def probe(conn):
+    try:
+        return serve(conn)
+    finally:
+        with open(os.environ["PROBE_OUT"], "a") as f:
+            f.write(f"{'numba' in sys.modules}\\n")
+executors._serve_figures = probe
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize("command", ["reproduce", "sweep"])
+def test_figure_processes_start_before_numba_and_draw_the_same_figures(tmp_path, command):
+    """The two figure processes of a study or sweep start before the command imports
+    numba and the kernels (`cli._figure_processes`) and draw without importing them
+    (a study's from `dualarm.sim.record.FigureRun`s): the same pixels as the figures
+    drawn in one process (``--jobs 1``)."""
+    from PIL import Image
+
+    probe = tmp_path / "probe.py"
+    probe.write_text(PROBE)
+    env = {**os.environ, "PROBE_OUT": str(tmp_path / "probe.txt")}
+    if command == "reproduce":
+        args, stems = ["reproduce", *SHORT[:-2]], ["fig3_configurations", "fig4_rho",
+                                                   "fig5_error_x", "fig6_error_y",
+                                                   "fig7_error_theta"]
+    else:
+        sweep = tmp_path / "s.toml"
+        sweep.write_text('[sweep]\nname = "s"\nbase = "paper"\n[sweep.set]\n'
+                         '"trajectory.duration" = 0.5\n[[axis]]\nkey = "cases.ratios"\n'
+                         'values = [0.5, 1.0, 2.0]\n')
+        args, stems = ["sweep", str(sweep)], ["sweep"]
+    proc = subprocess.run([sys.executable, str(probe), *args, "--out", str(tmp_path / "two"),
+                           "--quiet"], capture_output=True, text=True, env=env, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "probe.txt").read_text().split() == ["False", "False"]
+    one = dualarm(*args, "--out", str(tmp_path / "one"), "--quiet", "--jobs", "1")
+    assert one.returncode == 0, one.stderr
+    for stem in stems:
+        two, mine = (np.asarray(Image.open(tmp_path / d / "figures" / f"{stem}.png"))
+                     for d in ("two", "one"))
+        assert np.array_equal(two, mine), stem
+        assert (tmp_path / "two" / "figures" / f"{stem}.pdf").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv, started", [
+    (["reproduce"], True), (["run", "x.toml", "--jobs", "2"], True),
+    (["sweep", "--builtin", "mass-ratio"], True), (["reproduce", "--no-figures"], False),
+    (["reproduce", "--jobs", "1"], False), (["reproduce", "--dask", "local"], False),
+    (["sweep", "--builtin", "mass-ratio", "--check"], False),
+    (["sweep", "--builtin", "mass-ratio", "--case", "p0_adaptive"], False),
+    (["scenario", "show", "paper"], False), (["animate", "x.csv"], False)])
+def test_figure_processes_start_only_for_the_commands_that_use_them(argv, started,
+                                                                     monkeypatch):
+    import contextlib
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    args = cli._parser().parse_args(argv)
+    assert (not isinstance(cli._figure_processes(args), contextlib.nullcontext)) == started
+
+
 def test_rerun_replaces_results_coherently(tmp_path):
     out = tmp_path / "res"
     base = ["--out", str(out), "--no-figures", "--quiet", *SHORT]

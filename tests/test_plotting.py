@@ -174,3 +174,56 @@ def test_a_figure_is_laid_out_once_and_drawn_once_per_format(tmp_path, monkeypat
                           theirs.axes[0].get_position().get_points())
     mine = np.asarray(Image.open(paths[0]))
     assert np.array_equal(mine, np.asarray(Image.open(io.BytesIO(buf.getvalue()))))
+
+
+def test_the_figures_import_neither_numba_nor_the_kernels():
+    """What a figure process imports to draw (`dualarm.plotting`, its one-at-a-time and
+    spatial figures, `dualarm.sim.record`, the figure processes' own module) needs
+    neither numba nor the registry: the process starts before them."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import dualarm.plotting, dualarm.plotting.each, "
+            "dualarm.plotting.spatial, dualarm.sim.record, dualarm.study.executors; "
+            "print(sorted(m for m in sys.modules if m == 'numba' or m.startswith("
+            "('dualarm.model', 'dualarm.control', 'dualarm.study.runner'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=300).stdout
+    assert out.strip() == "[]"
+
+
+def test_a_figure_job_brings_the_registry_s_styles():
+    """`presentation` is the registry's; a figure job's copy (`_adopt`) is used as given
+    by a process that has none, and does not replace one it has."""
+    from dualarm.control import registry
+
+    assert plotting.presentation() == registry.presentation()
+    assert plotting._style("adaptive")["label"] == registry.REGISTRY["adaptive"].label
+    assert plotting._style("mine") == {"label": "mine"}
+    plotting._adopt({"styles": {}, "pair": ("a", "b")})  # this process has one: kept
+    assert plotting.presentation()["pair"] == registry.IMPROVEMENT_PAIR
+
+
+def test_a_panel_title_placed_where_matplotlib_would_place_it():
+    """`_panel_title` gives the title's place (`TITLE_Y`), which saves matplotlib placing
+    it at every draw: the same pixels as the title it places, on a panel of errors of
+    any size (an offset text at the top left included)."""
+    import io
+
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    def png(scale, given):
+        fig = Figure(figsize=(12, 3.6), layout="constrained")
+        for i, ax in enumerate(fig.subplots(1, 3)):
+            ax.plot(np.linspace(0, 5, 50), scale * np.sin(np.linspace(0, 5, 50)))
+            if given:
+                plotting._panel_title(ax, "abc"[i], 0.2)
+            else:
+                ax.set_title(f"({'abc'[i]}) payload/arm 1:5", fontsize=10)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=plotting.DPI)
+        return np.asarray(Image.open(buf))
+
+    for scale in (1.0, 1e-13, 1e7):
+        assert np.array_equal(png(scale, True), png(scale, False)), scale

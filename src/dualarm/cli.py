@@ -252,15 +252,9 @@ def _sweep(args) -> int:
         print(f"{args.file or args.builtin}: ok, {sweep.n_points} point(s), {len(cases)} "
               f"case(s); {n_done} already recorded in {out}/, {len(cases) - n_done} to run")
         return 0
-    from .study.executors import figure_workers
-
-    # two processes for the figure start first: one imports matplotlib while this one
-    # loads the kernels and checks the cases, and forks the other; they draw the PNG
-    # and the PDF
-    two = (os.cpu_count() or 1) > 1 and args.jobs != 1
-    with (figure_workers(2) if two and not args.no_figures
-          else contextlib.nullcontext(None)) as workers:
-        return _run_sweep(args, sweep, out, workers)
+    # the figure's PNG and PDF: drawn by the two processes `main` started
+    # (`_figure_processes`), if it did
+    return _run_sweep(args, sweep, out, args.figure_processes)
 
 
 def _run_sweep(args, sweep, out: Path, workers) -> int:
@@ -322,11 +316,13 @@ def _default_sweep_figures(folder: Path, manifest: dict, table: dict, axes: list
     stem = folder / "figures" / "sweep"
     if getattr(pool, "n_workers", 1) >= 2:
         # both formats drawn by the figure processes, the job named by its module and
-        # function: this process does not import matplotlib (0.18 s) to send it
+        # function: this process does not import matplotlib (0.18 s) to send it, and
+        # the figure processes not the registry (and numba) to draw it
+        from .control.registry import presentation
         from .study.executors import call_named
 
         jobs = [pool.apply_async(call_named, ("dualarm.plotting", "save_sweep_format",
-                                              (stem, table, axes, ext)))
+                                              (stem, table, axes, ext, presentation())))
                 for ext in ("png", "pdf")]
         return [str(job.get()) for job in jobs]
     from .plotting import write_sweep_figure
@@ -440,6 +436,7 @@ def _spatial_file(path: str) -> bool:
 
 def _spatial_sweep(args) -> int:
     """``dualarm sweep`` on a sweep of a spatial scenario (`dualarm.study.spatial_sweep`)."""
+    _end_figure_processes(args)
     from .study.spatial_sweep import load_spatial_sweep, run_spatial_sweep
 
     for flag, given in (("--case", args.case),
@@ -475,6 +472,7 @@ def _spatial_sweep(args) -> int:
 
 def _spatial(args) -> int:
     """``dualarm run`` on a spatial scenario (`dualarm.study.spatial`)."""
+    _end_figure_processes(args)
     from .study.spatial import load_spatial, run_spatial
 
     if args.jobs is not None and args.jobs < 1:
@@ -524,7 +522,7 @@ def _study(args, scn: dict, default_name: str) -> int:
             force=args.force, case_timeout=args.case_timeout or None,
             progress=None if args.quiet else progress,
             command=shlex.join(["dualarm", *sys.argv[1:]]), log=lambda m: _say(args, m),
-            busy=_busy(args))
+            busy=_busy(args), figure_processes=args.figure_processes)
     finally:
         if bar:
             bar[0].close()
@@ -588,70 +586,8 @@ def main(argv: list[str] | None = None) -> int:
 
     warnings.simplefilter("ignore", NonPhysicalParameterWarning)  # said once as a note
     try:
-        if args.command == "reproduce":
-            from .study.scenario import paper_scenario
-
-            return _study(args, paper_scenario(), "paper")
-        if args.command == "run":
-            from .study.scenario import load_scenario
-
-            if _spatial_file(args.scenario):
-                return _spatial(args)
-            scn = load_scenario(args.scenario)
-            return _study(args, scn, scn["scenario"]["name"])
-        if args.command == "scenario":
-            from .study.scenario import apply_set, load_scenario, paper_scenario, to_toml
-
-            if args.action == "show" and args.name != "paper":
-                from .study.spatial import SPATIAL_BUILTINS
-
-                sys.stdout.write(SPATIAL_BUILTINS[args.name])
-                return 0
-            if args.action == "check" and _spatial_file(args.file):
-                from .study.spatial import check_spatial, load_spatial
-
-                spec = load_spatial(args.file, args.set)
-                b = check_spatial(spec)
-                print(f"{args.file}: ok, spatial: {len(b.plant.arms)} arms "
-                      f"({', '.join(f'{a.name} {a.n} joints' for a in b.plant.arms)}), "
-                      f"controllers {', '.join(spec.data['controllers']['run'])}")
-                return 0
-            if args.action == "show":
-                sys.stdout.write(to_toml(paper_scenario(), header=(
-                    "The paper's experiment as a dualarm scenario (dualarm scenario show "
-                    "paper).\nEdit and run it with: dualarm run FILE.toml\n"
-                    "Every field, its unit and default: docs/scenario.md")))
-                return 0
-            if args.action == "check":
-                from .study.build import check_scenario
-
-                scn = load_scenario(args.file)
-                for s in args.set:
-                    scn = apply_set(scn, s)
-                cases = check_scenario(scn)
-                print(f"{args.file}: ok, {len(cases)} case(s): "
-                      + ", ".join(c.id for c in cases))
-                return 0
-            parser.parse_args(["scenario", "--help"])
-        if args.command == "animate":
-            return _animate(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "sweep-plot":
-            return _sweep_plot(args)
-        if args.command == "sweep-show":
-            from .study.sweep import BUILTIN_SWEEPS
-
-            # a copy to edit gets its own name, so that it does not resume into the
-            # built-in's results folder
-            mine = f"my-{args.name}"
-            text = BUILTIN_SWEEPS[args.name].replace(f'name = "{args.name}"', f'name = "{mine}"')
-            sys.stdout.write(f"# A copy of the built-in sweep '{args.name}', renamed '{mine}': "
-                             f"its results go to results/{mine}\n# (edit the name, or choose "
-                             f"the folder with --out).\n{text}")
-            return 0
-        parser.print_help(sys.stderr)
-        return 2
+        with _figure_processes(args) as args.figure_processes:
+            return _command(args, parser)
     except (DualarmError, ValueError, OSError) as exc:
         print(f"dualarm: error: {exc}", file=sys.stderr)
         return 2
@@ -660,6 +596,99 @@ def main(argv: list[str] | None = None) -> int:
         print("dualarm: interrupted; finished runs are kept", file=sys.stderr)
         return 130
 
+
+def _command(args, parser) -> int:
+    """`main`'s dispatch of a parsed command line to the command; returns the exit code."""
+    if args.command == "reproduce":
+        from .study.scenario import paper_scenario
+
+        return _study(args, paper_scenario(), "paper")
+    if args.command == "run":
+        from .study.scenario import load_scenario
+
+        if _spatial_file(args.scenario):
+            return _spatial(args)
+        scn = load_scenario(args.scenario)
+        return _study(args, scn, scn["scenario"]["name"])
+    if args.command == "scenario":
+        from .study.scenario import apply_set, load_scenario, paper_scenario, to_toml
+
+        if args.action == "show" and args.name != "paper":
+            from .study.spatial import SPATIAL_BUILTINS
+
+            sys.stdout.write(SPATIAL_BUILTINS[args.name])
+            return 0
+        if args.action == "check" and _spatial_file(args.file):
+            from .study.spatial import check_spatial, load_spatial
+
+            spec = load_spatial(args.file, args.set)
+            b = check_spatial(spec)
+            print(f"{args.file}: ok, spatial: {len(b.plant.arms)} arms "
+                  f"({', '.join(f'{a.name} {a.n} joints' for a in b.plant.arms)}), "
+                  f"controllers {', '.join(spec.data['controllers']['run'])}")
+            return 0
+        if args.action == "show":
+            sys.stdout.write(to_toml(paper_scenario(), header=(
+                "The paper's experiment as a dualarm scenario (dualarm scenario show "
+                "paper).\nEdit and run it with: dualarm run FILE.toml\n"
+                "Every field, its unit and default: docs/scenario.md")))
+            return 0
+        if args.action == "check":
+            from .study.build import check_scenario
+
+            scn = load_scenario(args.file)
+            for s in args.set:
+                scn = apply_set(scn, s)
+            cases = check_scenario(scn)
+            print(f"{args.file}: ok, {len(cases)} case(s): "
+                  + ", ".join(c.id for c in cases))
+            return 0
+        parser.parse_args(["scenario", "--help"])
+    if args.command == "animate":
+        return _animate(args)
+    if args.command == "sweep":
+        return _sweep(args)
+    if args.command == "sweep-plot":
+        return _sweep_plot(args)
+    if args.command == "sweep-show":
+        from .study.sweep import BUILTIN_SWEEPS
+
+        # a copy to edit gets its own name, so that it does not resume into the
+        # built-in's results folder
+        mine = f"my-{args.name}"
+        text = BUILTIN_SWEEPS[args.name].replace(f'name = "{args.name}"', f'name = "{mine}"')
+        sys.stdout.write(f"# A copy of the built-in sweep '{args.name}', renamed '{mine}': "
+                         f"its results go to results/{mine}\n# (edit the name, or choose "
+                         f"the folder with --out).\n{text}")
+        return 0
+    parser.print_help(sys.stderr)
+    return 2
+
+
+def _figure_processes(args):
+    """Two processes that draw a planar study's or sweep's figures
+    (`dualarm.study.executors.FigureWorkers`), as a context manager, or None's.
+
+    They start now, before this process imports numba and the kernels (0.5-0.7 s),
+    and import matplotlib on the core those imports leave idle; what they draw needs
+    neither (`dualarm.sim.record.FigureRun`). Not for the commands that draw in this
+    process (``--jobs 1``, one core, ``--dask`` for a study) or draw nothing; a
+    spatial scenario's or sweep's path ends them (`_end_figure_processes`).
+    """
+    draws = (args.command in ("reproduce", "run") and args.dask is None
+             or args.command == "sweep" and not (args.check or args.case))
+    if not draws or args.no_figures or args.jobs == 1 or (os.cpu_count() or 1) < 2:
+        return contextlib.nullcontext(None)
+    from .study.executors import figure_workers
+
+    return figure_workers(2)
+
+
+def _end_figure_processes(args) -> None:
+    """End `_figure_processes` that this command does not use (a spatial one's)."""
+    if getattr(args, "figure_processes", None) is not None:
+        args.figure_processes.close(kill=True)
+        args.figure_processes = None
 
 #: The environment variables that set the BLAS libraries' threads (`run` sets them to 1).
 BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")

@@ -23,7 +23,8 @@ from .computed_torque import ComputedTorque
 from .distribution import LeastSquares, Rule
 
 __all__ = ["ControllerSettings", "ControllerEntry", "REGISTRY", "controller_entry",
-           "IMPROVEMENT_PAIR", "FULL_GAMMA_ARM", "robust_preset", "BOX_FACTOR", "LEAKAGE_TIME"]
+           "presentation", "IMPROVEMENT_PAIR", "FULL_GAMMA_ARM", "robust_preset", "BOX_FACTOR",
+           "LEAKAGE_TIME"]
 
 #: Default Gamma of the full-order controller's five arm parameters (beyond the paper).
 FULL_GAMMA_ARM = (0.01,) * 5
@@ -194,6 +195,14 @@ REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
 
 #: The paper's comparison: RMS error of the first divided by the second's.
 IMPROVEMENT_PAIR = ("fixed", "adaptive")
+
+
+def presentation() -> dict:
+    """How the figures show the built-in controllers: ``{"styles": {name: {"color",
+    "linestyle", "label"}}, "pair": IMPROVEMENT_PAIR}`` (`dualarm.plotting.presentation`;
+    plain data, which a figure job carries to a process without this module)."""
+    return {"styles": {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()},
+            "pair": IMPROVEMENT_PAIR}
 
 
 def controller_entry(name: str) -> ControllerEntry:

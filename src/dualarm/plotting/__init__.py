@@ -13,18 +13,19 @@ import functools
 import io
 import math
 import os
-import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..control.registry import IMPROVEMENT_PAIR, REGISTRY
 from ..errors import DualarmError
-from ..files import FILE_MODE, atomic_write
-from ..sim.closedloop import ClosedLoopResult
-from ..sim.result import SimulationResult
+from ..files import atomic_write
+
+if TYPE_CHECKING:  # this module imports neither numba nor the kernels (a figure process)
+    from ..sim.closedloop import ClosedLoopResult
+    from ..sim.result import SimulationResult
 
 __all__ = [
     "arm_points",
@@ -44,8 +45,32 @@ __all__ = [
     "animate",
 ]
 
-#: Line style and legend label of each built-in controller (from the registry).
-STYLE = {e.name: {**e.style, "label": e.label} for e in REGISTRY.values()}
+#: `presentation`, once read (from the registry, or given by a figure job's sender).
+_PRESENTATION: dict = {}
+
+
+def presentation() -> dict:
+    """The built-in controllers' line styles and legend labels, and the paper's
+    comparison pair (`dualarm.control.registry.presentation`). A figure job carries
+    its sender's, so that a figure process need not import the registry (and numba)."""
+    if not _PRESENTATION:
+        from ..control import registry
+
+        _PRESENTATION.update(registry.presentation())
+    return _PRESENTATION
+
+
+def _adopt(given: dict | None) -> None:
+    """A figure job's `presentation` (its sender's), used unless this process has one."""
+    if given is not None and not _PRESENTATION:
+        _PRESENTATION.update(given)
+
+
+def _style(name: str) -> dict:
+    """Line style and label of controller ``name`` (its name alone if not built in)."""
+    return presentation()["styles"].get(name, {"label": name})
+
+
 COORDS = (("x", r"$x_e$ error (mm)", "fig5_error_x"), ("y", r"$y_e$ error (mm)", "fig6_error_y"),
           ("theta", r"$\theta_e$ error (mrad)", "fig7_error_theta"))
 #: Tracking errors are drawn in mm and mrad, the units the summaries quote.
@@ -159,7 +184,7 @@ def plot_errors(runs: dict[str, ClosedLoopResult], coord: str, *, ax=None):
     j = ("x", "y", "theta").index(coord)
     artists = []
     for name, res in runs.items():
-        st = STYLE.get(name, {"label": name})
+        st = _style(name)
         (error,) = _needs(res, "error")
         artists += ax.plot(res.t, ERROR_SCALE * error[:, j], **st)
         if res.status.code != "completed" and res.t.size:
@@ -235,8 +260,15 @@ def _lay_out(fig: Figure, dpi: float) -> None:
         fig.set_layout_engine(None)
 
 
+#: Where an axes title goes, given (``set_title(y=...)``): matplotlib otherwise places
+#: it again at every layout pass and draw, from the y axis's tick labels, to clear an
+#: offset text at the top left that a centred title on these panels does not meet:
+#: 13-15 % of drawing and saving Fig. 5, the same pixels.
+TITLE_Y = 1.0
+
+
 def _panel_title(ax, letter: str, ratio: float) -> None:
-    ax.set_title(f"({letter}) payload/arm {ratio_label(ratio)}", fontsize=10)
+    ax.set_title(f"({letter}) payload/arm {ratio_label(ratio)}", fontsize=10, y=TITLE_Y)
 
 
 def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
@@ -256,7 +288,7 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
                          (axs[1], res.t.size - 1, f"(b) final configuration, t = "
                                                   f"{res.t[-1]:.2f} s")):
         plot_configuration(res, i, ax=ax)
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=10, y=TITLE_Y)
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
     axs[1].set_ylabel("")
@@ -269,8 +301,10 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
 #: The figures of a study, in order (each a PNG and a PDF in ``figures/``).
 STUDY_FIGURES = ("fig3_configurations", "fig4_rho", *(stem for _, _, stem in COORDS))
 #: What each study figure takes to draw and save as PNG and PDF, relative (measured on
-#: 2 cores: 0.22-0.42 s for Fig. 3 to 0.41-0.46 s for Fig. 5); `write_study_figures`
-#: starts the slowest first, and `write_study_figures_share` balances the shares by it.
+#: 2 cores: 0.22-0.42 s for Fig. 3 to 0.41-0.46 s for Fig. 5; laid out once, titles
+#: placed, 0.26-0.27 s for Fig. 3 to 0.31-0.5 s for the others, for which these give
+#: the same split); `write_study_figures` starts the slowest first, and
+#: `write_study_figures_share` balances the shares by it.
 FIGURE_COST = {"fig3_configurations": 0.22, "fig4_rho": 0.27, "fig5_error_x": 0.42,
                "fig6_error_y": 0.31, "fig7_error_theta": 0.30}
 
@@ -309,13 +343,16 @@ def _study_figure_names(by: dict) -> list[str]:
     return [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
 
 
-def write_study_figures_share(fig_dir: Path, runs: list, part: int, parts: int) -> list[str]:
+def write_study_figures_share(fig_dir: Path, runs: list, part: int, parts: int,
+                              styles: dict | None = None) -> list[str]:
     """Share ``part`` (0 to ``parts - 1``) of a study's figures (`write_study_figures`),
     for ``parts`` processes that draw them at once. ``runs``: the cases' results as
-    ``(ratio, controller, result)`` triples. The shares are balanced by `FIGURE_COST`
-    (the slowest figure first, each to the share with the least so far). Returns the
-    paths written, relative to the study folder.
+    ``(ratio, controller, result)`` triples (a result, or its
+    `dualarm.sim.record.FigureRun`); ``styles``: the sender's `presentation`. The
+    shares are balanced by `FIGURE_COST` (the slowest figure first, each to the share
+    with the least so far). Returns the paths written, relative to the study folder.
     """
+    _adopt(styles)
     fig_dir = Path(fig_dir)
     by = _by_ratio(runs)
     mine = figure_shares(_study_figure_names(by), parts)[part]
@@ -349,7 +386,7 @@ def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:
         fig = Figure(figsize=(4 * len(with_rho), 3.6), layout="constrained")
         axs = np.atleast_1d(fig.subplots(1, len(with_rho), sharey=True))
         for i, r in enumerate(with_rho):
-            adapt_c = IMPROVEMENT_PAIR[1]  # the paper's Fig. 4 shows the adaptive runs
+            adapt_c = presentation()["pair"][1]  # the paper's Fig. 4: the adaptive runs
             ctrl = adapt_c if adapt_c in by[r] else next(
                 k for k, v in by[r].items() if v.rho is not None)
             plot_rho(by[r][ctrl], ax=axs[i])
@@ -428,7 +465,7 @@ def _sweep_selection(table: dict, axes: list[dict], x, y, where) -> tuple:
 
 
 def _controllers(col: np.ndarray) -> list[str]:
-    order = [c for c in STYLE if c in set(col)]
+    order = [c for c in presentation()["styles"] if c in set(col)]
     return order + sorted(set(col) - set(order))
 
 
@@ -469,7 +506,7 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     if y is not None:
         return _sweep_heatmaps(table, mask, x, y, metric or "rms_x", scales, ctrls, labels)
     metrics = [metric] if metric else ["rms_x", "rms_y", "rms_theta"]
-    base_c, adapt_c = IMPROVEMENT_PAIR
+    base_c, adapt_c = presentation()["pair"]
     pair = metric is None and {base_c, adapt_c} <= set(ctrls)
     n_panels = len(metrics) + pair
     fig = Figure(figsize=(6.4, 2.3 * n_panels + 0.8), layout="constrained")
@@ -484,7 +521,8 @@ def plot_sweep(table: dict, axes: list[dict], *, x: str | None = None, y: str | 
     notes = {"stopped": "open circles: the run stopped early (an arm near a singularity)",
              "failed": "x at the bottom: the run failed or timed out (no metrics)"}
     if marks:
-        axs[0].set_title("; ".join(notes[k] for k in sorted(marks, reverse=True)), fontsize=8)
+        axs[0].set_title("; ".join(notes[k] for k in sorted(marks, reverse=True)), fontsize=8,
+                         y=TITLE_Y)
     for ax in axs:
         if scales.get(x) == "log":
             ax.set_xscale("log")
@@ -538,7 +576,7 @@ def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:
         order = np.argsort(xs[sel])
         xv, yv = xs[sel][order], table[m][sel][order]
         status = table["status"][sel][order]
-        st = STYLE.get(c, {"label": c})
+        st = _style(c)
         (line,) = ax.plot(xv, yv, color=st.get("color"), linestyle=st.get("linestyle", "-"),
                           marker="o", markersize=3, label=st["label"])
         finite = np.isfinite(yv)
@@ -563,7 +601,7 @@ def _metric_panel(ax, table, mask, xs, m, ctrls) -> set[str]:
             lo, hi = min(r[0] for r in kept), max(r[1] for r in kept)
             ax.set_ylim(lo / 2, hi * 2)
             ax.text(0.01, 0.04, "; ".join(
-                f"{STYLE.get(c, {'label': c})['label']}: {ranges[c][0]:.1e} to "
+                f"{_style(c)['label']}: {ranges[c][0]:.1e} to "
                 f"{ranges[c][1]:.1e}, below this axis" for c in low),
                 transform=ax.transAxes, fontsize=7, color="0.3", va="bottom")
     ax.set_ylabel(SWEEP_METRICS[m])
@@ -586,9 +624,10 @@ def _off_scale(ranges: dict) -> list[str]:
 
 def _improvement_panel(ax, table, mask, xs) -> None:
     """RMS error of the fixed-parameter controller over the adaptive one's."""
-    base_c, adapt_c = IMPROVEMENT_PAIR
+    pair = presentation()["pair"]
+    base_c, adapt_c = pair
     by = {}
-    for c in IMPROVEMENT_PAIR:
+    for c in pair:
         sel = mask & (table["controller"] == c)
         by[c] = {float(v): i for v, i in zip(xs[sel], np.flatnonzero(sel), strict=True)}
     common = sorted(set(by[base_c]) & set(by[adapt_c]))
@@ -669,8 +708,8 @@ def _sweep_heatmaps(table, mask, x, y, metric, scales, ctrls, labels) -> Figure:
         if failed[c]:
             fx, fy = zip(*failed[c], strict=True)
             ax.plot(fx, fy, linestyle="none", marker="x", color="k", markersize=8, mew=1.5)
-        ax.set_title(STYLE.get(c, {"label": c})["label"]
-                     + (" (own colour scale)" if c in apart else ""), fontsize=9)
+        ax.set_title(_style(c)["label"]
+                     + (" (own colour scale)" if c in apart else ""), fontsize=9, y=TITLE_Y)
         ax.set_xlabel(labels.get(x, x))
         _sampled_ticks(ax.xaxis, xu)
         _sampled_ticks(ax.yaxis, yu)
@@ -698,11 +737,12 @@ def write_sweep_figure(stem: str | os.PathLike, table: dict, axes: list[dict], *
     return [str(p) for p in save_png_and_pdf(Path(stem), plot_sweep, (table, axes), kw, pool)]
 
 
-def save_sweep_format(stem: str | os.PathLike, table: dict, axes: list[dict], ext: str) -> Path:
+def save_sweep_format(stem: str | os.PathLike, table: dict, axes: list[dict], ext: str,
+                      styles: dict | None = None) -> Path:
     """`write_sweep_figure`'s figure in one format, ``ext`` ("png" or "pdf"): a figure
     process's job, which `dualarm sweep` sends by name
-    (`dualarm.study.executors.call_named`)."""
-    return _save_format(Path(stem), plot_sweep, (table, axes), {}, ext)
+    (`dualarm.study.executors.call_named`) with its `presentation` (``styles``)."""
+    return _save_format(Path(stem), plot_sweep, (table, axes), {}, ext, styles)
 
 
 def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tuple[Path, Path]:
@@ -721,9 +761,11 @@ def save_png_and_pdf(stem: Path, plot, args: tuple, kw: dict, pool=None) -> tupl
 def save_formats_async(pool, stem: Path, plot, args: tuple, kw: dict):
     """The PDF of ``plot(*args, **kw)`` queued on ``pool``, and the PNG too when it has
     two or more workers (``n_workers``): the jobs ``(png or None, pdf)``."""
-    pdf = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf"))
+    mine = presentation()
+    pdf = pool.apply_async(_save_format, (stem, plot, args, kw, "pdf", mine))
     both = getattr(pool, "n_workers", 1) >= 2
-    return (pool.apply_async(_save_format, (stem, plot, args, kw, "png")) if both else None), pdf
+    return (pool.apply_async(_save_format, (stem, plot, args, kw, "png", mine)) if both
+            else None), pdf
 
 
 def _png_of(png_job, stem: Path, plot, args: tuple, kw: dict) -> Path:
@@ -732,92 +774,13 @@ def _png_of(png_job, stem: Path, plot, args: tuple, kw: dict) -> Path:
     return _save_format(stem, plot, args, kw, "png") if png_job is None else png_job.get()
 
 
-def _save_format(stem: Path, plot, args: tuple, kw: dict, ext: str) -> Path:
-    """``plot(*args, **kw)`` saved in one format (a worker's share of `save_png_and_pdf`)."""
+def _save_format(stem: Path, plot, args: tuple, kw: dict, ext: str,
+                 styles: dict | None = None) -> Path:
+    """``plot(*args, **kw)`` saved in one format (a worker's share of `save_png_and_pdf`;
+    ``styles``: the sender's `presentation`)."""
+    _adopt(styles)
     return _save(plot(*args, **kw), stem, (ext,))[0]
 
 
-def animate(result: ClosedLoopResult, path: str | os.PathLike, *, fps: int = 20,
-            speed: float = 1.0) -> Path:
-    """Write a GIF of a run: arms and payload moving, the desired payload pose dashed
-    over it, the paths of the payload's reference point (actual so far, desired
-    whole), and a legend of every mark.
-
-    Parameters
-    ----------
-    result : ClosedLoopResult
-    path : path-like
-        Output file (``.gif``); written atomically.
-    fps : int
-        Frames per second of the animation.
-    speed : float
-        Playback speed relative to real time.
-    """
-    from matplotlib.animation import FuncAnimation
-
-    if result.t.size == 0:
-        raise ValueError("the run has no samples to animate")
-    frames = animation_frames(result.t, fps, speed)
-    geo, q = _needs(result, "geometry", "q")
-    every = np.vstack([arm_points(geo, k, q[i, result.arm_slice(k)])
-                       for i in frames for k in range(len(result.arm_names))])
-    pad = 0.15
-    xlim = (every[:, 0].min() - pad, every[:, 0].max() + pad)
-    ylim = (every[:, 1].min() - pad, every[:, 1].max() + pad)
-    height = 5.0
-    width = max(2.0, min(6.0, (height - 1.0) * (xlim[1] - xlim[0]) / (ylim[1] - ylim[0])))
-    fig = Figure(figsize=(width + 2.6, height), layout="constrained")
-    ax = fig.add_subplot(1, 1, 1)
-    handles, labels = configuration_legend(result.arm_names)
-    from matplotlib.lines import Line2D
-
-    handles += [Line2D([], [], color="0.35", lw=1), Line2D([], [], **{**_DESIRED, "lw": 1})]
-    labels += ["payload path", "desired path"]
-    fig.legend(handles, labels, loc="outside right center", fontsize=8, frameon=False)
-    ref_path = result.x_ref[:, :2] if result.x_ref is not None else None
-
-    def draw(i):
-        ax.clear()
-        # the path of the payload reference point so far, and the whole desired path
-        if ref_path is not None:
-            ax.plot(ref_path[:, 0], ref_path[:, 1], color=_DESIRED["color"], lw=1, ls="--",
-                    alpha=0.7)
-        ax.plot(result.x[: i + 1, 0], result.x[: i + 1, 1], color="0.35", lw=1)
-        plot_configuration(result, i, ax=ax)
-        ax.set_xlim(*xlim)
-        ax.set_ylim(*ylim)
-        ax.set_title(f"t = {result.t[i]:.2f} s   ({result.status.code})", fontsize=10)
-        return []
-
-    return save_gif(FuncAnimation(fig, draw, frames=frames, blit=False), path, fps)
-
-
-def animation_frames(t: np.ndarray, fps: int, speed: float) -> list[int]:
-    """The sample indices a GIF at ``fps`` frames per second and ``speed`` times real
-    time shows of samples at times ``t`` (S,): every k-th, and the last."""
-    step = max(1, int(round(speed / fps / max(np.median(np.diff(t)) if t.size > 1 else 1.0,
-                                               1e-9))))
-    frames = list(range(0, t.size, step))
-    if frames[-1] != t.size - 1:
-        frames.append(t.size - 1)
-    return frames
-
-
-def save_gif(anim, path: str | os.PathLike, fps: int) -> Path:
-    """Write a matplotlib animation as a GIF, atomically (a temporary file in the
-    same folder, then renamed)."""
-    from matplotlib.animation import PillowWriter
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
-    os.close(fd)
-    try:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+# the animations (their module uses this one's drawing of a configuration)
+from .animation import animate  # noqa: E402

@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import DualarmError
-from . import ERROR_SCALE, STYLE, _png_of, ratio_label, save_formats_async, save_png_and_pdf
+from . import ERROR_SCALE, _png_of, _style, ratio_label, save_formats_async, save_png_and_pdf
 
 __all__ = ["plot_each", "write_each_figures"]
 
@@ -93,7 +93,7 @@ def plot_each(table: dict, axes: list[dict], ratio: float) -> Figure:
             ax = grid[i, j]
             y = metric(table)
             for c in ctrls:
-                st = STYLE.get(c, {"label": c})
+                st = _style(c)
                 sel = others & (table["controller"] == c) & drawable
                 order = np.argsort(x[sel])
                 xs, ys, ok = x[sel][order], y[sel][order], done[sel][order]

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from . import ERROR_SCALE, _save_format, animation_frames, save_gif, save_png_and_pdf
+from . import ERROR_SCALE, _save_format, save_png_and_pdf
+from .animation import animation_frames, save_gif
 
 __all__ = ["plot_spatial", "write_spatial_figure", "save_spatial_format", "SPATIAL_STYLE",
            "animate_spatial", "box_sides", "plot_spatial_sweep", "write_spatial_sweep_figure",

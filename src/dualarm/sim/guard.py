@@ -16,8 +16,9 @@ import numpy as np
 from ..errors import SingularityError
 from ..model.system import CooperativeSystem, CoopState
 from . import dop853 as ode
-from .integrate import IntegrationOutcome, RunStatus
+from .integrate import IntegrationOutcome, RunStatus, Status
 
+# Status lives beside RunStatus in .integrate (a figure process reads it without numba)
 __all__ = ["RunStatus", "SingularityGuard", "Status", "DEFAULT_GUARD", "elbow_joints",
            "run_status"]
 
@@ -115,39 +116,6 @@ def elbow_joints(system: CooperativeSystem) -> np.ndarray:
 
 
 DEFAULT_GUARD = SingularityGuard()
-
-
-@dataclass(frozen=True)
-class Status:
-    """How a run ended.
-
-    Attributes
-    ----------
-    code : RunStatus
-        ``completed``; ``singular`` (an arm reached the singularity guard);
-        ``workspace`` (the payload left an arm's reach); ``failed`` (the
-        integrator could not continue). A `RunStatus` is a str: it compares
-        equal to, and prints as, its value.
-    message : str
-        One sentence: what happened, where, and when.
-    time : float
-        Time the run ended (s).
-    arm : str or None
-        The arm concerned, if any.
-    """
-
-    code: RunStatus
-    message: str
-    time: float
-    arm: str | None = None
-
-    @property
-    def ok(self) -> bool:
-        """True when the run reached its final time."""
-        return self.code == RunStatus.COMPLETED
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "code", RunStatus(self.code))
 
 
 def run_status(system: CooperativeSystem, guard: SingularityGuard, out: IntegrationOutcome,

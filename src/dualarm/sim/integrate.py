@@ -65,6 +65,39 @@ class RunStatus(enum.StrEnum):
 
 
 @dataclass(frozen=True)
+class Status:
+    """How a run ended.
+
+    Attributes
+    ----------
+    code : RunStatus
+        ``completed``; ``singular`` (an arm reached the singularity guard);
+        ``workspace`` (the payload left an arm's reach); ``failed`` (the
+        integrator could not continue). A `RunStatus` is a str: it compares
+        equal to, and prints as, its value.
+    message : str
+        One sentence: what happened, where, and when.
+    time : float
+        Time the run ended (s).
+    arm : str or None
+        The arm concerned, if any.
+    """
+
+    code: RunStatus
+    message: str
+    time: float
+    arm: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached its final time."""
+        return self.code == RunStatus.COMPLETED
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "code", RunStatus(self.code))
+
+
+@dataclass(frozen=True)
 class Adaptive:
     """Adaptive Runge-Kutta integration with scipy's ``solve_ivp``.
 

@@ -48,13 +48,14 @@ from typing import Any, cast
 import numpy as np
 
 from .._version import __version__
-from ..control.registry import IMPROVEMENT_PAIR, REGISTRY
+from ..control.registry import IMPROVEMENT_PAIR, REGISTRY, presentation
 from ..errors import DualarmError, NonPhysicalParameterWarning
 from ..files import atomic_write
 from ..sim.closedloop import ClosedLoopResult, simulate_closed_loop, simulate_tracking
 from ..sim.guard import RunStatus
 from ..sim.integrate import StopFlag
 from ..sim.mujoco_plant import simulate_mujoco
+from ..sim.record import figure_run
 from .build import (
     Case,
     build_controller,
@@ -68,6 +69,7 @@ from .build import (
 )
 from .executors import (
     Backend,
+    FigureWorkers,
     _lock,
     call_named,
     drive,
@@ -390,6 +392,7 @@ def run_study(
     progress: Callable[[int, int, CaseOutcome], None] | None = None,
     log: Callable[[str], None] | None = None,
     busy: Callable[[str], AbstractContextManager] | None = None,
+    figure_processes: FigureWorkers | None = None,
 ) -> StudyOutcome:
     """Check, run and write a whole study (see the module docstring).
 
@@ -417,6 +420,11 @@ def run_study(
         Wall-clock seconds a case may take; a case past them stops with status
         ``timed_out`` and NaN metrics (default: no limit but the integrator's
         ``max_evaluations``).
+    figure_processes : executors.FigureWorkers, optional
+        Processes that draw Figures 3-7, already started (the command line starts
+        them before it imports numba and the kernels, on the core its imports leave
+        idle); they are not closed here. None: this call starts two of its own when
+        it runs more than one job locally.
 
     Raises `ScenarioError` before writing anything if any case is invalid, and
     `DualarmError` (also before writing) if Dask is asked for but missing or
@@ -431,9 +439,11 @@ def run_study(
     n_jobs = (os.cpu_count() or 1) if jobs is None else jobs
     # two processes for the figures start first, before any thread (a spinner's) and the
     # case workers: one imports matplotlib while this process checks the cases, loads
-    # the kernels and runs them, then forks the other (they die if a check fails)
-    early = figures and dask is None and n_jobs > 1
-    with figure_workers(2) if early else contextlib.nullcontext(None) as drawers:
+    # the kernels and runs them, then forks the other (they die if a check fails); the
+    # command line's (figure_processes) started before this process imported numba
+    early = figures and dask is None and n_jobs > 1 and figure_processes is None
+    with (figure_workers(2) if early else contextlib.nullcontext(
+            figure_processes if figures and dask is None else None)) as drawers:
         cases = check_scenario(scn)
         out = Path(out_dir)
         check_folder(out, "study", force=force)
@@ -498,13 +508,13 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
     if figures and complete and drawers is not None:
         # a share of the figures each, the job named (this process need not import
         # matplotlib)
-        runs = [(o.case.ratio, o.case.controller, o.result) for o in outcomes
+        runs = [(o.case.ratio, o.case.controller, figure_run(o.result)) for o in outcomes
                 if o.result is not None]
-        n = drawers.n_workers
+        n, styles = drawers.n_workers, presentation()
         with busy("drawing Figures 3-7"):
             shares = [drawers.apply_async(call_named, (
-                "dualarm.plotting", "write_study_figures_share", (out / "figures", runs, i, n)))
-                for i in range(n)]
+                "dualarm.plotting", "write_study_figures_share",
+                (out / "figures", runs, i, n, styles))) for i in range(n)]
             files += [f for job in shares for f in job.get()]
     elif figures and complete:  # one process (or a Dask cluster's client): all here
         from .. import plotting
