@@ -127,17 +127,29 @@ def test_busy_says_what_it_does_and_how_long_it_took(tty):
         assert "\r| drawing... 0 s" in text
 
 
-@pytest.mark.parametrize("parts", [1, 2, 3, 7])
-def test_figure_shares_give_each_study_figure_to_one_process_and_balance_the_cost(parts):
-    names = list(plotting.STUDY_FIGURES)
-    shares = plotting.figure_shares(names, parts)
-    assert len(shares) == parts
-    assert sorted(n for s in shares for n in s) == sorted(names)  # each once, none lost
-    costs = [sum(plotting.FIGURE_COST[n] for n in s) for s in shares]
-    if parts == 2:  # the greedy split of 0.42, 0.31, 0.30, 0.27, 0.22: 0.69 against 0.83
-        assert max(costs) <= 0.6 * sum(costs)
-    no_rho = [n for n in names if n != "fig4_rho"]
-    assert sorted(n for s in plotting.figure_shares(no_rho, parts) for n in s) == sorted(no_rho)
+def test_the_study_figures_one_job_each_slowest_first(tmp_path):
+    """`write_study_figure_at` writes figure k of a study's figures, slowest first by
+    `FIGURE_COST`, from results or their `FigureRun`s alike; past the last it writes
+    nothing; it says how many there are (Fig. 4 only with an adaptive run)."""
+    from dualarm.control.computed_torque import ComputedTorque
+    from dualarm.sim.record import figure_run
+
+    system = paper("distal")
+    traj = BangBang(da.PAPER_START, da.PAPER_GOAL, 5.0)
+    adaptive = da.simulate_closed_loop(system, ReducedOrderAdaptive(system), traj, t_final=0.5)
+    ct = da.simulate_closed_loop(system, ComputedTorque.with_bandwidth(system, 10.0), traj,
+                                 t_final=0.5)
+    runs = [(1.0, "adaptive", figure_run(adaptive)), (1.0, "computed_torque", ct)]
+    order = sorted(plotting.STUDY_FIGURES, key=lambda n: -plotting.FIGURE_COST[n])
+    fig_dir = tmp_path / "figures"
+    for k, name in enumerate(order):
+        paths, n = plotting.write_study_figure_at(fig_dir, runs, k)
+        assert n == 5 and paths == [f"figures/{name}.png", f"figures/{name}.pdf"]
+    assert plotting.write_study_figure_at(fig_dir, runs, 5) == ([], 5)
+    assert sorted(p.name for p in fig_dir.iterdir()) == sorted(
+        f"{n}.{e}" for n in order for e in ("png", "pdf"))
+    without_rho = [r for r in runs if r[1] != "adaptive"]
+    assert plotting.write_study_figure_at(tmp_path / "b", without_rho, 4)[1] == 4
 
 
 def test_a_figure_is_laid_out_once_and_drawn_once_per_format(tmp_path, monkeypatch):

@@ -570,6 +570,21 @@ def test_sweep_figure_drawn_by_two_figure_workers_is_the_same_figure(reference, 
         time.sleep(0.05)
 
 
+def test_figure_workers_answer_first_the_job_that_finishes_first():
+    """`FigureWorkers.first_done` gives the first of jobs in different workers to finish,
+    whichever was sent first; a job sent to a chosen worker runs there."""
+    from dualarm.study.executors import figure_workers
+
+    with figure_workers(2) as workers:
+        pids = [workers.apply_async(os.getpid, (), worker=w).get() for w in (0, 1)]
+        assert pids[0] != pids[1]
+        slow = workers.apply_async(time.sleep, (1.0,), worker=0)
+        fast = workers.apply_async(divmod, (7, 2), worker=1)
+        assert workers.first_done([slow, fast]) is fast and fast.get() == (3, 1)
+        assert workers.apply_async(os.getpid, (), worker=1).get() == pids[1]
+        assert workers.first_done([slow]) is slow and slow.get() is None
+
+
 def _running(pid: int) -> bool:
     """Whether process ``pid`` runs (a zombie, dead but not yet reaped, does not)."""
     try:

@@ -36,7 +36,7 @@ __all__ = [
     "ratio_label",
     "write_study_figures",
     "write_study_figure",
-    "write_study_figures_share",
+    "write_study_figure_at",
     "plot_sweep",
     "write_sweep_figure",
     "save_sweep_format",
@@ -302,9 +302,9 @@ def _configurations_figure(res: ClosedLoopResult, what: str) -> Figure:
 STUDY_FIGURES = ("fig3_configurations", "fig4_rho", *(stem for _, _, stem in COORDS))
 #: What each study figure takes to draw and save as PNG and PDF, relative (measured on
 #: 2 cores: 0.22-0.42 s for Fig. 3 to 0.41-0.46 s for Fig. 5; laid out once, titles
-#: placed, 0.26-0.27 s for Fig. 3 to 0.31-0.5 s for the others, for which these give
-#: the same split); `write_study_figures` starts the slowest first, and
-#: `write_study_figures_share` balances the shares by it.
+#: placed, 0.26-0.27 s for Fig. 3 to 0.31-0.5 s for the others): `write_study_figures`
+#: and `write_study_figure_at` start the slowest first, so that processes that take
+#: the next figure when they finish one finish together.
 FIGURE_COST = {"fig3_configurations": 0.22, "fig4_rho": 0.27, "fig5_error_x": 0.42,
                "fig6_error_y": 0.31, "fig7_error_theta": 0.30}
 
@@ -343,33 +343,22 @@ def _study_figure_names(by: dict) -> list[str]:
     return [n for n in STUDY_FIGURES if n != "fig4_rho" or has_rho]
 
 
-def write_study_figures_share(fig_dir: Path, runs: list, part: int, parts: int,
-                              styles: dict | None = None) -> list[str]:
-    """Share ``part`` (0 to ``parts - 1``) of a study's figures (`write_study_figures`),
-    for ``parts`` processes that draw them at once. ``runs``: the cases' results as
+def write_study_figure_at(fig_dir: Path, runs: list, k: int,
+                          styles: dict | None = None) -> tuple[list[str], int]:
+    """Figure ``k`` of a study's figures (`write_study_figures`), slowest first by
+    `FIGURE_COST`: a figure process's job, which the study sends by name, the next
+    ``k`` to whichever process finishes first. ``runs``: the cases' results as
     ``(ratio, controller, result)`` triples (a result, or its
-    `dualarm.sim.record.FigureRun`); ``styles``: the sender's `presentation`. The
-    shares are balanced by `FIGURE_COST` (the slowest figure first, each to the share
-    with the least so far). Returns the paths written, relative to the study folder.
+    `dualarm.sim.record.FigureRun`); ``styles``: the sender's `presentation`.
+    Returns the paths written (none if ``k`` is past the last figure), relative to the
+    study folder, and how many figures the study has.
     """
     _adopt(styles)
     fig_dir = Path(fig_dir)
     by = _by_ratio(runs)
-    mine = figure_shares(_study_figure_names(by), parts)[part]
-    written = [p for n in mine for p in write_study_figure(fig_dir, n, by=by)]
-    return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
-
-
-def figure_shares(names: list[str], parts: int) -> list[list[str]]:
-    """The study figures ``names`` in ``parts`` shares of about equal cost
-    (`FIGURE_COST`): the slowest first, each to the share with the least so far."""
-    load = [0.0] * parts
-    shares: list[list[str]] = [[] for _ in range(parts)]
-    for n in sorted(names, key=lambda n: -FIGURE_COST[n]):
-        k = load.index(min(load))
-        load[k] += FIGURE_COST[n]
-        shares[k].append(n)
-    return shares
+    names = sorted(_study_figure_names(by), key=lambda n: -FIGURE_COST[n])
+    written = write_study_figure(fig_dir, names[k], by=by) if k < len(names) else []
+    return [str(Path(p).relative_to(fig_dir.parent)) for p in written], len(names)
 
 
 def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:

@@ -16,6 +16,7 @@ import itertools
 import json
 import logging
 import multiprocessing
+import multiprocessing.connection as mp_connection
 import os
 import signal
 import sys
@@ -345,14 +346,30 @@ class FigureWorkers:
             theirs.close()
             self._conns.append(mine)
 
-    def apply_async(self, fn: Callable, args: tuple) -> _FigureJob:
+    def apply_async(self, fn: Callable, args: tuple, worker: int | None = None) -> _FigureJob:
+        """``fn(*args)`` in worker ``worker`` (default: the workers in turn)."""
         job = next(self._jobs)
-        k = job % self.n_workers
+        k = job % self.n_workers if worker is None else worker
         try:
             self._conns[k].send((job, fn, args))
         except OSError:  # its end of the pipe closed: it died
             raise DualarmError(_DIED) from None
         return _FigureJob(self, k, job)
+
+    def first_done(self, jobs: list[_FigureJob]) -> _FigureJob:
+        """The first of ``jobs`` (of different workers) to finish (its ``get()`` then
+        returns at once)."""
+        while True:
+            for j in jobs:
+                if j.job in self._replies[j.k]:
+                    return j
+            for conn in mp_connection.wait([self._conns[j.k] for j in jobs]):
+                k = self._conns.index(conn)
+                try:
+                    done, ok, value = conn.recv()
+                except (EOFError, OSError):
+                    raise DualarmError(_DIED) from None
+                self._replies[k][done] = (ok, value)
 
     def _result(self, k: int, job: int):
         replies = self._replies[k]

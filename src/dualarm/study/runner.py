@@ -492,6 +492,29 @@ def _run_checked(scn, cases, out, n_workers, dask, command, figures, case_timeou
         lock.close()
 
 
+def _draw_in(drawers: FigureWorkers, fig_dir: Path, runs: list) -> list[str]:
+    """Figures 3-7 drawn by ``drawers``, one figure per job, the slowest first, the next
+    to whichever process finishes first (`plotting.write_study_figure_at`, sent by name:
+    this process does not import matplotlib); their paths."""
+    styles, files = presentation(), []
+
+    def job(worker: int, k: int):
+        return drawers.apply_async(call_named, ("dualarm.plotting", "write_study_figure_at",
+                                                (fig_dir, runs, k, styles)), worker)
+
+    pending = [job(w, w) for w in range(drawers.n_workers)]
+    k = drawers.n_workers
+    while pending:
+        done = drawers.first_done(pending)
+        pending.remove(done)
+        paths, n = done.get()
+        files += paths
+        if k < n:
+            pending.append(job(done.k, k))
+            k += 1
+    return files
+
+
 def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, started,
                  compile_time, t_start, busy, drawers) -> StudyOutcome:
     """Write the summary, scenario, figures (by ``drawers``, if any) and (last) the
@@ -510,12 +533,8 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
         # matplotlib)
         runs = [(o.case.ratio, o.case.controller, figure_run(o.result)) for o in outcomes
                 if o.result is not None]
-        n, styles = drawers.n_workers, presentation()
         with busy("drawing Figures 3-7"):
-            shares = [drawers.apply_async(call_named, (
-                "dualarm.plotting", "write_study_figures_share",
-                (out / "figures", runs, i, n, styles))) for i in range(n)]
-            files += [f for job in shares for f in job.get()]
+            files += _draw_in(drawers, out / "figures", runs)
     elif figures and complete:  # one process (or a Dask cluster's client): all here
         from .. import plotting
 
