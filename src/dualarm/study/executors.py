@@ -322,10 +322,11 @@ class FigureWorkers:
     core from this process's start-up (0.29 s of the mass-ratio sweep's 1.8 s). The
     command line starts them before it imports numba (`dualarm.cli`), and neither
     what they import nor the jobs they get need it (docs/extending.md, "The
-    layers"). The figures at the end pay for drawing only. They are plain processes with a pipe
-    each (no thread in this process, which forks its case workers after them). Jobs
-    go to the workers in turn: ``apply_async(fn, args)`` returns a handle whose
-    ``get()`` is ``fn(*args)`` from the worker, or raises what it raised.
+    layers"). The figures at the end pay for drawing only. They are plain processes
+    with a pipe each (no thread in this process, which forks its case workers after
+    them). Jobs go to the workers in turn, or to the one asked for:
+    ``apply_async(fn, args)`` returns a handle whose ``get()`` is ``fn(*args)`` from
+    the worker, or raises what it raised; `first_done` waits for the first of several.
     """
 
     def __init__(self, n: int):

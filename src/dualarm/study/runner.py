@@ -529,8 +529,8 @@ def _write_study(scn, out, cases, outcomes, stop, previous, command, figures, st
     files += ["summary.csv", "summary.md", "scenario.toml"]
     complete = stop is None
     if figures and complete and drawers is not None:
-        # a share of the figures each, the job named (this process need not import
-        # matplotlib)
+        # one figure per job, the job named (this process need not import matplotlib),
+        # the runs as FigureRuns (the figure processes need not import numba)
         runs = [(o.case.ratio, o.case.controller, figure_run(o.result)) for o in outcomes
                 if o.result is not None]
         with busy("drawing Figures 3-7"):
