@@ -318,10 +318,19 @@ def write_study_figures(fig_dir: Path, outcomes, scn: dict, *, map=map) -> list[
                    if o.result is not None)
     names = _study_figure_names(by)
     # the slowest figure first, so that a pool's workers finish together
-    order = sorted(names, key=lambda n: -FIGURE_COST[n])
+    order = _slowest_first(names)
     drawn = dict(zip(order, map(functools.partial(write_study_figure, fig_dir, by=by), order),
                      strict=True))
-    written = [p for n in names for p in drawn[n]]
+    return _relative(fig_dir, [p for n in names for p in drawn[n]])
+
+
+def _slowest_first(names: list[str]) -> list[str]:
+    """Study figures by `FIGURE_COST`, the slowest first."""
+    return sorted(names, key=lambda n: -FIGURE_COST[n])
+
+
+def _relative(fig_dir: Path, written: list) -> list[str]:
+    """Paths written in ``fig_dir``, relative to the study folder (its parent)."""
     return [str(Path(p).relative_to(fig_dir.parent)) for p in written]
 
 
@@ -356,9 +365,9 @@ def write_study_figure_at(fig_dir: Path, runs: list, k: int,
     _adopt(styles)
     fig_dir = Path(fig_dir)
     by = _by_ratio(runs)
-    names = sorted(_study_figure_names(by), key=lambda n: -FIGURE_COST[n])
+    names = _slowest_first(_study_figure_names(by))
     written = write_study_figure(fig_dir, names[k], by=by) if k < len(names) else []
-    return [str(Path(p).relative_to(fig_dir.parent)) for p in written], len(names)
+    return _relative(fig_dir, written), len(names)
 
 
 def write_study_figure(fig_dir: Path, name: str, *, by: dict) -> list[Path]:

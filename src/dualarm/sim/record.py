@@ -11,7 +11,7 @@ import numpy as np
 
 from .integrate import Status
 
-__all__ = ["FigureRun", "figure_run"]
+__all__ = ["FigureRun", "figure_run", "arm_columns"]
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,15 @@ class FigureRun:
 
     def arm_slice(self, arm: str | int) -> slice:
         """Columns of `q` that belong to one arm (by name or index)."""
-        k = self.arm_names.index(arm) if isinstance(arm, str) else int(arm)
-        return slice(sum(self.n_joints[:k]), sum(self.n_joints[:k + 1]))
+        return arm_columns(self.arm_names, self.n_joints, arm)
+
+
+def arm_columns(arm_names, n_joints, arm: str | int) -> slice:
+    """The columns of one arm (by name or index) in signals that stack the arms' joints,
+    arm by arm (``arm_slice`` of a result and of a `FigureRun`)."""
+    k = arm_names.index(arm) if isinstance(arm, str) else int(arm)
+    s = sum(n_joints[:k])
+    return slice(s, s + n_joints[k])
 
 
 def figure_run(result) -> FigureRun:

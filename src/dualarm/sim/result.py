@@ -24,6 +24,7 @@ from .._version import __version__
 from ..errors import DualarmError
 from ..files import atomic_write
 from .guard import RunStatus, Status
+from .record import arm_columns
 
 __all__ = ["Execution", "SimulationResult", "applied_torques"]
 
@@ -156,9 +157,7 @@ class SimulationResult:
 
     def arm_slice(self, arm: str | int) -> slice:
         """Columns of `q`, `qd`, `qdd`, `tau` that belong to one arm (by name or index)."""
-        k = self.arm_names.index(arm) if isinstance(arm, str) else int(arm)
-        s = sum(self.n_joints[:k])
-        return slice(s, s + self.n_joints[k])
+        return arm_columns(self.arm_names, self.n_joints, arm)
 
     # ------------------------------------------------------------------
     def columns(self) -> dict[str, np.ndarray]:

@@ -365,21 +365,20 @@ class FigureWorkers:
                 if j.job in self._replies[j.k]:
                     return j
             for conn in mp_connection.wait([self._conns[j.k] for j in jobs]):
-                k = self._conns.index(conn)
-                try:
-                    done, ok, value = conn.recv()
-                except (EOFError, OSError):
-                    raise DualarmError(_DIED) from None
-                self._replies[k][done] = (ok, value)
+                self._receive(self._conns.index(conn))
+
+    def _receive(self, k: int) -> None:
+        """Worker ``k``'s next answer, kept until its job's ``get()``."""
+        try:
+            done, ok, value = self._conns[k].recv()
+        except (EOFError, OSError):
+            raise DualarmError(_DIED) from None
+        self._replies[k][done] = (ok, value)
 
     def _result(self, k: int, job: int):
         replies = self._replies[k]
         while job not in replies:  # a worker answers its jobs in order
-            try:
-                done, ok, value = self._conns[k].recv()
-            except (EOFError, OSError):
-                raise DualarmError(_DIED) from None
-            replies[done] = (ok, value)
+            self._receive(k)
         ok, value = replies.pop(job)
         if not ok:
             raise value
