@@ -7,7 +7,8 @@ state of the bang-bang reference):
   force distribution) for the reduced-order and the full-order controller,
   called from Python and inside compiled code, and their ratio;
 * wall time of one 5-s closed-loop run of the paper's 1:1 adaptive case to a
-  final-pose accuracy of 1e-7 m (against a run at rtol 1e-13).
+  final-pose accuracy of 1e-7 m (against a run at rtol 1e-13), and of one with the
+  full-order law at the default tolerance.
 
 Run:  python benchmarks/bench_control.py
 """
@@ -135,6 +136,15 @@ def bench_closed_loop() -> None:
               f"nfev={res.nfev}, final-pose error {err:.1e} m ({mark} 1e-7)")
         if err <= 1e-7:
             break
+    full = FullOrderAdaptive(system, gamma=(0.01,) * 9)
+    times = []
+    for _ in range(6):  # best of the last five (the first warms the memory caches)
+        t0 = time.perf_counter()
+        res = simulate_closed_loop(system, full, TRAJ)
+        times.append(time.perf_counter() - t0)
+    print(f"one 5-s closed-loop run, paper 1:1, full-order law (9 estimates), the default "
+          f"DOP853 rtol=1e-9: {min(times[1:]) * 1e3:6.1f} ms (incl. 501 logged samples), "
+          f"nfev={res.nfev}")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from conftest import paper, random_reachable_state
@@ -13,8 +14,10 @@ from dualarm.control import dispatch
 from dualarm.control import kernels as ck
 from dualarm.control.adaptive import PAPER_GAMMA, FullOrderAdaptive, ReducedOrderAdaptive
 from dualarm.control.base import Controller, ControlOutput
+from dualarm.control.square import square_full_order_terms
 from dualarm.control.trajectory import BangBang, Quintic
 from dualarm.model import closed_form as cf
+from dualarm.model.chain import kinematics_into, plant_work
 from dualarm.model.payload import coriolis_matrix_e, mass_matrix_e
 from dualarm.sim.closedloop import simulate_closed_loop
 
@@ -103,6 +106,43 @@ def test_full_order_payload_space_C_skew(full, rng):
     Mm = system.mass_matrix(system.state(st.x - h * st.xd))
     Sk = (Mp - Mm) / (2 * h) - 2 * C
     np.testing.assert_allclose(Sk, -Sk.T, atol=1e-7)
+
+
+@numba.njit(error_model="numpy")
+def _full_terms_both(Sm, x, q, qd, xd, phat, v, a, shared):
+    """The full-order law's arm terms by `kernels.full_order_terms_into` and by
+    `square.square_full_order_terms`, each on workspaces of its own."""
+    out = []
+    for scalars in (False, True):
+        T = plant_work(Sm)
+        kinematics_into(Sm, T, x, q, qd)
+        F = ck.full_work(phat.shape[0])
+        if scalars:
+            ok = square_full_order_terms(Sm, T, F, xd, phat, v, a, shared)
+        else:
+            ok = ck.full_order_terms_into(Sm, T, F, xd, phat, v, a, shared)
+        out.append((ok, T.M.copy(), T.h.copy(), T.jdqd.copy(), T.jed.copy(), F.Y.copy()))
+    return out
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_full_order_terms_in_scalars_are_the_same_bits(full, rng, shared):
+    """The compiled law's full-order arm terms in scalars (`square_full_order_terms`)
+    equal the array form's (`full_order_terms_into`, which the regressor identities
+    above check) bit for bit: M, h, Jdot qd and Jdot_e xd of the model arms at random
+    estimates, and the regressor Y (shared arm parameters, or five per arm)."""
+    system, _ = full
+    Sm = system.arrays
+    m = 9 if shared else 14
+    for _ in range(20):
+        st = random_reachable_state(system, rng, da.PAPER_START, vel=2.0)
+        phat = rng.normal(0.0, 1.0, m)
+        v, a = rng.normal(size=(2, 3))
+        (ok1, *arrays1), (ok2, *arrays2) = _full_terms_both(
+            Sm, st.x, st.q_all, st.qd_all, st.xd, phat, v, a, shared)
+        assert ok1 and ok2
+        for name, u, w in zip(("M", "h", "jdqd", "jed", "Y"), arrays1, arrays2, strict=True):
+            np.testing.assert_array_equal(w, u, err_msg=name)
 
 
 # ---------------------------------------------------------------------------

@@ -67,7 +67,6 @@ from .kernels import (
     LAW_FULL_ORDER,
     LAW_REDUCED_ORDER,
     STATUS_UNKNOWN_LAW,
-    full_order_terms_into,
     full_work,
     grasp_metric_length2,
     internal_part_into,
@@ -76,6 +75,7 @@ from .kernels import (
     payload_wrench_into,
     slotine_li_errors_into,
 )
+from .square import square_full_order_terms
 
 __all__ = ["LawWork", "LawExtra", "InternalWork", "law_work", "least_squares_into",
            "control_law_into", "control_law_on", "law_reads_joint_angles", "control_law",
@@ -528,9 +528,10 @@ def compensation_rate_into(P, Lw, sth, cth, thd, chi, chid):
 def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
     """Full-order adaptive control law (`Law.FULL_ORDER`): f = Y(dx_r, ddx_r - lam s) p^,
     dp^/dt = -Gamma^-1 Y^T s, with the regressor of `kernels.full_order_terms_into`
-    (the `FullWork` ``F`` as scratch), which also leaves in ``T`` the model arms as
-    currently estimated, with which `control_law_into` distributes f. ``T`` holds the
-    model arms' kinematics at the plant's joint state (`model.chain.kinematics_into`)."""
+    (in scalars: `square.square_full_order_terms`; the `FullWork` ``F`` holds ``Y``),
+    which also leaves in ``T`` the model arms as currently estimated, with which
+    `control_law_into` distributes f. ``T`` holds the model arms' kinematics at the
+    plant's joint state (`model.chain.kinematics_into`)."""
     Sm = P.model
     slotine_li_errors_into(x, xd, xr, xdr, xddr, P.lam, Lw.s, Lw.a, Lw.v)
     m = phat.shape[0]
@@ -538,7 +539,7 @@ def full_order_law(P, Lw, T, F, x, xd, xr, xdr, xddr, phat):
         Lw.pe[j] = phat[m - 4 + j]
     for j in range(m):
         Lw.cdot[j] = 0.0
-    if not full_order_terms_into(Sm, T, F, xd, phat, Lw.v, Lw.a, P.shared):
+    if not square_full_order_terms(Sm, T, F, xd, phat, Lw.v, Lw.a, P.shared):
         for i in range(3):
             Lw.f[i] = 0.0
         return STATUS_SINGULAR

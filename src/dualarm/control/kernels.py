@@ -485,9 +485,7 @@ def full_order_terms_into(Sm, T, F, xd, phat, v, a, shared):
     sth = T.trig[0]
     cth = T.trig[1]
     Y = F.Y
-    for i in range(3):
-        for j in range(na + 4):
-            Y[i, j] = 0.0
+    zero_columns_into(Y, na + 4)
     for k in range(K):
         s0 = Sm.start[k]
         L = Sm.L[s0:s0 + 3]
@@ -535,8 +533,24 @@ def full_order_terms_into(Sm, T, F, xd, phat, v, a, shared):
         for i in range(3):
             for j in range(5):
                 Y[i, off + j] += F.TY[i, j]
-    payload_regressor_into(sth, cth, xd[2], a, v, False, F.Ye)
+    payload_columns_into(sth, cth, xd[2], a, v, F, na)
+    return True
+
+
+@inline_kernel
+def zero_columns_into(Y, m):
+    """The first ``m`` columns of the regressor ``Y`` (3, >= m) set to zero."""
+    for i in range(3):
+        for j in range(m):
+            Y[i, j] = 0.0
+
+
+@inline_kernel
+def payload_columns_into(s, c, thd, a, v, F, na):
+    """The full-order regressor's payload columns ``F.Y[:, na:na + 4]``: Y_e at (a, v)
+    (`payload_regressor_into`, into ``F.Ye``), from the payload angle's sine ``s`` and
+    cosine ``c`` and its rate ``thd``."""
+    payload_regressor_into(s, c, thd, a, v, False, F.Ye)
     for i in range(3):
         for j in range(4):
-            Y[i, na + j] = F.Ye[i, j]
-    return True
+            F.Y[i, na + j] = F.Ye[i, j]
