@@ -125,14 +125,17 @@ def _full_terms_both(Sm, x, q, qd, xd, phat, v, a, shared):
     return out
 
 
-@pytest.mark.parametrize("shared", [True, False])
-def test_full_order_terms_in_scalars_are_the_same_bits(full, rng, shared):
+@pytest.mark.parametrize("shared, lengths", [(True, (1.0, 1.0, 1.0)), (False, (1.0, 1.0, 1.0)),
+                                             (False, (1.1, 0.8, 1.3))])
+def test_full_order_terms_in_scalars_are_the_same_bits(full, rng, shared, lengths):
     """The compiled law's full-order arm terms in scalars (`square_full_order_terms`)
     equal the array form's (`full_order_terms_into`, which the regressor identities
     above check) bit for bit: M, h, Jdot qd and Jdot_e xd of the model arms at random
-    estimates, and the regressor Y (shared arm parameters, or five per arm)."""
+    estimates, and the regressor Y (shared arm parameters, or five per arm; the
+    second arm's links scaled by ``lengths``, so that each arm's own are read)."""
     system, _ = full
     Sm = system.arrays
+    Sm = Sm._replace(L=Sm.L * np.concatenate([np.ones(3), lengths]))
     m = 9 if shared else 14
     for _ in range(20):
         st = random_reachable_state(system, rng, da.PAPER_START, vel=2.0)
